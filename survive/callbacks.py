@@ -1,0 +1,142 @@
+"""Callbacks in Stable-Baselines3's style: ``on_step`` returning False stops ``learn``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+
+from survive.evaluation import evaluate
+
+
+class BaseCallback:
+    """Hooks called by :meth:`survive.Survive.learn`; override ``_on_step`` (and the others if needed).
+
+    Attributes: ``model`` (the agent), ``n_calls`` (steps seen by this callback), ``num_timesteps``
+    (the agent's step count), ``locals`` (the loop's variables at the last step).
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        self.verbose = verbose
+        self.model: Any = None
+        self.n_calls = 0
+        self.num_timesteps = 0
+        self.locals: dict[str, Any] = {}
+
+    def init_callback(self, model: Any) -> None:
+        self.model = model
+        self._init_callback()
+
+    def on_training_start(self, locals_: dict[str, Any]) -> None:
+        self.locals = locals_
+        self.num_timesteps = self.model.num_timesteps
+        self._on_training_start()
+
+    def on_step(self, locals_: dict[str, Any]) -> bool:
+        """Called after every environment step; False stops training."""
+        self.n_calls += 1
+        self.num_timesteps = self.model.num_timesteps
+        self.locals = locals_
+        return self._on_step()
+
+    def on_training_end(self) -> None:
+        self._on_training_end()
+
+    def _init_callback(self) -> None:
+        pass
+
+    def _on_training_start(self) -> None:
+        pass
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        pass
+
+
+class CallbackList(BaseCallback):
+    """Several callbacks in order; training stops as soon as one asks to."""
+
+    def __init__(self, callbacks: list[BaseCallback]) -> None:
+        super().__init__()
+        self.callbacks = callbacks
+
+    def _init_callback(self) -> None:
+        for callback in self.callbacks:
+            callback.init_callback(self.model)
+
+    def _on_training_start(self) -> None:
+        for callback in self.callbacks:
+            callback.on_training_start(self.locals)
+
+    def _on_step(self) -> bool:
+        return all([callback.on_step(self.locals) for callback in self.callbacks])
+
+    def _on_training_end(self) -> None:
+        for callback in self.callbacks:
+            callback.on_training_end()
+
+
+class FunctionCallback(BaseCallback):
+    """A plain function ``fn(locals, globals) -> bool | None`` as a callback (SB3 accepts these too)."""
+
+    def __init__(self, fn: Callable[[dict[str, Any], dict[str, Any]], bool | None]) -> None:
+        super().__init__()
+        self.fn = fn
+
+    def _on_step(self) -> bool:
+        return self.fn(self.locals, globals()) is not False
+
+
+class EvalCallback(BaseCallback):
+    """Evaluate greedily every ``eval_freq`` steps on an env of its own; optionally stop once solved.
+
+    Args:
+        eval_env: an env used only for evaluation.
+        eval_freq: steps between evaluations.
+        n_eval_episodes: episodes per evaluation.
+        seed: seed of the evaluation env's first reset.
+        stop_at_return: stop training once the mean return reaches it (e.g. the env's reward threshold).
+
+    After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation.
+    """
+
+    def __init__(
+        self,
+        eval_env: gym.Env,
+        eval_freq: int = 250,
+        n_eval_episodes: int = 20,
+        seed: int | None = None,
+        stop_at_return: float | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if eval_freq < 1 or n_eval_episodes < 1:
+            raise ValueError(f"eval_freq and n_eval_episodes must be >= 1, got {eval_freq}, {n_eval_episodes}")
+        self.eval_env, self.eval_freq, self.n_eval_episodes = eval_env, eval_freq, n_eval_episodes
+        self.seed, self.stop_at_return = seed, stop_at_return
+        self.evaluations: list[tuple[int, float, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.eval_freq:
+            return True
+        returns = evaluate(self.model, self.eval_env, self.n_eval_episodes, self.seed)
+        self.evaluations.append((self.num_timesteps, float(returns.mean()), float(returns.std())))
+        if self.verbose:
+            print(f"step {self.num_timesteps}: eval return {returns.mean():.1f} +/- {returns.std():.1f}")
+        return self.stop_at_return is None or returns.mean() < self.stop_at_return
+
+
+def as_callback(callback: BaseCallback | Callable[..., Any] | list[Any] | None) -> BaseCallback:
+    """Whatever ``learn(callback=...)`` accepts, as one BaseCallback."""
+    if callback is None:
+        return BaseCallback()
+    if isinstance(callback, BaseCallback):
+        return callback
+    if isinstance(callback, list):
+        return CallbackList([as_callback(c) for c in callback])
+    if callable(callback):
+        return FunctionCallback(callback)
+    raise ValueError(f"callback must be a BaseCallback, a function, a list of them or None, got {callback!r}")

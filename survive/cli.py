@@ -1,0 +1,180 @@
+"""The ``survive`` command line: ``survive train`` and ``survive eval``.
+
+Every SurviveConfig field is an option of ``survive train``, with its docstring as help and its
+default shown, so ``--help`` documents itself from the config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+import typing
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from survive.config import SurviveConfig, field_docs
+
+EVAL_SEED_OFFSET = 10_000
+"""Evaluation envs are seeded with the training seed plus this, so they never replay training's starts."""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"survive {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="survive",
+        description="Survive: model-based reinforcement learning that learns where failure lies and avoids it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    train = commands.add_parser(
+        "train",
+        help="train an agent and save it with its config and log",
+        description="Train Survive, save the agent into OUT/agent, its config and training log beside it, "
+        "then evaluate it greedily and print a summary.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    train.add_argument(
+        "--env", default="CartPole-v1", help="Gymnasium env id (flat Box observations, Discrete actions)"
+    )
+    train.add_argument("--steps", type=int, default=5_000, help="environment steps of training")
+    train.add_argument("--seed", type=int, default=0, help="seed of the models, exploration and the env")
+    train.add_argument("--out", type=Path, default=Path("runs/cartpole"), help="run folder to write")
+    train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
+    train.add_argument("--preset", choices=("default", "paper"), default="default", help="config to start from")
+    train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    config_group = train.add_argument_group("agent config (SurviveConfig; unset options keep the preset's value)")
+    _add_config_options(config_group)
+    train.set_defaults(run=_train)
+
+    evaluate = commands.add_parser(
+        "eval",
+        help="evaluate a saved run greedily",
+        description="Evaluate a saved agent greedily on a freshly seeded env and print its returns.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    evaluate.add_argument(
+        "run_path", metavar="RUN", type=Path, help="a run folder (from survive train) or an agent folder"
+    )
+    evaluate.add_argument("--episodes", type=int, default=100, help="greedy episodes to run")
+    evaluate.add_argument(
+        "--seed", type=int, default=None, help="seed of the evaluation env (default: the run's seed + 10000)"
+    )
+    evaluate.set_defaults(run=_eval)
+    return parser
+
+
+def _add_config_options(group: argparse._ArgumentGroup) -> None:
+    docs, defaults = field_docs(SurviveConfig), SurviveConfig()
+    hints = typing.get_type_hints(SurviveConfig)
+    for field in dataclasses.fields(SurviveConfig):
+        flag, hint = "--" + field.name.replace("_", "-"), hints[field.name]
+        default = getattr(defaults, field.name)
+        kwargs: dict[str, Any] = {"default": None, "help": f"{docs.get(field.name, '')} (default: {default})"}
+        if hint is bool:
+            kwargs["action"] = argparse.BooleanOptionalAction
+        elif typing.get_origin(hint) is tuple:
+            kwargs.update(type=int, nargs="+", metavar="WIDTH")
+        elif typing.get_origin(hint) is typing.Literal:
+            kwargs["choices"] = typing.get_args(hint)
+        else:
+            kwargs["type"] = hint
+        group.add_argument(flag, dest=f"config_{field.name}", **kwargs)
+
+
+def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
+    base = SurviveConfig.paper() if args.preset == "paper" else SurviveConfig()
+    changes = {}
+    for field in dataclasses.fields(SurviveConfig):
+        value = getattr(args, f"config_{field.name}")
+        if value is not None:
+            changes[field.name] = tuple(value) if isinstance(value, list) else value
+    return base.replace(**changes)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from survive import Survive
+    from survive.envs import make_env
+    from survive.evaluation import evaluate
+
+    if args.steps < 1 or args.eval_episodes < 1:
+        raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
+    config = _config_from_args(args)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    agent = Survive(args.env, config=config, seed=args.seed, log_dir=out)
+    start = time.perf_counter()
+    try:
+        agent.learn(args.steps, progress_bar=args.progress)
+    except KeyboardInterrupt:
+        print(f"interrupted at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
+    train_s = time.perf_counter() - start
+    agent.save(out / "agent")
+    returns = evaluate(agent, make_env(args.env), args.eval_episodes, seed=args.seed + EVAL_SEED_OFFSET)
+    summary = {
+        "env": args.env,
+        "seed": args.seed,
+        "timesteps": agent.num_timesteps,
+        "episodes": agent.episodes,
+        "failures": agent.failures,
+        "train_s": round(train_s, 2),
+        "eval_episodes": args.eval_episodes,
+        "eval_return_mean": float(returns.mean()),
+        "eval_return_std": float(returns.std()),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    agent.logger.close()
+    print(
+        f"trained {agent.num_timesteps} steps in {train_s:.1f} s: {agent.episodes} episodes, {agent.failures} failures\n"
+        f"greedy evaluation over {args.eval_episodes} episodes: return {returns.mean():.1f} +/- {returns.std():.1f}"
+        f" (min {returns.min():.0f}, max {returns.max():.0f})\n"
+        f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}"
+    )
+    return 0
+
+
+def resolve_agent_path(path: Path) -> Path:
+    """A run folder (holding agent/) or an agent folder -> the agent folder."""
+    from survive.serialization import AGENT_JSON
+
+    if (path / "agent" / AGENT_JSON).is_file():
+        return path / "agent"
+    if (path / AGENT_JSON).is_file() or path.name == AGENT_JSON:
+        return path
+    raise FileNotFoundError(f"{path}: neither a run folder (with agent/{AGENT_JSON}) nor an agent folder")
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from survive import Survive
+    from survive.evaluation import evaluate
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    agent = Survive.load(resolve_agent_path(args.run_path))
+    if agent.env is None:
+        raise ValueError(f"the saved env {agent.env_id!r} cannot be made here, so the agent cannot be evaluated")
+    seed = args.seed if args.seed is not None else (agent.seed or 0) + EVAL_SEED_OFFSET
+    returns = evaluate(agent, agent.env, args.episodes, seed=seed)
+    print(
+        f"{agent.env_id}: greedy return over {args.episodes} episodes {returns.mean():.1f} +/- {returns.std():.1f}"
+        f" (min {returns.min():.0f}, max {returns.max():.0f})"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,192 @@
+"""The Survive agent's hyperparameters: one frozen, validated dataclass.
+
+Every field has a docstring under it; :func:`field_docs` reads them so the CLI's ``--help`` documents
+itself from this file. Defaults are tuned for CartPole-v1 (see ``benchmarks/results/tuning.json``) but
+nothing in them is specific to CartPole: they are sizes, rates and horizons.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import math
+from dataclasses import dataclass
+from functools import cache
+from typing import Any, Literal
+
+Planner = Literal["greedy", "shooting"]
+PLANNERS: tuple[str, ...] = ("greedy", "shooting")
+
+
+@dataclass(frozen=True)
+class SurviveConfig:
+    """Hyperparameters of :class:`survive.Survive` (paper section 4, Algorithm 1)."""
+
+    reverse_horizon: int = 20
+    """H_r: how many states before a termination share its danger (paper Eq. 7)."""
+
+    gamma: float = 0.85
+    """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
+
+    planner: Planner = "shooting"
+    """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);
+    'shooting' scores random action sequences through the models by their worst predicted danger
+    and takes the first action of the safest."""
+
+    plan_horizon: int = 15
+    """Steps each sampled action sequence is rolled out through the transition models ('shooting')."""
+
+    plan_sequences: int = 128
+    """Action sequences sampled per decision ('shooting')."""
+
+    epsilon_start: float = 0.1
+    """Probability of a uniformly random action at the first training step."""
+
+    epsilon_end: float = 0.0
+    """Probability of a random action once the schedule has decayed."""
+
+    epsilon_decay_steps: int = 1_000
+    """Training steps over which epsilon falls linearly from epsilon_start to epsilon_end."""
+
+    transition_hidden: tuple[int, ...] = (64,)
+    """Hidden layer widths of each action's transition model."""
+
+    danger_hidden: tuple[int, ...] = (64,)
+    """Hidden layer widths of the danger model."""
+
+    transition_lr: float = 1e-3
+    """Adam learning rate of the transition models."""
+
+    danger_lr: float = 1e-3
+    """Adam learning rate of the danger model."""
+
+    transition_batch_size: int = 128
+    """Transitions per gradient step of the transition models."""
+
+    danger_batch_size: int = 128
+    """Labelled states per gradient step of the danger model, half dangerous and half safe."""
+
+    transition_gradient_steps: int = 50
+    """Gradient steps of the transition models after each episode."""
+
+    danger_gradient_steps: int = 50
+    """Gradient steps of the danger model after each episode that has taught it something."""
+
+    buffer_size: int = 100_000
+    """Capacity of the replay buffer of <s, a, s'> transitions (oldest overwritten first)."""
+
+    danger_memory_size: int = 20_000
+    """Capacity of each of the dangerous (head) and safe (tail) state memories."""
+
+    keep_danger_memory: bool = True
+    """Keep labelled states across episodes; False keeps only the last failed episode's (the paper's μ)."""
+
+    normalize: bool = True
+    """Normalize model inputs and transition targets by the replay buffer's statistics."""
+
+    danger_prior: float = 0.02
+    """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
+
+    def __post_init__(self) -> None:
+        _check_int(self, "reverse_horizon", 1)
+        _check_real(self, "gamma", 0.0, 1.0, open_low=True, open_high=True)
+        if self.planner not in PLANNERS:
+            _fail("planner", self.planner, f"one of {', '.join(map(repr, PLANNERS))}")
+        _check_int(self, "plan_horizon", 1)
+        _check_int(self, "plan_sequences", 1)
+        _check_real(self, "epsilon_start", 0.0, 1.0)
+        _check_real(self, "epsilon_end", 0.0, 1.0)
+        _check_int(self, "epsilon_decay_steps", 0)
+        for name in ("transition_hidden", "danger_hidden"):
+            widths = getattr(self, name)
+            if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
+                _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
+        _check_real(self, "transition_lr", 0.0, 1.0, open_low=True)
+        _check_real(self, "danger_lr", 0.0, 1.0, open_low=True)
+        for name in ("transition_batch_size", "danger_batch_size", "buffer_size"):
+            _check_int(self, name, 1)
+        _check_int(self, "danger_batch_size", 2)
+        _check_int(self, "transition_gradient_steps", 0)
+        _check_int(self, "danger_gradient_steps", 0)
+        _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
+        for name in ("keep_danger_memory", "normalize"):
+            if not isinstance(getattr(self, name), bool):
+                _fail(name, getattr(self, name), "True or False")
+        _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> SurviveConfig:
+        """The literal reading of the paper: one-step greedy action choice, danger trained on the last
+        failed episode only, no input normalization. Kept so that the default can be compared with it."""
+        literal: dict[str, Any] = dict(
+            planner="greedy", keep_danger_memory=False, normalize=False, gamma=0.9, reverse_horizon=10
+        )
+        literal.update(overrides)
+        return cls(**literal)
+
+    def replace(self, **changes: Any) -> SurviveConfig:
+        """A copy with some fields changed (validated like a new config)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields (tuples become lists)."""
+        return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SurviveConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise a ValueError that lists the known ones."""
+        known = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ValueError(f"unknown SurviveConfig field(s) {unknown}; known fields: {sorted(known)}")
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**values)
+
+
+def _jsonable(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _fail(name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"SurviveConfig.{name}={value!r} is invalid: expected {allowed}")
+
+
+def _check_int(config: SurviveConfig, name: str, low: int) -> None:
+    value = getattr(config, name)
+    if not _is_int(value) or value < low:
+        _fail(name, value, f"an integer >= {low}")
+
+
+def _check_real(
+    config: SurviveConfig,
+    name: str,
+    low: float,
+    high: float,
+    open_low: bool = False,
+    open_high: bool = False,
+) -> None:
+    value = getattr(config, name)
+    left, right = "(" if open_low else "[", ")" if open_high else "]"
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > low if open_low else value >= low) and (value < high if open_high else value <= high)
+    if not ok:
+        _fail(name, value, f"a number in {left}{low}, {high}{right}")
+
+
+@cache
+def field_docs(cls: type = SurviveConfig) -> dict[str, str]:
+    """The docstring written under each dataclass field, by field name (read from the source)."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, after in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
+                docs[node.target.id] = " ".join(str(after.value.value).split())
+    return docs

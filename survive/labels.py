@@ -1,0 +1,30 @@
+"""Reverse-horizon credit assignment: which states of an episode are dangerous (paper Eq. 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def danger_labels(n_states: int, terminated: bool, reverse_horizon: int, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Label the states s_0..s_T of one episode, T = n_states - 1 (s_T is the last observation).
+
+    A terminated episode gives the head, t >= T - H_r, the danger gamma**(T - t) (1 at the terminal
+    state), and the tail, t < T - H_r, danger 0. A truncated episode (a time limit) survived: its tail
+    is safe as well, but its head is unknown, since nothing says what would have followed, so it gets
+    no label at all.
+
+    Returns:
+        labels: (n_states,) float32, the danger of each state (0 where unknown).
+        known: (n_states,) bool, False for the states that must not be trained on.
+    """
+    if n_states < 1:
+        raise ValueError(f"an episode has at least one state, got n_states={n_states}")
+    steps_to_end = np.arange(n_states - 1, -1, -1)  # T - t
+    head = steps_to_end <= reverse_horizon
+    labels = np.zeros(n_states, dtype=np.float32)
+    if terminated:
+        labels[head] = gamma ** steps_to_end[head]
+        known = np.ones(n_states, dtype=bool)
+    else:
+        known = ~head
+    return labels, known

@@ -1,0 +1,74 @@
+"""Episode records to CSV, and to TensorBoard when it is installed."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+EPISODE_FIELDS = (
+    "timesteps",
+    "episode",
+    "length",
+    "terminated",
+    "failures",
+    "epsilon",
+    "transition_loss",
+    "danger_loss",
+    "wall_s",
+)
+"""Columns of ``progress.csv``: one row per finished training episode."""
+
+
+class EpisodeLogger:
+    """Appends one row per episode to ``log_dir/progress.csv`` and mirrors it as TensorBoard scalars.
+
+    Args:
+        log_dir: folder for the CSV and the TensorBoard events; None keeps records in memory only.
+    """
+
+    def __init__(self, log_dir: str | Path | None) -> None:
+        self.records: list[dict[str, Any]] = []
+        self.log_dir = Path(log_dir) if log_dir is not None else None
+        self._writer: Any = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            self.csv_path = self.log_dir / "progress.csv"
+            if not self.csv_path.exists():
+                with self.csv_path.open("w", newline="") as f:
+                    csv.writer(f).writerow(EPISODE_FIELDS)
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # TensorBoard is optional; the CSV holds the same numbers
+                pass
+            else:
+                self._writer = SummaryWriter(str(self.log_dir))
+
+    def record(self, **row: Any) -> None:
+        self.records.append(row)
+        if self.log_dir is None:
+            return
+        with self.csv_path.open("a", newline="") as f:
+            csv.writer(f).writerow([_cell(row.get(k)) for k in EPISODE_FIELDS])
+        if self._writer is not None:
+            step = row["timesteps"]
+            self._writer.add_scalar("charts/episode_length", row["length"], step)
+            self._writer.add_scalar("charts/failures", row["failures"], step)
+            self._writer.add_scalar("charts/epsilon", row["epsilon"], step)
+            for loss in ("transition_loss", "danger_loss"):
+                if row.get(loss) is not None:
+                    self._writer.add_scalar(f"losses/{loss}", row[loss], step)
+            self._writer.flush()
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return int(value) if isinstance(value, bool) else value

@@ -1,0 +1,8 @@
+"""The learned models: per-action transition models and the danger map."""
+
+from survive.models.danger import DangerModel
+from survive.models.normalizer import Normalizer
+from survive.models.stacked import StackedMLP
+from survive.models.transition import TransitionModel
+
+__all__ = ["DangerModel", "Normalizer", "StackedMLP", "TransitionModel"]

@@ -1,0 +1,47 @@
+"""The danger map D(s) in [0, 1]: one network over states."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from survive.models.normalizer import Normalizer
+from survive.models.stacked import StackedMLP
+
+
+class DangerModel(nn.Module):
+    """D(s) = sigmoid(MLP(normalized s)), trained by cross-entropy on soft danger labels.
+
+    The last layer starts at zero weights and a bias of logit(prior), so before any failure every
+    state has the same small danger: the paper's optimistic view that all states are safe until
+    shown otherwise (and ties between actions are then broken at random).
+
+    Args:
+        obs_dim: state dimension.
+        hidden: hidden widths.
+        prior: the danger the untrained model predicts everywhere, in (0, 1).
+        generator: source of the initial weights.
+    """
+
+    def __init__(self, obs_dim: int, hidden: tuple[int, ...], prior: float, generator: torch.Generator) -> None:
+        super().__init__()
+        self.normalizer = Normalizer(obs_dim)
+        self.network = StackedMLP(1, obs_dim, 1, hidden, generator)
+        with torch.no_grad():
+            self.network.weights[-1].zero_()
+            self.network.biases[-1].fill_(math.log(prior / (1 - prior)))
+
+    def logits(self, states: torch.Tensor) -> torch.Tensor:
+        """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
+        return self.network(self.normalizer.normalize(states).unsqueeze(0))[0, :, 0]
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
+        return torch.sigmoid(self.logits(states))
+
+    def loss(self, states: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """Binary cross-entropy against soft labels in [0, 1]: (batch, obs_dim), (batch,)."""
+        return F.binary_cross_entropy_with_logits(self.logits(states), labels)

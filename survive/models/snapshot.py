@@ -1,0 +1,120 @@
+"""A NumPy copy of the trained models for fast planning.
+
+Planning rolls hundreds of action sequences through the transition models at every step, and at
+this size PyTorch's per-operation overhead, not arithmetic, sets the latency. The snapshot folds the
+normalizers into the first and last layers and runs the same networks as a few NumPy matmuls; it is
+rebuilt whenever the models are trained (tests check it equals the PyTorch models).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from survive.models.danger import DangerModel
+from survive.models.normalizer import Normalizer
+from survive.models.stacked import StackedMLP
+from survive.models.transition import TransitionModel
+
+
+def _folded_layers(
+    network: StackedMLP, inputs: Normalizer, outputs: Normalizer | None
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The network's (weight (members, in, out), bias (members, 1, out)) pairs as float32 arrays, with
+    x -> (x - mean) / std folded into the first layer and y -> y * std + mean into the last."""
+    with torch.no_grad():
+        layers = [(w.detach().clone(), b.detach().clone()) for w, b in zip(network.weights, network.biases)]
+        w, b = layers[0]
+        layers[0] = (w / inputs.std[None, :, None], b - ((inputs.mean / inputs.std) @ w).unsqueeze(1))
+        if outputs is not None:
+            w, b = layers[-1]
+            layers[-1] = (w * outputs.std, b * outputs.std + outputs.mean)
+    return [(w.numpy().astype(np.float32), b.numpy().astype(np.float32)) for w, b in layers]
+
+
+def _hidden_then_out(x: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """Layers after the first: (members, batch, width) -> (members, batch, out)."""
+    for w, b in layers[:-1]:
+        x = np.maximum(np.matmul(x, w) + b, 0.0)
+    w, b = layers[-1]
+    return np.matmul(x, w) + b
+
+
+def _block_diagonal(weights: np.ndarray) -> np.ndarray:
+    """(members, in, out) -> (members * in, members * out) with the members on the diagonal."""
+    members, fan_in, fan_out = weights.shape
+    out = np.zeros((members * fan_in, members * fan_out), dtype=weights.dtype)
+    for m in range(members):
+        out[m * fan_in : (m + 1) * fan_in, m * fan_out : (m + 1) * fan_out] = weights[m]
+    return out
+
+
+class ModelSnapshot:
+    """Inference-only copies of a TransitionModel and a DangerModel (float32 NumPy)."""
+
+    def __init__(self, transition: TransitionModel, danger: DangerModel) -> None:
+        self.n_actions = transition.n_actions
+        layers = _folded_layers(transition.networks, transition.state_normalizer, transition.delta_normalizer)
+        first_w, first_b = layers[0]
+        # one matmul computes every action's first layer: (obs_dim, n_actions * width)
+        self._t_first_w = np.concatenate(list(first_w), axis=1)
+        self._t_first_b = np.concatenate(list(first_b), axis=1)
+        self._t_width = first_w.shape[2]
+        self._t_rest = layers[1:]
+        # for rollouts, where each row takes one action: later hidden layers as block-diagonal 2-D
+        # matrices and the last layer stacked, so a row's one-hot mask over the hidden units selects
+        # its action's network inside plain matmuls (no gathers or batched matmuls per step)
+        self._t_blocks = [(_block_diagonal(w), np.concatenate(list(b), axis=1)) for w, b in layers[1:-1]]
+        last_w, last_b = layers[-1]
+        self._t_last_w = np.concatenate(list(last_w), axis=0)  # (n_actions * width, obs_dim)
+        self._t_last_b = last_b[:, 0]  # (n_actions, obs_dim)
+        self._d_layers = [(w[0], b[0]) for w, b in _folded_layers(danger.network, danger.normalizer, None)]
+
+    def next_states_all(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
+        hidden = states @ self._t_first_w + self._t_first_b
+        if not self._t_rest:  # a network without hidden layers
+            deltas = hidden.reshape(len(states), self.n_actions, -1).transpose(1, 0, 2)
+        else:
+            hidden = np.maximum(hidden, 0.0).reshape(len(states), self.n_actions, self._t_width)
+            deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
+        return states[None] + deltas
+
+    def next_states(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim), (batch,) int -> (batch, obs_dim)."""
+        return self.next_states_all(states)[actions, np.arange(len(states))]
+
+    def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Follow each row's action sequence through the models.
+
+        states: (batch, obs_dim); actions: (batch, horizon) int -> (horizon, batch, obs_dim), the
+        predicted states after each step.
+        """
+        if len(self._t_rest) == 0:
+            raise ValueError("rollouts need transition models with at least one hidden layer")
+        batch, horizon = actions.shape
+        one_hot = np.eye(self.n_actions, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
+        # one mask per hidden layer: (horizon, batch, n_actions * width)
+        widths = [self._t_width] + [w.shape[1] // self.n_actions for w, _ in self._t_blocks]
+        masks = [np.repeat(one_hot, width, axis=2) for width in widths]
+        last_bias = self._t_last_b[actions].transpose(1, 0, 2)  # (horizon, batch, obs_dim)
+        visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
+        x = states.astype(np.float32)
+        for step in range(horizon):
+            hidden = np.maximum(x @ self._t_first_w + self._t_first_b, 0.0) * masks[0][step]
+            for (w, b), mask in zip(self._t_blocks, masks[1:]):
+                hidden = np.maximum(hidden @ w + b, 0.0) * mask[step]
+            x = visited[step] = x + hidden @ self._t_last_w + last_bias[step]
+        return visited
+
+    def danger_logits(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
+        x = states
+        for w, b in self._d_layers[:-1]:
+            x = np.maximum(x @ w + b, 0.0)
+        w, b = self._d_layers[-1]
+        return (x @ w + b)[:, 0]
+
+    def danger(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
+        return 1.0 / (1.0 + np.exp(-self.danger_logits(states)))

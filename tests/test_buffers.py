@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+import torch
+
+from survive.buffers import DangerMemory, ReplayBuffer, RingBuffer
+
+
+def test_ring_buffer_overwrites_oldest_and_keeps_order_in_state_dict():
+    buffer = RingBuffer(4, {"states": (2,), "labels": ()})
+    for start in (0, 3):
+        rows = np.arange(start, start + 3, dtype=np.float32)
+        buffer.extend(states=np.stack([rows, rows], axis=1), labels=rows)
+    assert len(buffer) == 4
+    np.testing.assert_array_equal(buffer.state_dict()["labels"].numpy(), [2, 3, 4, 5])
+
+
+def test_ring_buffer_batch_larger_than_capacity_keeps_newest():
+    buffer = RingBuffer(3, {"labels": ()})
+    buffer.extend(labels=np.arange(10, dtype=np.float32))
+    np.testing.assert_array_equal(np.sort(buffer.view("labels")), [7, 8, 9])
+
+
+def test_state_dict_round_trip():
+    buffer = ReplayBuffer(5, 2)
+    buffer.extend(states=np.ones((7, 2)), actions=np.arange(7), next_states=np.zeros((7, 2)))
+    copy = ReplayBuffer(5, 2)
+    copy.load_state_dict(buffer.state_dict())
+    for name in ("states", "actions", "next_states"):
+        np.testing.assert_array_equal(copy.state_dict()[name], buffer.state_dict()[name])
+    assert copy.columns["actions"].dtype == np.int64
+
+
+def test_sample_is_reproducible_and_rejects_empty():
+    buffer = ReplayBuffer(10, 2)
+    with pytest.raises(ValueError, match="empty"):
+        buffer.sample(4, torch.Generator().manual_seed(0))
+    buffer.extend(states=np.arange(20.0).reshape(10, 2), actions=np.arange(10), next_states=np.zeros((10, 2)))
+    a = buffer.sample(8, torch.Generator().manual_seed(1))
+    b = buffer.sample(8, torch.Generator().manual_seed(1))
+    assert torch.equal(a["actions"], b["actions"]) and a["states"].shape == (8, 2)
+
+
+def test_danger_memory_splits_head_and_tail_and_samples_balanced():
+    memory = DangerMemory(100, 1)
+    states = np.arange(10, dtype=np.float32)[:, None]
+    labels = np.array([0, 0, 0, 0, 0, 0, 0, 0.5, 0.7, 1.0], dtype=np.float32)
+    known = np.array([True] * 9 + [False])  # the last state unknown: stored nowhere
+    memory.add(states, labels, known)
+    assert (len(memory.head), len(memory.tail)) == (2, 7)
+    batch_states, batch_labels = memory.sample(10, torch.Generator().manual_seed(0))
+    assert (batch_labels[:5] > 0).all() and (batch_labels[5:] == 0).all()
+    assert set(batch_states[:5, 0].tolist()) <= {7.0, 8.0}
+
+
+def test_danger_memory_not_ready_without_a_failure():
+    memory = DangerMemory(10, 1)
+    memory.add(np.zeros((5, 1), np.float32), np.zeros(5, np.float32), np.ones(5, bool))
+    assert not memory.ready

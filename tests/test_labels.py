@@ -1,0 +1,29 @@
+import numpy as np
+import pytest
+
+from survive.labels import danger_labels
+
+
+def test_terminated_head_is_discounted_and_tail_is_safe():
+    labels, known = danger_labels(10, terminated=True, reverse_horizon=3, gamma=0.5)
+    # states s_0..s_9, T = 9: head t >= 6 gets 0.5 ** (9 - t), earlier states 0
+    np.testing.assert_allclose(labels, [0, 0, 0, 0, 0, 0, 0.125, 0.25, 0.5, 1.0])
+    assert known.all()
+
+
+def test_truncated_episode_has_no_danger_and_unknown_head():
+    labels, known = danger_labels(10, terminated=False, reverse_horizon=3, gamma=0.5)
+    assert (labels == 0).all()
+    np.testing.assert_array_equal(known, [True] * 6 + [False] * 4)
+
+
+def test_episode_shorter_than_horizon_is_all_head():
+    labels, known = danger_labels(3, terminated=True, reverse_horizon=5, gamma=0.9)
+    np.testing.assert_allclose(labels, [0.81, 0.9, 1.0], rtol=1e-6)
+    _, known_trunc = danger_labels(3, terminated=False, reverse_horizon=5, gamma=0.9)
+    assert not known_trunc.any()
+
+
+def test_empty_episode_is_rejected():
+    with pytest.raises(ValueError, match="at least one state"):
+        danger_labels(0, True, 3, 0.9)

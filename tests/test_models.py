@@ -1,0 +1,96 @@
+import numpy as np
+import pytest
+import torch
+
+from survive.models import DangerModel, Normalizer, StackedMLP, TransitionModel
+from survive.models.snapshot import ModelSnapshot
+
+
+def gen(seed=0):
+    return torch.Generator().manual_seed(seed)
+
+
+def test_normalizer_fits_data_and_inverts():
+    data = torch.randn(500, 3, generator=gen()) * torch.tensor([1.0, 10.0, 0.1]) + 5
+    normalizer = Normalizer(3)
+    normalizer.fit(data)
+    z = normalizer.normalize(data)
+    torch.testing.assert_close(z.mean(0), torch.zeros(3), atol=1e-4, rtol=0)
+    torch.testing.assert_close(normalizer.denormalize(z), data)
+    assert set(normalizer.state_dict()) == {"mean", "std"}  # saved with the weights
+
+
+def test_normalizer_floors_constant_features():
+    normalizer = Normalizer(2, min_std=1e-3)
+    normalizer.fit(torch.tensor([[1.0, 2.0], [1.0, 3.0]]))
+    assert normalizer.std[0] == pytest.approx(1e-3)
+
+
+def test_stacked_members_are_independent():
+    net = StackedMLP(3, 4, 2, (8,), gen())
+    x = torch.randn(3, 5, 4, generator=gen(1))
+    out = net(x)
+    assert out.shape == (3, 5, 2)
+    x2 = x.clone()
+    x2[1] += 1.0  # changing member 1's input leaves the others alone
+    out2 = net(x2)
+    assert torch.equal(out[0], out2[0]) and torch.equal(out[2], out2[2]) and not torch.equal(out[1], out2[1])
+
+
+def test_transition_model_learns_per_action_deltas():
+    # s' = s + 0.1 for action 0, s - 0.2 for action 1: each action's network must learn its own delta
+    model = TransitionModel(2, 2, (32,), gen())
+    states = torch.randn(512, 2, generator=gen(2))
+    actions = torch.randint(2, (512,), generator=gen(3))
+    next_states = states + torch.where(actions[:, None] == 0, 0.1, -0.2)
+    model.fit_normalizers(states, next_states)
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
+    for _ in range(300):
+        loss = model.loss(states, actions, next_states)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    predicted = model.predict_all(torch.zeros(1, 2)).detach()
+    torch.testing.assert_close(predicted[:, 0], torch.tensor([[0.1, 0.1], [-0.2, -0.2]]), atol=0.02, rtol=0)
+    assert model(torch.zeros(2, 2), torch.tensor([1, 0])).shape == (2, 2)
+
+
+def test_danger_model_starts_at_prior_and_is_in_unit_interval():
+    model = DangerModel(4, (16,), prior=0.02, generator=gen())
+    values = model(torch.randn(64, 4, generator=gen(1)) * 100)
+    torch.testing.assert_close(values, torch.full((64,), 0.02), atol=1e-6, rtol=0)
+    labels = torch.rand(64, generator=gen(2))
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
+    x = torch.randn(64, 4, generator=gen(3))
+    for _ in range(50):
+        loss = model.loss(x, labels)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    out = model(x * 50)
+    assert ((out >= 0) & (out <= 1)).all()
+
+
+@pytest.mark.parametrize("hidden", [(16,), (16, 8)])
+def test_snapshot_matches_torch_models(hidden):
+    transition = TransitionModel(4, 3, hidden, gen())
+    danger = DangerModel(4, hidden, 0.1, gen(1))
+    with torch.no_grad():
+        danger.network.weights[-1].normal_(generator=gen(5))
+    states = torch.randn(200, 4, generator=gen(2)) * 3 + 1
+    transition.fit_normalizers(states, states * 0.9 + 0.5)
+    danger.normalizer.fit(states)
+    snapshot = ModelSnapshot(transition, danger)
+    x = torch.randn(20, 4, generator=gen(4))
+    with torch.no_grad():
+        np.testing.assert_allclose(snapshot.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)
+        np.testing.assert_allclose(snapshot.danger(x.numpy()), danger(x).numpy(), atol=1e-6)
+        # a rollout follows each row's own actions, step by step
+        actions = torch.randint(3, (20, 5), generator=gen(6))
+        expected, y = [], x
+        for step in range(5):
+            y = transition(y, actions[:, step])
+            expected.append(y)
+        np.testing.assert_allclose(
+            snapshot.rollout(x.numpy(), actions.numpy()), torch.stack(expected).numpy(), atol=1e-4
+        )
