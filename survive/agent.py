@@ -70,6 +70,7 @@ class Survive:
         self.danger_memory = DangerMemory(config.danger_memory_size, obs_dim)
         self._obs: np.ndarray | None = None  # the observation the next training step acts on
         self._env_seeded = False
+        self._plans: np.ndarray | None = None  # the planner's last plan, warm-starting the next step
         self._episode_states: list[np.ndarray] = []
         self._losses: dict[str, float | None] = {"transition_loss": None, "danger_loss": None}
         self._snapshot: ModelSnapshot | None = None  # NumPy copy for planning, rebuilt after training
@@ -139,17 +140,28 @@ class Survive:
         obs, _ = self.env.reset(seed=seed)
         self._obs = check_observations(obs, self.observation_space.shape[0], "env.reset")[0]
         self._episode_states = [self._obs]
+        self._plans = None
 
     def _act(self, obs: np.ndarray) -> int:
+        action, self._plans = self._plan(obs[None], self._plans)  # plan even when exploring: it is kept
         if self.rng.random() < self.epsilon:
             return int(self.rng.integers(self.n_actions))
-        return int(self._plan(obs[None])[0])
+        return int(action[0])
 
-    def _plan(self, states: np.ndarray) -> np.ndarray:
+    def _plan(self, states: np.ndarray, previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
         c = self.config
         if self._snapshot is None:
             self._snapshot = ModelSnapshot(self.transition, self.danger_model)
-        return least_dangerous_actions(self._snapshot, states, c.planner, c.plan_horizon, c.plan_sequences, self.rng)
+        return least_dangerous_actions(
+            self._snapshot,
+            states,
+            c.planner,
+            c.plan_horizon,
+            c.plan_sequences,
+            self.rng,
+            c.plan_persistence,
+            previous if c.plan_warm_start else None,
+        )
 
     def _end_episode(self, terminated: bool, wall_s: float) -> None:
         """Label the finished episode's states, remember them, and train both models."""
@@ -197,21 +209,34 @@ class Survive:
     def predict(
         self,
         observation: np.ndarray,
-        state: Any = None,
-        episode_start: Any = None,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[np.ndarray, Any]:
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """The action for one observation (obs_dim,) -> () or a batch (n, obs_dim) -> (n,).
 
         ``deterministic=True`` always takes the planner's action; otherwise a random action replaces it
-        with probability ``epsilon``. ``state`` and ``episode_start`` exist for SB3 compatibility.
+        with probability ``epsilon``. As in SB3, the returned state (here the plans, (n, plan_horizon))
+        goes back in with the next observation; ``episode_start`` (n,) bool drops a finished episode's
+        plan. Without it every call plans from scratch, which is only slightly weaker.
         """
         states = check_observations(observation, self.observation_space.shape[0], "predict")
-        actions = self._plan(states)
+        previous = None
+        if state is not None:
+            previous = np.array(state, dtype=np.int64).reshape(len(states), -1)
+            if previous.shape[1] != self.config.plan_horizon or previous.min(initial=0) < 0:
+                raise ValueError(
+                    f"predict: state must be the plans returned by the previous call, shape "
+                    f"({len(states)}, {self.config.plan_horizon}), got shape {np.shape(state)}"
+                )
+            if episode_start is not None:
+                restart = np.asarray(episode_start, dtype=bool).reshape(-1)
+                previous[restart] = self.rng.integers(self.n_actions, size=previous[restart].shape)
+        actions, plans = self._plan(states, previous)
         if not deterministic:
             explore = self.rng.random(len(actions)) < self.epsilon
             actions = np.where(explore, self.rng.integers(self.n_actions, size=len(actions)), actions)
-        return (actions[0] if np.ndim(observation) == 1 else actions), state
+        return (actions[0] if np.ndim(observation) == 1 else actions), plans
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """The learned danger map: (n, obs_dim) -> (n,) float32 in [0, 1] (or one state -> a float)."""

@@ -40,6 +40,12 @@ class SurviveConfig:
     plan_sequences: int = 128
     """Action sequences sampled per decision ('shooting')."""
 
+    plan_persistence: float = 0.0
+    """Probability that a sampled action repeats the previous one in a sequence ('shooting')."""
+
+    plan_warm_start: bool = True
+    """Keep the last step's best plan, shifted by one step, among the candidates ('shooting')."""
+
     epsilon_start: float = 0.1
     """Probability of a uniformly random action at the first training step."""
 
@@ -95,6 +101,7 @@ class SurviveConfig:
             _fail("planner", self.planner, f"one of {', '.join(map(repr, PLANNERS))}")
         _check_int(self, "plan_horizon", 1)
         _check_int(self, "plan_sequences", 1)
+        _check_real(self, "plan_persistence", 0.0, 1.0, open_high=True)
         _check_real(self, "epsilon_start", 0.0, 1.0)
         _check_real(self, "epsilon_end", 0.0, 1.0)
         _check_int(self, "epsilon_decay_steps", 0)
@@ -110,7 +117,7 @@ class SurviveConfig:
         _check_int(self, "transition_gradient_steps", 0)
         _check_int(self, "danger_gradient_steps", 0)
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
-        for name in ("keep_danger_memory", "normalize"):
+        for name in ("keep_danger_memory", "normalize", "plan_warm_start"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "True or False")
         _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)

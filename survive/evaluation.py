@@ -22,9 +22,9 @@ def evaluate(agent: Any, env: gym.Env, n_episodes: int, seed: int | None = None)
     for episode in range(n_episodes):
         if episode:
             obs, _ = env.reset()
-        done = False
+        done, state = False, None  # SB3's recurrent state; Survive's is its plan
         while not done:
-            action, _ = agent.predict(obs, deterministic=True)
+            action, state = agent.predict(obs, state=state, deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(action)
             returns[episode] += float(reward)
             done = terminated or truncated

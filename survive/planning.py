@@ -28,15 +28,35 @@ def greedy_scores(models: ModelSnapshot, states: np.ndarray) -> np.ndarray:
 
 
 def sequence_scores(models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
-    """Worst danger logit along each action sequence from each state.
+    """Worst danger logit along each action sequence from its state.
 
-    states: (batch, obs_dim); sequences: (n_sequences, horizon) int -> (batch, n_sequences).
+    states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int -> (batch, n_sequences).
     """
-    batch, (n_sequences, horizon) = len(states), sequences.shape
+    batch, n_sequences, horizon = sequences.shape
     # row b * n_sequences + k follows sequence k from state b
-    visited = models.rollout(np.repeat(states, n_sequences, axis=0), np.tile(sequences, (batch, 1)))
+    visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
     logits = models.danger_logits(visited.reshape(-1, states.shape[1]))
     return logits.reshape(horizon, batch, n_sequences).max(axis=0)
+
+
+def sample_sequences(
+    rng: np.random.Generator, batch: int, n_sequences: int, horizon: int, n_actions: int, persistence: float
+) -> np.ndarray:
+    """Random action sequences, (batch, n_sequences, horizon) int64.
+
+    Each action repeats the one before with probability ``persistence`` (else it is drawn uniformly),
+    so sequences also contain the sustained pushes that uniform noise almost never produces.
+    """
+    sequences = rng.integers(n_actions, size=(batch, n_sequences, horizon))
+    if persistence > 0:
+        fresh = rng.random(sequences.shape) >= persistence
+        fresh[..., 0] = True
+        source = np.maximum.accumulate(np.where(fresh, np.arange(horizon), 0), axis=2)
+        sequences = np.take_along_axis(sequences, source, axis=2)
+    # every first action is tried at least once, so no action is ruled out by sampling alone
+    shown = min(n_actions, n_sequences)
+    sequences[:, :shown, 0] = np.arange(shown)
+    return sequences
 
 
 def pick_least(scores: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -53,12 +73,22 @@ def least_dangerous_actions(
     plan_horizon: int,
     plan_sequences: int,
     rng: np.random.Generator,
-) -> np.ndarray:
-    """The planner's action for each state: (batch, obs_dim) float32 -> (batch,) int64."""
+    persistence: float = 0.0,
+    previous_plans: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The planner's action for each state, and the plan it came from.
+
+    states: (batch, obs_dim) float32; previous_plans: (batch, plan_horizon) int, the plans returned
+    for the previous step, or None. A previous plan, shifted by one step, competes with the fresh
+    samples (model-predictive control's warm start), so a good plan found once is not lost to sampling.
+    Returns actions (batch,) int64 and plans (batch, plan_horizon) int64 (None for 'greedy').
+    """
     if planner == "greedy":
-        return pick_least(greedy_scores(models, states), rng)
-    n_actions = models.n_actions
-    sequences = rng.integers(n_actions, size=(plan_sequences, plan_horizon))
-    # every first action is tried at least once, so no action is ruled out by sampling alone
-    sequences[:n_actions, 0] = np.arange(min(n_actions, plan_sequences))
-    return sequences[pick_least(sequence_scores(models, states, sequences), rng), 0]
+        return pick_least(greedy_scores(models, states), rng), None
+    batch, n_actions = len(states), models.n_actions
+    sequences = sample_sequences(rng, batch, plan_sequences, plan_horizon, n_actions, persistence)
+    if previous_plans is not None and plan_sequences > n_actions:
+        sequences[:, -1, :-1] = previous_plans[:, 1:]
+    best = pick_least(sequence_scores(models, states, sequences), rng)
+    plans = sequences[np.arange(batch), best]
+    return plans[:, 0], plans

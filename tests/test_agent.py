@@ -27,10 +27,16 @@ def test_keyword_overrides_and_env_instance():
 
 
 def test_predict_single_and_batch(trained_agent, states):
-    action, state = trained_agent.predict(states[0], deterministic=True)
-    assert np.ndim(action) == 0 and trained_agent.action_space.contains(int(action)) and state is None
-    actions, _ = trained_agent.predict(states, deterministic=True)
+    action, plans = trained_agent.predict(states[0], deterministic=True)
+    assert np.ndim(action) == 0 and trained_agent.action_space.contains(int(action))
+    assert plans.shape == (1, trained_agent.config.plan_horizon) and plans[0, 0] == action
+    actions, plans = trained_agent.predict(states, deterministic=True)
     assert actions.shape == (32,) and set(actions.tolist()) <= {0, 1}
+    # the plans go back in as SB3's recurrent state; a finished episode's plan is dropped
+    again, _ = trained_agent.predict(states, state=plans, episode_start=np.ones(32, bool), deterministic=True)
+    assert again.shape == (32,)
+    with pytest.raises(ValueError, match="plans returned by the previous call"):
+        trained_agent.predict(states, state=plans[:, :2])
 
 
 def test_danger_shape_and_range(trained_agent, states):

@@ -1,6 +1,6 @@
 import numpy as np
 
-from survive.planning import least_dangerous_actions, pick_least
+from survive.planning import least_dangerous_actions, pick_least, sample_sequences
 
 
 class LineWorld:
@@ -30,7 +30,7 @@ def test_both_planners_move_away_from_danger():
     states = np.array([[2.0], [5.0]], dtype=np.float32)
     rng = np.random.default_rng(1)
     for planner in ("greedy", "shooting"):
-        actions = least_dangerous_actions(LineWorld(), states, planner, 3, 16, rng)
+        actions, _ = least_dangerous_actions(LineWorld(), states, planner, 3, 16, rng)
         assert actions.tolist() == [0, 0], planner
 
 
@@ -38,7 +38,24 @@ def test_shooting_tries_every_first_action_even_with_one_sequence():
     states = np.array([[3.0]], dtype=np.float32)
     # with two sequences, both first actions are forced in; the safe one must win
     actions = {
-        int(least_dangerous_actions(LineWorld(), states, "shooting", 1, 2, np.random.default_rng(s))[0])
+        int(least_dangerous_actions(LineWorld(), states, "shooting", 1, 2, np.random.default_rng(s))[0][0])
         for s in range(10)
     }
     assert actions == {0}
+
+
+def test_warm_start_keeps_a_good_plan():
+    # one sequence besides the forced first actions: the shifted previous plan must be among them
+    states = np.array([[0.5]], dtype=np.float32)
+    previous = np.zeros((1, 4), dtype=np.int64)  # all-left: the safest plan
+    _, plans = least_dangerous_actions(LineWorld(), states, "shooting", 4, 3, np.random.default_rng(0), 0.0, previous)
+    assert plans[0, :3].tolist() == [0, 0, 0]
+
+
+def test_persistent_sequences_repeat_actions():
+    rng = np.random.default_rng(0)
+    plain = sample_sequences(rng, 1, 500, 20, 2, 0.0)
+    sticky = sample_sequences(rng, 1, 500, 20, 2, 0.9)
+    switches = lambda s: (np.diff(s, axis=2) != 0).mean()  # noqa: E731
+    assert switches(sticky) < 0.1 < 0.4 < switches(plain)
+    assert sticky[0, :2, 0].tolist() == [0, 1]
