@@ -74,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--seed", type=int, default=None, help="seed of the evaluation env (default: the run's seed + 10000)"
     )
     evaluate.set_defaults(run=_eval)
+
+    from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5
+
+    add_compare_commands(commands)
     return parser
 
 

@@ -1,0 +1,182 @@
+"""The ``survive compare`` and ``survive report`` subcommands (registered by :mod:`survive.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+
+def add_compare_commands(commands: Any) -> None:
+    """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
+    from survive.compare.algos import ALGOS
+
+    compare = commands.add_parser(
+        "compare",
+        help="compare Survive with PPO, DQN, A2C and TRPO over many seeds (the paper's section 5)",
+        description="Train every algorithm on every seed, each run evaluated greedily on the same schedule on an "
+        "env seeded apart from training, and write OUT/results.csv, a JSON per run and the report. Baselines are "
+        "Stable-Baselines3's (TRPO: sb3-contrib's) with the rl-baselines3-zoo hyperparameters for the env. "
+        "Rerunning the same command resumes: finished runs are kept and skipped, failed ones retried.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    compare.add_argument("--env", default="CartPole-v1", help="Gymnasium env id")
+    compare.add_argument("--algos", default="survive,ppo,dqn,a2c,trpo", help=f"comma-separated, of {','.join(ALGOS)}")
+    compare.add_argument("--seeds", default="10", help="a count (10: seeds 0-9) or a comma-separated list (3,7,11)")
+    compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="results folder (created or resumed)")
+    compare.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        help="environment steps of every run (default: each baseline's zoo n_timesteps; Survive 20,000 on "
+        "CartPole-v1); a capped baseline run is the first BUDGET steps of the zoo's run (same schedules)",
+    )
+    compare.add_argument(
+        "--eval-every",
+        default="auto",
+        help="steps between evaluations, or 'auto': every 250 up to 5,000, every 2,500 up to 100,000, then 10,000",
+    )
+    compare.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes per evaluation")
+    compare.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (local processes or Ray CPUs)"
+    )
+    compare.add_argument("--backend", choices=("local", "ray"), default="local", help="where the runs go")
+    compare.add_argument(
+        "--ray-address", default=None, help="address of an existing Ray cluster (default: start a local Ray)"
+    )
+    compare.add_argument(
+        "--survive-preset", choices=("default", "paper"), default="default", help="Survive's config to start from"
+    )
+    compare.add_argument(
+        "--survive-config", type=Path, default=None, help="JSON file of SurviveConfig fields to change on the preset"
+    )
+    compare.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    compare.add_argument(
+        "--report", action=argparse.BooleanOptionalAction, default=True, help="write the report at the end"
+    )
+    _add_report_options(compare)
+    compare.set_defaults(run=_compare)
+
+    report = commands.add_parser(
+        "report",
+        help="write the figures and the table of a comparison",
+        description="From a results folder written by survive compare, write learning_curves.png/.svg, "
+        "sample_efficiency.png and report.md into the same folder.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    report.add_argument("results", metavar="DIR", type=Path, help="results folder of survive compare")
+    _add_report_options(report)
+    report.set_defaults(run=_report)
+
+
+def _add_report_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--x-scale", choices=("log", "linear"), default="log", help="x axis of the learning curves")
+    parser.add_argument("--reps", type=int, default=2_000, help="bootstrap resamples of every confidence interval")
+    parser.add_argument(
+        "--threshold", type=float, default=None, help="return that counts as solved (default: the env's threshold)"
+    )
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from survive.cli import EVAL_SEED_OFFSET
+    from survive.compare.algos import parse_algos
+    from survive.compare.plan import parse_seeds, plan_tasks
+    from survive.compare.results import ResultsDir
+    from survive.compare.runner import run_all
+    from survive.config import SurviveConfig
+
+    algos, seeds = parse_algos(args.algos), parse_seeds(args.seeds)
+    eval_every = None if args.eval_every == "auto" else _positive_int(args.eval_every, "--eval-every")
+    config = SurviveConfig.paper() if args.survive_preset == "paper" else SurviveConfig()
+    if args.survive_config is not None:
+        changes = json.loads(args.survive_config.read_text())
+        config = SurviveConfig.from_dict({**config.to_dict(), **changes})
+    tasks = plan_tasks(
+        args.env, algos, seeds, args.budget, eval_every, args.eval_episodes, EVAL_SEED_OFFSET, config.to_dict()
+    )
+    _check_env(args.env)
+    results = ResultsDir(args.out)
+    results.open(
+        {
+            "env": args.env,
+            "budget": args.budget,
+            "eval_every": args.eval_every,
+            "eval_episodes": args.eval_episodes,
+            "eval_seed_offset": EVAL_SEED_OFFSET,
+            "survive_config": config.to_dict(),
+            "algos": [spec.name for spec in algos],
+            "seeds": seeds,
+            "commands": [_command(args)],
+        }
+    )
+    start = time.perf_counter()
+    try:
+        new = run_all(tasks, results, args.workers, args.backend, args.ray_address, args.progress)
+    except KeyboardInterrupt:
+        done = len(results.finished())
+        print(
+            f"\ninterrupted: {done} finished runs are saved in {results.path}; rerun the same command to resume",
+            file=sys.stderr,
+        )
+        return 130
+    failed = [r for r in new if r["status"] != "ok"]
+    print(
+        f"{len(new)} runs in {time.perf_counter() - start:.0f} s ({len(failed)} failed); "
+        f"{len(results.finished())} finished runs in {results.csv_path}"
+    )
+    if args.report and results.finished():
+        _write_report(results.path, args)
+    return 1 if failed else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    _write_report(args.results, args)
+    return 0
+
+
+def _write_report(path: Path, args: argparse.Namespace) -> None:
+    from survive.compare.report import make_report
+
+    if args.reps < 1:
+        raise ValueError(f"--reps must be >= 1, got {args.reps}")
+    report = make_report(path, args.x_scale, args.reps, args.threshold)
+    print(f"wrote {report}, learning_curves.png/.svg and sample_efficiency.png in {report.parent}")
+
+
+def _positive_int(text: str, option: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{option} must be 'auto' or an integer >= 1, got {text!r}")
+    return value
+
+
+def _check_env(env_id: str) -> None:
+    import gymnasium as gym
+
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as error:
+        raise ValueError(f"cannot make env {env_id!r}: {error}") from error
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command with every option that shapes the results spelled out, to rerun it exactly."""
+    words = ["survive", "compare", "--env", args.env, "--algos", args.algos, "--seeds", args.seeds]
+    words += ["--out", str(args.out), "--eval-every", str(args.eval_every), "--eval-episodes", str(args.eval_episodes)]
+    if args.budget is not None:
+        words += ["--budget", str(args.budget)]
+    words += ["--survive-preset", args.survive_preset]
+    if args.survive_config is not None:
+        words += ["--survive-config", str(args.survive_config)]
+    words += ["--workers", str(args.workers), "--backend", args.backend]
+    if args.ray_address:
+        words += ["--ray-address", args.ray_address]
+    return shlex.join(words)

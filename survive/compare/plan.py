@@ -1,0 +1,54 @@
+"""What a ``survive compare`` command asks for, as the list of runs to make."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from survive.compare.algos import AlgoSpec
+from survive.compare.task import RunTask
+from survive.evaluation import eval_schedule
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"10"`` -> seeds 0..9; ``"3,7,11"`` -> those seeds."""
+    try:
+        if "," not in text:
+            count = int(text)
+            if count < 1:
+                raise ValueError
+            return list(range(count))
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds must be a count >= 1 (10: seeds 0-9) or a list (3,7,11), got {text!r}") from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"--seeds must list seeds >= 0, got {text!r}")
+    return list(dict.fromkeys(seeds))
+
+
+def plan_tasks(
+    env_id: str,
+    algos: list[AlgoSpec],
+    seeds: list[int],
+    budget: int | None,
+    eval_every: int | None,
+    eval_episodes: int,
+    eval_seed_offset: int,
+    survive_config: dict[str, Any],
+) -> list[RunTask]:
+    """One task per (algorithm, seed), algorithm-major. ``budget=None``: each algorithm's default budget."""
+    if budget is not None and budget < 1:
+        raise ValueError(f"--budget must be >= 1, got {budget}")
+    if eval_episodes < 1:
+        raise ValueError(f"--eval-episodes must be >= 1, got {eval_episodes}")
+    tasks = []
+    for spec in algos:
+        hyperparams = spec.hyperparams(env_id, survive_config)
+        steps = budget if budget is not None else spec.default_budget(env_id)
+        if steps is None:
+            raise ValueError(f"{spec.name} has no default budget for {env_id} (not in the zoo); pass --budget")
+        schedule = tuple(eval_schedule(steps, eval_every))
+        for seed in seeds:
+            tasks.append(
+                RunTask(spec.name, seed, env_id, steps, schedule, eval_episodes, seed + eval_seed_offset, hyperparams)
+            )
+    return tasks

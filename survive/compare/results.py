@@ -1,0 +1,133 @@
+"""The results folder of a comparison: its manifest, one JSON per run, and ``results.csv`` built from them.
+
+Layout of ``OUT``::
+
+    compare.json       the settings every run shares (a rerun must ask for the same, or it is refused)
+    runs/ALGO__seedS.json  one finished run: its task, status, error, points, training episodes, versions
+    results.csv        one row per (algo, seed, evaluation point) of the runs that finished without error
+
+The run JSONs are the record; ``results.csv`` is appended as runs finish and rebuilt from the JSONs when
+a comparison starts, so an interruption between the two writes never leaves them disagreeing.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+MANIFEST, RUNS_DIR, RESULTS_CSV = "compare.json", "runs", "results.csv"
+CSV_FIELDS = (
+    "algo",
+    "seed",
+    "timesteps",
+    "target_timesteps",
+    "eval_return_mean",
+    "eval_return_std",
+    "train_episodes",
+    "train_return_mean",
+    "train_s",
+    "wall_s",
+)
+SHARED_SETTINGS = ("env", "budget", "eval_every", "eval_episodes", "survive_config")
+"""Settings that must agree between a results folder and a command that adds to it."""
+
+
+class ResultsDir:
+    """Read and write one comparison's results folder (see the module docstring)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    @property
+    def csv_path(self) -> Path:
+        return self.path / RESULTS_CSV
+
+    def run_path(self, name: str) -> Path:
+        return self.path / RUNS_DIR / f"{name}.json"
+
+    def manifest(self) -> dict[str, Any] | None:
+        file = self.path / MANIFEST
+        return json.loads(file.read_text()) if file.is_file() else None
+
+    def open(self, settings: dict[str, Any]) -> None:
+        """Start or continue a comparison with ``settings``; a conflict with the folder's raises ValueError."""
+        existing = self.manifest()
+        if existing is not None:
+            conflicts = [
+                f"{key}: {existing.get(key)!r} there, {settings.get(key)!r} asked"
+                for key in SHARED_SETTINGS
+                if existing.get(key) != settings.get(key)
+            ]
+            if conflicts:
+                raise ValueError(
+                    f"{self.path} holds a comparison with other settings ({'; '.join(conflicts)}); "
+                    "use another --out, or the same options to resume it"
+                )
+        (self.path / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        manifest = dict(existing or settings)
+        manifest["algos"] = list(dict.fromkeys([*manifest.get("algos", []), *settings.get("algos", [])]))
+        manifest["seeds"] = sorted({*manifest.get("seeds", []), *settings.get("seeds", [])})
+        manifest["commands"] = [*(existing or {}).get("commands", []), *settings.get("commands", [])]
+        _write_atomic(self.path / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+        self.rebuild_csv()
+
+    def runs(self) -> list[dict[str, Any]]:
+        """Every recorded run, finished or failed, sorted by algorithm then seed."""
+        folder = self.path / RUNS_DIR
+        runs = [json.loads(file.read_text()) for file in folder.glob("*.json")] if folder.is_dir() else []
+        return sorted(runs, key=lambda run: (run["algo"], run["seed"]))
+
+    def finished(self) -> set[str]:
+        """Names of the runs that finished without error (a rerun skips them; failed runs are retried)."""
+        return {run["name"] for run in self.runs() if run["status"] == "ok"}
+
+    def save(self, result: dict[str, Any]) -> None:
+        """Record one run as soon as it is over: its JSON, then (if it finished) its rows of the CSV."""
+        _write_atomic(self.run_path(result["name"]), json.dumps(_finite(result), indent=1) + "\n")
+        if result["status"] == "ok":
+            self._append_rows([result])
+
+    def rebuild_csv(self) -> None:
+        """Write ``results.csv`` afresh from the finished runs' JSONs."""
+        tmp = self.csv_path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerow(CSV_FIELDS)
+        tmp.replace(self.csv_path)
+        self._append_rows([run for run in self.runs() if run["status"] == "ok"])
+
+    def _append_rows(self, runs: list[dict[str, Any]]) -> None:
+        with self.csv_path.open("a", newline="") as f:
+            writer = csv.writer(f)
+            for run in runs:
+                for point in run["points"]:
+                    row = {"algo": run["algo"], "seed": run["seed"], **point}
+                    writer.writerow([_cell(row.get(key)) for key in CSV_FIELDS])
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _finite(value: Any) -> Any:
+    """NaN and infinities become None, so the JSON is standard."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _cell(value: Any) -> Any:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return f"{value:.6g}" if isinstance(value, float) else value

@@ -1,0 +1,99 @@
+"""Statistics of a comparison across seeds (Agarwal et al. 2021): IQMs with stratified-bootstrap CIs.
+
+Every interval comes from ``rliable.library.get_interval_estimates`` (95% percentile bootstrap over
+runs). Steps-to-solve is the first evaluation point whose mean greedy return reaches the threshold; a run
+that never gets there is *unsolved*: counted at its budget in medians and IQMs (so those are lower bounds,
+marked as such), and as needing more steps than any solved run when two algorithms are compared.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+UNSOLVED = float("inf")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate and its 95% confidence interval."""
+
+    value: float
+    low: float
+    high: float
+
+
+def steps_to_solve(points: Sequence[dict[str, Any]], threshold: float) -> float:
+    """The real step count of the first point whose ``eval_return_mean`` reaches ``threshold``, else inf."""
+    for point in points:
+        if point["eval_return_mean"] is not None and point["eval_return_mean"] >= threshold:
+            return float(point["timesteps"])
+    return UNSOLVED
+
+
+def curve_matrix(runs: Sequence[dict[str, Any]], key: str = "eval_return_mean") -> tuple[np.ndarray, np.ndarray]:
+    """Runs' ``key`` on the evaluation points they all share: (points,) target steps, (runs, points) values.
+
+    Points are aligned by their scheduled step (``target_timesteps``); the real step may lie a few steps
+    past it for vectorized learners. Missing values (no training episode ended in an interval) are NaN.
+    """
+    shared = set.intersection(*({p["target_timesteps"] for p in run["points"]} for run in runs))
+    grid = np.array(sorted(shared), dtype=float)
+    values = np.full((len(runs), len(grid)), np.nan)
+    for i, run in enumerate(runs):
+        by_target = {p["target_timesteps"]: p.get(key) for p in run["points"]}
+        values[i] = [np.nan if by_target[t] is None else by_target[t] for t in grid]
+    return grid, values
+
+
+def _iqm_columns(scores: np.ndarray) -> np.ndarray:
+    from scipy.stats import trim_mean
+
+    return np.atleast_1d(trim_mean(scores.reshape(scores.shape[0], -1), 0.25, axis=0))
+
+
+def _median_columns(scores: np.ndarray) -> np.ndarray:
+    return np.atleast_1d(np.median(scores.reshape(scores.shape[0], -1), axis=0))
+
+
+def interval_estimates(values: np.ndarray, statistic: str = "iqm", reps: int = 2_000, seed: int = 0) -> list[Estimate]:
+    """IQM (25% trimmed mean) or median of each column of ``values`` (runs, columns), with 95% CIs."""
+    func = {"iqm": _iqm_columns, "median": _median_columns}[statistic]
+    scores = np.asarray(values, dtype=float).reshape(len(values), 1, -1)  # rliable's (runs, tasks, points)
+    point, interval = _bootstrap({"x": scores}, func, reps, seed)
+    low, high = interval["x"]
+    return [Estimate(float(v), float(lo), float(hi)) for v, lo, hi in zip(point["x"], low, high)]
+
+
+def probability_fewer_steps(steps_x: np.ndarray, steps_y: np.ndarray, reps: int = 2_000, seed: int = 0) -> Estimate:
+    """P(a run of X needs fewer steps to solve than a run of Y), ties counting half, with a 95% CI.
+
+    Unsolved runs (inf) need more steps than any solved run and tie with each other: no budget is
+    guessed for them, so an algorithm with a short budget gains nothing from its unsolved runs.
+    """
+    from rliable import metrics
+
+    finite = np.concatenate([steps_x[np.isfinite(steps_x)], steps_y[np.isfinite(steps_y)], [0.0]])
+    beyond = finite.max() + 1.0  # ranks are all that matter: any value above every solved run
+    x = -np.where(np.isfinite(steps_x), steps_x, beyond)[:, None]  # "improvement" = fewer steps
+    y = -np.where(np.isfinite(steps_y), steps_y, beyond)[:, None]
+
+    def func(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.array([metrics.probability_of_improvement(a, b)])
+
+    point, interval = _bootstrap({"p": [x, y]}, func, reps, seed)
+    return Estimate(float(point["p"][0]), float(interval["p"][0][0]), float(interval["p"][1][0]))
+
+
+def _bootstrap(scores: dict[str, Any], func: Any, reps: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
+    """rliable's stratified bootstrap, reproducible (seeded), quiet about arch's RandomState deprecation."""
+    import warnings
+
+    from rliable import library
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+        return library.get_interval_estimates(scores, func, reps=reps, random_state=np.random.RandomState(seed))
