@@ -102,6 +102,15 @@ def _pyplot() -> Any:
     return plt
 
 
+def _plain_steps(ax: Any) -> None:
+    """Step counts as 2,500 rather than 2.5x10^3, on linear and log axes alike."""
+    from matplotlib.ticker import FuncFormatter
+
+    plain = FuncFormatter(lambda value, _: f"{value:,.0f}")
+    ax.xaxis.set_major_formatter(plain)
+    ax.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}" if str(int(value))[0] in "25" else ""))
+
+
 def _color(algo: str, index: int) -> str:
     return COLORS.get(algo, f"C{index % 10}")
 
@@ -128,6 +137,7 @@ def _plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x
     for ax in (ax_eval, ax_train):
         ax.axhline(solve_at, color="grey", ls=":", lw=1)
         ax.set_xscale(x_scale)
+        _plain_steps(ax)
         ax.set_xlabel("environment steps" + (" (log scale)" if x_scale == "log" else ""))
         ax.grid(alpha=0.3, which="both" if x_scale == "linear" else "major")
     ax_eval.set_ylabel("greedy evaluation return")
@@ -176,6 +186,7 @@ def _plot_sample_efficiency(summaries: dict[str, AlgoSummary], env: str, solve_a
         )
     ax.set_yticks(range(len(algos)), algos[::-1])
     ax.set_xscale("log")
+    _plain_steps(ax)
     ax.set_xlabel("environment steps to solve (log scale)")
     ax.set_title(
         f"{env}: steps until the greedy return first reaches {solve_at:g}\n"
