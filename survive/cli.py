@@ -1,4 +1,4 @@
-"""The ``survive`` command line: ``survive train`` and ``survive eval``.
+"""The ``survive`` command line: ``survive train``, ``survive eval``, ``survive dangermap`` and ``survive plot``.
 
 Every SurviveConfig field is an option of ``survive train``, with its docstring as help and its
 default shown, so ``--help`` documents itself from the config.
@@ -73,7 +73,93 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--seed", type=int, default=None, help="seed of the evaluation env (default: the run's seed + 10000)"
     )
+    evaluate.add_argument(
+        "--video",
+        type=Path,
+        default=None,
+        help="also record the episodes to this .gif or .mp4: the env's rendering and the predicted danger of each "
+        "action (needs survive[video])",
+    )
+    evaluate.add_argument("--fps", type=int, default=None, help="video frames per second (default: the env's)")
     evaluate.set_defaults(run=_eval)
+
+    dangermap = commands.add_parser(
+        "dangermap",
+        help="draw the learned danger map (the paper's figures 6 and 7)",
+        description="Draw D, the learned danger map, as contours over every pair of state dimensions "
+        "(DIR/danger_pairs) and as surfaces over two dimensions for several values of the others "
+        "(DIR/danger_surfaces). Values are in observation units (radians for angles).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    dangermap.add_argument(
+        "run_path", metavar="RUN", type=Path, help="a run folder (from survive train) or an agent folder"
+    )
+    dangermap.add_argument("--out", type=Path, default=None, help="folder for the figures (default: RUN/figures)")
+    dangermap.add_argument(
+        "--format", nargs="+", choices=("png", "svg", "pdf"), default=["png"], help="file formats to write"
+    )
+    dangermap.add_argument("--resolution", type=int, default=200, help="grid points per axis of each contour panel")
+    dangermap.add_argument("--surface-resolution", type=int, default=60, help="grid points per axis of each surface")
+    dangermap.add_argument(
+        "--slice",
+        nargs="+",
+        default=["zero"],
+        metavar="VALUE",
+        help="where dimensions off a panel's axes are held: zero, mean (of the visited states) or one number per "
+        "state dimension",
+    )
+    dangermap.add_argument(
+        "--dims", type=int, nargs="+", default=None, help="dimensions whose pairs are contoured (default: all)"
+    )
+    dangermap.add_argument(
+        "--axes",
+        type=int,
+        nargs="+",
+        default=None,
+        help="the two dimensions of the surfaces (default: cart position and pole angle for CartPole, else 0 1)",
+    )
+    dangermap.add_argument(
+        "--values",
+        type=float,
+        nargs="+",
+        default=[0.0, 1.0, 2.0, 3.0, 4.0],
+        help="values each other dimension takes, one surface panel each",
+    )
+    dangermap.add_argument(
+        "--vary",
+        type=int,
+        nargs="+",
+        default=None,
+        help="the other dimensions that get a row of surfaces (default: all)",
+    )
+    dangermap.add_argument(
+        "--visited",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="overlay the states the danger model was trained on, coloured by their danger label",
+    )
+    dangermap.add_argument(
+        "--figures",
+        nargs="+",
+        choices=("pairs", "surfaces"),
+        default=["pairs", "surfaces"],
+        help="which figures to draw",
+    )
+    dangermap.set_defaults(run=_dangermap)
+
+    plot = commands.add_parser(
+        "plot",
+        help="draw a run's training curves to an image",
+        description="Draw the training curves of progress.csv (episode length, failures, losses, epsilon, time) "
+        "without TensorBoard; several runs are overlaid.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    plot.add_argument("run_paths", metavar="RUN", type=Path, nargs="+", help="run folders written by survive train")
+    plot.add_argument(
+        "--out", type=Path, default=None, help="image to write, .png/.svg/.pdf (default: RUN/training_curves.png)"
+    )
+    plot.add_argument("--window", type=int, default=20, help="episodes in the moving average of noisy curves")
+    plot.set_defaults(run=_plot)
 
     from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5
 
@@ -143,7 +229,8 @@ def _train(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     agent.logger.close()
     print(
-        f"trained {agent.num_timesteps} steps in {train_s:.1f} s: {agent.episodes} episodes, {agent.failures} failures\n"
+        f"trained {agent.num_timesteps} steps in {train_s:.1f} s: "
+        f"{agent.episodes} episodes, {agent.failures} failures\n"
         f"greedy evaluation over {args.eval_episodes} episodes: return {returns.mean():.1f} +/- {returns.std():.1f}"
         f" (min {returns.min():.0f}, max {returns.max():.0f})\n"
         f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}"
@@ -172,11 +259,72 @@ def _eval(args: argparse.Namespace) -> int:
     if agent.env is None:
         raise ValueError(f"the saved env {agent.env_id!r} cannot be made here, so the agent cannot be evaluated")
     seed = args.seed if args.seed is not None else (agent.seed or 0) + EVAL_SEED_OFFSET
-    returns = evaluate(agent, agent.env, args.episodes, seed=seed)
+    if args.video is not None:
+        from survive.plots import record_video
+
+        returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps)
+    else:
+        returns = evaluate(agent, agent.env, args.episodes, seed=seed)
     print(
         f"{agent.env_id}: greedy return over {args.episodes} episodes {returns.mean():.1f} +/- {returns.std():.1f}"
         f" (min {returns.min():.0f}, max {returns.max():.0f})"
     )
+    if args.video is not None:
+        print(f"wrote the episodes to {args.video}")
+    return 0
+
+
+def _dangermap(args: argparse.Namespace) -> int:
+    from survive import Survive
+    from survive.plots import danger_pairs, danger_surfaces, save_figure
+    from survive.plots.dangermap import surface_panels
+    from survive.plots.grid import check_resolution, slice_state
+
+    agent = Survive.load(resolve_agent_path(args.run_path))
+    out: Path = args.out if args.out is not None else args.run_path / "figures"
+    where = _parse_slice(args.slice)
+    # check every option before drawing anything
+    check_resolution(args.resolution)
+    check_resolution(args.surface_resolution)
+    slice_state(agent, where)
+    if "surfaces" in args.figures:
+        surface_panels(agent, args.axes, args.values, args.vary)
+    written, start = [], time.perf_counter()
+    if "pairs" in args.figures:
+        fig, _ = danger_pairs(agent, args.resolution, slice=where, dims=args.dims, visited=args.visited)
+        written += save_figure(fig, out, "danger_pairs", args.format)
+    if "surfaces" in args.figures:
+        fig, _ = danger_surfaces(
+            agent, args.axes, args.values, args.vary, args.surface_resolution, slice=where, visited=args.visited
+        )
+        written += save_figure(fig, out, "danger_surfaces", args.format)
+    print(f"drew the danger map of {agent.env_id} in {time.perf_counter() - start:.1f} s:")
+    for path in written:
+        print(f"  {path}")
+    return 0
+
+
+def _parse_slice(words: list[str]) -> str | list[float]:
+    if len(words) == 1 and words[0] in ("zero", "mean"):
+        return words[0]
+    try:
+        return [float(w) for w in words]
+    except ValueError:
+        raise ValueError(
+            f"--slice must be zero, mean or one number per state dimension, got {' '.join(words)}"
+        ) from None
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from survive.plots import plot_training_curves, save_figure
+
+    out: Path = args.out if args.out is not None else args.run_paths[0] / "training_curves.png"
+    fmt = out.suffix.lstrip(".").lower()
+    if fmt not in ("png", "svg", "pdf"):
+        raise ValueError(f"--out must end in .png, .svg or .pdf, got {out.name!r}")
+    fig = plot_training_curves(args.run_paths, window=args.window)
+    (path,) = save_figure(fig, out.parent, out.stem, [fmt])
+    print(f"wrote the training curves to {path}")
     return 0
 
 
