@@ -123,14 +123,7 @@ def danger_surfaces(
     obs_dim = agent.observation_space.shape[0]
     info = state_info(agent.env_id, obs_dim)
     resolution = check_resolution(resolution)
-    axes = check_axes(info.surface_axes if axes is None else axes, obs_dim)
-    values = check_values(values)
-    others = [d for d in range(obs_dim) if d not in axes]
-    if vary is None:
-        vary = others
-    vary = check_dims(vary, obs_dim, "vary") if others else ()
-    if set(vary) & set(axes):
-        raise ValueError(f"vary {list(vary)} must not contain the surface axes {list(axes)}; they are the grid")
+    axes, values, vary = surface_panels(agent, axes, values, vary)
     base = slice_state(agent, slice)
     bounds = grid_bounds(agent) if bounds is None else _check_bounds(bounds, obs_dim)
     thresholds = termination_bounds(info, getattr(agent, "env", None))
@@ -179,6 +172,22 @@ def danger_surfaces(
         fontsize=11,
     )
     return fig, grids
+
+
+def surface_panels(
+    agent: Any, axes: Sequence[int] | None, values: Sequence[float], vary: Sequence[int] | None
+) -> tuple[tuple[int, int], tuple[float, ...], tuple[int, ...]]:
+    """The checked surface axes, values and varied dimensions of :func:`danger_surfaces`, defaults filled in.
+
+    Raises a ValueError that names what is wrong and what is accepted.
+    """
+    obs_dim = agent.observation_space.shape[0]
+    axes = check_axes(state_info(agent.env_id, obs_dim).surface_axes if axes is None else axes, obs_dim)
+    others = [d for d in range(obs_dim) if d not in axes]
+    vary = check_dims(others if vary is None else vary, obs_dim, "vary") if others else ()
+    if set(vary) & set(axes):
+        raise ValueError(f"vary {list(vary)} must not contain the surface axes {list(axes)}; they are the grid")
+    return axes, check_values(values), vary
 
 
 def save_figure(fig: Any, out_dir: Path, stem: str, formats: Sequence[str] = ("png",), dpi: int = 130) -> list[Path]:
