@@ -171,6 +171,7 @@ def danger_surfaces(
         ),
         fontsize=11,
     )
+    _legend(fig, any(d in axes for d in thresholds), visited)
     return fig, grids
 
 
