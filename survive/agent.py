@@ -14,7 +14,7 @@ from survive.buffers import DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, as_callback
 from survive.config import SurviveConfig
 from survive.envs import check_observations, check_spaces, make_env
-from survive.labels import danger_labels
+from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
 from survive.models import DangerModel, TransitionModel
 from survive.models.snapshot import ModelSnapshot
@@ -161,6 +161,7 @@ class Survive:
             self.rng,
             c.plan_persistence,
             previous if c.plan_warm_start else None,
+            c.plan_score,
         )
 
     def _end_episode(self, terminated: bool, wall_s: float) -> None:
@@ -203,8 +204,17 @@ class Survive:
             self._losses["danger_loss"] = _fit(
                 self.danger_optimizer,
                 c.danger_gradient_steps,
-                lambda: self.danger_model.loss(*self.danger_memory.sample(c.danger_batch_size, self.torch_rng)),
+                lambda: self._danger_loss(*self.danger_memory.sample(c.danger_batch_size, self.torch_rng)),
             )
+
+    def _danger_loss(self, states: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """Cross-entropy against the episode labels, raised by the model's one-step backup if enabled."""
+        if self.config.danger_bootstrap:
+            with torch.no_grad():
+                next_states = self.transition.predict_all(states)  # (n_actions, batch, obs_dim)
+                next_dangers = self.danger_model(next_states.flatten(0, 1)).reshape(self.n_actions, -1)
+            labels = bootstrap_labels(labels, next_dangers, self.config.gamma)
+        return self.danger_model.loss(states, labels)
 
     def predict(
         self,

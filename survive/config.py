@@ -17,16 +17,18 @@ from typing import Any, Literal
 
 Planner = Literal["greedy", "shooting"]
 PLANNERS: tuple[str, ...] = ("greedy", "shooting")
+PlanScore = Literal["max", "mean"]
+PLAN_SCORES: tuple[str, ...] = ("max", "mean")
 
 
 @dataclass(frozen=True)
 class SurviveConfig:
     """Hyperparameters of :class:`survive.Survive` (paper section 4, Algorithm 1)."""
 
-    reverse_horizon: int = 20
+    reverse_horizon: int = 10
     """H_r: how many states before a termination share its danger (paper Eq. 7)."""
 
-    gamma: float = 0.85
+    gamma: float = 0.95
     """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
 
     planner: Planner = "shooting"
@@ -34,13 +36,16 @@ class SurviveConfig:
     'shooting' scores random action sequences through the models by their worst predicted danger
     and takes the first action of the safest."""
 
-    plan_horizon: int = 15
+    plan_horizon: int = 30
     """Steps each sampled action sequence is rolled out through the transition models ('shooting')."""
 
-    plan_sequences: int = 128
+    plan_sequences: int = 64
     """Action sequences sampled per decision ('shooting')."""
 
-    plan_persistence: float = 0.0
+    plan_score: PlanScore = "max"
+    """How a sequence is scored ('shooting'): 'max', its worst predicted danger; 'mean', its mean danger."""
+
+    plan_persistence: float = 0.7
     """Probability that a sampled action repeats the previous one in a sequence ('shooting')."""
 
     plan_warm_start: bool = True
@@ -73,10 +78,10 @@ class SurviveConfig:
     danger_batch_size: int = 128
     """Labelled states per gradient step of the danger model, half dangerous and half safe."""
 
-    transition_gradient_steps: int = 50
+    transition_gradient_steps: int = 200
     """Gradient steps of the transition models after each episode."""
 
-    danger_gradient_steps: int = 50
+    danger_gradient_steps: int = 200
     """Gradient steps of the danger model after each episode that has taught it something."""
 
     buffer_size: int = 100_000
@@ -87,6 +92,9 @@ class SurviveConfig:
 
     keep_danger_memory: bool = True
     """Keep labelled states across episodes; False keeps only the last failed episode's (the paper's μ)."""
+
+    danger_bootstrap: bool = True
+    """Raise each state's danger target to gamma times the least danger of its predicted next states."""
 
     normalize: bool = True
     """Normalize model inputs and transition targets by the replay buffer's statistics."""
@@ -99,6 +107,8 @@ class SurviveConfig:
         _check_real(self, "gamma", 0.0, 1.0, open_low=True, open_high=True)
         if self.planner not in PLANNERS:
             _fail("planner", self.planner, f"one of {', '.join(map(repr, PLANNERS))}")
+        if self.plan_score not in PLAN_SCORES:
+            _fail("plan_score", self.plan_score, f"one of {', '.join(map(repr, PLAN_SCORES))}")
         _check_int(self, "plan_horizon", 1)
         _check_int(self, "plan_sequences", 1)
         _check_real(self, "plan_persistence", 0.0, 1.0, open_high=True)
@@ -117,17 +127,23 @@ class SurviveConfig:
         _check_int(self, "transition_gradient_steps", 0)
         _check_int(self, "danger_gradient_steps", 0)
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
-        for name in ("keep_danger_memory", "normalize", "plan_warm_start"):
+        for name in ("keep_danger_memory", "normalize", "plan_warm_start", "danger_bootstrap"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "True or False")
         _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
 
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:
-        """The literal reading of the paper: one-step greedy action choice, danger trained on the last
-        failed episode only, no input normalization. Kept so that the default can be compared with it."""
+        """The literal reading of the paper: one-step greedy action choice, Eq. 7's labels only (no
+        backup), danger trained on the last failed episode only, no input normalization. Sizes and rates
+        the paper does not give keep their defaults. Kept so that the default can be compared with it."""
         literal: dict[str, Any] = dict(
-            planner="greedy", keep_danger_memory=False, normalize=False, gamma=0.9, reverse_horizon=10
+            planner="greedy",
+            keep_danger_memory=False,
+            normalize=False,
+            danger_bootstrap=False,
+            gamma=0.9,
+            reverse_horizon=10,
         )
         literal.update(overrides)
         return cls(**literal)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 
 def danger_labels(n_states: int, terminated: bool, reverse_horizon: int, gamma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -28,3 +29,13 @@ def danger_labels(n_states: int, terminated: bool, reverse_horizon: int, gamma: 
     else:
         known = ~head
     return labels, known
+
+
+def bootstrap_labels(labels: torch.Tensor, next_dangers: torch.Tensor, gamma: float) -> torch.Tensor:
+    """Raise labels to the one-step backup of Eq. 7: D(s) >= gamma * min_a D(s'_a).
+
+    A state from which every action leads somewhere dangerous is itself dangerous, even when the
+    episodes put it more than H_r steps before a failure (a cart running fast towards the edge).
+    labels: (batch,); next_dangers: (n_actions, batch), the danger of each action's predicted next state.
+    """
+    return torch.maximum(labels, gamma * next_dangers.amin(dim=0))

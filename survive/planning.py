@@ -27,16 +27,21 @@ def greedy_scores(models: ModelSnapshot, states: np.ndarray) -> np.ndarray:
     return models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch).T
 
 
-def sequence_scores(models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
-    """Worst danger logit along each action sequence from its state.
+def sequence_scores(
+    models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray, score: str = "max"
+) -> np.ndarray:
+    """How dangerous each action sequence is from its state: the worst danger along it ('max', as a
+    logit) or its mean danger ('mean', which accepts a brief rise in danger for a lasting fall).
 
     states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int -> (batch, n_sequences).
     """
     batch, n_sequences, horizon = sequences.shape
     # row b * n_sequences + k follows sequence k from state b
     visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
-    logits = models.danger_logits(visited.reshape(-1, states.shape[1]))
-    return logits.reshape(horizon, batch, n_sequences).max(axis=0)
+    logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
+    if score == "mean":
+        return (0.5 + 0.5 * np.tanh(0.5 * logits)).mean(axis=0)  # the sigmoid, without overflow
+    return logits.max(axis=0)
 
 
 def sample_sequences(
@@ -75,6 +80,7 @@ def least_dangerous_actions(
     rng: np.random.Generator,
     persistence: float = 0.0,
     previous_plans: np.ndarray | None = None,
+    score: str = "max",
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """The planner's action for each state, and the plan it came from.
 
@@ -89,6 +95,6 @@ def least_dangerous_actions(
     sequences = sample_sequences(rng, batch, plan_sequences, plan_horizon, n_actions, persistence)
     if previous_plans is not None and plan_sequences > n_actions:
         sequences[:, -1, :-1] = previous_plans[:, 1:]
-    best = pick_least(sequence_scores(models, states, sequences), rng)
+    best = pick_least(sequence_scores(models, states, sequences, score), rng)
     plans = sequences[np.arange(batch), best]
     return plans[:, 0], plans

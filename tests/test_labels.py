@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
+import torch
 
-from survive.labels import danger_labels
+from survive.labels import bootstrap_labels, danger_labels
 
 
 def test_terminated_head_is_discounted_and_tail_is_safe():
@@ -27,3 +28,10 @@ def test_episode_shorter_than_horizon_is_all_head():
 def test_empty_episode_is_rejected():
     with pytest.raises(ValueError, match="at least one state"):
         danger_labels(0, True, 3, 0.9)
+
+
+def test_bootstrap_raises_labels_only_where_every_action_is_dangerous():
+    labels = torch.tensor([0.0, 0.0, 0.9])
+    next_dangers = torch.tensor([[1.0, 0.0, 0.1], [0.8, 1.0, 0.1]])  # (n_actions, batch)
+    # state 0: both actions lead to danger; state 1: one action is safe; state 2: its label already exceeds
+    torch.testing.assert_close(bootstrap_labels(labels, next_dangers, 0.5), torch.tensor([0.4, 0.0, 0.9]))

@@ -117,4 +117,4 @@ class ModelSnapshot:
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
-        return 1.0 / (1.0 + np.exp(-self.danger_logits(states)))
+        return 0.5 + 0.5 * np.tanh(0.5 * self.danger_logits(states))  # the sigmoid, without overflow

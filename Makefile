@@ -1,0 +1,27 @@
+# Two commands for a fresh machine:  make demo  (train Survive on CartPole-v1 and evaluate it)
+#                                    make test  (lint, type-check and run the test suite)
+VENV ?= .venv
+# the CPU build of PyTorch; install it first so nothing pulls a multi-GB CUDA build
+TORCH ?= torch==2.13.0
+BIN := $(VENV)/bin
+
+.PHONY: demo test install
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet "$(TORCH)"
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $@
+
+demo: install
+	$(BIN)/survive train --env CartPole-v1 --steps 3000 --seed 0 --out runs/cartpole
+	$(BIN)/survive eval runs/cartpole --episodes 20
+
+test: install
+	$(BIN)/ruff check survive tests benchmarks
+	$(BIN)/ruff format --check survive tests benchmarks
+	$(BIN)/mypy survive
+	$(BIN)/python -m pytest -q -n 2

@@ -1,0 +1,64 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from survive.cli import build_parser, main
+
+TINY_FLAGS = ["--plan-sequences", "16", "--plan-horizon", "4", "--transition-gradient-steps", "5"]
+
+
+def test_train_then_eval(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["train", "--steps", "200", "--seed", "1", "--out", str(out), "--eval-episodes", "2", "--no-progress"]
+                + TINY_FLAGS + ["--reverse-horizon", "7", "--no-normalize"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "episodes" in printed and "failures" in printed and "greedy evaluation over 2 episodes" in printed
+    assert {p.name for p in out.iterdir()} >= {"agent", "config.json", "progress.csv", "summary.json"}
+    config = json.loads((out / "config.json").read_text())
+    assert config["reverse_horizon"] == 7 and config["normalize"] is False and config["plan_sequences"] == 16
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timesteps"] == 200 and summary["eval_episodes"] == 2
+
+    for target in (out, out / "agent"):
+        assert main(["eval", str(target), "--episodes", "2"]) == 0
+        assert "greedy return over 2 episodes" in capsys.readouterr().out
+
+
+def test_paper_preset_from_cli(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["train", "--preset", "paper", "--steps", "60", "--out", str(out), "--eval-episodes", "1", "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["planner"] == "greedy"
+
+
+def test_errors_are_clear(tmp_path, capsys):
+    assert main(["eval", str(tmp_path)]) == 2
+    assert "neither a run folder" in capsys.readouterr().err
+    assert main(["train", "--steps", "10", "--out", str(tmp_path / "x"), "--gamma", "2"]) == 2
+    assert "SurviveConfig.gamma=2.0 is invalid" in capsys.readouterr().err
+    assert main(["train", "--env", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "y")]) == 2
+    assert "DiscretizeAction" in capsys.readouterr().err
+
+
+def test_help_documents_every_option_with_default(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--help"])
+    text = capsys.readouterr().out
+    for flag in ("--reverse-horizon", "--gamma", "--planner", "--epsilon-decay-steps", "--steps", "--seed"):
+        assert flag in text
+    assert "H_r: how many states" in text and "(default: 10)" in text
+
+
+def test_entry_point_runs_for_real(tmp_path):
+    out = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "-m", "survive.cli", "train", "--steps", "80", "--out", str(out), "--eval-episodes", "1",
+         "--no-progress", *TINY_FLAGS],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (out / "agent" / "agent.json").is_file()
+    help_text = subprocess.run([sys.executable, "-m", "survive.cli", "--help"], capture_output=True, text=True)
+    assert "train" in help_text.stdout and "eval" in help_text.stdout

@@ -1,0 +1,108 @@
+import json
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive
+from survive.serialization import AGENT_JSON, MEMORY, WEIGHTS, AgentFileError
+
+
+def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path, states):
+    folder = trained_agent.save(tmp_path / "agent")
+    assert {p.name for p in folder.iterdir()} == {AGENT_JSON, WEIGHTS, MEMORY}
+    loaded = Survive.load(folder)
+    assert loaded.config == trained_agent.config and loaded.num_timesteps == trained_agent.num_timesteps
+    for key, value in trained_agent.transition.state_dict().items():
+        assert torch.equal(value, loaded.transition.state_dict()[key]), key
+    np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
+    np.testing.assert_array_equal(
+        loaded.predict_next_states(states), trained_agent.predict_next_states(states)
+    )
+    assert len(loaded.replay) == len(trained_agent.replay)
+    loaded.learn(50, reset_num_timesteps=False)
+    assert loaded.num_timesteps == trained_agent.num_timesteps + 50
+
+
+def test_learning_after_load_is_reproducible(tiny_config, tmp_path, states):
+    # generators, optimizer moments and memories are saved: two loads continue identically
+    first = Survive("CartPole-v1", config=tiny_config, seed=1).learn(150)
+    first.save(tmp_path / "a")
+    runs = [Survive.load(tmp_path / "a").learn(120, reset_num_timesteps=False) for _ in range(2)]
+    assert runs[0].num_timesteps == runs[1].num_timesteps == 270
+    assert runs[0].episodes > first.episodes
+    np.testing.assert_array_equal(runs[0].danger(states), runs[1].danger(states))
+    assert not np.array_equal(runs[0].danger(states), first.danger(states))  # it did learn
+
+
+def test_load_accepts_agent_json_path(trained_agent, tmp_path):
+    trained_agent.save(tmp_path / "agent")
+    assert Survive.load(tmp_path / "agent" / AGENT_JSON).num_timesteps == trained_agent.num_timesteps
+
+
+class Boom:
+    def __reduce__(self):
+        return (open, ("/tmp/survive-pickle-was-executed", "w"))
+
+
+@pytest.mark.parametrize("name", [WEIGHTS, MEMORY])
+def test_pickle_payload_is_refused_and_not_run(trained_agent, tmp_path, name):
+    folder = trained_agent.save(tmp_path / "agent")
+    marker = "/tmp/survive-pickle-was-executed"
+    import os
+
+    if os.path.exists(marker):
+        os.remove(marker)
+    (folder / name).write_bytes(pickle.dumps(Boom()))
+    with pytest.raises(AgentFileError, match=f"{name}: not a valid safetensors file"):
+        Survive.load(folder)
+    assert not os.path.exists(marker)
+
+
+def test_pickle_instead_of_json_is_refused(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    (folder / AGENT_JSON).write_bytes(pickle.dumps({"format": "survive-agent"}))
+    with pytest.raises(AgentFileError, match="agent.json: not valid JSON"):
+        Survive.load(folder)
+
+
+def test_truncated_weights(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    data = (folder / WEIGHTS).read_bytes()
+    (folder / WEIGHTS).write_bytes(data[: len(data) // 2])
+    with pytest.raises(AgentFileError, match=WEIGHTS):
+        Survive.load(folder)
+
+
+def test_missing_files_and_folders(trained_agent, tmp_path):
+    with pytest.raises(AgentFileError, match="no saved agent here"):
+        Survive.load(tmp_path / "nothing")
+    folder = trained_agent.save(tmp_path / "agent")
+    (folder / MEMORY).unlink()
+    with pytest.raises(AgentFileError, match=f"{MEMORY}: missing"):
+        Survive.load(folder)
+
+
+def test_wrong_format_version(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    meta["format_version"] = 99
+    (folder / AGENT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(AgentFileError, match="format version 99 is not supported"):
+        Survive.load(folder)
+
+
+def test_weights_of_another_shape(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    meta["config"]["danger_hidden"] = [7]
+    (folder / AGENT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(AgentFileError, match="weights do not fit the saved config"):
+        Survive.load(folder)
+
+
+def test_env_with_other_spaces_is_refused(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    with pytest.raises(AgentFileError, match="saved for observations"):
+        Survive.load(folder, env="Acrobot-v1")
