@@ -9,7 +9,7 @@ import pytest
 from survive.cli import main
 from survive.compare import algos as algos_module
 from survive.compare.algos import ALGOS, AlgoSpec, parse_algos
-from survive.compare.plan import parse_seeds
+from survive.compare.plan import parse_seeds, plan_tasks
 from survive.compare.stats import UNSOLVED, curve_matrix, probability_fewer_steps, steps_to_solve
 from survive.evaluation import eval_schedule
 from tests.conftest import TINY
@@ -183,3 +183,13 @@ def test_ray_backend_on_a_local_instance(tmp_path, tiny_survive):
     args[args.index("--workers") + 1] = "2"
     assert main(args) == 0
     assert {(r["algo"], r["seed"]) for r in rows(out)} == {("survive", "0"), ("ppo", "0")}
+
+
+def test_budget_caps_each_algorithms_own_budget():
+    specs = parse_algos("survive,ppo,dqn,a2c,trpo")
+    tasks = plan_tasks("CartPole-v1", specs, [0], 100_000, None, 20, 10_000, {})
+    budgets = {t.algo: t.budget for t in tasks}
+    # the zoo's DQN budget (50k) and Survive's (20k) are below the cap; A2C's 500k is cut to it
+    assert budgets == {"survive": 20_000, "ppo": 100_000, "dqn": 50_000, "a2c": 100_000, "trpo": 100_000}
+    acrobot = plan_tasks("Acrobot-v1", parse_algos("ppo"), [0], 3_000, None, 20, 10_000, {})
+    assert acrobot[0].budget == 3_000

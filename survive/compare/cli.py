@@ -33,8 +33,9 @@ def add_compare_commands(commands: Any) -> None:
         "--budget",
         type=int,
         default=None,
-        help="environment steps of every run (default: each baseline's zoo n_timesteps; Survive 20,000 on "
-        "CartPole-v1); a capped baseline run is the first BUDGET steps of the zoo's run (same schedules)",
+        help="cap on every run's environment steps: each algorithm trains for the smaller of BUDGET and its own "
+        "budget (the zoo's n_timesteps; Survive 20,000 on CartPole-v1), or BUDGET where it has none; a capped "
+        "baseline run is the first BUDGET steps of the zoo's run (same schedules)",
     )
     compare.add_argument(
         "--eval-every",

@@ -43,7 +43,9 @@ def plan_tasks(
     tasks = []
     for spec in algos:
         hyperparams = spec.hyperparams(env_id, survive_config)
-        steps = budget if budget is not None else spec.default_budget(env_id)
+        # --budget caps each algorithm's own budget (the zoo's), so no baseline is given more than it was tuned for
+        default = spec.default_budget(env_id)
+        steps = default if budget is None else (budget if default is None else min(budget, default))
         if steps is None:
             raise ValueError(f"{spec.name} has no default budget for {env_id} (not in the zoo); pass --budget")
         schedule = tuple(eval_schedule(steps, eval_every))
