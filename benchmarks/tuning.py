@@ -1,6 +1,7 @@
-"""Where the defaults come from: steps-to-solve of named variants of SurviveConfig on CartPole-v1.
+"""Ablations of the default: steps-to-solve of named variants of SurviveConfig on CartPole-v1.
 
-Each variant changes the default in one respect (or is the paper-literal preset). Protocol as in
+Each variant changes the default in one respect (or is the paper-literal preset). The exploration
+that chose the defaults is recorded in results/tuning_exploration.json. Protocol as in
 sample_efficiency.py: greedy evaluation of 20 episodes on an env seeded apart from training, every
 250 training steps; solved = first evaluation whose mean return reaches 475.
 
@@ -22,19 +23,14 @@ RESULTS = Path(__file__).parent / "results" / "tuning.json"
 VARIANTS: dict[str, dict] = {
     "default": {},
     "paper": {"preset": "paper"},
+    "no_backup": {"danger_bootstrap": False},
     "greedy": {"planner": "greedy"},
-    "horizon_10x128": {"plan_horizon": 10},
-    "horizon_20x128": {"plan_horizon": 20},
-    "horizon_25x256": {"plan_horizon": 25, "plan_sequences": 256},
-    "reverse_horizon_10": {"reverse_horizon": 10},
-    "reverse_horizon_30": {"reverse_horizon": 30},
-    "gamma_0.95": {"gamma": 0.95},
-    "gamma_0.7": {"gamma": 0.7},
-    "no_epsilon": {"epsilon_start": 0.0},
-    "epsilon_0.3": {"epsilon_start": 0.3},
+    "plans_128x15_uniform": {"plan_sequences": 128, "plan_horizon": 15, "plan_persistence": 0.0},
+    "no_persistence": {"plan_persistence": 0.0},
+    "no_warm_start": {"plan_warm_start": False},
+    "gradient_steps_50": {"transition_gradient_steps": 50, "danger_gradient_steps": 50},
+    "reverse_horizon_20": {"reverse_horizon": 20},
     "forget_danger": {"keep_danger_memory": False},
-    "no_normalize": {"normalize": False},
-    "hidden_64x64": {"transition_hidden": (64, 64), "danger_hidden": (64, 64)},
 }
 
 

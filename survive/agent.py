@@ -58,8 +58,9 @@ class Survive:
     def _build(self) -> None:
         """Models, optimizers, memories and random generators, from the spaces and the config."""
         check_spaces(self.observation_space, self.action_space)
-        config, obs_dim = self.config, self.observation_space.shape[0]
-        self.n_actions = int(self.action_space.n)
+        config = self.config
+        self.obs_dim = obs_dim = int(np.prod(self.observation_space.shape or (0,)))
+        self.n_actions = int(self.action_space.n)  # type: ignore[attr-defined]  # Discrete, by check_spaces
         self.rng = np.random.default_rng(self.seed)
         self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
         self.transition = TransitionModel(obs_dim, self.n_actions, config.transition_hidden, self.torch_rng)
@@ -111,7 +112,7 @@ class Survive:
             assert self._obs is not None
             action = self._act(self._obs)  # least dangerous predicted future, epsilon-greedy
             next_obs, _, terminated, truncated, _ = self.env.step(action)
-            next_obs = check_observations(next_obs, self._obs.shape[0], "env.step")[0]
+            next_obs = check_observations(next_obs, self.obs_dim, "env.step")[0]
             self.replay.extend(states=self._obs[None], actions=np.array([action]), next_states=next_obs[None])
             self._episode_states.append(next_obs)
             self.num_timesteps += 1
@@ -138,7 +139,7 @@ class Survive:
             seed = self.seed if fresh else int(self.rng.integers(2**31))
             self._env_seeded = True
         obs, _ = self.env.reset(seed=seed)
-        self._obs = check_observations(obs, self.observation_space.shape[0], "env.reset")[0]
+        self._obs = check_observations(obs, self.obs_dim, "env.reset")[0]
         self._episode_states = [self._obs]
         self._plans = None
 
@@ -230,7 +231,7 @@ class Survive:
         goes back in with the next observation; ``episode_start`` (n,) bool drops a finished episode's
         plan. Without it every call plans from scratch, which is only slightly weaker.
         """
-        states = check_observations(observation, self.observation_space.shape[0], "predict")
+        states = check_observations(observation, self.obs_dim, "predict")
         previous = None
         if state is not None:
             previous = np.array(state, dtype=np.int64).reshape(len(states), -1)
@@ -250,14 +251,14 @@ class Survive:
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """The learned danger map: (n, obs_dim) -> (n,) float32 in [0, 1] (or one state -> a float)."""
-        batch = check_observations(states, self.observation_space.shape[0], "danger")
+        batch = check_observations(states, self.obs_dim, "danger")
         with torch.inference_mode():
             values = self.danger_model(torch.from_numpy(batch)).numpy()
         return values[0] if np.ndim(states) == 1 else values
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
         """The transition models' prediction for every action: (n, obs_dim) -> (n_actions, n, obs_dim)."""
-        batch = check_observations(states, self.observation_space.shape[0], "predict_next_states")
+        batch = check_observations(states, self.obs_dim, "predict_next_states")
         with torch.inference_mode():
             return self.transition.predict_all(torch.from_numpy(batch)).numpy()
 

@@ -163,7 +163,7 @@ class SurviveConfig:
         unknown = sorted(set(data) - set(known))
         if unknown:
             raise ValueError(f"unknown SurviveConfig field(s) {unknown}; known fields: {sorted(known)}")
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**values)
 
 

@@ -27,9 +27,7 @@ def greedy_scores(models: ModelSnapshot, states: np.ndarray) -> np.ndarray:
     return models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch).T
 
 
-def sequence_scores(
-    models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray, score: str = "max"
-) -> np.ndarray:
+def sequence_scores(models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray, score: str = "max") -> np.ndarray:
     """How dangerous each action sequence is from its state: the worst danger along it ('max', as a
     logit) or its mean danger ('mean', which accepts a brief rise in danger for a lasting fall).
 

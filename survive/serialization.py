@@ -199,8 +199,8 @@ def _load_optimizer(optimizer: torch.optim.Optimizer, tensors: dict[str, torch.T
     for key, value in tensors.items():
         index, name = key.split(".", 1)
         state.setdefault(int(index), {})[name] = value
-    for index, entry in state.items():
-        entry["step"] = torch.tensor(float((steps or {})[str(index)]))
+    for position, entry in state.items():
+        entry["step"] = torch.tensor(float((steps or {})[str(position)]))
     state_dict["state"] = state
     optimizer.load_state_dict(state_dict)
 

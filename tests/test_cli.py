@@ -11,8 +11,11 @@ TINY_FLAGS = ["--plan-sequences", "16", "--plan-horizon", "4", "--transition-gra
 
 def test_train_then_eval(tmp_path, capsys):
     out = tmp_path / "run"
-    code = main(["train", "--steps", "200", "--seed", "1", "--out", str(out), "--eval-episodes", "2", "--no-progress"]
-                + TINY_FLAGS + ["--reverse-horizon", "7", "--no-normalize"])
+    code = main(
+        ["train", "--steps", "200", "--seed", "1", "--out", str(out), "--eval-episodes", "2", "--no-progress"]
+        + TINY_FLAGS
+        + ["--reverse-horizon", "7", "--no-normalize"]
+    )
     assert code == 0
     printed = capsys.readouterr().out
     assert "episodes" in printed and "failures" in printed and "greedy evaluation over 2 episodes" in printed
@@ -29,7 +32,12 @@ def test_train_then_eval(tmp_path, capsys):
 
 def test_paper_preset_from_cli(tmp_path):
     out = tmp_path / "paper"
-    assert main(["train", "--preset", "paper", "--steps", "60", "--out", str(out), "--eval-episodes", "1", "--no-progress"]) == 0
+    assert (
+        main(
+            ["train", "--preset", "paper", "--steps", "60", "--out", str(out), "--eval-episodes", "1", "--no-progress"]
+        )
+        == 0
+    )
     assert json.loads((out / "config.json").read_text())["planner"] == "greedy"
 
 
@@ -54,9 +62,23 @@ def test_help_documents_every_option_with_default(capsys):
 def test_entry_point_runs_for_real(tmp_path):
     out = tmp_path / "run"
     result = subprocess.run(
-        [sys.executable, "-m", "survive.cli", "train", "--steps", "80", "--out", str(out), "--eval-episodes", "1",
-         "--no-progress", *TINY_FLAGS],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "survive.cli",
+            "train",
+            "--steps",
+            "80",
+            "--out",
+            str(out),
+            "--eval-episodes",
+            "1",
+            "--no-progress",
+            *TINY_FLAGS,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert result.returncode == 0, result.stderr
     assert (out / "agent" / "agent.json").is_file()

@@ -17,9 +17,7 @@ def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path
     for key, value in trained_agent.transition.state_dict().items():
         assert torch.equal(value, loaded.transition.state_dict()[key]), key
     np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
-    np.testing.assert_array_equal(
-        loaded.predict_next_states(states), trained_agent.predict_next_states(states)
-    )
+    np.testing.assert_array_equal(loaded.predict_next_states(states), trained_agent.predict_next_states(states))
     assert len(loaded.replay) == len(trained_agent.replay)
     loaded.learn(50, reset_num_timesteps=False)
     assert loaded.num_timesteps == trained_agent.num_timesteps + 50

@@ -26,7 +26,10 @@ class Normalizer(nn.Module):
     def fit(self, data: torch.Tensor) -> None:
         """Set the statistics from data: (n, dim)."""
         self.mean.copy_(data.mean(dim=0))
-        self.std.copy_(data.std(dim=0, unbiased=False).clamp_min(self.min_std) if len(data) > 1 else 1.0)
+        if len(data) > 1:
+            self.std.copy_(data.std(dim=0, unbiased=False).clamp_min(self.min_std))
+        else:
+            self.std.fill_(1.0)
 
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.mean) / self.std
