@@ -1,7 +1,8 @@
 # Two commands for a fresh machine:  make demo  (train Survive on CartPole-v1 and evaluate it)
 #                                    make test  (lint, type-check and run the test suite)
 VENV ?= .venv
-# the CPU build of PyTorch; install it first so nothing pulls a multi-GB CUDA build
+# PyTorch first, so that nothing pulls in another build. On this project's machines torch==2.13.0 is a CPU
+# build on disk; elsewhere pass pip options too, e.g. TORCH="torch==2.13.0 --index-url <a CPU-only wheel index>"
 TORCH ?= torch==2.13.0
 BIN := $(VENV)/bin
 
@@ -12,7 +13,7 @@ install: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet "$(TORCH)"
+	$(BIN)/python -m pip install --quiet $(TORCH)
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $@
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 import time
 from pathlib import Path
 from typing import Any
@@ -97,7 +98,7 @@ class Survive:
         """
         if self.env is None:
             raise ValueError("this agent has no env to learn in: pass one, e.g. Survive.load(path, env=...)")
-        if not isinstance(total_timesteps, int) or total_timesteps < 0:
+        if not isinstance(total_timesteps, numbers.Integral) or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
         callback = as_callback(callback)
         callback.init_callback(self)
@@ -108,13 +109,15 @@ class Survive:
         callback.on_training_start(locals())
         bar = _progress_bar(total_timesteps, progress_bar)
         start = time.perf_counter()
-        for _ in range(total_timesteps):
+        for _ in range(int(total_timesteps)):
             assert self._obs is not None
             action = self._act(self._obs)  # least dangerous predicted future, epsilon-greedy
             next_obs, _, terminated, truncated, _ = self.env.step(action)
-            next_obs = check_observations(next_obs, self.obs_dim, "env.step")[0]
+            next_obs = check_observations(next_obs, self.obs_dim, f"env.step (training step {self.num_timesteps + 1})")[
+                0
+            ]
             self.replay.extend(states=self._obs[None], actions=np.array([action]), next_states=next_obs[None])
-            self._episode_states.append(next_obs)
+            self._episode_states.append(next_obs.copy())  # an env may reuse its observation buffer
             self.num_timesteps += 1
             if terminated or truncated:
                 self._end_episode(bool(terminated), time.perf_counter() - start)  # label, then train D and P
@@ -235,7 +238,8 @@ class Survive:
         previous = None
         if state is not None:
             previous = np.array(state, dtype=np.int64).reshape(len(states), -1)
-            if previous.shape[1] != self.config.plan_horizon or previous.min(initial=0) < 0:
+            bad_actions = previous.min(initial=0) < 0 or previous.max(initial=0) >= self.n_actions
+            if previous.shape[1] != self.config.plan_horizon or bad_actions:
                 raise ValueError(
                     f"predict: state must be the plans returned by the previous call, shape "
                     f"({len(states)}, {self.config.plan_horizon}), got shape {np.shape(state)}"

@@ -97,7 +97,7 @@ class EvalCallback(BaseCallback):
         eval_env: an env used only for evaluation.
         eval_freq: steps between evaluations.
         n_eval_episodes: episodes per evaluation.
-        seed: seed of the evaluation env's first reset.
+        seed: seed of the evaluation env, reset with it at every evaluation (the same start states each time).
         stop_at_return: stop training once the mean return reaches it (e.g. the env's reward threshold).
 
     After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation.

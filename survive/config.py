@@ -1,7 +1,7 @@
 """The Survive agent's hyperparameters: one frozen, validated dataclass.
 
 Every field has a docstring under it; :func:`field_docs` reads them so the CLI's ``--help`` documents
-itself from this file. Defaults are tuned for CartPole-v1 (see ``benchmarks/results/tuning.json``) but
+itself from this file. Defaults are tuned for CartPole-v1 (see ``benchmarks/results/tuning_exploration.json``) but
 nothing in them is specific to CartPole: they are sizes, rates and horizons.
 """
 
@@ -119,6 +119,12 @@ class SurviveConfig:
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
+        if self.planner == "shooting" and not self.transition_hidden:
+            _fail(
+                "transition_hidden",
+                (),
+                "at least one hidden layer with planner='shooting' (its fast rollouts need one)",
+            )
         _check_real(self, "transition_lr", 0.0, 1.0, open_low=True)
         _check_real(self, "danger_lr", 0.0, 1.0, open_low=True)
         for name in ("transition_batch_size", "danger_batch_size", "buffer_size"):
@@ -135,8 +141,9 @@ class SurviveConfig:
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:
         """The literal reading of the paper: one-step greedy action choice, Eq. 7's labels only (no
-        backup), danger trained on the last failed episode only, no input normalization. Sizes and rates
-        the paper does not give keep their defaults. Kept so that the default can be compared with it."""
+        backup), danger trained on the last failed episode only, no input normalization, H_r = 10 and
+        gamma = 0.9 (the paper gives no values for either). Network sizes and rates the paper does not
+        give keep their defaults. Kept so that the default can be compared with it."""
         literal: dict[str, Any] = dict(
             planner="greedy",
             keep_danger_memory=False,

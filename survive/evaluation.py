@@ -19,7 +19,9 @@ def evaluate(agent: Any, env: gym.Env, n_episodes: int, seed: int | None = None)
 
     agent: anything with SB3's ``predict(obs, deterministic=True) -> (action, state)``.
     env: an env used for nothing else; ``seed`` seeds its first reset (the following resets continue
-    its generator), so evaluation never shares randomness with training.
+    its generator), so evaluation episodes never replay training's start states. (Survive's planner
+    draws its samples from the agent's generator, so evaluating during training does shift the rest of
+    training; results stay reproducible for a given evaluation schedule.)
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")

@@ -4,7 +4,7 @@ Two planners share one rule, "take the action whose predicted future is least da
 - greedy: the danger of each action's predicted next state (the paper's one-step rule);
 - shooting: random action sequences rolled out through the transition models, each scored by the
   worst danger along it; the first action of the safest sequence is taken. Seeing a failure coming
-  several steps ahead is what makes the agent reliable (measured in benchmarks/results/tuning.json).
+  several steps ahead is what makes the agent reliable (measured in benchmarks/results/tuning_exploration.json).
 
 Scores are compared as danger logits: the sigmoid is monotonic, so the choice is the same, and the
 logits stay distinguishable where the sigmoid saturates.
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from survive.models.snapshot import ModelSnapshot
+from survive.models.snapshot import ModelSnapshot, sigmoid
 
 TIE_TOLERANCE = 1e-6
 """Scores this close to the best count as ties, broken at random (float noise is no preference)."""
@@ -38,7 +38,7 @@ def sequence_scores(models: ModelSnapshot, states: np.ndarray, sequences: np.nda
     visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
     logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
     if score == "mean":
-        return (0.5 + 0.5 * np.tanh(0.5 * logits)).mean(axis=0)  # the sigmoid, without overflow
+        return sigmoid(logits).mean(axis=0)
     return logits.max(axis=0)
 
 

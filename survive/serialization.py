@@ -5,7 +5,9 @@ An agent folder holds:
   the NumPy generator's state;
 - ``weights.safetensors``: the models' state dicts (normalizer statistics included);
 - ``memory.safetensors``: replay buffer, danger memory, optimizer moments and the torch generator,
-  so that learning continues after loading exactly as if the agent had never been saved.
+  so that learning continues from the same memories, optimizer state and generators (and two loads of
+  one save continue identically). An episode in progress is not saved: learning after a load starts a
+  new one, and a wrapped memory is stored oldest-first, so minibatches differ from an unsaved run's.
 
 Loading builds the agent from the config, then loads each state dict strictly.
 """
@@ -145,9 +147,8 @@ def _read_meta(file: Path) -> dict[str, Any]:
             f"{file}: format version {meta.get('format_version')!r} is not supported; this survive reads "
             f"version {FORMAT_VERSION}"
         )
-    missing = [
-        k for k in ("config", "observation_space", "action_space", "num_timesteps", "numpy_rng") if k not in meta
-    ]
+    required = ("config", "observation_space", "action_space", "num_timesteps", "episodes", "failures", "numpy_rng")
+    missing = [k for k in required if k not in meta]
     if missing:
         raise AgentFileError(f"{file}: missing fields {missing}")
     return meta

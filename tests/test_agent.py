@@ -13,7 +13,7 @@ def weights(agent):
 
 def test_learn_returns_self_and_counts_steps(tiny_config):
     agent = Survive("CartPole-v1", config=tiny_config, seed=0)
-    assert agent.learn(120) is agent
+    assert agent.learn(np.int64(120)) is agent
     assert agent.num_timesteps == 120 and agent.episodes >= 1 and agent.failures >= 1
     agent.learn(30, reset_num_timesteps=False)
     assert agent.num_timesteps == 150
@@ -143,7 +143,7 @@ class NaNAfter(gym.Wrapper):
 
 def test_nan_observation_stops_with_clear_error_and_keeps_progress(tiny_config, tmp_path):
     agent = Survive(NaNAfter(gym.make("CartPole-v1"), 60), config=tiny_config, seed=0)
-    with pytest.raises(ValueError, match=r"env.step: observation contains nan at index \(0, 2\)"):
+    with pytest.raises(ValueError, match=r"env.step \(training step 60\): observation contains nan at index \(0, 2\)"):
         agent.learn(100)
     assert agent.num_timesteps == 59 and agent.episodes >= 1  # what was learned is still there
     agent.save(tmp_path / "agent")

@@ -35,6 +35,12 @@ def test_invalid_values_name_field_value_and_range(field, value, allowed):
     assert field in message and repr(value) in message and allowed in message
 
 
+def test_shooting_needs_a_hidden_transition_layer():
+    with pytest.raises(ValueError, match="transition_hidden=.*at least one hidden layer"):
+        SurviveConfig(transition_hidden=())
+    assert SurviveConfig(planner="greedy", transition_hidden=()).transition_hidden == ()
+
+
 def test_paper_preset_is_one_step_and_forgetful():
     paper = SurviveConfig.paper()
     assert paper.planner == "greedy" and not paper.keep_danger_memory and not paper.normalize

@@ -17,6 +17,11 @@ from survive.models.stacked import StackedMLP
 from survive.models.transition import TransitionModel
 
 
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """1 / (1 + exp(-x)), written with tanh so that large |x| does not overflow."""
+    return 0.5 + 0.5 * np.tanh(0.5 * x)
+
+
 def _folded_layers(
     network: StackedMLP, inputs: Normalizer, outputs: Normalizer | None
 ) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -117,4 +122,4 @@ class ModelSnapshot:
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
-        return 0.5 + 0.5 * np.tanh(0.5 * self.danger_logits(states))  # the sigmoid, without overflow
+        return sigmoid(self.danger_logits(states))
