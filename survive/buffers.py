@@ -2,8 +2,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
 import numpy as np
 import torch
+
+
+class TransitionBatch(NamedTuple):
+    """A minibatch of transitions <s, a, s'>: states (batch, obs_dim) float32, actions (batch,) int64,
+    next_states (batch, obs_dim) float32."""
+
+    states: torch.Tensor
+    actions: torch.Tensor
+    next_states: torch.Tensor
+
+
+class DangerBatch(NamedTuple):
+    """A minibatch of labelled states: states (batch, obs_dim) float32, labels (batch,) float32 in [0, 1]."""
+
+    states: torch.Tensor
+    labels: torch.Tensor
 
 
 class RingBuffer:
@@ -11,15 +30,12 @@ class RingBuffer:
 
     Args:
         capacity: rows kept.
-        shapes: name -> row shape, e.g. {"states": (4,)}; every column is float32 except "actions" (int64).
+        columns: name -> (row shape, dtype), e.g. {"states": ((4,), np.float32)}.
     """
 
-    def __init__(self, capacity: int, shapes: dict[str, tuple[int, ...]]) -> None:
+    def __init__(self, capacity: int, columns: Mapping[str, tuple[tuple[int, ...], Any]]) -> None:
         self.capacity = capacity
-        self.columns = {
-            name: np.zeros((capacity, *shape), dtype=np.int64 if name == "actions" else np.float32)
-            for name, shape in shapes.items()
-        }
+        self.columns = {name: np.zeros((capacity, *shape), dtype=dtype) for name, (shape, dtype) in columns.items()}
         self.cursor = 0  # next row to write
         self.size = 0
 
@@ -45,12 +61,12 @@ class RingBuffer:
         """The filled rows of one column (unordered once the buffer has wrapped)."""
         return self.columns[name][: self.size]
 
-    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
-        """A uniform minibatch with replacement, as tensors: name -> (batch_size, *shape)."""
+    def sample_rows(self, batch_size: int, generator: torch.Generator) -> list[torch.Tensor]:
+        """A uniform minibatch with replacement: one (batch_size, *shape) tensor per column, in column order."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty buffer")
         index = torch.randint(self.size, (batch_size,), generator=generator).numpy()
-        return {name: torch.from_numpy(column[index]) for name, column in self.columns.items()}
+        return [torch.from_numpy(column[index]) for column in self.columns.values()]
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         """The filled rows in insertion order, for saving."""
@@ -58,52 +74,86 @@ class RingBuffer:
         return {name: torch.from_numpy(column[order].copy()) for name, column in self.columns.items()}
 
     def load_state_dict(self, tensors: dict[str, torch.Tensor]) -> None:
+        """Inverse of :meth:`state_dict`; a missing column or a row of the wrong shape raises a ValueError."""
+        missing = sorted(set(self.columns) - set(tensors))
+        if missing:
+            raise ValueError(f"missing columns {missing}")
+        for name, column in self.columns.items():
+            if tuple(tensors[name].shape[1:]) != column.shape[1:]:
+                raise ValueError(
+                    f"column {name!r} has rows of shape {tuple(tensors[name].shape[1:])}, expected {column.shape[1:]}"
+                )
         self.clear()
-        if len(next(iter(tensors.values()))):
-            self.extend(**{name: t.numpy() for name, t in tensors.items()})
+        if len(tensors[next(iter(self.columns))]):
+            self.extend(**{name: tensors[name].numpy() for name in self.columns})
 
 
 class ReplayBuffer(RingBuffer):
     """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M)."""
 
     def __init__(self, capacity: int, obs_dim: int) -> None:
-        super().__init__(capacity, {"states": (obs_dim,), "actions": (), "next_states": (obs_dim,)})
+        super().__init__(
+            capacity,
+            {"states": ((obs_dim,), np.float32), "actions": ((), np.int64), "next_states": ((obs_dim,), np.float32)},
+        )
+
+    def add(self, state: np.ndarray, action: int, next_state: np.ndarray) -> None:
+        """Store one transition: state, next_state (obs_dim,), action an int."""
+        self.extend(states=state[None], actions=np.array([action]), next_states=next_state[None])
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> TransitionBatch:
+        """A uniform minibatch of transitions, with replacement."""
+        return TransitionBatch(*self.sample_rows(batch_size, generator))
 
 
 class DangerMemory:
-    """Labelled states for the danger model: dangerous heads and safe tails, kept apart for balance.
+    """Labelled states for the danger model: dangerous and safe states kept apart, sampled half and half.
+
+    The dangerous states are the head of each failed episode (its last H_r + 1 states, label > 0); the
+    safe ones its tail and the early states of survived episodes (label 0). Balance matters because
+    failures are rare: most of what the agent sees is safe.
 
     Args:
-        capacity: rows kept in each of the head and tail memories.
+        capacity: rows kept in each of the two memories.
         obs_dim: state dimension.
     """
 
     def __init__(self, capacity: int, obs_dim: int) -> None:
-        self.head = RingBuffer(capacity, {"states": (obs_dim,), "labels": ()})
-        self.tail = RingBuffer(capacity, {"states": (obs_dim,), "labels": ()})
+        columns = {"states": ((obs_dim,), np.float32), "labels": ((), np.float32)}
+        self.dangerous = RingBuffer(capacity, columns)
+        self.safe = RingBuffer(capacity, columns)
 
     def add(self, states: np.ndarray, labels: np.ndarray, known: np.ndarray) -> None:
-        """Store one episode's known states: labels > 0 go to the head, labels == 0 to the tail.
+        """Store one episode's known states: labels > 0 are dangerous, labels == 0 safe.
 
         states: (n, obs_dim); labels, known: (n,) as returned by :func:`survive.labels.danger_labels`.
         """
         dangerous, safe = known & (labels > 0), known & (labels == 0)
         if dangerous.any():
-            self.head.extend(states=states[dangerous], labels=labels[dangerous])
+            self.dangerous.extend(states=states[dangerous], labels=labels[dangerous])
         if safe.any():
-            self.tail.extend(states=states[safe], labels=labels[safe])
+            self.safe.extend(states=states[safe], labels=labels[safe])
 
     def clear(self) -> None:
-        self.head.clear()
-        self.tail.clear()
+        self.dangerous.clear()
+        self.safe.clear()
 
     @property
     def ready(self) -> bool:
         """True once both a dangerous and a safe state have been seen."""
-        return len(self.head) > 0 and len(self.tail) > 0
+        return len(self.dangerous) > 0 and len(self.safe) > 0
 
-    def sample(self, batch_size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
-        """A balanced minibatch: (batch_size, obs_dim) states and (batch_size,) labels, half from each."""
+    def labelled(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every stored state and its label, dangerous first: (n, obs_dim), (n,)."""
+        parts = (self.dangerous, self.safe)
+        return (
+            np.concatenate([p.view("states") for p in parts]),
+            np.concatenate([p.view("labels") for p in parts]),
+        )
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> DangerBatch:
+        """A balanced minibatch: half dangerous, half safe."""
         half = batch_size // 2
-        head, tail = self.head.sample(half, generator), self.tail.sample(batch_size - half, generator)
-        return torch.cat([head["states"], tail["states"]]), torch.cat([head["labels"], tail["labels"]])
+        dangerous = self.dangerous.sample_rows(half, generator)
+        safe = self.safe.sample_rows(batch_size - half, generator)
+        return DangerBatch(*(torch.cat([d, s]) for d, s in zip(dangerous, safe)))

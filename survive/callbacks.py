@@ -1,4 +1,17 @@
-"""Callbacks in Stable-Baselines3's style: ``on_step`` returning False stops ``learn``."""
+"""Callbacks in Stable-Baselines3's style: ``on_step`` returning False stops ``learn``.
+
+After every environment step a callback's ``locals`` is a dict with SB3's keys, documented here rather
+than the loop's local variables, so that renaming a variable in ``learn`` breaks no callback. Survive
+steps one env, so every value holds one entry:
+
+- ``new_obs``: (1, obs_dim) float32, the observation the step returned;
+- ``actions``: (1,) int64, the action taken;
+- ``rewards``: (1,) float, the env's reward (Survive does not learn from it);
+- ``dones``: (1,) bool, terminated or truncated;
+- ``terminated``, ``truncated``: (1,) bool, kept apart as Gymnasium does (only ``terminated`` is failure);
+- ``infos``: a list of one info dict (``info["episode"]`` where the env is wrapped in
+  ``gymnasium.wrappers.RecordEpisodeStatistics``, as SB3's Monitor writes it).
+"""
 
 from __future__ import annotations
 
@@ -14,7 +27,8 @@ class BaseCallback:
     """Hooks called by :meth:`survive.Survive.learn`; override ``_on_step`` (and the others if needed).
 
     Attributes: ``model`` (the agent), ``n_calls`` (steps seen by this callback), ``num_timesteps``
-    (the agent's step count), ``locals`` (the loop's variables at the last step).
+    (the agent's step count), ``locals`` (``{"total_timesteps": n}`` at the start of training, then the
+    step's dict described in this module's docstring).
     """
 
     def __init__(self, verbose: int = 0) -> None:
@@ -77,6 +91,28 @@ class CallbackList(BaseCallback):
     def _on_training_end(self) -> None:
         for callback in self.callbacks:
             callback.on_training_end()
+
+
+class ProgressBarCallback(BaseCallback):
+    """A tqdm progress bar over the steps of one ``learn`` call, with episodes and failures so far."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._bar: Any = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self._bar = tqdm(total=self.locals["total_timesteps"], unit="step", desc="Survive")
+
+    def _on_step(self) -> bool:
+        self._bar.update(1)
+        if self.locals["dones"][0]:
+            self._bar.set_postfix(episodes=self.model.episodes, failures=self.model.failures, refresh=False)
+        return True
+
+    def _on_training_end(self) -> None:
+        self._bar.close()
 
 
 class FunctionCallback(BaseCallback):

@@ -6,6 +6,8 @@ import csv
 from pathlib import Path
 from typing import Any
 
+from survive._format import csv_cell
+
 EPISODE_FIELDS = (
     "timesteps",
     "episode",
@@ -37,38 +39,35 @@ class EpisodeLogger:
             if not self.csv_path.exists():
                 with self.csv_path.open("w", newline="") as f:
                     csv.writer(f).writerow(EPISODE_FIELDS)
+
+    def _tensorboard(self) -> Any:
+        """The TensorBoard writer, opened on first use (None when TensorBoard is not installed)."""
+        if self._writer is None and self.log_dir is not None:
             try:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError:  # TensorBoard is optional; the CSV holds the same numbers
-                pass
-            else:
-                self._writer = SummaryWriter(str(self.log_dir))
+                return None
+            self._writer = SummaryWriter(str(self.log_dir))
+        return self._writer
 
     def record(self, **row: Any) -> None:
         self.records.append(row)
         if self.log_dir is None:
             return
         with self.csv_path.open("a", newline="") as f:
-            csv.writer(f).writerow([_cell(row.get(k)) for k in EPISODE_FIELDS])
-        if self._writer is not None:
+            csv.writer(f).writerow([csv_cell(row.get(k)) for k in EPISODE_FIELDS])
+        writer = self._tensorboard()
+        if writer is not None:
             step = row["timesteps"]
-            self._writer.add_scalar("charts/episode_length", row["length"], step)
-            self._writer.add_scalar("charts/failures", row["failures"], step)
-            self._writer.add_scalar("charts/epsilon", row["epsilon"], step)
+            writer.add_scalar("charts/episode_length", row["length"], step)
+            writer.add_scalar("charts/failures", row["failures"], step)
+            writer.add_scalar("charts/epsilon", row["epsilon"], step)
             for loss in ("transition_loss", "danger_loss"):
                 if row.get(loss) is not None:
-                    self._writer.add_scalar(f"losses/{loss}", row[loss], step)
-            self._writer.flush()
+                    writer.add_scalar(f"losses/{loss}", row[loss], step)
 
-    def close(self) -> None:
+    def flush(self) -> None:
+        """Write out and close the TensorBoard file (called by ``learn`` as it returns; a later record reopens it)."""
         if self._writer is not None:
             self._writer.close()
             self._writer = None
-
-
-def _cell(value: Any) -> Any:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return f"{value:.6g}"
-    return int(value) if isinstance(value, bool) else value

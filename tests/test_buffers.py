@@ -6,7 +6,7 @@ from survive.buffers import DangerMemory, ReplayBuffer, RingBuffer
 
 
 def test_ring_buffer_overwrites_oldest_and_keeps_order_in_state_dict():
-    buffer = RingBuffer(4, {"states": (2,), "labels": ()})
+    buffer = RingBuffer(4, {"states": ((2,), np.float32), "labels": ((), np.float32)})
     for start in (0, 3):
         rows = np.arange(start, start + 3, dtype=np.float32)
         buffer.extend(states=np.stack([rows, rows], axis=1), labels=rows)
@@ -15,7 +15,7 @@ def test_ring_buffer_overwrites_oldest_and_keeps_order_in_state_dict():
 
 
 def test_ring_buffer_batch_larger_than_capacity_keeps_newest():
-    buffer = RingBuffer(3, {"labels": ()})
+    buffer = RingBuffer(3, {"labels": ((), np.float32)})
     buffer.extend(labels=np.arange(10, dtype=np.float32))
     np.testing.assert_array_equal(np.sort(buffer.view("labels")), [7, 8, 9])
 
@@ -37,16 +37,18 @@ def test_sample_is_reproducible_and_rejects_empty():
     buffer.extend(states=np.arange(20.0).reshape(10, 2), actions=np.arange(10), next_states=np.zeros((10, 2)))
     a = buffer.sample(8, torch.Generator().manual_seed(1))
     b = buffer.sample(8, torch.Generator().manual_seed(1))
-    assert torch.equal(a["actions"], b["actions"]) and a["states"].shape == (8, 2)
+    assert torch.equal(a.actions, b.actions) and a.states.shape == (8, 2) and a.actions.dtype == torch.int64
 
 
-def test_danger_memory_splits_head_and_tail_and_samples_balanced():
+def test_danger_memory_splits_dangerous_and_safe_and_samples_balanced():
     memory = DangerMemory(100, 1)
     states = np.arange(10, dtype=np.float32)[:, None]
     labels = np.array([0, 0, 0, 0, 0, 0, 0, 0.5, 0.7, 1.0], dtype=np.float32)
     known = np.array([True] * 9 + [False])  # the last state unknown: stored nowhere
     memory.add(states, labels, known)
-    assert (len(memory.head), len(memory.tail)) == (2, 7)
+    assert (len(memory.dangerous), len(memory.safe)) == (2, 7)
+    all_states, all_labels = memory.labelled()
+    assert all_states[:2, 0].tolist() == [7.0, 8.0] and np.allclose(all_labels, [0.5, 0.7] + [0.0] * 7)
     batch_states, batch_labels = memory.sample(10, torch.Generator().manual_seed(0))
     assert (batch_labels[:5] > 0).all() and (batch_labels[5:] == 0).all()
     assert set(batch_states[:5, 0].tolist()) <= {7.0, 8.0}
