@@ -13,12 +13,14 @@ import inspect
 import math
 from dataclasses import dataclass
 from functools import cache
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
-Planner = Literal["greedy", "shooting"]
-PLANNERS: tuple[str, ...] = ("greedy", "shooting")
+Planner = Literal["greedy", "shooting", "cem"]
+PLANNERS: tuple[str, ...] = get_args(Planner)
 PlanScore = Literal["max", "mean"]
-PLAN_SCORES: tuple[str, ...] = ("max", "mean")
+PLAN_SCORES: tuple[str, ...] = get_args(PlanScore)
+PRESETS: tuple[str, ...] = ("default", "paper")
+"""Names accepted by :meth:`SurviveConfig.preset` (and the CLI's ``--preset``)."""
 
 
 @dataclass(frozen=True)
@@ -34,22 +36,43 @@ class SurviveConfig:
     planner: Planner = "shooting"
     """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);
     'shooting' scores random action sequences through the models by their worst predicted danger
-    and takes the first action of the safest."""
+    and takes the first action of the safest; 'cem' refines the sequences' per-step action
+    distributions over plan_iterations rounds (the cross-entropy method)."""
 
     plan_horizon: int = 30
-    """Steps each sampled action sequence is rolled out through the transition models ('shooting')."""
+    """Steps each sampled action sequence is rolled out through the transition models ('shooting', 'cem')."""
 
     plan_sequences: int = 64
-    """Action sequences sampled per decision ('shooting')."""
+    """Action sequences sampled per decision ('shooting'), or per round ('cem')."""
+
+    plan_iterations: int = 3
+    """Rounds of refinement per decision ('cem')."""
+
+    plan_elites: int = 8
+    """Safest sequences of a round that the next round's distributions move towards ('cem')."""
+
+    plan_smoothing: float = 0.7
+    """Fraction of the way each round's distributions move towards the elites' frequencies ('cem')."""
 
     plan_score: PlanScore = "max"
-    """How a sequence is scored ('shooting'): 'max', its worst predicted danger; 'mean', its mean danger."""
+    """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger."""
+
+    plan_discount: float = 1.0
+    """Weight discount**t of the danger predicted t steps ahead: below 1, a far, uncertain failure
+    counts less than a near one, and of two failing sequences the later failure is preferred."""
 
     plan_persistence: float = 0.7
-    """Probability that a sampled action repeats the previous one in a sequence ('shooting')."""
+    """Probability that a sampled action repeats the previous one in a sequence."""
+
+    plan_greedy_rollouts: bool = False
+    """Also score, for each first action, the sequence that follows the paper's one-step rule through
+    the models afterwards ('shooting', 'cem'): a closed-loop candidate that can survive a long horizon
+    where random open-loop sequences cannot, so a decision made from scratch sees which first action
+    keeps the system alive."""
 
     plan_warm_start: bool = True
-    """Keep the last step's best plan, shifted by one step, among the candidates ('shooting')."""
+    """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
+    is passed back, and always in training)."""
 
     epsilon_start: float = 0.1
     """Probability of a uniformly random action at the first training step."""
@@ -111,6 +134,10 @@ class SurviveConfig:
             _fail("plan_score", self.plan_score, f"one of {', '.join(map(repr, PLAN_SCORES))}")
         _check_int(self, "plan_horizon", 1)
         _check_int(self, "plan_sequences", 1)
+        _check_int(self, "plan_iterations", 1)
+        _check_int(self, "plan_elites", 1)
+        _check_real(self, "plan_smoothing", 0.0, 1.0, open_low=True)
+        _check_real(self, "plan_discount", 0.0, 1.0, open_low=True)
         _check_real(self, "plan_persistence", 0.0, 1.0, open_high=True)
         _check_real(self, "epsilon_start", 0.0, 1.0)
         _check_real(self, "epsilon_end", 0.0, 1.0)
@@ -119,21 +146,21 @@ class SurviveConfig:
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
-        if self.planner == "shooting" and not self.transition_hidden:
+        if self.planner != "greedy" and not self.transition_hidden:
             _fail(
                 "transition_hidden",
                 (),
-                "at least one hidden layer with planner='shooting' (its fast rollouts need one)",
+                f"at least one hidden layer with planner={self.planner!r} (its fast rollouts need one)",
             )
         _check_real(self, "transition_lr", 0.0, 1.0, open_low=True)
         _check_real(self, "danger_lr", 0.0, 1.0, open_low=True)
-        for name in ("transition_batch_size", "danger_batch_size", "buffer_size"):
+        for name in ("transition_batch_size", "buffer_size"):
             _check_int(self, name, 1)
         _check_int(self, "danger_batch_size", 2)
         _check_int(self, "transition_gradient_steps", 0)
         _check_int(self, "danger_gradient_steps", 0)
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
-        for name in ("keep_danger_memory", "normalize", "plan_warm_start", "danger_bootstrap"):
+        for name in ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "True or False")
         _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
@@ -154,6 +181,13 @@ class SurviveConfig:
         )
         literal.update(overrides)
         return cls(**literal)
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> SurviveConfig:
+        """A named starting point: ``"default"`` (the measured defaults) or ``"paper"`` (:meth:`paper`)."""
+        if name not in PRESETS:
+            raise ValueError(f"unknown preset {name!r}: expected one of {', '.join(map(repr, PRESETS))}")
+        return cls.paper(**overrides) if name == "paper" else cls(**overrides)
 
     def replace(self, **changes: Any) -> SurviveConfig:
         """A copy with some fields changed (validated like a new config)."""

@@ -1,65 +1,55 @@
 """Choosing the least dangerous action through the models (paper Algorithm 1, inner loop).
 
-Two planners share one rule, "take the action whose predicted future is least dangerous":
-- greedy: the danger of each action's predicted next state (the paper's one-step rule);
-- shooting: random action sequences rolled out through the transition models, each scored by the
-  worst danger along it; the first action of the safest sequence is taken. Seeing a failure coming
-  several steps ahead is what makes the agent reliable (measured in benchmarks/results/tuning_exploration.json).
+Every planner follows one rule, "take the action whose predicted future is least dangerous", and one
+contract: ``plan(models, states, rng, previous) -> (actions, plans)``, where ``plans`` (batch,
+plan_length) int64 is what :meth:`survive.Survive.predict` hands back as its state, and ``previous`` is
+that state from the previous step (or None). Planners are built once from the config
+(:func:`make_planner`) and hold no state of their own: the warm start travels in ``plans``.
 
-Scores are compared as danger logits: the sigmoid is monotonic, so the choice is the same, and the
-logits stay distinguishable where the sigmoid saturates.
+- :class:`GreedyPlanner`: the danger of each action's predicted next state (the paper's one-step rule).
+- :class:`ShootingPlanner`: random action sequences rolled out through the transition models, each
+  scored by the (discounted) worst danger along it; the first action of the safest sequence is taken.
+- :class:`CEMPlanner`: the cross-entropy method over per-step categorical action distributions, refined
+  over a few iterations towards the safest sequences (PETS, mbrl-lib's ``TrajectoryOptimizer``), so that
+  one decision finds a good plan from scratch instead of relying on the warm start.
+
+Dangers are compared in log space (log D, discounted): the ordering is that of D, and it stays
+distinguishable where the sigmoid saturates.
 """
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
-from survive.models.snapshot import ModelSnapshot, sigmoid
+from survive.config import SurviveConfig
 
 TIE_TOLERANCE = 1e-6
 """Scores this close to the best count as ties, broken at random (float noise is no preference)."""
 
 
-def greedy_scores(models: ModelSnapshot, states: np.ndarray) -> np.ndarray:
-    """Danger logit of each action's predicted next state: (batch, obs_dim) -> (batch, n_actions)."""
-    next_states = models.next_states_all(states)  # (n_actions, batch, obs_dim)
-    n_actions, batch, obs_dim = next_states.shape
-    return models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch).T
+class Dynamics(Protocol):
+    """What a planner needs of the models (:class:`survive.models.snapshot.ModelSnapshot` provides it)."""
+
+    n_actions: int
+
+    def next_states_all(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
+        ...
+
+    def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim), (batch, horizon) int -> (horizon, batch, obs_dim): the states visited."""
+        ...
+
+    def danger_logits(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
+        ...
 
 
-def sequence_scores(models: ModelSnapshot, states: np.ndarray, sequences: np.ndarray, score: str = "max") -> np.ndarray:
-    """How dangerous each action sequence is from its state: the worst danger along it ('max', as a
-    logit) or its mean danger ('mean', which accepts a brief rise in danger for a lasting fall).
-
-    states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int -> (batch, n_sequences).
-    """
-    batch, n_sequences, horizon = sequences.shape
-    # row b * n_sequences + k follows sequence k from state b
-    visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
-    logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
-    if score == "mean":
-        return sigmoid(logits).mean(axis=0)
-    return logits.max(axis=0)
-
-
-def sample_sequences(
-    rng: np.random.Generator, batch: int, n_sequences: int, horizon: int, n_actions: int, persistence: float
-) -> np.ndarray:
-    """Random action sequences, (batch, n_sequences, horizon) int64.
-
-    Each action repeats the one before with probability ``persistence`` (else it is drawn uniformly),
-    so sequences also contain the sustained pushes that uniform noise almost never produces.
-    """
-    sequences = rng.integers(n_actions, size=(batch, n_sequences, horizon))
-    if persistence > 0:
-        fresh = rng.random(sequences.shape) >= persistence
-        fresh[..., 0] = True
-        source = np.maximum.accumulate(np.where(fresh, np.arange(horizon), 0), axis=2)
-        sequences = np.take_along_axis(sequences, source, axis=2)
-    # every first action is tried at least once, so no action is ruled out by sampling alone
-    shown = min(n_actions, n_sequences)
-    sequences[:, :shown, 0] = np.arange(shown)
-    return sequences
+def log_danger(logits: np.ndarray) -> np.ndarray:
+    """log sigmoid(logits), computed without overflow: log D in (-inf, 0]."""
+    return -np.logaddexp(0.0, -logits)
 
 
 def pick_least(scores: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -69,30 +59,208 @@ def pick_least(scores: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return noise.argmax(axis=1)
 
 
-def least_dangerous_actions(
-    models: ModelSnapshot,
-    states: np.ndarray,
-    planner: str,
-    plan_horizon: int,
-    plan_sequences: int,
-    rng: np.random.Generator,
-    persistence: float = 0.0,
-    previous_plans: np.ndarray | None = None,
-    score: str = "max",
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """The planner's action for each state, and the plan it came from.
+def sequence_scores(
+    models: Dynamics, states: np.ndarray, sequences: np.ndarray, score: str = "max", discount: float = 1.0
+) -> np.ndarray:
+    """How dangerous each action sequence is from its state (lower is safer).
 
-    states: (batch, obs_dim) float32; previous_plans: (batch, plan_horizon) int, the plans returned
-    for the previous step, or None. A previous plan, shifted by one step, competes with the fresh
-    samples (model-predictive control's warm start), so a good plan found once is not lost to sampling.
-    Returns actions (batch,) int64 and plans (batch, plan_horizon) int64 (None for 'greedy').
+    'max': the worst discounted danger along it, log(discount**t * D_t) maximized over t, so of two
+    sequences that both fail the later failure is preferred; 'mean': its mean discounted danger, which
+    accepts a brief rise in danger for a lasting fall.
+    states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int -> (batch, n_sequences).
     """
-    if planner == "greedy":
-        return pick_least(greedy_scores(models, states), rng), None
+    batch, n_sequences, horizon = sequences.shape
+    # row b * n_sequences + k follows sequence k from state b
+    visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
+    logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
+    steps = np.arange(horizon, dtype=np.float64)[:, None, None]
+    if score == "mean":
+        return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
+    return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
+
+
+def sample_sequences(rng: np.random.Generator, probs: np.ndarray, n_sequences: int, persistence: float) -> np.ndarray:
+    """Action sequences drawn step by step from ``probs``: (batch, horizon, n_actions) -> (batch, n_sequences, horizon).
+
+    Each action repeats the one before with probability ``persistence`` (else it is drawn from that
+    step's distribution), so sequences also contain the sustained pushes that independent draws almost
+    never produce. Every first action is tried at least once, so none is ruled out by sampling alone.
+    """
+    batch, horizon, n_actions = probs.shape
+    cumulative = np.cumsum(probs, axis=2)[:, None]  # (batch, 1, horizon, n_actions)
+    draws = rng.random((batch, n_sequences, horizon, 1))
+    sequences = np.minimum((draws > cumulative).sum(axis=3), n_actions - 1)
+    if persistence > 0:
+        fresh = rng.random(sequences.shape) >= persistence
+        fresh[..., 0] = True
+        source = np.maximum.accumulate(np.where(fresh, np.arange(horizon), 0), axis=2)
+        sequences = np.take_along_axis(sequences, source, axis=2)
+    shown = min(n_actions, n_sequences)
+    sequences[:, :shown, 0] = np.arange(shown)
+    return sequences
+
+
+def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> np.ndarray:
+    """Closed-loop sequences: each first action, then the paper's one-step rule at every predicted state.
+
+    Open-loop random sequences rarely keep a fast unstable system alive for a long horizon, so their
+    scores all saturate at "fails"; these follow a feedback rule through the models, so they can survive
+    the horizon and tell the first actions apart (a rollout algorithm with the greedy rule as its base
+    policy). states: (batch, obs_dim) -> (batch, n_actions, horizon) int64.
+    """
     batch, n_actions = len(states), models.n_actions
-    sequences = sample_sequences(rng, batch, plan_sequences, plan_horizon, n_actions, persistence)
-    if previous_plans is not None and plan_sequences > n_actions:
-        sequences[:, -1, :-1] = previous_plans[:, 1:]
-    best = pick_least(sequence_scores(models, states, sequences, score), rng)
-    plans = sequences[np.arange(batch), best]
-    return plans[:, 0], plans
+    rows = np.arange(batch * n_actions)
+    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
+    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
+    x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
+    for step in range(1, horizon):
+        following = models.next_states_all(x)  # (n_actions, rows, obs_dim)
+        logits = models.danger_logits(following.reshape(-1, x.shape[1])).reshape(n_actions, -1)
+        sequences[:, step] = logits.argmin(axis=0)
+        x = following[sequences[:, step], rows]
+    return sequences.reshape(batch, n_actions, horizon)
+
+
+def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:
+    """Uniform per-step action distributions: (batch, horizon, n_actions)."""
+    return np.full((batch, horizon, n_actions), 1.0 / n_actions)
+
+
+class GreedyPlanner:
+    """The paper's rule: the action whose predicted next state is least dangerous. Plans are (batch, 1)."""
+
+    plan_length = 1
+
+    def plan(
+        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        next_states = models.next_states_all(states)  # (n_actions, batch, obs_dim)
+        n_actions, batch, obs_dim = next_states.shape
+        scores = models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch).T
+        actions = pick_least(scores, rng)
+        return actions, actions[:, None]
+
+
+class ShootingPlanner:
+    """Random shooting: ``sequences`` random sequences of ``horizon`` steps, the safest one's first action.
+
+    With ``warm_start``, the previous plan shifted by one step competes with the fresh samples
+    (model-predictive control's warm start), so a good plan found once is not lost to sampling. With
+    ``greedy_rollouts``, the closed-loop :func:`greedy_continuations` compete too.
+    """
+
+    def __init__(
+        self,
+        horizon: int,
+        sequences: int,
+        persistence: float = 0.0,
+        score: str = "max",
+        discount: float = 1.0,
+        warm_start: bool = True,
+        greedy_rollouts: bool = False,
+    ) -> None:
+        self.plan_length, self.sequences, self.persistence = horizon, sequences, persistence
+        self.score, self.discount, self.warm_start = score, discount, warm_start
+        self.greedy_rollouts = greedy_rollouts
+
+    def candidates(
+        self, models: Dynamics, states: np.ndarray, probs: np.ndarray, rng: np.random.Generator, greedy: bool
+    ) -> np.ndarray:
+        """Sequences sampled from ``probs``, after the greedy continuations if ``greedy``: (batch, n, horizon)."""
+        sampled = sample_sequences(rng, probs, self.sequences, self.persistence)
+        if not greedy:
+            return sampled
+        return np.concatenate([greedy_continuations(models, states, self.plan_length), sampled], axis=1)
+
+    def plan(
+        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        batch, n_actions = len(states), models.n_actions
+        probs = uniform(batch, self.plan_length, n_actions)
+        candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts)
+        if previous is not None and self.warm_start and self.sequences > n_actions:
+            candidates[:, -1, :-1] = previous[:, 1:]
+        scores = sequence_scores(models, states, candidates, self.score, self.discount)
+        plans = candidates[np.arange(batch), pick_least(scores, rng)]
+        return plans[:, 0], plans
+
+
+class CEMPlanner(ShootingPlanner):
+    """The cross-entropy method for discrete actions.
+
+    Each of ``iterations`` rounds samples ``sequences`` sequences from per-step categorical
+    distributions, keeps the ``elites`` safest, and moves the distributions a fraction ``smoothing``
+    towards the elites' action frequencies; the safest sequence seen in any round is the plan (it is
+    also carried into the next round, so a round never loses the best so far). The first round samples
+    uniformly, or around the shifted previous plan when one is given (``warm_start``).
+    """
+
+    def __init__(
+        self,
+        horizon: int,
+        sequences: int,
+        iterations: int,
+        elites: int,
+        smoothing: float = 0.7,
+        persistence: float = 0.0,
+        score: str = "max",
+        discount: float = 1.0,
+        warm_start: bool = True,
+        greedy_rollouts: bool = False,
+    ) -> None:
+        super().__init__(horizon, sequences, persistence, score, discount, warm_start, greedy_rollouts)
+        self.iterations, self.elites, self.smoothing = iterations, min(elites, sequences), smoothing
+
+    def plan(
+        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        batch, n_actions, horizon = len(states), models.n_actions, self.plan_length
+        rows = np.arange(batch)
+        probs = uniform(batch, horizon, n_actions)
+        best = None
+        if previous is not None and self.warm_start:
+            best = np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
+        for iteration in range(self.iterations):
+            candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts and iteration == 0)
+            if best is not None:
+                candidates[:, -1] = best  # elitism: the best so far competes in every round
+            scores = sequence_scores(models, states, candidates, self.score, self.discount)
+            best = candidates[rows, pick_least(scores, rng)]
+            elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]  # (batch, elites)
+            chosen = np.take_along_axis(candidates, elite[..., None], axis=1)  # (batch, elites, horizon)
+            frequencies = (chosen[..., None] == np.arange(n_actions)).mean(axis=1)  # (batch, horizon, n_actions)
+            probs = (1 - self.smoothing) * probs + self.smoothing * frequencies
+        assert best is not None
+        return best[:, 0], best
+
+
+Planner = GreedyPlanner | ShootingPlanner | CEMPlanner
+
+
+def make_planner(config: SurviveConfig) -> Planner:
+    """The planner that ``config.planner`` names, with the config's sizes."""
+    c = config
+    if c.planner == "greedy":
+        return GreedyPlanner()
+    if c.planner == "shooting":
+        return ShootingPlanner(
+            c.plan_horizon,
+            c.plan_sequences,
+            c.plan_persistence,
+            c.plan_score,
+            c.plan_discount,
+            c.plan_warm_start,
+            c.plan_greedy_rollouts,
+        )
+    return CEMPlanner(
+        c.plan_horizon,
+        c.plan_sequences,
+        c.plan_iterations,
+        c.plan_elites,
+        c.plan_smoothing,
+        c.plan_persistence,
+        c.plan_score,
+        c.plan_discount,
+        c.plan_warm_start,
+        c.plan_greedy_rollouts,
+    )

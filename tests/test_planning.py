@@ -1,6 +1,19 @@
 import numpy as np
+import pytest
 
-from survive.planning import least_dangerous_actions, pick_least, sample_sequences
+from survive.config import SurviveConfig
+from survive.planning import (
+    CEMPlanner,
+    Dynamics,
+    GreedyPlanner,
+    ShootingPlanner,
+    greedy_continuations,
+    make_planner,
+    pick_least,
+    sample_sequences,
+    sequence_scores,
+    uniform,
+)
 
 
 class LineWorld:
@@ -19,6 +32,25 @@ class LineWorld:
         return np.maximum(states[:, 0], 0.0)
 
 
+class Corridor(LineWorld):
+    """Safe only at 0 and 1: from 0, the one safe plan alternates right and left."""
+
+    def danger_logits(self, states):
+        return np.where((states[:, 0] < -0.5) | (states[:, 0] > 1.5), 10.0, -10.0)
+
+
+PLANNERS = [
+    GreedyPlanner(),
+    ShootingPlanner(horizon=3, sequences=16),
+    CEMPlanner(horizon=3, sequences=16, iterations=2, elites=4),
+]
+
+
+def test_models_satisfy_the_protocol():
+    model: Dynamics = LineWorld()  # a structural type: the fake needs no base class
+    assert model.n_actions == 2
+
+
 def test_pick_least_breaks_ties_at_random():
     rng = np.random.default_rng(0)
     picks = [pick_least(np.array([[0.3, 0.1, 0.1, 0.5]]), rng)[0] for _ in range(200)]
@@ -26,21 +58,19 @@ def test_pick_least_breaks_ties_at_random():
     assert pick_least(np.array([[2.0, 1.0], [0.0, 1.0]]), rng).tolist() == [1, 0]
 
 
-def test_both_planners_move_away_from_danger():
+@pytest.mark.parametrize("planner", PLANNERS, ids=lambda p: type(p).__name__)
+def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
     states = np.array([[2.0], [5.0]], dtype=np.float32)
-    rng = np.random.default_rng(1)
-    for planner in ("greedy", "shooting"):
-        actions, _ = least_dangerous_actions(LineWorld(), states, planner, 3, 16, rng)
-        assert actions.tolist() == [0, 0], planner
+    actions, plans = planner.plan(LineWorld(), states, np.random.default_rng(1))
+    assert actions.tolist() == [0, 0]
+    assert plans.shape == (2, planner.plan_length) and plans.dtype == np.int64
+    assert (plans[:, 0] == actions).all()
 
 
-def test_shooting_tries_every_first_action_even_with_one_sequence():
+def test_shooting_tries_every_first_action_even_with_two_sequences():
     states = np.array([[3.0]], dtype=np.float32)
-    # with two sequences, both first actions are forced in; the safe one must win
-    actions = {
-        int(least_dangerous_actions(LineWorld(), states, "shooting", 1, 2, np.random.default_rng(s))[0][0])
-        for s in range(10)
-    }
+    planner = ShootingPlanner(horizon=1, sequences=2)
+    actions = {int(planner.plan(LineWorld(), states, np.random.default_rng(s))[0][0]) for s in range(10)}
     assert actions == {0}
 
 
@@ -48,14 +78,96 @@ def test_warm_start_keeps_a_good_plan():
     # one sequence besides the forced first actions: the shifted previous plan must be among them
     states = np.array([[0.5]], dtype=np.float32)
     previous = np.zeros((1, 4), dtype=np.int64)  # all-left: the safest plan
-    _, plans = least_dangerous_actions(LineWorld(), states, "shooting", 4, 3, np.random.default_rng(0), 0.0, previous)
-    assert plans[0, :3].tolist() == [0, 0, 0]
+    for warm in (ShootingPlanner(4, 3), CEMPlanner(4, 3, iterations=1, elites=1)):
+        _, plans = warm.plan(LineWorld(), states, np.random.default_rng(0), previous)
+        assert plans[0, :3].tolist() == [0, 0, 0], type(warm).__name__
+    # without the warm start, three random sequences almost never find all-left
+    cold = ShootingPlanner(4, 3, warm_start=False)
+    found = [cold.plan(LineWorld(), states, np.random.default_rng(s), previous)[1][0, :3].tolist() for s in range(20)]
+    assert found.count([0, 0, 0]) < 20
 
 
-def test_persistent_sequences_repeat_actions():
+def test_cem_refines_towards_a_plan_that_random_sampling_misses():
+    # staying inside the corridor for 8 steps needs the one alternating plan of 256; discounting makes
+    # a later failure score better, which is what lets the rounds climb towards it
+    states = np.zeros((1, 1), dtype=np.float32)
+    safe = lambda plan: sequence_scores(Corridor(), states, plan[None, None])[0, 0] < -5  # noqa: E731
+    # the same number of rollouts for both: 4 rounds of 32 against 128 at once
+    shooting = ShootingPlanner(horizon=8, sequences=128, discount=0.9, warm_start=False)
+    cem = CEMPlanner(horizon=8, sequences=32, iterations=4, elites=4, smoothing=0.7, discount=0.9, warm_start=False)
+    found = {
+        name: sum(safe(planner.plan(Corridor(), states, np.random.default_rng(s))[1][0]) for s in range(20))
+        for name, planner in (("shooting", shooting), ("cem", cem))
+    }
+    assert found["cem"] >= 15 > found["shooting"], found
+
+
+def test_discount_prefers_the_later_failure():
+    states = np.zeros((1, 1), dtype=np.float32)
+    # both sequences reach x = 3 (the same worst danger): the first after 3 steps, the second after 5
+    sequences = np.array([[[1, 1, 1, 0, 0, 0, 0], [0, 1, 1, 1, 1, 0, 0]]])
+    flat = sequence_scores(LineWorld(), states, sequences, "max", discount=1.0)
+    discounted = sequence_scores(LineWorld(), states, sequences, "max", discount=0.8)
+    assert flat[0, 0] == pytest.approx(flat[0, 1])
+    assert discounted[0, 1] < discounted[0, 0]
+
+
+def test_persistent_sequences_repeat_actions_and_follow_the_distribution():
     rng = np.random.default_rng(0)
-    plain = sample_sequences(rng, 1, 500, 20, 2, 0.0)
-    sticky = sample_sequences(rng, 1, 500, 20, 2, 0.9)
+    plain = sample_sequences(rng, uniform(1, 20, 2), 500, 0.0)
+    sticky = sample_sequences(rng, uniform(1, 20, 2), 500, 0.9)
     switches = lambda s: (np.diff(s, axis=2) != 0).mean()  # noqa: E731
     assert switches(sticky) < 0.1 < 0.4 < switches(plain)
     assert sticky[0, :2, 0].tolist() == [0, 1]
+    skewed = np.tile([0.1, 0.0, 0.9], (1, 20, 1))
+    draws = sample_sequences(rng, skewed, 1000, 0.0)[:, 3:]  # past the forced first actions
+    assert (draws != 1).all() and 0.85 < (draws == 2).mean() < 0.95
+
+
+def test_make_planner_follows_the_config():
+    assert isinstance(make_planner(SurviveConfig(planner="greedy")), GreedyPlanner)
+    cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4, plan_horizon=7))
+    assert isinstance(cem, CEMPlanner) and cem.iterations == 4 and cem.plan_length == 7
+    shooting = make_planner(SurviveConfig(planner="shooting", plan_discount=0.9, plan_warm_start=False))
+    assert type(shooting) is ShootingPlanner and shooting.discount == 0.9 and not shooting.warm_start
+
+
+class Pendulum(LineWorld):
+    """Unstable: the state runs away unless pushed back every step (x' = 2x -/+ 1); safe within |x| < 2."""
+
+    def next_states_all(self, states):
+        return np.stack([2 * states - 1.0, 2 * states + 1.0])
+
+    def rollout(self, states, actions):
+        x, visited = states.astype(np.float32), []
+        for step in range(actions.shape[1]):
+            x = 2 * x + np.where(actions[:, step : step + 1] == 1, 1.0, -1.0)
+            visited.append(x)
+        return np.stack(visited)
+
+    def danger_logits(self, states):
+        return 5.0 * (np.abs(states[:, 0]) - 2.0)  # graded: below 0 (D < 0.5) inside |x| < 2
+
+
+def survived(scores):
+    return scores < np.log(0.5)  # no state along the sequence reached D = 0.5
+
+
+def test_greedy_continuations_follow_the_one_step_rule_after_each_first_action():
+    states = np.array([[0.5]], dtype=np.float32)
+    sequences = greedy_continuations(Pendulum(), states, 6)
+    assert sequences.shape == (1, 2, 6) and sequences[0, :, 0].tolist() == [0, 1]
+    # after pushing left from 0.5 (to 0) or right (to 2: already lost), each step pushes back towards 0
+    assert survived(sequence_scores(Pendulum(), states, sequences)[0]).tolist() == [True, False]
+
+
+def test_greedy_rollouts_find_the_plan_that_random_sequences_miss():
+    # balancing for 12 steps needs the right push at every step: 1 random sequence in 4,096 does it
+    states = np.array([[0.4]], dtype=np.float32)
+    plain = ShootingPlanner(horizon=12, sequences=16, warm_start=False)
+    closed = ShootingPlanner(horizon=12, sequences=16, warm_start=False, greedy_rollouts=True)
+    survives = lambda planner, s: survived(  # noqa: E731
+        sequence_scores(Pendulum(), states, planner.plan(Pendulum(), states, np.random.default_rng(s))[1][:, None])
+    )[0, 0]
+    assert sum(survives(closed, s) for s in range(10)) == 10
+    assert sum(survives(plain, s) for s in range(10)) <= 1

@@ -85,10 +85,6 @@ class ModelSnapshot:
             deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
         return states[None] + deltas
 
-    def next_states(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """(batch, obs_dim), (batch,) int -> (batch, obs_dim)."""
-        return self.next_states_all(states)[actions, np.arange(len(states))]
-
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Follow each row's action sequence through the models.
 
