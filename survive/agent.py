@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import numbers
 import time
+import zlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -12,14 +15,18 @@ import numpy as np
 import torch
 
 from survive.buffers import DangerMemory, ReplayBuffer
-from survive.callbacks import BaseCallback, as_callback
+from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback
 from survive.config import SurviveConfig
 from survive.envs import check_observations, check_spaces, make_env
 from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
 from survive.models import DangerModel, TransitionModel
 from survive.models.snapshot import ModelSnapshot
-from survive.planning import least_dangerous_actions
+from survive.planning import make_planner
+
+DEFAULT_TORCH_THREADS = 1
+"""Threads PyTorch may use while Survive trains. Its networks are tiny: extra threads only add
+synchronization, which costs 8-20x when anything else runs on the machine (benchmarks/README.md)."""
 
 
 class Survive:
@@ -27,53 +34,98 @@ class Survive:
 
     Args:
         env: an env id such as ``"CartPole-v1"`` or a ``gymnasium.Env`` (flat Box observations,
-            Discrete actions). May be None only when loading an agent to predict with.
+            Discrete actions). To build an agent without an env (to predict with, or to load into), use
+            :meth:`from_spaces`.
         config: hyperparameters; ``SurviveConfig()`` when omitted.
-        seed: seeds the models' initial weights, minibatches, exploration and the env's first reset.
+        seed: seeds the models' initial weights, minibatches, exploration, the planner and the env's
+            first reset. None draws one.
         log_dir: where ``progress.csv`` (and TensorBoard events, when installed) are written.
         verbose: 1 prints a line per episode.
+        torch_threads: threads PyTorch may use during ``learn`` (restored afterwards); None leaves
+            PyTorch's own setting.
         **overrides: config fields to change, e.g. ``Survive("CartPole-v1", reverse_horizon=15)``.
     """
 
     def __init__(
         self,
-        env: str | gym.Env | None,
+        env: str | gym.Env,
         config: SurviveConfig | None = None,
         seed: int | None = None,
         log_dir: str | Path | None = None,
         verbose: int = 0,
+        torch_threads: int | None = DEFAULT_TORCH_THREADS,
         **overrides: Any,
     ) -> None:
+        if env is None:
+            raise ValueError("Survive needs an env (an id or a gymnasium.Env); without one use Survive.from_spaces")
+        self.env: gym.Env | None = make_env(env)
+        self.env_id = env if isinstance(env, str) else getattr(self.env.spec, "id", None)
         config = config or SurviveConfig()
-        self.config = config.replace(**overrides) if overrides else config
-        self.env = make_env(env) if env is not None else None
-        self.env_id = _env_id(env, self.env)
-        if self.env is not None:
-            self.observation_space, self.action_space = self.env.observation_space, self.env.action_space
-        self.seed, self.verbose = seed, verbose
+        config = config.replace(**overrides) if overrides else config
+        self._setup(self.env.observation_space, self.env.action_space, config, seed, log_dir, verbose, torch_threads)
+
+    @classmethod
+    def from_spaces(
+        cls,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: SurviveConfig | None = None,
+        seed: int | None = None,
+        env_id: str | None = None,
+        **kwargs: Any,
+    ) -> Survive:
+        """An agent for these spaces with no env: it predicts, and learns once given one (``set_env``)."""
+        agent = cls.__new__(cls)
+        agent.env, agent.env_id = None, env_id
+        agent._setup(
+            observation_space,
+            action_space,
+            config,
+            seed,
+            kwargs.get("log_dir"),
+            kwargs.get("verbose", 0),
+            kwargs.get("torch_threads", DEFAULT_TORCH_THREADS),
+        )
+        return agent
+
+    def _setup(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: SurviveConfig | None,
+        seed: int | None,
+        log_dir: str | Path | None,
+        verbose: int,
+        torch_threads: int | None,
+    ) -> None:
+        """Models, optimizers, memories, planner and random generators, from the spaces and the config."""
+        check_spaces(observation_space, action_space)
+        self.observation_space, self.action_space = observation_space, action_space
+        self.config = c = config or SurviveConfig()
+        self.seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
+        self.verbose, self.torch_threads = verbose, torch_threads
         self.logger = EpisodeLogger(log_dir)
         self.num_timesteps = self.episodes = self.failures = 0
-        if self.env is not None:
-            self._build()
-
-    def _build(self) -> None:
-        """Models, optimizers, memories and random generators, from the spaces and the config."""
-        check_spaces(self.observation_space, self.action_space)
-        config = self.config
-        self.obs_dim = obs_dim = int(np.prod(self.observation_space.shape or (0,)))
-        self.n_actions = int(self.action_space.n)  # type: ignore[attr-defined]  # Discrete, by check_spaces
-        self.rng = np.random.default_rng(self.seed)
+        self.obs_dim = int(np.prod(observation_space.shape or (0,)))
+        self.n_actions = int(action_space.n)  # type: ignore[attr-defined]  # Discrete, by check_spaces
+        # three streams, so that neither evaluating nor predicting shifts what training does
+        streams = np.random.SeedSequence(self.seed).spawn(3)
+        self.rng = np.random.default_rng(streams[0])  # training: exploration and the planner's samples
+        self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
+        self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
         self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
-        self.transition = TransitionModel(obs_dim, self.n_actions, config.transition_hidden, self.torch_rng)
-        self.danger_model = DangerModel(obs_dim, config.danger_hidden, config.danger_prior, self.torch_rng)
-        self.transition_optimizer = torch.optim.Adam(self.transition.parameters(), lr=config.transition_lr)
-        self.danger_optimizer = torch.optim.Adam(self.danger_model.parameters(), lr=config.danger_lr)
-        self.replay = ReplayBuffer(config.buffer_size, obs_dim)
-        self.danger_memory = DangerMemory(config.danger_memory_size, obs_dim)
+        self.transition_model = TransitionModel(self.obs_dim, self.n_actions, c.transition_hidden, self.torch_rng)
+        self.danger_model = DangerModel(self.obs_dim, c.danger_hidden, c.danger_prior, self.torch_rng)
+        self.transition_optimizer = torch.optim.Adam(self.transition_model.parameters(), lr=c.transition_lr)
+        self.danger_optimizer = torch.optim.Adam(self.danger_model.parameters(), lr=c.danger_lr)
+        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim)
+        self.danger_memory = DangerMemory(c.danger_memory_size, self.obs_dim)
+        self.planner = make_planner(c)
         self._obs: np.ndarray | None = None  # the observation the next training step acts on
-        self._env_seeded = False
-        self._plans: np.ndarray | None = None  # the planner's last plan, warm-starting the next step
+        self._plan: np.ndarray | None = None  # the planner's last plan in training, warm-starting the next step
         self._episode_states: list[np.ndarray] = []
+        self._env_seeded = False
+        self._learn_start = time.perf_counter()  # wall_s in the log counts from the start of each learn call
         self._losses: dict[str, float | None] = {"transition_loss": None, "danger_loss": None}
         self._snapshot: ModelSnapshot | None = None  # NumPy copy for planning, rebuilt after training
 
@@ -96,43 +148,47 @@ class Survive:
         With ``reset_num_timesteps=False`` the step count, the epsilon schedule and an episode in
         progress all carry on from the previous call.
         """
+        env, callback = self._check_learn(total_timesteps, callback, progress_bar)
+        if reset_num_timesteps or self._obs is None:
+            self.num_timesteps = 0 if reset_num_timesteps else self.num_timesteps
+            self._start_episode()
+        callback.on_training_start({"total_timesteps": int(total_timesteps)})
+        with self._torch_threads():
+            for _ in range(int(total_timesteps)):
+                state = self._current_state()
+                # the least dangerous predicted future, epsilon-greedy; training keeps its plan (warm start)
+                action, self._plan = self._decide(state[None], self._plan, self.rng, deterministic=False)
+                obs, reward, terminated, truncated, info = env.step(int(action[0]))
+                next_state = self._check(obs, f"env.step (training step {self.num_timesteps + 1})")[0]
+                self.replay.add(state, int(action[0]), next_state)
+                self._episode_states.append(next_state)
+                self.num_timesteps += 1
+                if terminated or truncated:
+                    self._end_episode(bool(terminated))  # label, remember, train D and P^1..N
+                    self._start_episode()
+                else:
+                    self._obs = next_state
+                if not callback.on_step(_step_locals(next_state, action, reward, terminated, truncated, info)):
+                    break
+        callback.on_training_end()
+        self.logger.flush()
+        return self
+
+    def _check_learn(self, total_timesteps: int, callback: Any, progress_bar: bool) -> tuple[gym.Env, BaseCallback]:
         if self.env is None:
             raise ValueError("this agent has no env to learn in: pass one, e.g. Survive.load(path, env=...)")
         if not isinstance(total_timesteps, numbers.Integral) or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
         callback = as_callback(callback)
+        if progress_bar:
+            callback = CallbackList([callback, ProgressBarCallback()])
         callback.init_callback(self)
-        if reset_num_timesteps or self._obs is None:
-            if reset_num_timesteps:
-                self.num_timesteps = 0
-            self._start_episode()
-        callback.on_training_start(locals())
-        bar = _progress_bar(total_timesteps, progress_bar)
-        start = time.perf_counter()
-        for _ in range(int(total_timesteps)):
-            assert self._obs is not None
-            action = self._act(self._obs)  # least dangerous predicted future, epsilon-greedy
-            next_obs, _, terminated, truncated, _ = self.env.step(action)
-            next_obs = check_observations(next_obs, self.obs_dim, f"env.step (training step {self.num_timesteps + 1})")[
-                0
-            ]
-            self.replay.extend(states=self._obs[None], actions=np.array([action]), next_states=next_obs[None])
-            self._episode_states.append(next_obs.copy())  # an env may reuse its observation buffer
-            self.num_timesteps += 1
-            if terminated or truncated:
-                self._end_episode(bool(terminated), time.perf_counter() - start)  # label, then train D and P
-                self._start_episode()
-            else:
-                self._obs = next_obs
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(episodes=self.episodes, failures=self.failures, refresh=False)
-            if not callback.on_step(locals()):
-                break
-        if bar is not None:
-            bar.close()
-        callback.on_training_end()
-        return self
+        self._learn_start = time.perf_counter()
+        return self.env, callback
+
+    def _current_state(self) -> np.ndarray:
+        assert self._obs is not None, "learn starts an episode before its first step"
+        return self._obs
 
     def _start_episode(self) -> None:
         assert self.env is not None
@@ -142,34 +198,12 @@ class Survive:
             seed = self.seed if fresh else int(self.rng.integers(2**31))
             self._env_seeded = True
         obs, _ = self.env.reset(seed=seed)
-        self._obs = check_observations(obs, self.obs_dim, "env.reset")[0]
+        self._obs = self._check(obs, "env.reset")[0]
         self._episode_states = [self._obs]
-        self._plans = None
+        self._plan = None
 
-    def _act(self, obs: np.ndarray) -> int:
-        action, self._plans = self._plan(obs[None], self._plans)  # plan even when exploring: it is kept
-        if self.rng.random() < self.epsilon:
-            return int(self.rng.integers(self.n_actions))
-        return int(action[0])
-
-    def _plan(self, states: np.ndarray, previous: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-        c = self.config
-        if self._snapshot is None:
-            self._snapshot = ModelSnapshot(self.transition, self.danger_model)
-        return least_dangerous_actions(
-            self._snapshot,
-            states,
-            c.planner,
-            c.plan_horizon,
-            c.plan_sequences,
-            self.rng,
-            c.plan_persistence,
-            previous if c.plan_warm_start else None,
-            c.plan_score,
-        )
-
-    def _end_episode(self, terminated: bool, wall_s: float) -> None:
-        """Label the finished episode's states, remember them, and train both models."""
+    def _end_episode(self, terminated: bool) -> None:
+        """Label the finished episode's states (Eq. 7), remember them, and train both models."""
         states = np.stack(self._episode_states)
         labels, known = danger_labels(len(states), terminated, self.config.reverse_horizon, self.config.gamma)
         if terminated and not self.config.keep_danger_memory:
@@ -178,6 +212,7 @@ class Survive:
         self.episodes += 1
         self.failures += int(terminated)
         self._train()
+        wall_s = time.perf_counter() - self._learn_start
         self.logger.record(
             timesteps=self.num_timesteps,
             episode=self.episodes,
@@ -196,13 +231,13 @@ class Survive:
         self._snapshot = None
         if c.normalize:
             states, next_states = (torch.from_numpy(self.replay.view(k)) for k in ("states", "next_states"))
-            self.transition.fit_normalizers(states, next_states)
+            self.transition_model.fit_normalizers(states, next_states)
             self.danger_model.normalizer.fit(states)
         if c.transition_gradient_steps:
             self._losses["transition_loss"] = _fit(
                 self.transition_optimizer,
                 c.transition_gradient_steps,
-                lambda: self.transition.loss(**self.replay.sample(c.transition_batch_size, self.torch_rng)),
+                lambda: self.transition_model.loss(*self.replay.sample(c.transition_batch_size, self.torch_rng)),
             )
         if self.danger_memory.ready and c.danger_gradient_steps:
             self._losses["danger_loss"] = _fit(
@@ -215,7 +250,7 @@ class Survive:
         """Cross-entropy against the episode labels, raised by the model's one-step backup if enabled."""
         if self.config.danger_bootstrap:
             with torch.no_grad():
-                next_states = self.transition.predict_all(states)  # (n_actions, batch, obs_dim)
+                next_states = self.transition_model.predict_all(states)  # (n_actions, batch, obs_dim)
                 next_dangers = self.danger_model(next_states.flatten(0, 1)).reshape(self.n_actions, -1)
             labels = bootstrap_labels(labels, next_dangers, self.config.gamma)
         return self.danger_model.loss(states, labels)
@@ -226,48 +261,158 @@ class Survive:
         state: np.ndarray | None = None,
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The action for one observation (obs_dim,) -> () or a batch (n, obs_dim) -> (n,).
 
-        ``deterministic=True`` always takes the planner's action; otherwise a random action replaces it
-        with probability ``epsilon``. As in SB3, the returned state (here the plans, (n, plan_horizon))
-        goes back in with the next observation; ``episode_start`` (n,) bool drops a finished episode's
-        plan. Without it every call plans from scratch, which is only slightly weaker.
+        ``deterministic=True`` takes the planner's action, and the same observation and state give the
+        same action on every call (the planner's samples come from a generator seeded by the agent's
+        seed and the inputs); otherwise a random action replaces it with probability ``epsilon``, drawn
+        from a generator of predict's own (training never sees it).
+
+        As in SB3, the returned state (the plans, (n, plan_length) int64) may go back in with the next
+        observation; the planner then also tries the rest of its last plan (warm start). Rows where
+        ``episode_start`` (n,) bool is True are planned from scratch, as is every row when no state is
+        given: the plain ``action, _ = model.predict(obs)`` loop.
         """
-        states = check_observations(observation, self.obs_dim, "predict")
-        previous = None
-        if state is not None:
-            previous = np.array(state, dtype=np.int64).reshape(len(states), -1)
-            bad_actions = previous.min(initial=0) < 0 or previous.max(initial=0) >= self.n_actions
-            if previous.shape[1] != self.config.plan_horizon or bad_actions:
-                raise ValueError(
-                    f"predict: state must be the plans returned by the previous call, shape "
-                    f"({len(states)}, {self.config.plan_horizon}), got shape {np.shape(state)}"
-                )
-            if episode_start is not None:
-                restart = np.asarray(episode_start, dtype=bool).reshape(-1)
-                previous[restart] = self.rng.integers(self.n_actions, size=previous[restart].shape)
-        actions, plans = self._plan(states, previous)
-        if not deterministic:
-            explore = self.rng.random(len(actions)) < self.epsilon
-            actions = np.where(explore, self.rng.integers(self.n_actions, size=len(actions)), actions)
+        states = self._check(observation, "predict")
+        previous = None if state is None else self._check_plans(state, len(states))
+        restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        if previous is not None and restart.any():  # plan the restarting rows from scratch, the others warm
+            actions = np.empty(len(states), np.int64)
+            plans = np.empty((len(states), self.planner.plan_length), np.int64)
+            for rows, given in ((restart, None), (~restart, previous)):
+                if rows.any():
+                    actions[rows], plans[rows] = self._predict_rows(
+                        states[rows], None if given is None else given[rows], deterministic
+                    )
+        else:
+            actions, plans = self._predict_rows(states, previous, deterministic)
         return (actions[0] if np.ndim(observation) == 1 else actions), plans
+
+    def _predict_rows(
+        self, states: np.ndarray, previous: np.ndarray | None, deterministic: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if not deterministic:
+            return self._decide(states, previous, self.predict_rng, deterministic=False)
+        entropy = [zlib.crc32(states.tobytes()), zlib.crc32(b"" if previous is None else previous.tobytes())]
+        rng = np.random.default_rng([self._decision_key, *entropy])
+        return self._decide(states, previous, rng, deterministic=True)
+
+    def _decide(
+        self, states: np.ndarray, previous: np.ndarray | None, rng: np.random.Generator, deterministic: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The one path from states to actions: plan, then (unless deterministic) explore epsilon-greedily.
+
+        states: (batch, obs_dim) float32; previous: (batch, plan_length) or None -> actions (batch,),
+        plans (batch, plan_length). The plan is kept even when a random action is taken.
+        """
+        if self._snapshot is None:
+            self._snapshot = ModelSnapshot(self.transition_model, self.danger_model)
+        actions, plans = self.planner.plan(self._snapshot, states, rng, previous)
+        if not deterministic:
+            explore = rng.random(len(actions)) < self.epsilon
+            actions = np.where(explore, rng.integers(self.n_actions, size=len(actions)), actions)
+        return actions, plans
+
+    def _check(self, observations: np.ndarray, where: str) -> np.ndarray:
+        """Observations as a float32 (batch, obs_dim) copy; a wrong shape or a NaN raises a ValueError."""
+        return check_observations(observations, self.obs_dim, where)
+
+    def _check_plans(self, state: Any, batch: int) -> np.ndarray:
+        plans = np.asarray(state)
+        expected = (batch, self.planner.plan_length)
+        valid = plans.shape == expected and np.issubdtype(plans.dtype, np.integer)
+        if not valid or plans.min(initial=0) < 0 or plans.max(initial=0) >= self.n_actions:
+            raise ValueError(
+                f"predict: state must be the plans returned by the previous call: integers in [0, {self.n_actions}) "
+                f"of shape {expected}, got {plans.dtype} of shape {plans.shape}"
+            )
+        return plans.astype(np.int64)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """The learned danger map: (n, obs_dim) -> (n,) float32 in [0, 1] (or one state -> a float)."""
-        batch = check_observations(states, self.obs_dim, "danger")
+        batch = self._check(states, "danger")
         with torch.inference_mode():
             values = self.danger_model(torch.from_numpy(batch)).numpy()
         return values[0] if np.ndim(states) == 1 else values
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
         """The transition models' prediction for every action: (n, obs_dim) -> (n_actions, n, obs_dim)."""
-        batch = check_observations(states, self.obs_dim, "predict_next_states")
+        batch = self._check(states, "predict_next_states")
         with torch.inference_mode():
-            return self.transition.predict_all(torch.from_numpy(batch)).numpy()
+            return self.transition_model.predict_all(torch.from_numpy(batch)).numpy()
 
     def get_env(self) -> gym.Env | None:
         return self.env
+
+    def set_env(self, env: str | gym.Env) -> None:
+        """Learn in ``env`` from now on; its spaces must match the agent's."""
+        env = make_env(env)
+        if env.observation_space.shape != self.observation_space.shape or env.action_space != self.action_space:
+            raise ValueError(
+                f"the env's spaces {env.observation_space}, {env.action_space} do not match the agent's "
+                f"{self.observation_space}, {self.action_space}"
+            )
+        self.env, self._obs, self._env_seeded = env, None, False
+        self.env_id = self.env_id or getattr(env.spec, "id", None)
+
+    def state_dict(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
+        """What a saved agent holds: tensors by group and JSON-ready metadata.
+
+        ``weights``: the models (normalizer statistics included); ``memory``: replay buffer, danger
+        memory, optimizer moments and the torch generator. The metadata holds counters, NumPy generators
+        and optimizer step counts. An episode in progress is not included: learning after a load starts
+        a new one.
+        """
+        tensors = {
+            "weights": {
+                **_prefixed("transition", self.transition_model.state_dict()),
+                **_prefixed("danger", self.danger_model.state_dict()),
+            },
+            "memory": {
+                **_prefixed("replay", self.replay.state_dict()),
+                **_prefixed("danger_dangerous", self.danger_memory.dangerous.state_dict()),
+                **_prefixed("danger_safe", self.danger_memory.safe.state_dict()),
+                **_prefixed("transition_optimizer", _optimizer_tensors(self.transition_optimizer)),
+                **_prefixed("danger_optimizer", _optimizer_tensors(self.danger_optimizer)),
+                "torch_rng": self.torch_rng.get_state(),
+            },
+        }
+        meta = {
+            "seed": self.seed,
+            "num_timesteps": self.num_timesteps,
+            "episodes": self.episodes,
+            "failures": self.failures,
+            "numpy_rng": self.rng.bit_generator.state,
+            "predict_rng": self.predict_rng.bit_generator.state,
+            "optimizer_steps": {
+                "transition": _optimizer_steps(self.transition_optimizer),
+                "danger": _optimizer_steps(self.danger_optimizer),
+            },
+        }
+        return tensors, meta
+
+    def load_state_dict(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict[str, Any]) -> None:
+        """Inverse of :meth:`state_dict`, strict: a missing, extra or misshapen entry raises.
+
+        Weights that do not fit raise a RuntimeError; anything else wrong a KeyError or ValueError.
+        """
+        weights, memory = tensors["weights"], tensors["memory"]
+        self.transition_model.load_state_dict(_unprefixed(weights, "transition"), strict=True)
+        self.danger_model.load_state_dict(_unprefixed(weights, "danger"), strict=True)
+        self.replay.load_state_dict(_unprefixed(memory, "replay"))
+        self.danger_memory.dangerous.load_state_dict(_unprefixed(memory, "danger_dangerous"))
+        self.danger_memory.safe.load_state_dict(_unprefixed(memory, "danger_safe"))
+        steps = meta["optimizer_steps"]
+        _load_optimizer(self.transition_optimizer, _unprefixed(memory, "transition_optimizer"), steps["transition"])
+        _load_optimizer(self.danger_optimizer, _unprefixed(memory, "danger_optimizer"), steps["danger"])
+        self.torch_rng.set_state(memory["torch_rng"])
+        self.rng.bit_generator.state = meta["numpy_rng"]
+        self.predict_rng.bit_generator.state = meta["predict_rng"]
+        self.num_timesteps, self.episodes, self.failures = (
+            int(meta[k]) for k in ("num_timesteps", "episodes", "failures")
+        )
+        self._snapshot = None
 
     def save(self, path: str | Path) -> Path:
         """Write the agent to the folder ``path``: weights and memories as safetensors, the rest as JSON."""
@@ -282,6 +427,31 @@ class Survive:
 
         return load_agent(cls, Path(path), env)
 
+    @contextlib.contextmanager
+    def _torch_threads(self) -> Iterator[None]:
+        before = torch.get_num_threads()
+        if self.torch_threads is not None:
+            torch.set_num_threads(self.torch_threads)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(before)
+
+
+def _step_locals(
+    next_state: np.ndarray, action: np.ndarray, reward: Any, terminated: bool, truncated: bool, info: dict
+) -> dict[str, Any]:
+    """What a callback sees after a step (documented in :mod:`survive.callbacks`)."""
+    return {
+        "new_obs": next_state[None],
+        "actions": action,
+        "rewards": np.array([float(reward)]),
+        "dones": np.array([terminated or truncated]),
+        "terminated": np.array([terminated]),
+        "truncated": np.array([truncated]),
+        "infos": [info],
+    }
+
 
 def _fit(optimizer: torch.optim.Optimizer, steps: int, loss_fn: Any) -> float:
     """``steps`` gradient steps on fresh minibatches; returns the mean loss."""
@@ -295,16 +465,40 @@ def _fit(optimizer: torch.optim.Optimizer, steps: int, loss_fn: Any) -> float:
     return total / steps
 
 
-def _env_id(given: str | gym.Env | None, env: gym.Env | None) -> str | None:
-    if isinstance(given, str):
-        return given
-    spec = getattr(env, "spec", None)
-    return spec.id if spec is not None else None
+def _prefixed(group: str, tensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    return {f"{group}.{key}": tensor for key, tensor in tensors.items()}
 
 
-def _progress_bar(total: int, enabled: bool) -> Any:
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
+def _unprefixed(tensors: dict[str, torch.Tensor], group: str) -> dict[str, torch.Tensor]:
+    start = group + "."
+    return {k[len(start) :]: v for k, v in tensors.items() if k.startswith(start)}
 
-    return tqdm(total=total, unit="step", desc="Survive")
+
+def _optimizer_tensors(optimizer: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """Adam's moment estimates by parameter index: {"3.exp_avg": tensor, ...}."""
+    return {
+        f"{index}.{name}": value
+        for index, state in optimizer.state_dict()["state"].items()
+        for name, value in state.items()
+        if name != "step"
+    }
+
+
+def _optimizer_steps(optimizer: torch.optim.Optimizer) -> dict[str, float]:
+    return {str(i): float(s["step"]) for i, s in optimizer.state_dict()["state"].items() if "step" in s}
+
+
+def _load_optimizer(
+    optimizer: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], steps: dict[str, float]
+) -> None:
+    if not tensors:
+        return
+    state_dict = optimizer.state_dict()
+    state: dict[int, dict[str, torch.Tensor]] = {}
+    for key, value in tensors.items():
+        index, name = key.split(".", 1)
+        state.setdefault(int(index), {})[name] = value
+    for position, entry in state.items():
+        entry["step"] = torch.tensor(float(steps[str(position)]))
+    state_dict["state"] = state
+    optimizer.load_state_dict(state_dict)

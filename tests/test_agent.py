@@ -4,11 +4,11 @@ import pytest
 import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
-from tests.conftest import TINY
+from tests.helpers import TINY
 
 
 def weights(agent):
-    return {k: v.clone() for k, v in {**agent.transition.state_dict(), **agent.danger_model.state_dict()}.items()}
+    return {k: v.clone() for k, v in {**agent.transition_model.state_dict(), **agent.danger_model.state_dict()}.items()}
 
 
 def test_learn_returns_self_and_counts_steps(tiny_config):
@@ -48,22 +48,22 @@ def test_danger_shape_and_range(trained_agent, states):
 
 def test_failures_teach_danger(trained_agent):
     # states where the last episodes failed are more dangerous than their safe beginnings
-    head = trained_agent.danger_memory.head.view("states")
-    tail = trained_agent.danger_memory.tail.view("states")
-    assert trained_agent.danger(head).mean() > trained_agent.danger(tail).mean()
+    dangerous = trained_agent.danger_memory.dangerous.view("states")
+    safe = trained_agent.danger_memory.safe.view("states")
+    assert trained_agent.danger(dangerous).mean() > trained_agent.danger(safe).mean()
 
 
 def test_truncation_is_never_danger(tiny_config):
     env = gym.wrappers.TimeLimit(gym.make("CartPole-v1").unwrapped, max_episode_steps=5)
     agent = Survive(env, config=tiny_config.replace(reverse_horizon=2), seed=0).learn(50)
-    assert agent.failures == 0 and len(agent.danger_memory.head) == 0
+    assert agent.failures == 0 and len(agent.danger_memory.dangerous) == 0
     # each 5-step episode has 6 states; the last reverse_horizon + 1 = 3 are unknown, 3 are safe
-    assert len(agent.danger_memory.tail) == 10 * 3
+    assert len(agent.danger_memory.safe) == 10 * 3
 
 
 def test_forgetful_memory_keeps_only_last_failure(tiny_config):
     agent = Survive("CartPole-v1", config=tiny_config.replace(keep_danger_memory=False), seed=0).learn(200)
-    assert len(agent.danger_memory.head) <= agent.config.reverse_horizon + 1
+    assert len(agent.danger_memory.dangerous) <= agent.config.reverse_horizon + 1
 
 
 def test_evaluate_policy_from_stable_baselines3(trained_agent):
@@ -81,7 +81,7 @@ def test_callback_can_stop_learning_and_sees_steps(tiny_config):
     agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(100, callback=StopAt())
     assert agent.num_timesteps == 25
     seen = []
-    agent.learn(5, callback=lambda locals_, globals_: seen.append(locals_["action"]))
+    agent.learn(5, callback=lambda locals_, globals_: seen.append(locals_["actions"]))
     assert len(seen) == 5
 
 
@@ -170,3 +170,101 @@ def test_paper_preset_runs(tmp_path):
     )
     agent.learn(100)
     assert agent.predict(np.zeros(4, np.float32), deterministic=True)[0] in (0, 1)
+
+
+def test_deterministic_predict_gives_the_same_action_on_every_call(trained_agent, states):
+    first, plans = trained_agent.predict(states, deterministic=True)
+    for _ in range(3):
+        again, again_plans = trained_agent.predict(states, deterministic=True)
+        np.testing.assert_array_equal(again, first)
+        np.testing.assert_array_equal(again_plans, plans)
+    single = [int(trained_agent.predict(states[0], deterministic=True)[0]) for _ in range(5)]
+    assert len(set(single)) == 1
+
+
+def test_deterministic_plans_differ_between_observations(trained_agent, states):
+    # the samples are seeded by the observation too, so each decision does not reuse one fixed set
+    plans = [trained_agent.predict(s, deterministic=True)[1][0] for s in states[:8]]
+    assert len({p.tobytes() for p in plans}) > 1
+
+
+def test_predicting_and_evaluating_never_shift_training(tiny_config, states):
+    quiet = Survive("CartPole-v1", config=tiny_config, seed=4).learn(150)
+    busy = Survive("CartPole-v1", config=tiny_config, seed=4)
+    busy.learn(60, callback=lambda *_: bool(busy.predict(states) is not None))  # stochastic predicts mid-training
+    busy.predict(states, deterministic=True)
+    busy.learn(90, reset_num_timesteps=False)
+    assert [r["length"] for r in busy.logger.records] == [r["length"] for r in quiet.logger.records]
+    np.testing.assert_array_equal(busy.danger(states), quiet.danger(states))
+
+
+def test_stochastic_predict_explores_with_epsilon(tiny_config, states):
+    always = Survive("CartPole-v1", config=tiny_config.replace(epsilon_start=1.0, epsilon_end=1.0), seed=0)
+    greedy = always.predict(np.repeat(states, 8, axis=0), deterministic=True)[0]
+    explored = always.predict(np.repeat(states, 8, axis=0), deterministic=False)[0]
+    assert 0.3 < (explored != greedy).mean() < 0.7  # random actions: half of them differ from the plan's
+    never = Survive("CartPole-v1", config=tiny_config.replace(epsilon_start=0.0, epsilon_end=0.0), seed=0)
+    batch = np.repeat(states, 8, axis=0)
+    assert (never.predict(batch)[0] != never.predict(batch, deterministic=True)[0]).mean() < 0.5
+
+
+def test_episode_start_plans_those_rows_from_scratch(trained_agent, states):
+    _, plans = trained_agent.predict(states[:4], deterministic=True)
+    warm = np.zeros_like(plans)  # an all-zero plan, shifted, competes in every warm row
+    restart = np.array([True, False, True, False])
+    actions, new_plans = trained_agent.predict(states[:4], state=warm, episode_start=restart, deterministic=True)
+    fresh, fresh_plans = trained_agent.predict(states[:4][restart], deterministic=True)
+    np.testing.assert_array_equal(new_plans[restart], fresh_plans)
+    np.testing.assert_array_equal(actions[restart], fresh)
+
+
+def test_from_spaces_predicts_and_learns_once_given_an_env(tiny_config, states):
+    env = gym.make("CartPole-v1")
+    agent = Survive.from_spaces(env.observation_space, env.action_space, config=tiny_config, seed=0)
+    assert agent.predict(states, deterministic=True)[0].shape == (32,)
+    with pytest.raises(ValueError, match="no env to learn in"):
+        agent.learn(10)
+    agent.set_env(env)
+    assert agent.learn(20).num_timesteps == 20
+    with pytest.raises(ValueError, match="do not match"):
+        agent.set_env("Acrobot-v1")
+    with pytest.raises(ValueError, match="from_spaces"):
+        Survive(None)  # type: ignore[arg-type]
+
+
+def test_state_dict_round_trip_in_memory(trained_agent, tiny_config, states):
+    tensors, meta = trained_agent.state_dict()
+    json_ready = __import__("json").loads(__import__("json").dumps(meta))
+    copy = Survive.from_spaces(trained_agent.observation_space, trained_agent.action_space, config=tiny_config, seed=9)
+    copy.load_state_dict(tensors, json_ready)
+    assert copy.num_timesteps == trained_agent.num_timesteps and copy.failures == trained_agent.failures
+    np.testing.assert_array_equal(copy.danger(states), trained_agent.danger(states))
+    np.testing.assert_array_equal(copy.danger_memory.labelled()[0], trained_agent.danger_memory.labelled()[0])
+    assert copy.rng.bit_generator.state == trained_agent.rng.bit_generator.state
+    assert copy.predict_rng.bit_generator.state == trained_agent.predict_rng.bit_generator.state
+    del tensors["memory"]["torch_rng"]
+    with pytest.raises(KeyError):
+        copy.load_state_dict(tensors, json_ready)
+
+
+def test_learn_restores_torch_threads_and_uses_its_own(tiny_config):
+    seen = []
+    torch.set_num_threads(2)
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0, torch_threads=1)
+    agent.learn(5, callback=lambda *_: seen.append(torch.get_num_threads()))
+    assert set(seen) == {1} and torch.get_num_threads() == 2
+    Survive("CartPole-v1", config=tiny_config, seed=0, torch_threads=None).learn(
+        3, callback=lambda *_: seen.append(torch.get_num_threads())
+    )
+    assert seen[-1] == 2
+    torch.set_num_threads(1)
+
+
+def test_callback_locals_follow_sb3_keys(tiny_config):
+    env = gym.wrappers.RecordEpisodeStatistics(gym.make("CartPole-v1"))
+    seen = []
+    Survive(env, config=tiny_config, seed=0).learn(60, callback=lambda locals_, _: seen.append(locals_))
+    assert {"new_obs", "actions", "rewards", "dones", "terminated", "truncated", "infos"} <= set(seen[0])
+    ends = [s for s in seen if s["dones"][0]]
+    assert ends and all("episode" in s["infos"][0] for s in ends)
+    assert all(s["new_obs"].shape == (1, 4) for s in seen)

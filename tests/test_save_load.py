@@ -14,8 +14,8 @@ def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path
     assert {p.name for p in folder.iterdir()} == {AGENT_JSON, WEIGHTS, MEMORY}
     loaded = Survive.load(folder)
     assert loaded.config == trained_agent.config and loaded.num_timesteps == trained_agent.num_timesteps
-    for key, value in trained_agent.transition.state_dict().items():
-        assert torch.equal(value, loaded.transition.state_dict()[key]), key
+    for key, value in trained_agent.transition_model.state_dict().items():
+        assert torch.equal(value, loaded.transition_model.state_dict()[key]), key
     np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
     np.testing.assert_array_equal(loaded.predict_next_states(states), trained_agent.predict_next_states(states))
     assert len(loaded.replay) == len(trained_agent.replay)
@@ -102,5 +102,5 @@ def test_weights_of_another_shape(trained_agent, tmp_path):
 
 def test_env_with_other_spaces_is_refused(trained_agent, tmp_path):
     folder = trained_agent.save(tmp_path / "agent")
-    with pytest.raises(AgentFileError, match="saved for observations"):
+    with pytest.raises(AgentFileError, match="does not fit the given env"):
         Survive.load(folder, env="Acrobot-v1")
