@@ -3,9 +3,7 @@ import pytest
 import torch
 
 from survive import Survive, SurviveConfig
-
-# small and fast: unit tests check behaviour, not learning quality
-TINY = dict(plan_sequences=16, plan_horizon=4, transition_gradient_steps=5, danger_gradient_steps=5)
+from tests.helpers import TINY
 
 
 @pytest.fixture(autouse=True)

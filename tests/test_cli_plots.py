@@ -4,11 +4,9 @@ import sys
 import pytest
 
 from survive.cli import main
+from tests.helpers import TINY_FLAGS
 
 pytest.importorskip("matplotlib")
-
-TINY_FLAGS = ["--plan-sequences", "16", "--plan-horizon", "4", "--transition-gradient-steps", "5",
-              "--danger-gradient-steps", "5"]  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +99,7 @@ def test_eval_records_a_video(run, tmp_path, capsys):
     video = tmp_path / "episodes.gif"
     assert main(["eval", str(run), "--episodes", "1", "--video", str(video), "--fps", "20"]) == 0
     printed = capsys.readouterr().out
-    assert "greedy return over 1 episodes" in printed and f"wrote the episodes to {video}" in printed
+    assert "greedy episodes (1, state passed back" in printed and f"wrote the episodes to {video}" in printed
     from PIL import Image
 
     with Image.open(video) as gif:

@@ -3,6 +3,7 @@
 import csv
 import json
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -10,9 +11,20 @@ from survive.cli import main
 from survive.compare import algos as algos_module
 from survive.compare.algos import ALGOS, AlgoSpec, parse_algos
 from survive.compare.plan import parse_seeds, plan_tasks
-from survive.compare.stats import UNSOLVED, curve_matrix, probability_fewer_steps, steps_to_solve
-from survive.evaluation import eval_schedule
-from tests.conftest import TINY
+from survive.compare.recorder import CurveRecorder
+from survive.compare.results import ResultsDir
+from survive.compare.schedule import eval_schedule
+from survive.compare.stats import (
+    UNSOLVED,
+    curve_matrix,
+    failures_before,
+    paired_difference,
+    probability_fewer_steps,
+    steps_to_solve,
+)
+from survive.compare.task import RunTask, run_task
+from survive.evaluation import EVAL_SEED_OFFSET
+from tests.helpers import CORRIDOR, TINY, StateReader
 
 
 @pytest.fixture
@@ -99,6 +111,111 @@ def test_steps_to_solve_and_probability():
     assert both_unsolved.value == pytest.approx(0.25)
 
 
+def test_steps_to_solve_reads_the_key_it_is_given():
+    points = [
+        {"timesteps": 100, "eval_return_mean": 480.0, "eval_return_mean_stateless": 200.0},
+        {"timesteps": 200, "eval_return_mean": 300.0},  # no stateless evaluation here: not solved by it
+        {"timesteps": 300, "eval_return_mean": 500.0, "eval_return_mean_stateless": 490.0},
+    ]
+    assert steps_to_solve(points, 475) == 100
+    assert steps_to_solve(points, 475, key="eval_return_mean") == 100
+    assert steps_to_solve(points, 475, key="eval_return_mean_stateless") == 300
+    assert steps_to_solve(points, 495, key="eval_return_mean_stateless") == UNSOLVED
+    assert steps_to_solve(points, 0, key="train_return_mean") == UNSOLVED
+
+
+def test_failures_before_count_terminated_episodes_up_to_a_step():
+    episodes = [(20, 20.0, 20, True), (520, 500.0, 500, False), (530, 10.0, 10, True), (900, 370.0, 370, True)]
+    assert failures_before(episodes, 530) == 2 and failures_before(episodes, 529) == 1
+    assert failures_before(episodes, UNSOLVED) == 3 and failures_before(episodes, 10) == 0
+    # an entry without the flag (recorded before it): shorter than the time limit is a failure
+    legacy = [episode[:3] for episode in episodes]
+    assert failures_before(legacy, UNSOLVED, max_episode_steps=500) == 3
+    assert failures_before(legacy, UNSOLVED, max_episode_steps=None) == 4
+
+
+def test_paired_difference_keeps_seeds_paired():
+    x, y = np.array([100.0, 900.0, 500.0, 300.0]), np.array([200.0, 1000.0, 600.0, 400.0])
+    # every seed is 100 steps faster: unpaired, the spread across seeds would swamp it; paired it is exact
+    assert paired_difference(x, y, reps=200) == pytest.approx(paired_difference(x, y, reps=200))
+    estimate = paired_difference(x, y, reps=200)
+    assert (estimate.value, estimate.low, estimate.high) == pytest.approx((-100.0, -100.0, -100.0))
+    mixed = paired_difference(np.array([0.0, 10.0, 0.0, 10.0]), np.zeros(4), "median", reps=500)
+    assert mixed.value == 5.0 and mixed.low == 0.0 and mixed.high == 10.0
+    with pytest.raises(ValueError, match="finite"):
+        paired_difference(np.array([UNSOLVED]), np.array([1.0]))
+    with pytest.raises(ValueError, match="one length"):
+        paired_difference(np.zeros(2), np.zeros(3))
+
+
+def test_recorder_notes_episodes_records_due_points_and_stops_at_the_budget():
+    agent = StateReader()
+    recorder = CurveRecorder(gym.make(CORRIDOR), [2, 4], n_eval_episodes=2, eval_seed=0)
+    # survive's locals: Gymnasium's flags kept apart
+    assert recorder.on_step(agent, 1, {"infos": [{}], "terminated": np.array([False])})
+    assert recorder.on_step(agent, 2, {"infos": [{"episode": {"r": 2.0, "l": 2}}], "terminated": np.array([True])})
+    # SB3's VecEnv locals: one info per env, a truncation noted in the info
+    sb3_infos = [{"episode": {"r": 3.0, "l": 3}, "TimeLimit.truncated": True}, {}, {"episode": {"r": 1.0, "l": 1}}]
+    assert recorder.on_step(agent, 3, {"infos": sb3_infos, "dones": np.array([True, False, True])})
+    assert not recorder.on_step(agent, 5, {"infos": [{}]})  # a vectorized learner passes 4: recorded once, at 5
+    assert recorder.done
+    assert recorder.episodes == [(2, 2.0, 2, True), (3, 3.0, 3, False), (3, 1.0, 1, True)]
+    assert [(p["timesteps"], p["target_timesteps"], p["train_episodes"]) for p in recorder.points] == [
+        (2, 2, 1),
+        (5, 4, 3),
+    ]
+    assert [p["train_return_mean"] for p in recorder.points] == [2.0, 2.0]
+    assert all(p["eval_return_mean"] == 4.0 and p["eval_return_std"] == 0.0 for p in recorder.points)
+    assert all("eval_return_mean_stateless" not in p for p in recorder.points)
+
+
+def test_recorder_can_also_evaluate_with_the_state_dropped():
+    recorder = CurveRecorder(gym.make(CORRIDOR), [1], n_eval_episodes=2, eval_seed=0, stateless=True)
+    assert not recorder.on_step(StateReader(), 1, {"infos": [{}]})
+    (point,) = recorder.points
+    assert point["eval_return_mean"] == 4.0 and point["eval_return_std"] == 0.0
+    assert point["eval_return_mean_stateless"] == 0.0 and point["eval_return_std_stateless"] == 0.0
+
+
+def test_recorder_stops_once_every_recorded_pattern_is_solved():
+    # the state-passed return (4) reaches 4 from the first point; stopping also waits for the stateless one (0)
+    solved = CurveRecorder(gym.make(CORRIDOR), [1, 2, 3], n_eval_episodes=1, eval_seed=0, stop_at_return=4.0)
+    assert not solved.on_step(StateReader(), 1, {"infos": [{}]})
+    assert solved.done and solved.stopped_early and len(solved.points) == 1
+    both = CurveRecorder(gym.make(CORRIDOR), [1, 2], n_eval_episodes=1, eval_seed=0, stateless=True, stop_at_return=4)
+    assert both.on_step(StateReader(), 1, {"infos": [{}]})  # stateless 0 < 4: go on
+    assert not both.on_step(StateReader(), 2, {"infos": [{}]}) and not both.stopped_early and len(both.points) == 2
+
+
+def _build_corridor(env_id, seed, hyperparams):
+    return StateReader(), gym.wrappers.RecordEpisodeStatistics(gym.make(env_id))
+
+
+def _train_corridor(agent, env, recorder, budget, horizon):
+    obs, _ = env.reset(seed=0)
+    going = True
+    while going:
+        action, _ = agent.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        agent.num_timesteps += 1
+        if terminated or truncated:
+            obs, _ = env.reset()
+        going = recorder.on_step(agent, agent.num_timesteps, {"infos": [info], "terminated": np.array([terminated])})
+
+
+def test_a_new_algorithm_is_one_entry(monkeypatch):
+    spec = AlgoSpec("corridor", "tests", _build_corridor, _train_corridor, untuned={"n_timesteps": 12})
+    monkeypatch.setitem(algos_module.ALGOS, "corridor", spec)
+    (task,) = plan_tasks(CORRIDOR, [spec], [3], None, 5, 2, EVAL_SEED_OFFSET, eval_stateless=True)
+    assert task.budget == 12 and task.schedule == (5, 10, 12) and task.eval_seed == 3 + EVAL_SEED_OFFSET
+    result = run_task(task)
+    assert result["status"] == "ok", result.get("traceback")
+    assert result["num_timesteps"] == 12 and [p["timesteps"] for p in result["points"]] == [5, 10, 12]
+    assert all(p["eval_return_mean"] == 4.0 and p["eval_return_mean_stateless"] == 0.0 for p in result["points"])
+    # the agent's own training episodes, from RecordEpisodeStatistics' info: time-limit cuts, not failures
+    assert result["train_episodes"] == [(5, 0.0, 5, False), (10, 0.0, 5, False)]
+
+
 def test_curve_matrix_aligns_on_the_schedule():
     runs = [
         {
@@ -149,14 +266,61 @@ def test_compare_writes_results_report_and_resumes(tmp_path, tiny_survive, capsy
     assert main(["report", str(out), "--reps", "50", "--x-scale", "linear"]) == 0
 
 
+@pytest.mark.compare
+def test_eval_stateless_is_recorded_and_is_a_setting_of_the_folder(tmp_path, tiny_survive, capsys):
+    out = tmp_path / "compare"
+    assert main(compare_args(out, tiny_survive, "survive", "1", "--eval-stateless", "--no-report")) == 0
+    manifest = json.loads((out / "compare.json").read_text())
+    assert manifest["eval_stateless"] is True and "--eval-stateless" in manifest["commands"][0]
+    run = json.loads((out / "runs" / "survive__seed0.json").read_text())
+    assert run["eval_stateless"] is True and len(run["points"]) == 3
+    for point in run["points"]:
+        assert 0 < point["eval_return_mean_stateless"] <= 500 and point["eval_return_std_stateless"] >= 0
+    table = rows(out)
+    assert len(table) == 3 and all(r["eval_return_mean_stateless"] != "" for r in table)
+    # resuming without it would mix two protocols in one folder: refused, nothing changed
+    capsys.readouterr()
+    assert main(compare_args(out, tiny_survive, "survive", "1", "--no-report")) == 2
+    assert "eval_stateless: True there, False asked" in capsys.readouterr().err and rows(out) == table
+
+
+def test_a_folder_from_before_eval_stateless_resumes_without_it(tmp_path):
+    results = ResultsDir(tmp_path)
+    settings = {"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2, "survive_config": {}}
+    (tmp_path / "compare.json").write_text(json.dumps({**settings, "algos": ["ppo"], "seeds": [0]}))
+    results.open({**settings, "eval_stateless": False, "algos": ["ppo"], "seeds": [1]})
+    assert results.manifest()["seeds"] == [0, 1]
+    with pytest.raises(ValueError, match="eval_stateless: False there, True asked"):
+        results.open({**settings, "eval_stateless": True})
+
+
+def test_the_committed_comparison_is_still_readable(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    committed = Path(__file__).parents[1] / "benchmarks" / "results" / "compare_cartpole"
+    if not committed.is_dir():
+        pytest.skip("benchmarks/results/compare_cartpole is not in this checkout")
+    out = tmp_path / "compare_cartpole"
+    shutil.copytree(committed, out, ignore=shutil.ignore_patterns("*.png", "*.svg", "report.md"))
+    assert main(["report", str(out), "--reps", "20"]) == 0
+    report = (out / "report.md").read_text()
+    for algo in ("survive", "ppo", "dqn", "a2c", "trpo"):
+        assert f"| {algo} | 10 |" in report, algo
+    assert "survive compare --env CartPole-v1" in report
+
+
 def _broken(env_id, seed, hyperparams):
     raise RuntimeError("this run breaks on purpose")
 
 
+def _never_trained(agent, env, recorder, budget, horizon):
+    raise AssertionError("a run whose build failed is never trained")
+
+
 @pytest.mark.compare
 def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path, tiny_survive, monkeypatch, capsys):
-    monkeypatch.setitem(algos_module.ALGOS, "broken", AlgoSpec("broken", "tests", _broken))
-    monkeypatch.setitem(algos_module.ZOO_HYPERPARAMS, "broken", {})
+    monkeypatch.setitem(algos_module.ALGOS, "broken", AlgoSpec("broken", "tests", _broken, _never_trained))
     out = tmp_path / "compare"
     assert main(compare_args(out, tiny_survive, "broken,ppo", "1")) == 1
     failed = json.loads((out / "runs" / "broken__seed0.json").read_text())
@@ -164,6 +328,25 @@ def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path, tiny_surv
     assert {r["algo"] for r in rows(out)} == {"ppo"}
     assert "broken__seed0" in (out / "report.md").read_text()
     assert "failed" in capsys.readouterr().err
+
+
+@pytest.mark.compare
+def test_survive_runs_through_its_callbacks_and_keeps_its_agent(tmp_path):
+    from survive import Survive
+
+    hyperparams = ALGOS["survive"].hyperparams("CartPole-v1", {"config": TINY})
+    task = RunTask("survive", 0, "CartPole-v1", 200, (100, 200), 1, EVAL_SEED_OFFSET, hyperparams, True, str(tmp_path))
+    result = run_task(task)
+    assert result["status"] == "ok", result.get("traceback")
+    assert [p["timesteps"] for p in result["points"]] == [100, 200] and result["num_timesteps"] == 200
+    assert all("eval_return_mean_stateless" in p for p in result["points"])
+    agent = Survive.load(tmp_path / "survive__seed0")
+    episodes = result["train_episodes"]
+    # every episode the agent finished is there, with its end step, its length and whether it failed
+    assert agent.num_timesteps == 200 and len(episodes) == agent.episodes > 0
+    assert sum(terminated for *_, terminated in episodes) == agent.failures > 0
+    assert [length for _, _, length, _ in episodes] == list(np.diff([0] + [t for t, *_ in episodes]))
+    assert all(reward == length for _, reward, length, _ in episodes)  # CartPole: 1 per step
 
 
 @pytest.mark.compare
@@ -187,9 +370,14 @@ def test_ray_backend_on_a_local_instance(tmp_path, tiny_survive):
 
 def test_budget_caps_each_algorithms_own_budget():
     specs = parse_algos("survive,ppo,dqn,a2c,trpo")
-    tasks = plan_tasks("CartPole-v1", specs, [0], 100_000, None, 20, 10_000, {})
+    tasks = plan_tasks("CartPole-v1", specs, [0], 100_000, None, 20, EVAL_SEED_OFFSET, {"survive": {"config": TINY}})
     budgets = {t.algo: t.budget for t in tasks}
     # the zoo's DQN budget (50k) and Survive's (20k) are below the cap; A2C's 500k is cut to it
     assert budgets == {"survive": 20_000, "ppo": 100_000, "dqn": 50_000, "a2c": 100_000, "trpo": 100_000}
-    acrobot = plan_tasks("Acrobot-v1", parse_algos("ppo"), [0], 3_000, None, 20, 10_000, {})
+    acrobot = plan_tasks("Acrobot-v1", parse_algos("ppo"), [0], 3_000, None, 20, EVAL_SEED_OFFSET)
     assert acrobot[0].budget == 3_000
+    # overrides reach their algorithm only, and the evaluation env is seeded apart from training
+    by_algo = {t.algo: t for t in tasks}
+    assert by_algo["survive"].hyperparams == {"config": TINY, "n_timesteps": 20_000}
+    assert "config" not in by_algo["ppo"].hyperparams and by_algo["ppo"].hyperparams["n_steps"] == 32
+    assert all(t.eval_seed == EVAL_SEED_OFFSET and not t.eval_stateless for t in tasks)

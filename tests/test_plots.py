@@ -23,7 +23,7 @@ from survive.plots import (
 )
 from survive.plots.grid import danger_in_batches
 from survive.plots.video import compose_frame
-from tests.conftest import TINY
+from tests.helpers import TINY
 
 pytest.importorskip("matplotlib")
 
@@ -50,7 +50,6 @@ def agent(tmp_path_factory):
     torch.set_num_threads(1)
     log_dir = tmp_path_factory.mktemp("run")
     trained = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=3, log_dir=log_dir).learn(250)
-    trained.logger.close()
     return trained
 
 
@@ -171,7 +170,7 @@ def test_an_env_without_names_or_bounds_still_gets_a_map(drift_agent, tmp_path):
         ({"values": [float("nan")]}, "finite"),
         ({"values": ["fast"]}, "must be numbers"),
         ({"vary": [0]}, "must not contain the surface axes"),
-        ({"vary": [1, 1]}, "repeats a dimension"),
+        ({"vary": [1, 1]}, "names dimension 1 twice"),
         ({"resolution": 1}, "resolution must be an integer from 2"),
         ({"slice": [1.0, 2.0]}, "one per state dimension"),
         ({"slice": "median"}, "slice must be 'zero', 'mean'"),

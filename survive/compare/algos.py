@@ -1,5 +1,8 @@
 """The algorithms of ``survive compare``: Survive and the real Stable-Baselines3 / sb3-contrib baselines.
 
+Each is one :class:`AlgoSpec` entry of :data:`ALGOS`: how to build it, how to train it under the shared
+recorder, and its settings per env; the harness has no code of its own for any algorithm.
+
 Each baseline is built with the rl-baselines3-zoo hyperparameters tuned for the env when the zoo has
 them (CartPole-v1 here), else with the library's defaults. The zoo's own notation is kept so that every
 value can be checked against its source: ``"lin_0.001"`` is a schedule falling linearly from 0.001 to 0
@@ -8,9 +11,13 @@ over the run's ``n_timesteps``; ``n_envs`` copies of the env run in a ``make_vec
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+import copy
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from survive.compare.recorder import CurveRecorder
 
 ZOO = "DLR-RM/rl-baselines3-zoo"
 
@@ -77,31 +84,40 @@ SURVIVE_BUDGETS: dict[str, int] = {"CartPole-v1": 20_000}
 
 _RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")  # zoo keys that are not constructor arguments
 
+Builder = Callable[[str, int, dict[str, Any]], tuple[Any, Any]]
+"""``build(env_id, seed, hyperparams) -> (agent, training env)``."""
+
+Trainer = Callable[[Any, Any, "CurveRecorder", int, int], None]
+"""``train(agent, training env, recorder, budget, horizon)``: train in one ``learn`` call, the recorder
+called after every step, stopping once it has recorded the budget's point. ``horizon`` (>= budget) is
+the run length the algorithm's schedules follow (the zoo's n_timesteps)."""
+
 
 @dataclass(frozen=True)
 class AlgoSpec:
-    """How one algorithm of the comparison is made.
+    """How one algorithm of the comparison is made and trained; one entry of :data:`ALGOS` per algorithm.
 
     name: its name on the command line and in the results.
     library: where its implementation comes from (package name).
-    build: ``build(env_id, seed, hyperparams) -> (agent, training env)``.
+    build: makes the agent and its training env (:data:`Builder`).
+    train: trains it, recorded (:data:`Trainer`).
+    tuned: per env id, the settings tuned for that env, ``n_timesteps`` its default budget.
+    untuned: the settings on any other env (``n_timesteps`` None: no default budget, --budget needed).
     """
 
     name: str
     library: str
-    build: Callable[[str, int, dict[str, Any]], tuple[Any, Any]]
+    build: Builder
+    train: Trainer
+    tuned: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    untuned: Mapping[str, Any] = field(default_factory=dict)
 
-    def hyperparams(self, env_id: str, survive_config: dict[str, Any] | None = None) -> dict[str, Any]:
-        """The full, JSON-ready settings of a run on ``env_id`` (zoo values or library defaults)."""
-        if self.name == "survive":
-            return {"config": dict(survive_config or {}), "n_timesteps": SURVIVE_BUDGETS.get(env_id)}
-        zoo = ZOO_HYPERPARAMS[self.name].get(env_id)
-        if zoo is None:
-            return {"policy": "MlpPolicy", "n_envs": 1, "n_timesteps": None, "source": f"{self.library} defaults"}
-        return {**zoo, "source": f"{ZOO}, hyperparams/{self.name}.yml, {env_id}"}
+    def hyperparams(self, env_id: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The full, JSON-ready settings of a run on ``env_id``: tuned (or untuned) ones, then ``overrides``."""
+        return copy.deepcopy({**self.tuned.get(env_id, self.untuned), **(overrides or {})})
 
     def default_budget(self, env_id: str) -> int | None:
-        """The zoo's training budget (n_timesteps) for ``env_id``, or Survive's; None when there is none."""
+        """The tuned training budget (n_timesteps) for ``env_id``; None when there is none."""
         return self.hyperparams(env_id).get("n_timesteps")
 
 
@@ -125,7 +141,7 @@ def _constructor_kwargs(hyperparams: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def _build_sb3(algo_class_path: str) -> Callable[[str, int, dict[str, Any]], tuple[Any, Any]]:
+def _build_sb3(algo_class_path: str) -> Builder:
     def build(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
         import importlib
 
@@ -144,25 +160,62 @@ def _build_sb3(algo_class_path: str) -> Callable[[str, int, dict[str, Any]], tup
     return build
 
 
+def _train_sb3(agent: Any, env: Any, recorder: CurveRecorder, budget: int, horizon: int) -> None:
+    """One ``learn(horizon)`` call stopped at ``budget``: schedules follow the zoo's full run length, so
+    a capped run is the first ``budget`` steps of the zoo's run, not a compressed copy of it."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from survive.compare.recorder import recording_callback
+
+    agent.learn(horizon, callback=recording_callback(BaseCallback, recorder))
+
+
+def _sb3(name: str, library: str, algo_class_path: str) -> AlgoSpec:
+    """A baseline with the zoo's values for the envs the zoo tunes, the library's defaults elsewhere."""
+    source = f"{ZOO}, hyperparams/{name}.yml"
+    tuned = {env_id: {**zoo, "source": f"{source}, {env_id}"} for env_id, zoo in ZOO_HYPERPARAMS[name].items()}
+    untuned = {"policy": "MlpPolicy", "n_envs": 1, "n_timesteps": None, "source": f"{library} defaults"}
+    return AlgoSpec(name, library, _build_sb3(algo_class_path), _train_sb3, tuned, untuned)
+
+
 def _build_survive(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
     import gymnasium as gym
     from gymnasium.wrappers import RecordEpisodeStatistics
 
     from survive import Survive, SurviveConfig
 
+    # a finished episode's info gets info["episode"] = {"r", "l", "t"}, as SB3's Monitor writes it
     env = RecordEpisodeStatistics(gym.make(env_id), buffer_length=1)
     agent = Survive(env, config=SurviveConfig.from_dict(hyperparams["config"]), seed=seed)
     return agent, env
 
 
+def _train_survive(agent: Any, env: Any, recorder: CurveRecorder, budget: int, horizon: int) -> None:
+    """One ``learn(budget)`` call (Survive has no schedule that follows the run length)."""
+    from survive.callbacks import BaseCallback
+    from survive.compare.recorder import recording_callback
+
+    agent.learn(budget, callback=recording_callback(BaseCallback, recorder))
+
+
+SURVIVE = AlgoSpec(
+    "survive",
+    "survive",
+    _build_survive,
+    _train_survive,
+    tuned={env_id: {"config": {}, "n_timesteps": steps} for env_id, steps in SURVIVE_BUDGETS.items()},
+    untuned={"config": {}, "n_timesteps": None},
+)
+"""Survive; its ``config`` (SurviveConfig fields as a dict, {} for the defaults) comes as an override."""
+
 ALGOS: dict[str, AlgoSpec] = {
     spec.name: spec
     for spec in (
-        AlgoSpec("survive", "survive", _build_survive),
-        AlgoSpec("ppo", "stable-baselines3", _build_sb3("stable_baselines3.PPO")),
-        AlgoSpec("dqn", "stable-baselines3", _build_sb3("stable_baselines3.DQN")),
-        AlgoSpec("a2c", "stable-baselines3", _build_sb3("stable_baselines3.A2C")),
-        AlgoSpec("trpo", "sb3-contrib", _build_sb3("sb3_contrib.TRPO")),
+        SURVIVE,
+        _sb3("ppo", "stable-baselines3", "stable_baselines3.PPO"),
+        _sb3("dqn", "stable-baselines3", "stable_baselines3.DQN"),
+        _sb3("a2c", "stable-baselines3", "stable_baselines3.A2C"),
+        _sb3("trpo", "sb3-contrib", "sb3_contrib.TRPO"),
     )
 }
 

@@ -15,6 +15,7 @@ from typing import Any
 def add_compare_commands(commands: Any) -> None:
     """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
     from survive.compare.algos import ALGOS
+    from survive.config import PRESETS
 
     compare = commands.add_parser(
         "compare",
@@ -44,17 +45,28 @@ def add_compare_commands(commands: Any) -> None:
     )
     compare.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes per evaluation")
     compare.add_argument(
+        "--eval-stateless",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="also evaluate every point with predict's returned state dropped (SB3's README loop), recorded as "
+        "eval_return_mean_stateless; the usual evaluation passes it back (as SB3's evaluate_policy does)",
+    )
+    compare.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (local processes or Ray CPUs)"
     )
     compare.add_argument("--backend", choices=("local", "ray"), default="local", help="where the runs go")
     compare.add_argument(
         "--ray-address", default=None, help="address of an existing Ray cluster (default: start a local Ray)"
     )
-    compare.add_argument(
-        "--survive-preset", choices=("default", "paper"), default="default", help="Survive's config to start from"
-    )
+    compare.add_argument("--survive-preset", choices=PRESETS, default="default", help="Survive's config to start from")
     compare.add_argument(
         "--survive-config", type=Path, default=None, help="JSON file of SurviveConfig fields to change on the preset"
+    )
+    compare.add_argument(
+        "--keep-agents",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="save every run's final agent in OUT/agents/ (its own save format), e.g. to measure it afterwards",
     )
     compare.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     compare.add_argument(
@@ -84,44 +96,43 @@ def _add_report_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from survive.cli import EVAL_SEED_OFFSET
     from survive.compare.algos import parse_algos
-    from survive.compare.plan import parse_seeds, plan_tasks
+    from survive.compare.plan import parse_seeds
     from survive.compare.results import ResultsDir
-    from survive.compare.runner import run_all
+    from survive.compare.runner import run_comparison
     from survive.config import SurviveConfig
 
     algos, seeds = parse_algos(args.algos), parse_seeds(args.seeds)
     eval_every = None if args.eval_every == "auto" else _positive_int(args.eval_every, "--eval-every")
-    config = SurviveConfig.paper() if args.survive_preset == "paper" else SurviveConfig()
+    config = SurviveConfig.preset(args.survive_preset)
     if args.survive_config is not None:
         changes = json.loads(args.survive_config.read_text())
         config = SurviveConfig.from_dict({**config.to_dict(), **changes})
-    tasks = plan_tasks(
-        args.env, algos, seeds, args.budget, eval_every, args.eval_episodes, EVAL_SEED_OFFSET, config.to_dict()
-    )
     _check_env(args.env)
-    results = ResultsDir(args.out)
-    results.open(
-        {
-            "env": args.env,
-            "budget": args.budget,
-            "eval_every": args.eval_every,
-            "eval_episodes": args.eval_episodes,
-            "eval_seed_offset": EVAL_SEED_OFFSET,
-            "survive_config": config.to_dict(),
-            "algos": [spec.name for spec in algos],
-            "seeds": seeds,
-            "commands": [_command(args)],
-        }
-    )
     start = time.perf_counter()
     try:
-        new = run_all(tasks, results, args.workers, args.backend, args.ray_address, args.progress)
+        results, new = run_comparison(
+            args.out,
+            args.env,
+            algos,
+            seeds,
+            budget=args.budget,
+            eval_every=eval_every,
+            eval_episodes=args.eval_episodes,
+            survive_config=config.to_dict(),
+            eval_stateless=args.eval_stateless,
+            keep_agents=args.keep_agents,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            progress=args.progress,
+            command=_command(args),
+        )
     except KeyboardInterrupt:
-        done = len(results.finished())
+        results = ResultsDir(args.out)
         print(
-            f"\ninterrupted: {done} finished runs are saved in {results.path}; rerun the same command to resume",
+            f"\ninterrupted: {len(results.finished())} finished runs are saved in {results.path}; "
+            "rerun the same command to resume",
             file=sys.stderr,
         )
         return 130
@@ -174,6 +185,10 @@ def _command(args: argparse.Namespace) -> str:
     words += ["--out", str(args.out), "--eval-every", str(args.eval_every), "--eval-episodes", str(args.eval_episodes)]
     if args.budget is not None:
         words += ["--budget", str(args.budget)]
+    if args.eval_stateless:
+        words += ["--eval-stateless"]
+    if args.keep_agents:
+        words += ["--keep-agents"]
     words += ["--survive-preset", args.survive_preset]
     if args.survive_config is not None:
         words += ["--survive-config", str(args.survive_config)]

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from survive.compare.algos import AlgoSpec
+from survive.compare.schedule import eval_schedule
 from survive.compare.task import RunTask
-from survive.evaluation import eval_schedule
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -33,16 +34,23 @@ def plan_tasks(
     eval_every: int | None,
     eval_episodes: int,
     eval_seed_offset: int,
-    survive_config: dict[str, Any],
+    overrides: Mapping[str, Mapping[str, Any]] | None = None,
+    eval_stateless: bool = False,
+    agent_dir: str | None = None,
+    stop_at_return: float | None = None,
 ) -> list[RunTask]:
-    """One task per (algorithm, seed), algorithm-major. ``budget=None``: each algorithm's default budget."""
+    """One task per (algorithm, seed), algorithm-major. ``budget=None``: each algorithm's default budget.
+
+    overrides: per algorithm name, settings that replace its own (``{"survive": {"config": {...}}}``).
+    eval_stateless, agent_dir, stop_at_return: as in :class:`RunTask`, for every task.
+    """
     if budget is not None and budget < 1:
         raise ValueError(f"--budget must be >= 1, got {budget}")
     if eval_episodes < 1:
         raise ValueError(f"--eval-episodes must be >= 1, got {eval_episodes}")
     tasks = []
     for spec in algos:
-        hyperparams = spec.hyperparams(env_id, survive_config)
+        hyperparams = spec.hyperparams(env_id, (overrides or {}).get(spec.name))
         # --budget caps each algorithm's own budget (the zoo's), so no baseline is given more than it was tuned for
         default = spec.default_budget(env_id)
         steps = default if budget is None else (budget if default is None else min(budget, default))
@@ -51,6 +59,18 @@ def plan_tasks(
         schedule = tuple(eval_schedule(steps, eval_every))
         for seed in seeds:
             tasks.append(
-                RunTask(spec.name, seed, env_id, steps, schedule, eval_episodes, seed + eval_seed_offset, hyperparams)
+                RunTask(
+                    spec.name,
+                    seed,
+                    env_id,
+                    steps,
+                    schedule,
+                    eval_episodes,
+                    seed + eval_seed_offset,
+                    hyperparams,
+                    eval_stateless,
+                    agent_dir,
+                    stop_at_return,
+                )
             )
     return tasks

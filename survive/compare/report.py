@@ -22,6 +22,8 @@ from survive.compare.stats import (
     probability_fewer_steps,
     steps_to_solve,
 )
+from survive.compare.versions import REPORT_PACKAGES, versions
+from survive.plots.figure import pyplot
 
 OURS = "survive"
 COLORS = {"survive": "#d62728", "ppo": "#1f77b4", "dqn": "#2ca02c", "a2c": "#9467bd", "trpo": "#ff7f0e"}
@@ -93,15 +95,6 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
     return report
 
 
-def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _plain_steps(ax: Any) -> None:
     """Step counts as 2,500 rather than 2.5x10^3, on linear and log axes alike."""
     from matplotlib.ticker import FuncFormatter
@@ -116,7 +109,7 @@ def _color(algo: str, index: int) -> str:
 
 
 def _plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x_scale: str, reps: int, out: Path):
-    plt = _pyplot()
+    plt = pyplot()
     fig, (ax_eval, ax_train) = plt.subplots(1, 2, figsize=(13, 4.8), sharex=True)
     for index, (algo, summary) in enumerate(summaries.items()):
         if not summary.runs:
@@ -153,7 +146,7 @@ def _plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x
 
 
 def _plot_sample_efficiency(summaries: dict[str, AlgoSummary], env: str, solve_at: float, reps: int, out: Path):
-    plt = _pyplot()
+    plt = pyplot()
     algos = [algo for algo, s in summaries.items() if s.runs]
     fig, ax = plt.subplots(figsize=(8, 0.8 + 0.7 * len(algos)))
     rng = np.random.default_rng(0)  # vertical jitter of the dots only
@@ -260,23 +253,12 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
     lines += manifest.get("commands", [])
     lines += ["```", "", f"Settings: `{_settings(manifest)}`", "", "Versions:", ""]
     seen = {tuple(sorted(run.get("versions", {}).items())) for s in summaries.values() for run in s.runs}
-    lines += [f"- {', '.join(f'{k} {v}' for k, v in versions)}" for versions in sorted(seen)]
-    lines += [f"- report: {_report_versions()}", ""]
+    lines += [f"- {', '.join(f'{k} {v}' for k, v in found)}" for found in sorted(seen)]
+    report_versions = versions(REPORT_PACKAGES, python=False)
+    lines += [f"- report: {', '.join(f'{k} {v}' for k, v in report_versions.items())}", ""]
     return "\n".join(lines)
 
 
 def _settings(manifest: dict[str, Any]) -> str:
-    keys = ("env", "budget", "eval_every", "eval_episodes", "eval_seed_offset", "backend")
+    keys = ("env", "budget", "eval_every", "eval_episodes", "eval_stateless", "eval_seed_offset", "backend")
     return ", ".join(f"{k}={manifest.get(k)}" for k in keys if k in manifest)
-
-
-def _report_versions() -> str:
-    from importlib import metadata
-
-    found = []
-    for package in ("rliable", "matplotlib", "numpy", "scipy"):
-        try:
-            found.append(f"{package} {metadata.version(package)}")
-        except metadata.PackageNotFoundError:
-            pass
-    return ", ".join(found)

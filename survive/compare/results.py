@@ -5,6 +5,7 @@ Layout of ``OUT``::
     compare.json       the settings every run shares (a rerun must ask for the same, or it is refused)
     runs/ALGO__seedS.json  one finished run: its task, status, error, points, training episodes, versions
     results.csv        one row per (algo, seed, evaluation point) of the runs that finished without error
+    agents/ALGO__seedS     the final agents, for a comparison that asks to keep them (benchmarks/)
 
 The run JSONs are the record; ``results.csv`` is appended as runs finish and rebuilt from the JSONs when
 a comparison starts, so an interruption between the two writes never leaves them disagreeing.
@@ -19,7 +20,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-MANIFEST, RUNS_DIR, RESULTS_CSV = "compare.json", "runs", "results.csv"
+from survive._format import csv_cell
+
+MANIFEST, RUNS_DIR, RESULTS_CSV, AGENTS_DIR = "compare.json", "runs", "results.csv", "agents"
 CSV_FIELDS = (
     "algo",
     "seed",
@@ -31,9 +34,13 @@ CSV_FIELDS = (
     "train_return_mean",
     "train_s",
     "wall_s",
+    "eval_return_mean_stateless",  # empty unless the comparison asked for --eval-stateless
+    "eval_return_std_stateless",
 )
-SHARED_SETTINGS = ("env", "budget", "eval_every", "eval_episodes", "survive_config")
+SHARED_SETTINGS = ("env", "budget", "eval_every", "eval_episodes", "eval_stateless", "stop_at_return", "survive_config")
 """Settings that must agree between a results folder and a command that adds to it."""
+SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": None}
+"""The value of a setting newer than a folder, so that folders written before it can still be resumed."""
 
 
 class ResultsDir:
@@ -46,6 +53,11 @@ class ResultsDir:
     def csv_path(self) -> Path:
         return self.path / RESULTS_CSV
 
+    @property
+    def agents_path(self) -> Path:
+        """Where runs asked to keep their final agents save them (``RunTask.agent_dir``)."""
+        return self.path / AGENTS_DIR
+
     def run_path(self, name: str) -> Path:
         return self.path / RUNS_DIR / f"{name}.json"
 
@@ -57,10 +69,12 @@ class ResultsDir:
         """Start or continue a comparison with ``settings``; a conflict with the folder's raises ValueError."""
         existing = self.manifest()
         if existing is not None:
+            there = {key: existing.get(key, SETTING_DEFAULTS.get(key)) for key in SHARED_SETTINGS}
+            asked = {key: settings.get(key, SETTING_DEFAULTS.get(key)) for key in SHARED_SETTINGS}
             conflicts = [
-                f"{key}: {existing.get(key)!r} there, {settings.get(key)!r} asked"
+                f"{key}: {there[key]!r} there, {asked[key]!r} asked"
                 for key in SHARED_SETTINGS
-                if existing.get(key) != settings.get(key)
+                if there[key] != asked[key]
             ]
             if conflicts:
                 raise ValueError(
@@ -105,7 +119,7 @@ class ResultsDir:
             for run in runs:
                 for point in run["points"]:
                     row = {"algo": run["algo"], "seed": run["seed"], **point}
-                    writer.writerow([_cell(row.get(key)) for key in CSV_FIELDS])
+                    writer.writerow([csv_cell(row.get(key)) for key in CSV_FIELDS])
             f.flush()
             os.fsync(f.fileno())
 
@@ -125,9 +139,3 @@ def _finite(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [_finite(v) for v in value]
     return value
-
-
-def _cell(value: Any) -> Any:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return ""
-    return f"{value:.6g}" if isinstance(value, float) else value

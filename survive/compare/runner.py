@@ -1,19 +1,85 @@
 """Running the algorithm x seed tasks of a comparison: in this process, in local processes, or on Ray.
 
 Whatever the backend, the tasks are plain :class:`RunTask` data run by :func:`run_task`, and this
-process alone writes the results folder, each run as soon as it comes back.
+process alone writes the results folder, each run as soon as it comes back. :func:`run_comparison` is
+the whole of ``survive compare`` short of its report: plan, open the folder, run what is not finished.
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
+from survive.compare.algos import AlgoSpec
+from survive.compare.plan import plan_tasks
 from survive.compare.results import ResultsDir
 from survive.compare.task import RunTask, failed_result, run_task
+from survive.evaluation import EVAL_SEED_OFFSET
 
 BACKENDS = ("local", "ray")
+
+
+def run_comparison(
+    out: str | Path,
+    env_id: str,
+    algos: list[AlgoSpec],
+    seeds: list[int],
+    budget: int | None,
+    eval_every: int | None,
+    eval_episodes: int,
+    survive_config: dict[str, Any],
+    eval_stateless: bool = False,
+    keep_agents: bool = False,
+    workers: int = 1,
+    backend: str = "local",
+    ray_address: str | None = None,
+    progress: bool = True,
+    command: str | None = None,
+    stop_at_return: float | None = None,
+) -> tuple[ResultsDir, list[dict[str, Any]]]:
+    """Run every (algorithm, seed) of a comparison into the results folder ``out``, resuming it.
+
+    Settings as for :func:`survive.compare.plan.plan_tasks` (``eval_every=None``: the default schedule);
+    survive_config: Survive's SurviveConfig as a dict (:meth:`SurviveConfig.to_dict`); keep_agents: save
+    every run's final agent in ``out/agents/``; command: how to rerun it, noted in the folder's manifest;
+    stop_at_return: end each run once solved (benchmarks of steps-to-solve), None to train every budget.
+    A folder that holds a comparison with other settings raises a ValueError before anything runs.
+    Returns the folder and the runs made now (finished ones are skipped).
+    """
+    results = ResultsDir(out)
+    agent_dir = str(results.agents_path) if keep_agents else None
+    overrides = {"survive": {"config": survive_config}}
+    tasks = plan_tasks(
+        env_id,
+        algos,
+        seeds,
+        budget,
+        eval_every,
+        eval_episodes,
+        EVAL_SEED_OFFSET,
+        overrides,
+        eval_stateless,
+        agent_dir,
+        stop_at_return,
+    )
+    results.open(
+        {
+            "env": env_id,
+            "budget": budget,
+            "eval_every": "auto" if eval_every is None else str(eval_every),
+            "eval_episodes": eval_episodes,
+            "eval_stateless": eval_stateless,
+            "stop_at_return": stop_at_return,
+            "eval_seed_offset": EVAL_SEED_OFFSET,
+            "survive_config": survive_config,
+            "algos": [spec.name for spec in algos],
+            "seeds": seeds,
+            "commands": [command] if command else [],
+        }
+    )
+    return results, run_all(tasks, results, workers, backend, ray_address, progress)
 
 
 def run_all(

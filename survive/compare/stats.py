@@ -26,12 +26,38 @@ class Estimate:
     high: float
 
 
-def steps_to_solve(points: Sequence[dict[str, Any]], threshold: float) -> float:
-    """The real step count of the first point whose ``eval_return_mean`` reaches ``threshold``, else inf."""
+def steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, key: str = "eval_return_mean") -> float:
+    """The real step count of the first point whose ``key`` reaches ``threshold``, else inf.
+
+    key: which evaluation counts, e.g. ``"eval_return_mean_stateless"`` (predict's state dropped); a
+    point without it (or with None) does not count as solved.
+    """
     for point in points:
-        if point["eval_return_mean"] is not None and point["eval_return_mean"] >= threshold:
+        value = point.get(key)
+        if value is not None and value >= threshold:
             return float(point["timesteps"])
     return UNSOLVED
+
+
+def failures_before(
+    train_episodes: Sequence[Sequence[Any]], timesteps: float, max_episode_steps: int | None = None
+) -> int:
+    """How many training episodes failed by step ``timesteps`` (their end step <= it; inf: all of them).
+
+    train_episodes: a run's (timesteps at its end, return, length[, terminated]) per episode. An
+    episode's ``terminated`` flag is what counts; an entry without one (a run recorded before the
+    flag) counts as failed when it is shorter than ``max_episode_steps`` (the time limit), or always
+    when there is no time limit.
+    """
+    failed = 0
+    for episode in train_episodes:
+        if episode[0] > timesteps:
+            continue
+        if len(episode) > 3:
+            failed += bool(episode[3])
+        else:
+            failed += max_episode_steps is None or int(episode[2]) < max_episode_steps
+    return failed
 
 
 def curve_matrix(runs: Sequence[dict[str, Any]], key: str = "eval_return_mean") -> tuple[np.ndarray, np.ndarray]:
@@ -86,6 +112,27 @@ def probability_fewer_steps(steps_x: np.ndarray, steps_y: np.ndarray, reps: int 
 
     point, interval = _bootstrap({"p": [x, y]}, func, reps, seed)
     return Estimate(float(point["p"][0]), float(interval["p"][0][0]), float(interval["p"][1][0]))
+
+
+def paired_difference(
+    x: np.ndarray, y: np.ndarray, statistic: str = "mean", reps: int = 2_000, seed: int = 0
+) -> Estimate:
+    """The mean (or median) of ``x - y`` over paired runs (the same seeds), with a 95% paired-bootstrap CI.
+
+    x, y: (runs,) values of the same runs' seeds, in the same order, finite (count unsolved runs at the
+    budget first). Seeds are resampled with replacement, keeping each pair together, so the interval
+    reflects the seed-to-seed spread of the difference rather than of each side.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or not len(x):
+        raise ValueError(f"paired values must be two (runs,) arrays of one length, got shapes {x.shape} and {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("paired values must be finite: count unsolved runs at the budget first")
+    func: Any = {"mean": np.mean, "median": np.median}[statistic]
+    diff = x - y
+    resampled = diff[np.random.default_rng(seed).integers(len(diff), size=(reps, len(diff)))]
+    low, high = np.percentile(func(resampled, axis=1), [2.5, 97.5])
+    return Estimate(float(func(diff)), float(low), float(high))
 
 
 def _bootstrap(scores: dict[str, Any], func: Any, reps: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:

@@ -5,7 +5,8 @@ Needs matplotlib (``pip install 'survive[plots]'``); videos also need the env's 
 """
 
 from survive.plots.curves import plot_training_curves, read_progress
-from survive.plots.dangermap import danger_pairs, danger_surfaces, save_figure
+from survive.plots.dangermap import danger_pairs, danger_surfaces
+from survive.plots.figure import save_figure
 from survive.plots.grid import DangerGrid, danger_grid, grid_bounds, slice_state, visited_states
 from survive.plots.state_info import KNOWN_ENVS, state_info, termination_bounds
 from survive.plots.video import record_video

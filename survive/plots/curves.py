@@ -48,9 +48,9 @@ def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int = 
     Returns:
         the matplotlib figure.
     """
-    from survive.plots.dangermap import _pyplot
+    from survive.plots.figure import pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     if window < 1:
         raise ValueError(f"window must be >= 1 episode, got {window}")
     paths = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]

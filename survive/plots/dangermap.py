@@ -6,14 +6,13 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from survive.plots.figure import pyplot
 from survive.plots.grid import (
     DangerGrid,
-    check_axes,
     check_dims,
     check_resolution,
     check_values,
@@ -53,7 +52,7 @@ def danger_pairs(
     Returns:
         the matplotlib figure and one DangerGrid per panel, in panel order.
     """
-    plt = _pyplot()
+    plt = pyplot()
     obs_dim = agent.observation_space.shape[0]
     resolution = check_resolution(resolution)
     dims = check_dims(range(obs_dim) if dims is None else dims, obs_dim, "dims", minimum=2)
@@ -78,7 +77,7 @@ def danger_pairs(
         )
         if visited:
             _scatter_visited(ax, agent, pair, (sx, sy))
-        _draw_boundaries(ax, pair, thresholds, info, grid)
+        _draw_boundaries(ax, pair, thresholds, info)
         ax.set_xlabel(info.dims[pair[0]].label)
         ax.set_ylabel(info.dims[pair[1]].label)
         ax.set_xlim(grid.xs[0] * sx, grid.xs[-1] * sx)
@@ -119,7 +118,7 @@ def danger_surfaces(
     Returns:
         the figure and one DangerGrid per panel, row by row.
     """
-    plt = _pyplot()
+    plt = pyplot()
     obs_dim = agent.observation_space.shape[0]
     info = state_info(agent.env_id, obs_dim)
     resolution = check_resolution(resolution)
@@ -183,39 +182,15 @@ def surface_panels(
     Raises a ValueError that names what is wrong and what is accepted.
     """
     obs_dim = agent.observation_space.shape[0]
-    axes = check_axes(state_info(agent.env_id, obs_dim).surface_axes if axes is None else axes, obs_dim)
+    first, second = check_dims(
+        state_info(agent.env_id, obs_dim).surface_axes if axes is None else axes, obs_dim, "axes", exactly=2
+    )
+    axes = (first, second)
     others = [d for d in range(obs_dim) if d not in axes]
     vary = check_dims(others if vary is None else vary, obs_dim, "vary") if others else ()
     if set(vary) & set(axes):
         raise ValueError(f"vary {list(vary)} must not contain the surface axes {list(axes)}; they are the grid")
     return axes, check_values(values), vary
-
-
-def save_figure(fig: Any, out_dir: Path, stem: str, formats: Sequence[str] = ("png",), dpi: int = 130) -> list[Path]:
-    """Write ``fig`` as ``out_dir/stem.<format>`` for each format (png, svg, pdf) and close it."""
-    import matplotlib.pyplot as plt
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for fmt in formats:
-        if fmt not in ("png", "svg", "pdf"):
-            raise ValueError(f"figure format must be png, svg or pdf, got {fmt!r}")
-        path = out_dir / f"{stem}.{fmt}"
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
-    plt.close(fig)
-    return paths
-
-
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as error:
-        raise ValueError("plotting needs matplotlib: pip install 'survive[plots]'") from error
-    matplotlib.use("Agg")  # files only; never opens a window
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _check_bounds(bounds: np.ndarray, obs_dim: int) -> np.ndarray:
@@ -239,9 +214,7 @@ def _describe_slice(where: Any, base: np.ndarray, info: StateInfo, dims: Sequenc
     return prefix + ", ".join(parts)
 
 
-def _draw_boundaries(
-    ax: Any, pair: tuple[int, int], thresholds: dict[int, float], info: StateInfo, grid: DangerGrid
-) -> None:
+def _draw_boundaries(ax: Any, pair: tuple[int, int], thresholds: dict[int, float], info: StateInfo) -> None:
     for axis, d in zip(("x", "y"), pair):
         if d not in thresholds:
             continue

@@ -69,12 +69,9 @@ def danger_grid(agent: Any, dims: tuple[int, int], base: np.ndarray, bounds: np.
 def visited_states(agent: Any) -> tuple[np.ndarray, np.ndarray]:
     """The states the danger model was trained on and their labels: (n, obs_dim), (n,).
 
-    Dangerous states (the danger memory's head) come first, then safe ones (its tail, label 0).
+    Dangerous states come first, then safe ones (label 0).
     """
-    memory = agent.danger_memory
-    states = np.concatenate([memory.head.view("states"), memory.tail.view("states")])
-    labels = np.concatenate([memory.head.view("labels"), memory.tail.view("labels")])
-    return states, labels
+    return agent.danger_memory.labelled()
 
 
 def grid_bounds(agent: Any, padding: float = 0.1) -> np.ndarray:
@@ -125,33 +122,25 @@ def slice_state(agent: Any, where: str | Sequence[float] | None) -> np.ndarray:
     return values.astype(np.float32)
 
 
-def check_axes(axes: Sequence[int], obs_dim: int, what: str = "axes") -> tuple[int, int]:
-    """Two distinct dimensions in [0, obs_dim), else a ValueError that says what is accepted."""
-    axes = tuple(axes)
-    if len(axes) != 2:
-        raise ValueError(f"{what} must be exactly 2 state dimensions, got {len(axes)}: {list(axes)}")
-    bad = [a for a in axes if not 0 <= int(a) < obs_dim]
-    if bad:
-        raise ValueError(
-            f"{what} {list(axes)}: dimension {bad[0]} is out of range; this env has dimensions 0..{obs_dim - 1}"
-        )
-    if axes[0] == axes[1]:
-        raise ValueError(f"{what} {list(axes)} names dimension {axes[0]} twice; give two different dimensions")
-    return int(axes[0]), int(axes[1])
-
-
-def check_dims(dims: Sequence[int], obs_dim: int, what: str, minimum: int = 1) -> tuple[int, ...]:
-    """Distinct dimensions in [0, obs_dim), at least ``minimum`` of them, else a ValueError."""
-    dims = tuple(int(d) for d in dims)
+def check_dims(
+    dims: Sequence[int], obs_dim: int, what: str, minimum: int = 1, exactly: int | None = None
+) -> tuple[int, ...]:
+    """Distinct dimensions in [0, obs_dim), ``exactly`` of them or at least ``minimum``, else a ValueError
+    that says what is accepted."""
+    dims = tuple(dims)
+    if exactly is not None and len(dims) != exactly:
+        raise ValueError(f"{what} must be exactly {exactly} state dimensions, got {len(dims)}: {list(dims)}")
     if len(dims) < minimum:
         raise ValueError(f"{what} needs at least {minimum} state dimensions, got {list(dims)}")
-    bad = [d for d in dims if not 0 <= d < obs_dim]
+    bad = [d for d in dims if not 0 <= int(d) < obs_dim]
     if bad:
         raise ValueError(
             f"{what} {list(dims)}: dimension {bad[0]} is out of range; this env has dimensions 0..{obs_dim - 1}"
         )
-    if len(set(dims)) != len(dims):
-        raise ValueError(f"{what} {list(dims)} repeats a dimension; each may appear once")
+    dims = tuple(int(d) for d in dims)
+    twice = next((d for i, d in enumerate(dims) if d in dims[:i]), None)
+    if twice is not None:
+        raise ValueError(f"{what} {list(dims)} names dimension {twice} twice; give each dimension once")
     return dims
 
 

@@ -1,0 +1,158 @@
+"""The learning curve of one run: greedy evaluations at the points of a schedule, from inside training.
+
+Every algorithm of a comparison is recorded by the same code: :meth:`CurveRecorder.on_step` reads the
+step's ``locals`` in SB3's form (``infos``, one info dict per env, ``info["episode"]`` when an episode
+ended, as SB3's Monitor and Gymnasium's RecordEpisodeStatistics write it), which Stable-Baselines3's
+callbacks and survive's both see; :func:`recording_callback` makes either library's callback of it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from survive.evaluation import evaluate
+
+EVAL_KEYS = {"state_passed": "eval_return_mean", "stateless": "eval_return_mean_stateless"}
+"""The point key of each calling pattern of ``predict``: its state passed back (SB3's evaluate_policy),
+or dropped (SB3's README loop; recorded with ``stateless=True`` only)."""
+
+
+class CurveRecorder:
+    """Greedy evaluations at the points of a schedule, called from inside one training run.
+
+    A training loop (an SB3 or a survive callback) calls :meth:`on_step` after every step, which notes
+    the training episodes that ended, evaluates when a point is due and says whether to go on. A
+    vectorized learner may pass a point by a few steps: the point is recorded at the real step count,
+    once, and points skipped over are not evaluated twice.
+
+    Args:
+        eval_env: an env used for nothing else, reset with ``eval_seed`` at every evaluation, so every
+            point is scored on the same start states.
+        schedule: increasing environment steps, e.g. from :func:`survive.compare.schedule.eval_schedule`;
+            the last one is the run's budget.
+        n_eval_episodes: greedy episodes per point.
+        eval_seed: seed of the evaluation env.
+        stateless: also evaluate each point with the state ``predict`` returns dropped (SB3's README
+            loop; ``pass_state=False`` of :func:`survive.evaluation.evaluate`), on the same start states,
+            recorded as ``eval_return_mean_stateless`` and ``eval_return_std_stateless``. For an agent
+            whose ``predict`` draws random numbers (Survive's planner), the second evaluation shifts the
+            rest of training, so a run with it is not the same run as one without.
+        stop_at_return: stop the run at the first point where every recorded pattern's mean return
+            reaches it (steps-to-solve is then known; later points are not made). None: run the schedule.
+    """
+
+    def __init__(
+        self,
+        eval_env: gym.Env,
+        schedule: Sequence[int],
+        n_eval_episodes: int,
+        eval_seed: int | None,
+        stateless: bool = False,
+        stop_at_return: float | None = None,
+    ):
+        if list(schedule) != sorted(set(schedule)) or not schedule:
+            raise ValueError(f"schedule must be increasing and non-empty, got {list(schedule)[:5]}...")
+        self.eval_env, self.schedule = eval_env, list(schedule)
+        self.n_eval_episodes, self.eval_seed, self.stateless = n_eval_episodes, eval_seed, stateless
+        self.stop_at_return = stop_at_return
+        self.stopped_early = False
+        self.points: list[dict[str, float]] = []
+        # (timesteps at its end, return, length, terminated) per training episode
+        self.episodes: list[tuple[int, float, int, bool]] = []
+        self._next = 0
+        self._episodes_seen = 0
+        self._start = time.perf_counter()
+        self._eval_s = 0.0
+
+    def add_episode(self, timesteps: int, episode_return: float, length: int, terminated: bool) -> None:
+        """Note one finished training episode; ``terminated``: it failed (False: cut by a time limit)."""
+        self.episodes.append((int(timesteps), float(episode_return), int(length), bool(terminated)))
+
+    def on_step(self, agent: Any, num_timesteps: int, step_locals: dict[str, Any]) -> bool:
+        """After one training step: note the episodes that ended, evaluate if a point is due.
+
+        step_locals: the step's variables in SB3's form: ``infos`` (a list, one info dict per env) and,
+        where the loop keeps Gymnasium's flags apart (survive's), ``terminated`` (one bool per env).
+        Returns False once the last point (the budget) is recorded: training should stop.
+        """
+        for index, info in enumerate(step_locals["infos"]):
+            episode = info.get("episode")
+            if episode is not None:
+                terminated = _terminated(step_locals, info, index)
+                self.add_episode(num_timesteps, float(episode["r"]), int(episode["l"]), terminated)
+        if self.due(num_timesteps):
+            self.record(agent, num_timesteps)
+        return not self.done
+
+    def due(self, num_timesteps: int) -> bool:
+        return self._next < len(self.schedule) and num_timesteps >= self.schedule[self._next]
+
+    @property
+    def done(self) -> bool:
+        """Whether every point of the schedule has been recorded."""
+        return self._next >= len(self.schedule)
+
+    def record(self, agent: Any, num_timesteps: int) -> dict[str, float]:
+        """Evaluate ``agent`` now; returns (and keeps) the point."""
+        target = self.schedule[self._next]
+        while self._next < len(self.schedule) and self.schedule[self._next] <= num_timesteps:
+            self._next += 1
+        start = time.perf_counter()
+        returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed)
+        stateless = None
+        if self.stateless:
+            stateless = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=False)
+        self._eval_s += time.perf_counter() - start
+        new = [episode[1] for episode in self.episodes[self._episodes_seen :]]
+        self._episodes_seen = len(self.episodes)
+        wall_s = time.perf_counter() - self._start
+        point = {
+            "timesteps": int(num_timesteps),
+            "target_timesteps": int(target),
+            "eval_return_mean": float(returns.mean()),
+            "eval_return_std": float(returns.std()),
+        }
+        if stateless is not None:
+            point.update(
+                eval_return_mean_stateless=float(stateless.mean()), eval_return_std_stateless=float(stateless.std())
+            )
+        point.update(
+            train_episodes=len(self.episodes),
+            # mean return of the training episodes that ended since the previous point (NaN if none did)
+            train_return_mean=float(np.mean(new)) if new else float("nan"),
+            train_s=wall_s - self._eval_s,
+            wall_s=wall_s,
+        )
+        self.points.append(point)
+        if self.stop_at_return is not None and all(
+            point[key] >= self.stop_at_return for key in EVAL_KEYS.values() if key in point
+        ):
+            self._next, self.stopped_early = len(self.schedule), True
+        return point
+
+
+def recording_callback(base: Any, recorder: CurveRecorder) -> Any:
+    """A callback of ``base``'s library (SB3's or survive's ``BaseCallback``) that calls ``recorder.on_step``.
+
+    Both libraries give a callback ``model``, ``num_timesteps`` and the step's ``locals``, and stop
+    ``learn`` when ``_on_step`` returns False.
+    """
+
+    class Record(base):
+        def _on_step(self) -> bool:
+            return recorder.on_step(self.model, self.num_timesteps, self.locals)
+
+    return Record()
+
+
+def _terminated(step_locals: dict[str, Any], info: dict[str, Any], index: int) -> bool:
+    """Whether the episode that ended in env ``index`` failed, rather than being cut by a time limit."""
+    if "terminated" in step_locals:  # survive's loop keeps Gymnasium's two flags apart
+        return bool(np.asarray(step_locals["terminated"]).reshape(-1)[index])
+    # SB3's VecEnv folds them into ``dones`` and notes a truncation in the info
+    return not info.get("TimeLimit.truncated", False)
