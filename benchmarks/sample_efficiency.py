@@ -1,122 +1,195 @@
-"""Sample efficiency of Survive's default config on CartPole-v1 (issue: the core library's targets).
+"""Sample efficiency of Survive's default config on CartPole-v1: steps, failures and seconds to solve.
 
-Protocol: train one seed at a time; after every 250 training steps, evaluate greedily over 20 episodes
-on an env seeded apart from training (seed + 10000). Steps-to-solve = the first evaluation point whose
-mean return reaches the env's reward threshold (475). Wall-clock to solve counts training only.
-Predict latency = median time of ``predict(obs, deterministic=True)`` on one observation, measured on
-each seed's final agent over visited states.
+The runs are ``survive compare --algos survive`` runs (survive.compare's machinery and protocol): each
+seed trains once, evaluated greedily every EVAL_EVERY steps over EVAL_EPISODES episodes on an env seeded
+training seed + EVAL_SEED_OFFSET, twice at every point: with predict's returned state passed back (as
+SB3's evaluate_policy does) and with it dropped (SB3's README loop). Steps-to-solve = the first point
+whose mean return reaches the env's reward threshold (475), for each calling pattern; an unsolved seed
+counts at the budget, so medians with one are lower bounds. Failures before solving = training
+episodes that terminated (not cut by the time limit) by the solve step. Seconds to solve count training
+only. Predict latency = median time of ``predict(obs, deterministic=True)`` on one observation, over
+LATENCY_STATES states each seed's final agent visits, measured after all runs, on one torch thread.
 
-    python benchmarks/sample_efficiency.py [--seeds 10] [--budget 5000] [--workers 1]
+    python benchmarks/sample_efficiency.py [--seeds 20] [--budget 3000] [--workers 1]
 
-Writes benchmarks/results/sample_efficiency.json. Use --workers 1 for wall-clock numbers: two runs
-sharing two cores slow each other.
+The runs go to benchmarks/results/sample_efficiency/ (a survive compare results folder, final agents
+in its agents/): rerunning resumes, and finished runs are never run again. The summary goes to
+benchmarks/results/sample_efficiency.json. Keep --workers 1 for the timings: runs sharing cores slow
+each other.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import platform
-import statistics
+import shlex
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
-RESULTS = Path(__file__).parent / "results" / "sample_efficiency.json"
-EVAL_EVERY, EVAL_EPISODES, EVAL_SEED_OFFSET = 250, 20, 10_000
+import numpy as np
+
+ENV = "CartPole-v1"
+EVAL_EVERY, EVAL_EPISODES, LATENCY_STATES = 250, 20, 200
+HERE = Path(__file__).parent / "results"
 
 
-def run_seed(args: tuple[int, int]) -> dict:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", default="20", help="a count (20: seeds 0-19) or a comma-separated list")
+    parser.add_argument("--budget", type=int, default=3_000, help="training steps per seed")
+    parser.add_argument("--eval-every", type=int, default=EVAL_EVERY, help="training steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES, help="greedy episodes per evaluation")
+    parser.add_argument("--workers", type=int, default=1, help="seeds run in parallel (1 for clean timings)")
+    parser.add_argument("--out", type=Path, default=HERE / "sample_efficiency", help="results folder (resumed)")
+    parser.add_argument("--summary", type=Path, default=HERE / "sample_efficiency.json", help="JSON to write")
+    parser.add_argument("--reps", type=int, default=2_000, help="bootstrap resamples of each median's CI")
+    args = parser.parse_args(argv)
+
+    from survive import SurviveConfig
+    from survive.compare.algos import ALGOS
+    from survive.compare.plan import parse_seeds
+    from survive.compare.runner import run_comparison
+
+    seeds = parse_seeds(args.seeds)
+    config = SurviveConfig.preset("default")
+    command = shlex.join(["python", "benchmarks/sample_efficiency.py", *(sys.argv[1:] if argv is None else argv)])
+    print(f"{len(seeds)} seeds of Survive on {ENV}, {args.budget} steps each, into {args.out}", file=sys.stderr)
+    try:
+        results, new = run_comparison(
+            args.out,
+            ENV,
+            [ALGOS["survive"]],
+            seeds,
+            budget=args.budget,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            survive_config=config.to_dict(),
+            eval_stateless=True,
+            keep_agents=True,
+            workers=args.workers,
+            command=command,
+        )
+    except ValueError as error:  # the folder holds runs made with other settings
+        print(f"sample_efficiency: {error}", file=sys.stderr)
+        return 2
+    runs = {run["seed"]: run for run in results.runs() if run["status"] == "ok" and run["seed"] in seeds}
+    missing = sorted(set(seeds) - set(runs))
+    if missing:
+        print(f"runs of seeds {missing} failed (see {results.path / 'runs'}); rerun to retry them", file=sys.stderr)
+    if not runs:
+        return 1
+    print(f"{len(new)} new runs; measuring predict on {len(runs)} final agents", file=sys.stderr)
+    summary = summarize(runs, args, results.agents_path, config.to_dict())
+    args.summary.parent.mkdir(parents=True, exist_ok=True)
+    args.summary.write_text(json.dumps(summary, indent=2) + "\n")
+    print(json.dumps({k: v for k, v in summary.items() if k in ("protocol", "patterns", "predict_ms")}, indent=2))
+    return 1 if missing else 0
+
+
+def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents: Path, config: dict) -> dict:
+    """The summary JSON: per calling pattern, steps, failures and seconds to solve per seed, and medians."""
     import gymnasium as gym
-    import numpy as np
+
+    from survive.compare.recorder import EVAL_KEYS
+    from survive.compare.stats import failures_before, steps_to_solve
+    from survive.compare.versions import versions
+
+    spec = gym.spec(ENV)
+    threshold, time_limit = float(spec.reward_threshold), spec.max_episode_steps
+    seeds = sorted(runs)
+    patterns = {}
+    for pattern, key in EVAL_KEYS.items():
+        steps = np.array([steps_to_solve(runs[s]["points"], threshold, key) for s in seeds], dtype=float)
+        solved = np.isfinite(steps)
+        failures = [failures_before(runs[s]["train_episodes"], t, time_limit) for s, t in zip(seeds, steps)]
+        train_s = [_train_s_at(runs[s]["points"], t) for s, t in zip(seeds, steps)]
+        patterns[pattern] = {
+            "key": key,
+            "solved": int(solved.sum()),
+            # unsolved seeds count at the budget (steps) or over the whole budget (failures): lower bounds
+            "median_steps_to_solve": _median(np.where(solved, steps, args.budget), not solved.all(), args.reps),
+            "median_failures_before_solve": _median(np.array(failures, float), not solved.all(), args.reps),
+            "median_train_s_to_solve": float(np.median([t for t in train_s if t is not None]))
+            if solved.any()
+            else None,
+            "steps_to_solve": [float(t) if np.isfinite(t) else None for t in steps],
+            "failures_before_solve": failures,
+            "train_s_to_solve": train_s,
+        }
+    latencies = {s: predict_ms(agents / runs[s]["name"], runs[s]["eval_seed"]) for s in seeds}
+    measured = [ms for ms in latencies.values() if ms is not None]
+    return {
+        "protocol": {
+            "env": ENV,
+            "seeds": seeds,
+            "budget": args.budget,
+            "eval_every": args.eval_every,
+            "eval_episodes": args.eval_episodes,
+            "eval_seed": "training seed + survive.evaluation.EVAL_SEED_OFFSET",
+            "solved_at": threshold,
+            "max_episode_steps": time_limit,
+            "workers": args.workers,
+            "results": str(args.out),
+            "predict_latency": f"median over {LATENCY_STATES} visited states, one torch thread, after all runs",
+        },
+        "patterns": patterns,
+        "predict_ms": {
+            "median": _plain_median(measured),
+            "per_seed": [latencies[s] for s in seeds],
+        },
+        "failures": [failures_before(runs[s]["train_episodes"], np.inf, time_limit) for s in seeds],
+        "episodes": [len(runs[s]["train_episodes"]) for s in seeds],
+        "config": config,
+        "versions": versions(),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+    }
+
+
+def predict_ms(agent_path: Path, seed: int) -> float | None:
+    """Median milliseconds of ``predict(obs, deterministic=True)`` over the states a saved agent visits
+    greedily (an env seeded ``seed``); None when the agent was not kept."""
+    import gymnasium as gym
     import torch
 
     from survive import Survive
-    from survive.evaluation import learning_curve
 
+    if not agent_path.is_dir():
+        print(f"no saved agent at {agent_path}; its latency is not measured", file=sys.stderr)
+        return None
     torch.set_num_threads(1)
-    seed, budget = args
-    agent = Survive("CartPole-v1", seed=seed)
-    eval_env = gym.make("CartPole-v1")
-    threshold = eval_env.spec.reward_threshold
-    curve = learning_curve(agent, eval_env, budget, EVAL_EVERY, EVAL_EPISODES, seed + EVAL_SEED_OFFSET, threshold)
-    solved = curve[-1]["eval_return_mean"] >= threshold
-
-    states = agent.replay.view("states")[-200:]
-    latencies = []
-    for obs in states:
+    agent, env = Survive.load(agent_path), gym.make(ENV)
+    obs, _ = env.reset(seed=seed)
+    times = []
+    while len(times) < LATENCY_STATES:
         start = time.perf_counter()
-        agent.predict(obs, deterministic=True)
-        latencies.append(time.perf_counter() - start)
-    return {
-        "seed": seed,
-        "solved": solved,
-        "steps_to_solve": curve[-1]["timesteps"] if solved else None,
-        "train_s_to_solve": curve[-1]["train_s"] if solved else None,
-        "failures": agent.failures,
-        "episodes": agent.episodes,
-        "predict_ms_median": float(np.median(latencies) * 1e3),
-        "curve": curve,
-    }
+        action, _ = agent.predict(obs, deterministic=True)
+        times.append(time.perf_counter() - start)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return float(np.median(times) * 1e3)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1")
-    parser.add_argument("--budget", type=int, default=5000, help="training steps per seed at most")
-    parser.add_argument("--workers", type=int, default=1, help="seeds run in parallel (1 for clean timings)")
-    args = parser.parse_args()
+def _train_s_at(points: list[dict[str, Any]], timesteps: float) -> float | None:
+    return next((p["train_s"] for p in points if p["timesteps"] == timesteps), None)
 
-    import gymnasium
-    import torch
 
-    import survive
-    from survive import SurviveConfig
+def _median(values: np.ndarray, lower_bound: bool, reps: int) -> dict[str, Any]:
+    """The median across seeds with its 95% bootstrap CI, and whether it is a lower bound."""
+    from survive.compare.stats import interval_estimates
 
-    with ProcessPoolExecutor(args.workers) as pool:
-        runs = []
-        for run in pool.map(run_seed, [(s, args.budget) for s in range(args.seeds)]):
-            runs.append(run)
-            print(
-                f"seed {run['seed']}: steps to solve {run['steps_to_solve']}, train s {run['train_s_to_solve']}, "
-                f"predict {run['predict_ms_median']:.3f} ms",
-                file=sys.stderr,
-                flush=True,
-            )
-    solved = [r for r in runs if r["solved"]]
-    # an unsolved seed counts at the budget, so the median never flatters
-    steps = [r["steps_to_solve"] if r["solved"] else args.budget for r in runs]
-    summary = {
-        "protocol": {
-            "env": "CartPole-v1",
-            "seeds": list(range(args.seeds)),
-            "budget": args.budget,
-            "eval_every": EVAL_EVERY,
-            "eval_episodes": EVAL_EPISODES,
-            "eval_seed": f"seed + {EVAL_SEED_OFFSET}",
-            "solved_at": 475.0,
-            "workers": args.workers,
-        },
-        "solved": len(solved),
-        "median_steps_to_solve": statistics.median(steps),
-        "steps_to_solve": [r["steps_to_solve"] for r in runs],
-        "median_train_s_to_solve": statistics.median(r["train_s_to_solve"] for r in solved) if solved else None,
-        "median_predict_ms": statistics.median(r["predict_ms_median"] for r in runs),
-        "config": SurviveConfig().to_dict(),
-        "versions": {
-            "survive": survive.__version__,
-            "torch": torch.__version__,
-            "gymnasium": gymnasium.__version__,
-            "python": platform.python_version(),
-        },
-        "machine": f"{platform.machine()}, {__import__('os').cpu_count()} CPUs",
-        "runs": runs,
-    }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(summary, indent=2) + "\n")
-    print(json.dumps({k: v for k, v in summary.items() if k not in ("runs", "config")}, indent=2))
+    estimate = interval_estimates(values[:, None], "median", reps)[0]
+    return {**dataclasses.asdict(estimate), "lower_bound": bool(lower_bound)}
+
+
+def _plain_median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

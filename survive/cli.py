@@ -16,10 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from survive.config import SurviveConfig, field_docs
-
-EVAL_SEED_OFFSET = 10_000
-"""Evaluation envs are seeded with the training seed plus this, so they never replay training's starts."""
+from survive.config import PRESETS, SurviveConfig, field_docs
+from survive.evaluation import EVAL_SEED_OFFSET
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -54,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0, help="seed of the models, exploration and the env")
     train.add_argument("--out", type=Path, default=Path("runs/cartpole"), help="run folder to write")
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
-    train.add_argument("--preset", choices=("default", "paper"), default="default", help="config to start from")
+    train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
     train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     config_group = train.add_argument_group("agent config (SurviveConfig; unset options keep the preset's value)")
     _add_config_options(config_group)
@@ -71,7 +69,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--episodes", type=int, default=100, help="greedy episodes to run")
     evaluate.add_argument(
-        "--seed", type=int, default=None, help="seed of the evaluation env (default: the run's seed + 10000)"
+        "--seed",
+        type=int,
+        default=None,
+        help=f"seed of the evaluation env (default: the run's seed + {EVAL_SEED_OFFSET})",
+    )
+    evaluate.add_argument(
+        "--pass-state",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="pass predict's returned state (the plan) back with the next observation, as SB3's evaluate_policy "
+        "does; --no-pass-state plays the plain `action, _ = model.predict(obs)` loop",
     )
     evaluate.add_argument(
         "--video",
@@ -186,7 +194,7 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
 
 
 def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
-    base = SurviveConfig.paper() if args.preset == "paper" else SurviveConfig()
+    base = SurviveConfig.preset(args.preset)
     changes = {}
     for field in dataclasses.fields(SurviveConfig):
         value = getattr(args, f"config_{field.name}")
@@ -214,7 +222,9 @@ def _train(args: argparse.Namespace) -> int:
         print(f"interrupted at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
     train_s = time.perf_counter() - start
     agent.save(out / "agent")
-    returns = evaluate(agent, make_env(args.env), args.eval_episodes, seed=args.seed + EVAL_SEED_OFFSET)
+    eval_seed = args.seed + EVAL_SEED_OFFSET
+    returns = evaluate(agent, make_env(args.env), args.eval_episodes, seed=eval_seed)
+    stateless = evaluate(agent, make_env(args.env), args.eval_episodes, seed=eval_seed, pass_state=False)
     summary = {
         "env": args.env,
         "seed": args.seed,
@@ -223,19 +233,26 @@ def _train(args: argparse.Namespace) -> int:
         "failures": agent.failures,
         "train_s": round(train_s, 2),
         "eval_episodes": args.eval_episodes,
+        "eval_seed": eval_seed,
         "eval_return_mean": float(returns.mean()),
         "eval_return_std": float(returns.std()),
+        "eval_return_mean_stateless": float(stateless.mean()),
+        "eval_return_std_stateless": float(stateless.std()),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    agent.logger.close()
     print(
         f"trained {agent.num_timesteps} steps in {train_s:.1f} s: "
         f"{agent.episodes} episodes, {agent.failures} failures\n"
-        f"greedy evaluation over {args.eval_episodes} episodes: return {returns.mean():.1f} +/- {returns.std():.1f}"
-        f" (min {returns.min():.0f}, max {returns.max():.0f})\n"
+        f"greedy evaluation over {args.eval_episodes} episodes (env seed {eval_seed}):\n"
+        f"  predict's state passed back (evaluate_policy): {_returns_line(returns)}\n"
+        f"  plain predict(obs) loop, state dropped:        {_returns_line(stateless)}\n"
         f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}"
     )
     return 0
+
+
+def _returns_line(returns: Any) -> str:
+    return f"return {returns.mean():.1f} +/- {returns.std():.1f} (min {returns.min():.0f}, max {returns.max():.0f})"
 
 
 def resolve_agent_path(path: Path) -> Path:
@@ -258,17 +275,15 @@ def _eval(args: argparse.Namespace) -> int:
     agent = Survive.load(resolve_agent_path(args.run_path))
     if agent.env is None:
         raise ValueError(f"the saved env {agent.env_id!r} cannot be made here, so the agent cannot be evaluated")
-    seed = args.seed if args.seed is not None else (agent.seed or 0) + EVAL_SEED_OFFSET
+    seed = args.seed if args.seed is not None else agent.seed + EVAL_SEED_OFFSET
     if args.video is not None:
         from survive.plots import record_video
 
         returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps)
     else:
-        returns = evaluate(agent, agent.env, args.episodes, seed=seed)
-    print(
-        f"{agent.env_id}: greedy return over {args.episodes} episodes {returns.mean():.1f} +/- {returns.std():.1f}"
-        f" (min {returns.min():.0f}, max {returns.max():.0f})"
-    )
+        returns = evaluate(agent, agent.env, args.episodes, seed=seed, pass_state=args.pass_state)
+    pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
+    print(f"{agent.env_id}: greedy episodes ({args.episodes}, {pattern}, env seed {seed}): {_returns_line(returns)}")
     if args.video is not None:
         print(f"wrote the episodes to {args.video}")
     return 0

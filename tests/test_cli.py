@@ -5,8 +5,7 @@ import sys
 import pytest
 
 from survive.cli import build_parser, main
-
-TINY_FLAGS = ["--plan-sequences", "16", "--plan-horizon", "4", "--transition-gradient-steps", "5"]
+from tests.helpers import TINY_FLAGS
 
 
 def test_train_then_eval(tmp_path, capsys):
@@ -19,15 +18,23 @@ def test_train_then_eval(tmp_path, capsys):
     assert code == 0
     printed = capsys.readouterr().out
     assert "episodes" in printed and "failures" in printed and "greedy evaluation over 2 episodes" in printed
+    assert "state passed back" in printed and "state dropped" in printed
     assert {p.name for p in out.iterdir()} >= {"agent", "config.json", "progress.csv", "summary.json"}
     config = json.loads((out / "config.json").read_text())
     assert config["reverse_horizon"] == 7 and config["normalize"] is False and config["plan_sequences"] == 16
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["timesteps"] == 200 and summary["eval_episodes"] == 2
+    assert summary["timesteps"] == 200 and summary["eval_episodes"] == 2 and summary["eval_seed"] == 10_001
+    assert {"eval_return_mean", "eval_return_mean_stateless"} <= set(summary)
 
     for target in (out, out / "agent"):
         assert main(["eval", str(target), "--episodes", "2"]) == 0
-        assert "greedy return over 2 episodes" in capsys.readouterr().out
+        printed = capsys.readouterr().out
+        assert "greedy episodes (2, state passed back, env seed 10001)" in printed
+        # the same return as train's own evaluation: same agent, same env seed
+        assert f"return {summary['eval_return_mean']:.1f}" in printed
+    assert main(["eval", str(out), "--episodes", "2", "--no-pass-state"]) == 0
+    printed = capsys.readouterr().out
+    assert "stateless" in printed and f"return {summary['eval_return_mean_stateless']:.1f}" in printed
 
 
 def test_paper_preset_from_cli(tmp_path):

@@ -1,0 +1,122 @@
+"""Planners side by side on the same trained models: return from scratch (stateless) and with the plan
+passed back, against the latency of one decision.
+
+Protocol: train one agent per seed with the default config for ``--steps`` steps; then, for each planner
+variant (config fields changed on that agent's config, the models untouched), play ``--episodes``
+greedy episodes on an env seeded seed + EVAL_SEED_OFFSET, once with ``predict``'s state passed back
+(SB3's ``evaluate_policy``) and once with the plain ``action, _ = model.predict(obs)`` loop; latency is
+the median time of ``predict(obs, deterministic=True)`` on one observation over 200 visited states.
+
+    python benchmarks/planners.py [--seeds 0,1,2] [--steps 1500] [--episodes 10] [--only NAME,...]
+
+Writes benchmarks/results/planners.json (variants already there are kept unless rerun).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results" / "planners.json"
+
+VARIANTS: dict[str, dict] = {
+    "greedy": {"planner": "greedy"},
+    "shooting_64x30": {"planner": "shooting"},
+    "shooting_256x30": {"planner": "shooting", "plan_sequences": 256},
+    "shooting_1024x30": {"planner": "shooting", "plan_sequences": 1024},
+    "shooting_64x15": {"planner": "shooting", "plan_horizon": 15},
+    "shooting_64x30_d0.9": {"planner": "shooting", "plan_discount": 0.9},
+    "shooting_64x30_d0.95": {"planner": "shooting", "plan_discount": 0.95},
+    "cem_32x30x3": {"planner": "cem", "plan_sequences": 32, "plan_iterations": 3, "plan_elites": 4},
+    "cem_64x30x3": {"planner": "cem", "plan_sequences": 64, "plan_iterations": 3, "plan_elites": 8},
+    "cem_32x20x3_d0.95": {
+        "planner": "cem",
+        "plan_sequences": 32,
+        "plan_horizon": 20,
+        "plan_iterations": 3,
+        "plan_elites": 4,
+        "plan_discount": 0.95,
+    },
+    "cem_64x30x3_d0.95": {
+        "planner": "cem",
+        "plan_sequences": 64,
+        "plan_iterations": 3,
+        "plan_elites": 8,
+        "plan_discount": 0.95,
+    },
+}
+
+
+def train(seed: int, steps: int):
+    from survive import Survive
+
+    return Survive("CartPole-v1", seed=seed).learn(steps)
+
+
+def measure(agent, changes: dict, seed: int, episodes: int) -> dict:
+    import gymnasium as gym
+    import numpy as np
+
+    from survive.evaluation import EVAL_SEED_OFFSET, evaluate
+    from survive.planning import make_planner
+
+    agent.config = agent.config.replace(**changes)
+    agent.planner = make_planner(agent.config)
+    result: dict = {}
+    for name, pass_state in (("state", True), ("stateless", False)):
+        returns = evaluate(agent, gym.make("CartPole-v1"), episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
+        result[f"return_mean_{name}"] = float(returns.mean())
+        result[f"solved_episodes_{name}"] = int((returns >= 500).sum())
+    latencies = []
+    for obs in agent.replay.view("states")[-200:]:
+        start = time.perf_counter()
+        agent.predict(obs, deterministic=True)
+        latencies.append(time.perf_counter() - start)
+    result["predict_ms"] = float(np.median(latencies) * 1e3)
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", default="0,1,2", help="training seeds, comma-separated")
+    parser.add_argument("--steps", type=int, default=1500, help="training steps of each agent (default config)")
+    parser.add_argument("--episodes", type=int, default=10, help="greedy episodes per variant and calling pattern")
+    parser.add_argument("--only", default="", help="comma-separated variant names (default: all)")
+    parser.add_argument("--variants-file", type=Path, default=None, help="JSON {name: {field: value}} to add")
+    args = parser.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)
+    variants = dict(VARIANTS)
+    if args.variants_file is not None:
+        variants.update(json.loads(args.variants_file.read_text()))
+    names = args.only.split(",") if args.only else list(variants)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"variants": {}}
+    results["protocol"] = {"env": "CartPole-v1", "train_steps": args.steps, "episodes": args.episodes, "seeds": seeds}
+    agents = {seed: train(seed, args.steps) for seed in seeds}
+    base = {seed: agent.config for seed, agent in agents.items()}
+    for name in names:
+        runs = []
+        for seed, agent in agents.items():
+            agent.config = base[seed]
+            runs.append({"seed": seed, **measure(agent, variants[name], seed, args.episodes)})
+            print(name, runs[-1], file=sys.stderr, flush=True)
+        results["variants"][name] = {
+            "changes": variants[name],
+            "runs": runs,
+            **{
+                key: statistics.median(r[key] for r in runs)
+                for key in ("return_mean_state", "return_mean_stateless", "predict_ms")
+            },
+        }
+        RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,114 @@
+"""benchmarks/: thin wrappers over survive compare; their statistics checked on made-up runs."""
+
+import argparse
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from survive.compare.results import ResultsDir
+from survive.evaluation import EVAL_SEED_OFFSET
+
+BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(f"benchmark_{name}", BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def fake_run(seed, solved_at, solved_stateless_at, episodes, budget=1000):
+    """A finished run whose state-passed evaluation solves at ``solved_at`` (None: never), likewise stateless."""
+    points = []
+    for t in range(250, budget + 1, 250):
+        mean = 500.0 if solved_at is not None and t >= solved_at else 100.0
+        stateless = 500.0 if solved_stateless_at is not None and t >= solved_stateless_at else 50.0
+        points.append(
+            {"timesteps": t, "target_timesteps": t, "eval_return_mean": mean, "eval_return_mean_stateless": stateless,
+             "train_s": t / 100, "wall_s": t / 50}
+        )  # fmt: skip
+    return {
+        "name": f"survive__seed{seed}", "algo": "survive", "seed": seed, "status": "ok", "budget": budget,
+        "eval_seed": seed + EVAL_SEED_OFFSET, "points": points, "train_episodes": episodes, "wall_s": 1.0,
+    }  # fmt: skip
+
+
+def write_variant(root, name, runs, budget=1000):
+    results = ResultsDir(root / name)
+    settings = {"env": "CartPole-v1", "budget": budget, "eval_every": "250", "eval_episodes": 20}
+    results.open({**settings, "eval_stateless": True, "survive_config": {"name": name}, "algos": ["survive"]})
+    for run in runs:
+        results.save(run)
+
+
+@pytest.mark.parametrize("name", ["tuning", "sample_efficiency"])
+def test_help(name):
+    result = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"], capture_output=True, text=True)
+    assert result.returncode == 0 and "--seeds" in result.stdout and "--workers" in result.stdout
+
+
+def test_tuning_pairs_variants_with_the_baseline_by_seed(tmp_path):
+    tuning = load("tuning")
+    write_variant(
+        tmp_path, tuning.BASELINE, [fake_run(0, 500, 750, []), fake_run(1, None, None, []), fake_run(2, 250, 250, [])]
+    )
+    # seed 0 faster, seed 1 solved where the default was not, seed 2 slower; seed 3 has no default to pair with
+    fast = [fake_run(0, 250, 250, []), fake_run(1, 750, None, []), fake_run(2, 500, 250, []), fake_run(3, 250, 250, [])]
+    write_variant(tmp_path, "fast", fast)
+    summary = tuning.summarize(tmp_path, {tuning.BASELINE: {}, "fast": {"plan_horizon": 5}}, reps=200)
+    default, variant = summary["variants"][tuning.BASELINE], summary["variants"]["fast"]
+    assert variant["definition"] == {"plan_horizon": 5} and variant["config"] == {"name": "fast"}
+    assert default["patterns"]["state_passed"]["steps_to_solve"] == [500, None, 250]
+    assert default["patterns"]["state_passed"]["solved"] == 2
+    # the unsolved seed counts at the budget, which makes the median a lower bound
+    assert default["patterns"]["state_passed"]["median_steps_to_solve"]["value"] == 500
+    assert default["patterns"]["state_passed"]["median_steps_to_solve"]["lower_bound"] is True
+    assert variant["patterns"]["state_passed"]["median_steps_to_solve"]["lower_bound"] is False
+    assert variant["patterns"]["stateless"]["steps_to_solve"] == [250, None, 250, 250]
+    assert "vs_baseline" not in default
+    paired = variant["vs_baseline"]["state_passed"]
+    assert paired["seeds"] == [0, 1, 2] and (paired["wins"], paired["ties"], paired["losses"]) == (2, 0, 1)
+    # differences per seed: 250 - 500, 750 - 1000 (at the budget), 500 - 250
+    assert paired["mean_difference"]["value"] == pytest.approx((-250 - 250 + 250) / 3)
+    assert paired["median_difference"]["value"] == -250
+    assert paired["mean_difference"]["low"] <= paired["mean_difference"]["value"] <= paired["mean_difference"]["high"]
+    stateless = variant["vs_baseline"]["stateless"]
+    assert (stateless["wins"], stateless["ties"], stateless["losses"]) == (1, 2, 0)  # both unsolved: a tie
+
+
+def test_tuning_variants(tmp_path):
+    tuning = load("tuning")
+    paper = tuning.config_of({"preset": "paper", "gamma": 0.8})
+    assert paper["planner"] == "greedy" and paper["gamma"] == 0.8
+    assert tuning.config_of({})["planner"] == "shooting"
+    with pytest.raises(ValueError, match="gamma"):
+        tuning.config_of({"gamma": 2.0})
+    more = tmp_path / "more.json"
+    more.write_text(json.dumps({"paper": {"planner": "shooting"}}))
+    with pytest.raises(SystemExit, match="already a variant"):
+        tuning._read_variants(more)
+    more.write_text(json.dumps({"long_plans": {"plan_horizon": 50}}))
+    assert tuning._read_variants(more) == {"long_plans": {"plan_horizon": 50}}
+
+
+def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
+    sample_efficiency = load("sample_efficiency")
+    # (end step, return, length, terminated): a failure, a time-limit cut (not one), two more failures
+    episodes = [[20, 20.0, 20, True], [520, 500.0, 500, False], [700, 180.0, 180, True], [800, 100.0, 100, True]]
+    legacy = [episode[:3] for episode in episodes]  # no flags: shorter than CartPole's 500 steps is a failure
+    runs = {0: fake_run(0, 750, 1000, episodes), 1: fake_run(1, None, 250, legacy)}
+    args = argparse.Namespace(budget=1000, eval_every=250, eval_episodes=20, workers=1, out=tmp_path, reps=200)
+    summary = sample_efficiency.summarize(runs, args, tmp_path / "agents", {})
+    passed, stateless = summary["patterns"]["state_passed"], summary["patterns"]["stateless"]
+    assert passed["steps_to_solve"] == [750, None] and stateless["steps_to_solve"] == [1000, 250]
+    assert passed["failures_before_solve"] == [2, 3] and stateless["failures_before_solve"] == [3, 1]
+    assert passed["train_s_to_solve"] == [7.5, None] and passed["median_train_s_to_solve"] == 7.5
+    assert passed["solved"] == 1 and passed["median_steps_to_solve"]["lower_bound"] is True
+    assert stateless["solved"] == 2 and stateless["median_steps_to_solve"]["lower_bound"] is False
+    assert summary["failures"] == [3, 3] and summary["episodes"] == [4, 4]
+    assert summary["predict_ms"] == {"median": None, "per_seed": [None, None]}  # no agents were kept
