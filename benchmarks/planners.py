@@ -1,7 +1,7 @@
 """Planners side by side on the same trained models: return from scratch (stateless) and with the plan
 passed back, against the latency of one decision.
 
-Protocol: train one agent per seed with the default config for ``--steps`` steps; then, for each planner
+Protocol: train one agent per seed with TRAINED_WITH for ``--steps`` steps; then, for each planner
 variant (config fields changed on that agent's config, the models untouched), play ``--episodes``
 greedy episodes on an env seeded seed + EVAL_SEED_OFFSET, once with ``predict``'s state passed back
 (SB3's ``evaluate_policy``) and once with the plain ``action, _ = model.predict(obs)`` loop; latency is
@@ -23,38 +23,34 @@ from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results" / "planners.json"
 
+TRAINED_WITH = {"planner": "shooting", "plan_sequences": 64, "plan_horizon": 30, "plan_greedy_rollouts": False}
+"""The agents are trained with the previous round's default planner: 64 random 30-step sequences, warm-started."""
+
 VARIANTS: dict[str, dict] = {
     "greedy": {"planner": "greedy"},
-    "shooting_64x30": {"planner": "shooting"},
-    "shooting_256x30": {"planner": "shooting", "plan_sequences": 256},
-    "shooting_1024x30": {"planner": "shooting", "plan_sequences": 1024},
-    "shooting_64x15": {"planner": "shooting", "plan_horizon": 15},
-    "shooting_64x30_d0.9": {"planner": "shooting", "plan_discount": 0.9},
-    "shooting_64x30_d0.95": {"planner": "shooting", "plan_discount": 0.95},
-    "cem_32x30x3": {"planner": "cem", "plan_sequences": 32, "plan_iterations": 3, "plan_elites": 4},
-    "cem_64x30x3": {"planner": "cem", "plan_sequences": 64, "plan_iterations": 3, "plan_elites": 8},
-    "cem_32x20x3_d0.95": {
-        "planner": "cem",
-        "plan_sequences": 32,
-        "plan_horizon": 20,
-        "plan_iterations": 3,
-        "plan_elites": 4,
-        "plan_discount": 0.95,
-    },
-    "cem_64x30x3_d0.95": {
-        "planner": "cem",
-        "plan_sequences": 64,
-        "plan_iterations": 3,
-        "plan_elites": 8,
-        "plan_discount": 0.95,
-    },
+    "shooting_64x30": {},
+    "shooting_256x30": {"plan_sequences": 256},
+    "shooting_64x30_d0.9": {"plan_discount": 0.9},
+    "shooting_64x30_d0.95": {"plan_discount": 0.95},
+    "shooting_64x20": {"plan_horizon": 20},
+    "shooting_32x15": {"plan_sequences": 32, "plan_horizon": 15},
+    "shooting_64x15": {"plan_horizon": 15},
+    "shooting_128x15": {"plan_sequences": 128, "plan_horizon": 15},
+    "shooting_64x10": {"plan_horizon": 10},
+    "shooting_128x10": {"plan_sequences": 128, "plan_horizon": 10},
+    "cem_32x15x3": {"planner": "cem", "plan_sequences": 32, "plan_horizon": 15, "plan_iterations": 3, "plan_elites": 4},
+    "cem_64x15x2": {"planner": "cem", "plan_sequences": 64, "plan_horizon": 15, "plan_iterations": 2, "plan_elites": 8},
+    "shooting_64x30_g": {"plan_greedy_rollouts": True},
+    "shooting_32x30_g": {"plan_sequences": 32, "plan_greedy_rollouts": True},
+    "shooting_64x20_g": {"plan_horizon": 20, "plan_greedy_rollouts": True},
 }
+"""name -> fields changed on TRAINED_WITH for playing (the models untouched); _g: with greedy rollouts."""
 
 
 def train(seed: int, steps: int):
     from survive import Survive
 
-    return Survive("CartPole-v1", seed=seed).learn(steps)
+    return Survive("CartPole-v1", seed=seed, **TRAINED_WITH).learn(steps)
 
 
 def measure(agent, changes: dict, seed: int, episodes: int) -> dict:
@@ -98,7 +94,13 @@ def main() -> None:
     names = args.only.split(",") if args.only else list(variants)
     seeds = [int(s) for s in args.seeds.split(",")]
     results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"variants": {}}
-    results["protocol"] = {"env": "CartPole-v1", "train_steps": args.steps, "episodes": args.episodes, "seeds": seeds}
+    results["protocol"] = {
+        "env": "CartPole-v1",
+        "train_steps": args.steps,
+        "episodes": args.episodes,
+        "seeds": seeds,
+        "trained_with": TRAINED_WITH,
+    }
     agents = {seed: train(seed, args.steps) for seed in seeds}
     base = {seed: agent.config for seed, agent in agents.items()}
     for name in names:
