@@ -48,7 +48,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=HERE / "sample_efficiency", help="results folder (resumed)")
     parser.add_argument("--summary", type=Path, default=HERE / "sample_efficiency.json", help="JSON to write")
     parser.add_argument("--reps", type=int, default=2_000, help="bootstrap resamples of each median's CI")
+    parser.add_argument(
+        "--stop-when-solved",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="end a run once both calling patterns are solved; --no-stop-when-solved trains every budget "
+        "(for how well agents play long after solving)",
+    )
     args = parser.parse_args(argv)
+
+    import gymnasium as gym
 
     from survive import SurviveConfig
     from survive.compare.algos import ALGOS
@@ -73,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
             keep_agents=True,
             workers=args.workers,
             command=command,
+            stop_at_return=float(gym.spec(ENV).reward_threshold) if args.stop_when_solved else None,
         )
     except ValueError as error:  # the folder holds runs made with other settings
         print(f"sample_efficiency: {error}", file=sys.stderr)
