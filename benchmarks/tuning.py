@@ -5,7 +5,7 @@ A variant is a preset and the fields it changes (VARIANTS below, plus any --vari
 same seeds: greedy evaluation of EVAL_EPISODES episodes every EVAL_EVERY training steps, on an env seeded
 training seed + EVAL_SEED_OFFSET, with predict's state passed back and with it dropped; solved = the
 first evaluation whose mean return reaches 475. The exploration that chose the defaults is recorded in
-results/tuning_exploration.json.
+results/round1/tuning_exploration.json.
 
 For each variant: steps-to-solve per seed for both calling patterns, solved counts, medians with 95%
 bootstrap CIs (unsolved seeds counted at the budget, so medians with one are lower bounds), and against

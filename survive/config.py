@@ -1,7 +1,7 @@
 """The Survive agent's hyperparameters: one frozen, validated dataclass.
 
 Every field has a docstring under it; :func:`field_docs` reads them so the CLI's ``--help`` documents
-itself from this file. Defaults are tuned for CartPole-v1 (see ``benchmarks/results/tuning_exploration.json``) but
+itself from this file. Defaults were chosen on CartPole-v1 over 20 seeds (``benchmarks/README.md``) but
 nothing in them is specific to CartPole: they are sizes, rates and horizons.
 """
 

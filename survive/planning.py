@@ -10,8 +10,11 @@ that state from the previous step (or None). Planners are built once from the co
 - :class:`ShootingPlanner`: random action sequences rolled out through the transition models, each
   scored by the (discounted) worst danger along it; the first action of the safest sequence is taken.
 - :class:`CEMPlanner`: the cross-entropy method over per-step categorical action distributions, refined
-  over a few iterations towards the safest sequences (PETS, mbrl-lib's ``TrajectoryOptimizer``), so that
-  one decision finds a good plan from scratch instead of relying on the warm start.
+  over a few iterations towards the safest sequences (PETS, mbrl-lib's ``TrajectoryOptimizer``).
+
+Both sampling planners can add closed-loop candidates (:func:`greedy_continuations`). On CartPole they,
+not more samples or CEM's refinement, are what let a decision made from scratch (predict without its
+state) play as well as one warm-started with the last plan: benchmarks/README.md has the measurements.
 
 Dangers are compared in log space (log D, discounted): the ordering is that of D, and it stays
 distinguishable where the sigmoid saturates.
@@ -19,7 +22,7 @@ distinguishable where the sigmoid saturates.
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -192,23 +195,14 @@ class CEMPlanner(ShootingPlanner):
     distributions, keeps the ``elites`` safest, and moves the distributions a fraction ``smoothing``
     towards the elites' action frequencies; the safest sequence seen in any round is the plan (it is
     also carried into the next round, so a round never loses the best so far). The first round samples
-    uniformly, or around the shifted previous plan when one is given (``warm_start``).
+    uniformly, or around the shifted previous plan when one is given (``warm_start``). Other keywords
+    are :class:`ShootingPlanner`'s.
     """
 
     def __init__(
-        self,
-        horizon: int,
-        sequences: int,
-        iterations: int,
-        elites: int,
-        smoothing: float = 0.7,
-        persistence: float = 0.0,
-        score: str = "max",
-        discount: float = 1.0,
-        warm_start: bool = True,
-        greedy_rollouts: bool = False,
+        self, horizon: int, sequences: int, iterations: int, elites: int, smoothing: float = 0.7, **shooting: Any
     ) -> None:
-        super().__init__(horizon, sequences, persistence, score, discount, warm_start, greedy_rollouts)
+        super().__init__(horizon, sequences, **shooting)
         self.iterations, self.elites, self.smoothing = iterations, min(elites, sequences), smoothing
 
     def plan(
@@ -242,25 +236,13 @@ def make_planner(config: SurviveConfig) -> Planner:
     c = config
     if c.planner == "greedy":
         return GreedyPlanner()
-    if c.planner == "shooting":
-        return ShootingPlanner(
-            c.plan_horizon,
-            c.plan_sequences,
-            c.plan_persistence,
-            c.plan_score,
-            c.plan_discount,
-            c.plan_warm_start,
-            c.plan_greedy_rollouts,
-        )
-    return CEMPlanner(
-        c.plan_horizon,
-        c.plan_sequences,
-        c.plan_iterations,
-        c.plan_elites,
-        c.plan_smoothing,
-        c.plan_persistence,
-        c.plan_score,
-        c.plan_discount,
-        c.plan_warm_start,
-        c.plan_greedy_rollouts,
+    shooting: dict[str, Any] = dict(
+        persistence=c.plan_persistence,
+        score=c.plan_score,
+        discount=c.plan_discount,
+        warm_start=c.plan_warm_start,
+        greedy_rollouts=c.plan_greedy_rollouts,
     )
+    if c.planner == "shooting":
+        return ShootingPlanner(c.plan_horizon, c.plan_sequences, **shooting)
+    return CEMPlanner(c.plan_horizon, c.plan_sequences, c.plan_iterations, c.plan_elites, c.plan_smoothing, **shooting)

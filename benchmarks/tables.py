@@ -1,0 +1,114 @@
+"""The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
+
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency ...]
+
+Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
+takes to update them.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def _steps(entry: dict, key: str = "median_steps_to_solve") -> str:
+    median = entry[key]
+    bound = "≥ " if median["lower_bound"] else ""
+    return f"{bound}{median['value']:,.0f} [{median['low']:,.0f}, {median['high']:,.0f}]"
+
+
+def planners() -> str:
+    data = json.loads((RESULTS / "planners.json").read_text())
+    p = data["protocol"]
+    lines = [
+        f"Agents trained {p['train_steps']:,} steps with {p['trained_with']}, seeds {p['seeds']}; "
+        f"{p['episodes']} greedy episodes per planner and calling pattern (medians over the seeds).",
+        "",
+        "| planner | return, state passed back | return, stateless | per seed (passed / stateless) | predict ms |",
+        "|---|---|---|---|---|",
+    ]
+    for name, v in data["variants"].items():
+        per_seed = ", ".join(f"{r['return_mean_state']:.0f}/{r['return_mean_stateless']:.0f}" for r in v["runs"])
+        lines.append(
+            f"| `{name}` | {v['return_mean_state']:.0f} | {v['return_mean_stateless']:.0f} | {per_seed} "
+            f"| {v['predict_ms']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def tuning(file: str = "tuning.json") -> str:
+    data = json.loads((RESULTS / file).read_text())
+    lines = [
+        f"{data['protocol']['env']}: solved = {data['protocol']['eval_episodes']} greedy episodes averaging "
+        f"≥ {data['protocol']['solved_at']:.0f}, evaluated every {data['protocol']['eval_every']} steps; "
+        "medians with 95% bootstrap CIs, unsolved seeds at the budget (≥: a lower bound).",
+        "",
+        "| variant | seeds | solved, state passed | median steps | solved, stateless | median steps "
+        "| failures before solving (median) | paired vs baseline, stateless: wins/ties/losses, median Δ [CI] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, v in data["variants"].items():
+        passed, stateless = v["patterns"]["state_passed"], v["patterns"]["stateless"]
+        paired = v.get("vs_baseline", {}).get("stateless")
+        versus = "baseline"
+        if paired:
+            d = paired["median_difference"]
+            versus = (
+                f"{paired['wins']}/{paired['ties']}/{paired['losses']}, {d['value']:+,.0f} [{d['low']:+,.0f}, "
+                f"{d['high']:+,.0f}]"
+            )
+        n = len(v["seeds"])
+        lines.append(
+            f"| `{name}` | {n} | {passed['solved']}/{n} | {_steps(passed)} | {stateless['solved']}/{n} "
+            f"| {_steps(stateless)} | {stateless['median_failures_before_solving']:.0f} | {versus} |"
+        )
+    return "\n".join(lines)
+
+
+def variants() -> str:
+    files = sorted(RESULTS.glob("tuning_*.json"))
+    return "\n\n".join(tuning(f.name) for f in files)
+
+
+def sample_efficiency() -> str:
+    data = json.loads((RESULTS / "sample_efficiency.json").read_text())
+    lines = ["| measure | state passed back | stateless |", "|---|---|---|"]
+    passed, stateless = data["patterns"]["state_passed"], data["patterns"]["stateless"]
+    n = len(passed["steps_to_solve"])
+    lines.append(f"| median steps-to-solve, {n} seeds | {_steps(passed)} | {_steps(stateless)} |")
+    lines.append(f"| seeds solved within {data['protocol']['budget']:,} steps | {passed['solved']}/{n} "
+                 f"| {stateless['solved']}/{n} |")  # fmt: skip
+    lines.append(
+        f"| training failures before solving (median) | {_steps(passed, 'median_failures_before_solve')} "
+        f"| {_steps(stateless, 'median_failures_before_solve')} |"
+    )
+    seconds = [p["median_train_s_to_solve"] for p in (passed, stateless)]
+    lines.append("| training seconds to solve, solved seeds (median) | " + " | ".join(
+        "–" if s is None else f"{s:.1f}" for s in seconds) + " |")  # fmt: skip
+    lines.append(f"| `predict` latency, one observation (median ms) | {data['predict_ms']['median']:.2f} | |")
+    return "\n".join(lines)
+
+
+TABLES = {"planners": planners, "tuning": tuning, "variants": variants, "sample_efficiency": sample_efficiency}
+
+
+def main(argv: list[str]) -> int:
+    names = argv or list(TABLES)
+    unknown = [n for n in names if n not in TABLES]
+    if unknown:
+        print(f"unknown tables {unknown}; choose from {', '.join(TABLES)}", file=sys.stderr)
+        return 2
+    for name in names:
+        try:
+            print(f"### {name}\n\n{TABLES[name]()}\n")
+        except FileNotFoundError as error:
+            print(f"### {name}\n\n(not run yet: {error.filename})\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
