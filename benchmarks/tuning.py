@@ -42,6 +42,9 @@ BASELINE = "shooting_64x30"
 
 SHOOTING = {"planner": "shooting", "plan_horizon": 30, "plan_persistence": 0.7, "plan_discount": 1.0}
 VARIANTS: dict[str, dict[str, Any]] = {
+    # whatever SurviveConfig() is now: for --env checks of the chosen default (a results folder made with
+    # another default is refused, so a changed default cannot mix with old runs)
+    "default": {},
     # the default of the previous round: 64 random 30-step sequences, warm-started
     "shooting_64x30": {**SHOOTING, "plan_sequences": 64, "plan_greedy_rollouts": False},
     "paper": {"preset": "paper"},

@@ -16,9 +16,8 @@ def evaluate(agent: Any, env: gym.Env, n_episodes: int, seed: int | None = None,
 
     agent: anything with SB3's ``predict(obs, state=None, deterministic=True) -> (action, state)``.
     env: an env used for nothing else; ``seed`` seeds its first reset (the following resets continue
-    its generator), so evaluation episodes never replay training's start states. (Survive's planner
-    draws its samples from the agent's generator, so evaluating during training does shift the rest of
-    training; results stay reproducible for a given evaluation schedule.)
+    its generator), so evaluation episodes never replay training's start states. (Survive's greedy
+    decisions draw on generators of their own, so evaluating during training does not change it.)
     pass_state: True passes the state ``predict`` returned back in with the next observation, from
     None at each episode's start, as SB3's ``evaluate_policy`` does (Survive's state is its plan);
     False is the plain loop of SB3's README, ``action, _ = model.predict(obs, deterministic=True)``,

@@ -112,3 +112,11 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
     assert stateless["solved"] == 2 and stateless["median_steps_to_solve"]["lower_bound"] is False
     assert summary["failures"] == [3, 3] and summary["episodes"] == [4, 4]
     assert summary["predict_ms"] == {"median": None, "per_seed": [None, None]}  # no agents were kept
+
+
+def test_tables_render_the_committed_results(capsys):
+    tables = load("tables")
+    assert tables.main(["planners"]) == 0
+    printed = capsys.readouterr().out
+    assert "| `shooting_64x30` |" in printed and "predict ms" in printed
+    assert tables.main(["nonsense"]) == 2

@@ -39,9 +39,9 @@ class CurveRecorder:
         eval_seed: seed of the evaluation env.
         stateless: also evaluate each point with the state ``predict`` returns dropped (SB3's README
             loop; ``pass_state=False`` of :func:`survive.evaluation.evaluate`), on the same start states,
-            recorded as ``eval_return_mean_stateless`` and ``eval_return_std_stateless``. For an agent
-            whose ``predict`` draws random numbers (Survive's planner), the second evaluation shifts the
-            rest of training, so a run with it is not the same run as one without.
+            recorded as ``eval_return_mean_stateless`` and ``eval_return_std_stateless``. (For an agent
+            whose greedy ``predict`` drew on its training generator, the second evaluation would shift the
+            rest of training; Survive's does not.)
         stop_at_return: stop the run at the first point where every recorded pattern's mean return
             reaches it (steps-to-solve is then known; later points are not made). None: run the schedule.
     """
