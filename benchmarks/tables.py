@@ -45,28 +45,36 @@ def tuning(file: str = "tuning.json") -> str:
     lines = [
         f"{data['protocol']['env']}: solved = {data['protocol']['eval_episodes']} greedy episodes averaging "
         f"≥ {data['protocol']['solved_at']:.0f}, evaluated every {data['protocol']['eval_every']} steps; "
-        "medians with 95% bootstrap CIs, unsolved seeds at the budget (≥: a lower bound).",
+        "medians with 95% bootstrap CIs, unsolved seeds at the budget (≥: a lower bound); paired: against "
+        "the baseline on the same seeds, wins/ties/losses and the median difference in steps [95% CI]; "
+        "stateless / passed return: mean return over every evaluation point of every run, stateless over "
+        "state passed back.",
         "",
         "| variant | seeds | solved, state passed | median steps | solved, stateless | median steps "
-        "| failures before solving (median) | paired vs baseline, stateless: wins/ties/losses, median Δ [CI] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| failures before solving, stateless (median) | stateless / passed return | paired, state passed "
+        "| paired, stateless |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, v in data["variants"].items():
         passed, stateless = v["patterns"]["state_passed"], v["patterns"]["stateless"]
-        paired = v.get("vs_baseline", {}).get("stateless")
-        versus = "baseline"
-        if paired:
-            d = paired["median_difference"]
-            versus = (
-                f"{paired['wins']}/{paired['ties']}/{paired['losses']}, {d['value']:+,.0f} [{d['low']:+,.0f}, "
-                f"{d['high']:+,.0f}]"
-            )
         n = len(v["seeds"])
         lines.append(
             f"| `{name}` | {n} | {passed['solved']}/{n} | {_steps(passed)} | {stateless['solved']}/{n} "
-            f"| {_steps(stateless)} | {stateless['median_failures_before_solving']:.0f} | {versus} |"
+            f"| {_steps(stateless)} | {stateless['median_failures_before_solving']:.0f} "
+            f"| {v['stateless_to_passed_return']:.3f} | {_paired(v, 'state_passed')} | {_paired(v, 'stateless')} |"
         )
     return "\n".join(lines)
+
+
+def _paired(variant: dict, pattern: str) -> str:
+    paired = variant.get("vs_baseline", {}).get(pattern)
+    if not paired:
+        return "baseline" if "vs_baseline" not in variant else "–"
+    d = paired["median_difference"]
+    return (
+        f"{paired['wins']}/{paired['ties']}/{paired['losses']}, "
+        f"{d['value']:+,.0f} [{d['low']:+,.0f}, {d['high']:+,.0f}]"
+    )
 
 
 def variants() -> str:

@@ -47,7 +47,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     # the default of the previous round: 64 random 30-step sequences, warm-started
     "shooting_64x30": {**SHOOTING, "plan_sequences": 64, "plan_greedy_rollouts": False},
-    "paper": {"preset": "paper"},
+    "paper": {"preset": "paper", "plan_sequences": 64},  # an unused shooting size, pinned to what was run
     # with the closed-loop greedy continuations among the candidates
     "shooting_64x30_greedy": {**SHOOTING, "plan_sequences": 64, "plan_greedy_rollouts": True},
     "shooting_32x30_greedy": {**SHOOTING, "plan_sequences": 32, "plan_greedy_rollouts": True},
@@ -165,6 +165,9 @@ def summarize(root: Path, variants: dict[str, dict[str, Any]], reps: int, env: s
             "patterns": {},
         }
         steps[folder.name] = {}
+        # the two calling patterns on the same agents and start states, over every evaluation point
+        means = {key: np.mean([p[key] for run in runs for p in run["points"]]) for key in EVAL_KEYS.values()}
+        entry["stateless_to_passed_return"] = float(means[EVAL_KEYS["stateless"]] / means[EVAL_KEYS["state_passed"]])
         for pattern, key in EVAL_KEYS.items():
             raw = np.array([steps_to_solve(run["points"], threshold, key) for run in runs], dtype=float)
             at_budget = np.where(np.isfinite(raw), raw, budget)

@@ -42,7 +42,7 @@ class SurviveConfig:
     plan_horizon: int = 30
     """Steps each sampled action sequence is rolled out through the transition models ('shooting', 'cem')."""
 
-    plan_sequences: int = 64
+    plan_sequences: int = 32
     """Action sequences sampled per decision ('shooting'), or per round ('cem')."""
 
     plan_iterations: int = 3
@@ -64,7 +64,7 @@ class SurviveConfig:
     plan_persistence: float = 0.7
     """Probability that a sampled action repeats the previous one in a sequence."""
 
-    plan_greedy_rollouts: bool = False
+    plan_greedy_rollouts: bool = True
     """Also score, for each first action, the sequence that follows the paper's one-step rule through
     the models afterwards ('shooting', 'cem'): a closed-loop candidate that can survive a long horizon
     where random open-loop sequences cannot, so a decision made from scratch sees which first action
@@ -173,6 +173,7 @@ class SurviveConfig:
         give keep their defaults. Kept so that the default can be compared with it."""
         literal: dict[str, Any] = dict(
             planner="greedy",
+            plan_greedy_rollouts=False,
             keep_danger_memory=False,
             normalize=False,
             danger_bootstrap=False,
