@@ -72,20 +72,14 @@ class Survive:
         config: SurviveConfig | None = None,
         seed: int | None = None,
         env_id: str | None = None,
-        **kwargs: Any,
+        log_dir: str | Path | None = None,
+        verbose: int = 0,
+        torch_threads: int | None = DEFAULT_TORCH_THREADS,
     ) -> Survive:
         """An agent for these spaces with no env: it predicts, and learns once given one (``set_env``)."""
         agent = cls.__new__(cls)
         agent.env, agent.env_id = None, env_id
-        agent._setup(
-            observation_space,
-            action_space,
-            config,
-            seed,
-            kwargs.get("log_dir"),
-            kwargs.get("verbose", 0),
-            kwargs.get("torch_threads", DEFAULT_TORCH_THREADS),
-        )
+        agent._setup(observation_space, action_space, config, seed, log_dir, verbose, torch_threads)
         return agent
 
     def _setup(
