@@ -1,6 +1,6 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
-    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency ...]
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000 ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -15,10 +15,10 @@ from pathlib import Path
 RESULTS = Path(__file__).parent / "results"
 
 
-def _steps(entry: dict, key: str = "median_steps_to_solve") -> str:
+def _steps(entry: dict, key: str = "median_steps_to_solve", digits: int = 0) -> str:
     median = entry[key]
     bound = "≥ " if median["lower_bound"] else ""
-    return f"{bound}{median['value']:,.0f} [{median['low']:,.0f}, {median['high']:,.0f}]"
+    return f"{bound}{median['value']:,.{digits}f} [{median['low']:,.{digits}f}, {median['high']:,.{digits}f}]"
 
 
 def planners() -> str:
@@ -91,8 +91,8 @@ def sample_efficiency() -> str:
     lines.append(f"| seeds solved within {data['protocol']['budget']:,} steps | {passed['solved']}/{n} "
                  f"| {stateless['solved']}/{n} |")  # fmt: skip
     lines.append(
-        f"| training failures before solving (median) | {_steps(passed, 'median_failures_before_solve')} "
-        f"| {_steps(stateless, 'median_failures_before_solve')} |"
+        f"| training failures before solving (median) | {_steps(passed, 'median_failures_before_solve', 1)} "
+        f"| {_steps(stateless, 'median_failures_before_solve', 1)} |"
     )
     seconds = [p["median_train_s_to_solve"] for p in (passed, stateless)]
     lines.append("| training seconds to solve, solved seeds (median) | " + " | ".join(
@@ -101,7 +101,35 @@ def sample_efficiency() -> str:
     return "\n".join(lines)
 
 
-TABLES = {"planners": planners, "tuning": tuning, "variants": variants, "sample_efficiency": sample_efficiency}
+def after_3000() -> str:
+    """Greedy return after a full 3,000-step ``survive train`` (no stop at solving), per config and seed."""
+    lines = [
+        "| config | seeds | mean return, state passed | mean return, stateless | seeds at ≥ 475 (passed / stateless) "
+        "| per seed (passed / stateless) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for folder in sorted((RESULTS / "after_3000").iterdir()):
+        runs = [
+            json.loads(f.read_text()) for f in sorted(folder.glob("seed*/summary.json"), key=lambda f: f.parent.name)
+        ]
+        runs.sort(key=lambda r: r["seed"])
+        passed = [r["eval_return_mean"] for r in runs]
+        stateless = [r["eval_return_mean_stateless"] for r in runs]
+        per_seed = ", ".join(f"{a:.0f}/{b:.0f}" for a, b in zip(passed, stateless))
+        lines.append(
+            f"| `{folder.name}` | {len(runs)} | {sum(passed) / len(runs):.0f} | {sum(stateless) / len(runs):.0f} "
+            f"| {sum(a >= 475 for a in passed)} / {sum(b >= 475 for b in stateless)} | {per_seed} |"
+        )
+    return "\n".join(lines)
+
+
+TABLES = {
+    "planners": planners,
+    "tuning": tuning,
+    "variants": variants,
+    "sample_efficiency": sample_efficiency,
+    "after_3000": after_3000,
+}
 
 
 def main(argv: list[str]) -> int:
