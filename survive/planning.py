@@ -103,6 +103,14 @@ def sample_sequences(rng: np.random.Generator, probs: np.ndarray, n_sequences: i
     return sequences
 
 
+def one_step(models: Dynamics, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every action's predicted next state and its danger logit: (batch, obs_dim) ->
+    (n_actions, batch, obs_dim), (n_actions, batch). The paper's rule takes the argmin over actions."""
+    next_states = models.next_states_all(states)
+    n_actions, batch, obs_dim = next_states.shape
+    return next_states, models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch)
+
+
 def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> np.ndarray:
     """Closed-loop sequences: each first action, then the paper's one-step rule at every predicted state.
 
@@ -117,8 +125,7 @@ def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> 
     sequences[:, 0] = np.tile(np.arange(n_actions), batch)
     x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
     for step in range(1, horizon):
-        following = models.next_states_all(x)  # (n_actions, rows, obs_dim)
-        logits = models.danger_logits(following.reshape(-1, x.shape[1])).reshape(n_actions, -1)
+        following, logits = one_step(models, x)
         sequences[:, step] = logits.argmin(axis=0)
         x = following[sequences[:, step], rows]
     return sequences.reshape(batch, n_actions, horizon)
@@ -137,10 +144,7 @@ class GreedyPlanner:
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        next_states = models.next_states_all(states)  # (n_actions, batch, obs_dim)
-        n_actions, batch, obs_dim = next_states.shape
-        scores = models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch).T
-        actions = pick_least(scores, rng)
+        actions = pick_least(one_step(models, states)[1].T, rng)
         return actions, actions[:, None]
 
 
