@@ -51,6 +51,15 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # with the closed-loop greedy continuations among the candidates
     "shooting_64x30_greedy": {**SHOOTING, "plan_sequences": 64, "plan_greedy_rollouts": True},
     "shooting_32x30_greedy": {**SHOOTING, "plan_sequences": 32, "plan_greedy_rollouts": True},
+    # the default with a quarter of the gradient steps per episode: a pilot on three seeds kept its agents
+    # solved after 3,000 steps where the default's were not (benchmarks/README.md, "After solving")
+    "shooting_32x30_greedy_gs50": {
+        **SHOOTING,
+        "plan_sequences": 32,
+        "plan_greedy_rollouts": True,
+        "transition_gradient_steps": 50,
+        "danger_gradient_steps": 50,
+    },
     "shooting_128x15": {**SHOOTING, "plan_sequences": 128, "plan_horizon": 15, "plan_greedy_rollouts": False},
 }
 """name -> {"preset": a SurviveConfig preset (default "default"), then the fields it changes}."""

@@ -26,6 +26,12 @@ def test_defaults_are_valid_and_frozen():
         ("normalize", "yes", "True or False"),
         ("danger_lr", 0.0, "(0.0, 1.0]"),
         ("danger_batch_size", 1, ">= 2"),
+        ("planner", "beam", "'greedy', 'shooting', 'cem'"),
+        ("plan_iterations", 0, "integer >= 1"),
+        ("plan_elites", 0, "integer >= 1"),
+        ("plan_smoothing", 0.0, "(0.0, 1.0]"),
+        ("plan_discount", 1.5, "(0.0, 1.0]"),
+        ("plan_greedy_rollouts", 1, "True or False"),
     ],
 )
 def test_invalid_values_name_field_value_and_range(field, value, allowed):
@@ -38,6 +44,16 @@ def test_invalid_values_name_field_value_and_range(field, value, allowed):
 def test_shooting_needs_a_hidden_transition_layer():
     with pytest.raises(ValueError, match="transition_hidden=.*at least one hidden layer"):
         SurviveConfig(transition_hidden=())
+    with pytest.raises(ValueError, match="planner='cem'"):
+        SurviveConfig(planner="cem", transition_hidden=())
+
+
+def test_presets():
+    assert SurviveConfig.preset("default") == SurviveConfig()
+    paper = SurviveConfig.preset("paper", gamma=0.8)
+    assert paper.planner == "greedy" and not paper.plan_greedy_rollouts and paper.gamma == 0.8
+    with pytest.raises(ValueError, match="unknown preset 'fancy'.*'default', 'paper'"):
+        SurviveConfig.preset("fancy")
     assert SurviveConfig(planner="greedy", transition_hidden=()).transition_hidden == ()
 
 
