@@ -279,7 +279,7 @@ def _eval(args: argparse.Namespace) -> int:
     if args.video is not None:
         from survive.plots import record_video
 
-        returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps)
+        returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps, pass_state=args.pass_state)
     else:
         returns = evaluate(agent, agent.env, args.episodes, seed=seed, pass_state=args.pass_state)
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"

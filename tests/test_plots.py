@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from survive import Survive, SurviveConfig
+from survive import Survive, SurviveConfig, evaluate
 from survive.plots import (
     danger_grid,
     danger_pairs,
@@ -242,3 +242,28 @@ def test_record_video_errors(agent, drift_agent, tmp_path):
         record_video(drift_agent, tmp_path / "x.gif")
     with pytest.raises(ValueError, match=r"\.gif or \.mp4"):
         record_video(agent, tmp_path / "x.avi")
+
+
+def test_record_video_passes_the_state_back_or_drops_it(agent, tmp_path):
+    pytest.importorskip("pygame")
+
+    class Spy:
+        """The agent, noting whether predict was handed a state."""
+
+        def __init__(self, inner):
+            self.inner, self.states_given = inner, 0
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            self.states_given += state is not None
+            return self.inner.predict(observation, state, episode_start, deterministic)
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    env = gym.make("CartPole-v1", render_mode="rgb_array", max_episode_steps=15)
+    for pass_state in (True, False):
+        spy = Spy(agent)
+        returns = record_video(spy, tmp_path / "e.gif", episodes=2, seed=0, env=env, pass_state=pass_state)
+        assert (spy.states_given > 0) == pass_state
+        expected = evaluate(agent, gym.make("CartPole-v1", max_episode_steps=15), 2, seed=0, pass_state=pass_state)
+        np.testing.assert_array_equal(returns, expected)

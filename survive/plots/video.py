@@ -28,8 +28,11 @@ def record_video(
     seed: int | None = None,
     fps: int | None = None,
     env: gym.Env | None = None,
+    pass_state: bool = True,
 ) -> np.ndarray:
     """Play ``episodes`` greedy episodes and write them to ``path`` (.gif or .mp4); returns their returns.
+
+    ``pass_state`` as in :func:`survive.evaluation.evaluate`: predict's state passed back, or dropped.
 
     Every frame shows the env's ``rgb_array`` rendering and, for each action, the danger the agent predicts
     for the state that action leads to (``agent.danger`` of ``agent.predict_next_states``), with the action
@@ -74,7 +77,8 @@ def record_video(
             step, done, status, plan = 0, False, "", None  # plan: predict's state, threaded as in evaluate()
             while not done:
                 state = np.asarray(obs, dtype=np.float32)
-                action_array, plan = agent.predict(state, state=plan, deterministic=True)
+                action_array, returned = agent.predict(state, state=plan, deterministic=True)
+                plan = returned if pass_state else None
                 action = int(action_array)
                 dangers = agent.danger(agent.predict_next_states(state[None])[:, 0])
                 header = f"{name}   episode {episode + 1}/{episodes}   step {step}   return {returns[episode]:g}"
