@@ -39,8 +39,9 @@ def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> None:
 
 
 def check_observations(observations: np.ndarray, obs_dim: int, where: str) -> np.ndarray:
-    """Observations as float32 (batch, obs_dim); a wrong shape or a NaN/inf raises a ValueError."""
-    batch = np.asarray(observations, dtype=np.float32)
+    """Observations as a float32 (batch, obs_dim) copy (an env may reuse its observation buffer); a wrong
+    shape or a NaN/inf raises a ValueError."""
+    batch = np.array(observations, dtype=np.float32)
     if batch.ndim == 1:
         batch = batch[None]
     if batch.ndim != 2 or batch.shape[1] != obs_dim:

@@ -268,3 +268,27 @@ def test_callback_locals_follow_sb3_keys(tiny_config):
     ends = [s for s in seen if s["dones"][0]]
     assert ends and all("episode" in s["infos"][0] for s in ends)
     assert all(s["new_obs"].shape == (1, 4) for s in seen)
+
+
+class ReusedBuffer(gym.Wrapper):
+    """Returns one float32 array for every observation, overwritten in place (as some envs do)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.buffer = np.zeros(4, np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.buffer[:] = obs
+        return self.buffer, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.buffer[:] = obs
+        return self.buffer, reward, terminated, truncated, info
+
+
+def test_an_env_that_reuses_its_observation_buffer_is_stored_step_by_step(tiny_config):
+    agent = Survive(ReusedBuffer(gym.make("CartPole-v1")), config=tiny_config, seed=0).learn(60)
+    states, _ = agent.danger_memory.labelled()
+    assert len(np.unique(states, axis=0)) == len(states)  # no episode's states collapsed into its last one
