@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import numbers
 import time
+import warnings
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,14 +16,16 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from survive.actions import action_set
 from survive.buffers import DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback
 from survive.config import SurviveConfig
-from survive.envs import check_observations, check_spaces, make_env
+from survive.envs import check_spaces, flatten_observations, make_env
+from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
-from survive.models import DangerModel, TransitionModel
-from survive.models.snapshot import ModelSnapshot
+from survive.models import ConditionedTransitionModel, DangerModel, TransitionModel
+from survive.models.snapshot import Snapshot, snapshot
 from survive.planning import make_planner
 
 DEFAULT_TORCH_THREADS = 1
@@ -33,9 +37,9 @@ class Survive:
     """Model-based survival: learn where failure lies, then steer away from it.
 
     Args:
-        env: an env id such as ``"CartPole-v1"`` or a ``gymnasium.Env`` (flat Box observations,
-            Discrete actions). To build an agent without an env (to predict with, or to load into), use
-            :meth:`from_spaces`.
+        env: an env id such as ``"CartPole-v1"`` or a ``gymnasium.Env``: Box observations of any shape
+            and dtype (flattened to float32), Discrete or bounded Box actions. To build an agent without
+            an env (to predict with, or to load into), use :meth:`from_spaces`.
         config: hyperparameters; ``SurviveConfig()`` when omitted.
         seed: seeds the models' initial weights, minibatches, exploration, the planner and the env's
             first reset. None draws one.
@@ -100,28 +104,42 @@ class Survive:
         self.verbose, self.torch_threads = verbose, torch_threads
         self.logger = EpisodeLogger(log_dir)
         self.num_timesteps = self.episodes = self.failures = 0
-        self.obs_dim = int(np.prod(observation_space.shape or (0,)))
-        self.n_actions = int(action_space.n)  # type: ignore[attr-defined]  # Discrete, by check_spaces
+        self.obs_shape: tuple[int, ...] = tuple(observation_space.shape or ())
+        self.obs_dim = int(np.prod(self.obs_shape))
+        self.actions = action_set(action_space)  # the internal form of actions: int index or [-1, 1]^d
+        self.is_failure = failure_predicate(c.failure)
+        kind = c.transition_model
+        if kind == "auto":
+            kind = "conditioned" if self.actions.continuous else "per_action"
+        if kind == "per_action" and self.actions.continuous:
+            raise ValueError(
+                f"transition_model='per_action' needs a Discrete action space, got {action_space}; "
+                "use 'conditioned' (or 'auto') for Box actions"
+            )
         # three streams, so that neither evaluating nor predicting shifts what training does
         streams = np.random.SeedSequence(self.seed).spawn(3)
         self.rng = np.random.default_rng(streams[0])  # training: exploration and the planner's samples
         self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
         self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
         self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
-        self.transition_model = TransitionModel(self.obs_dim, self.n_actions, c.transition_hidden, self.torch_rng)
+        self.transition_model: TransitionModel | ConditionedTransitionModel = (
+            TransitionModel(self.obs_dim, self.actions.n_candidates, c.transition_hidden, self.torch_rng)
+            if kind == "per_action"
+            else ConditionedTransitionModel(self.obs_dim, self.actions, c.transition_hidden, self.torch_rng)
+        )
         self.danger_model = DangerModel(self.obs_dim, c.danger_hidden, c.danger_prior, self.torch_rng)
         self.transition_optimizer = torch.optim.Adam(self.transition_model.parameters(), lr=c.transition_lr)
         self.danger_optimizer = torch.optim.Adam(self.danger_model.parameters(), lr=c.danger_lr)
-        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim)
+        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype)
         self.danger_memory = DangerMemory(c.danger_memory_size, self.obs_dim)
-        self.planner = make_planner(c)
+        self.planner = make_planner(c, continuous=self.actions.continuous)
         self._obs: np.ndarray | None = None  # the observation the next training step acts on
         self._plan: np.ndarray | None = None  # the planner's last plan in training, warm-starting the next step
         self._episode_states: list[np.ndarray] = []
         self._env_seeded = False
         self._learn_start = time.perf_counter()  # wall_s in the log counts from the start of each learn call
         self._losses: dict[str, float | None] = {"transition_loss": None, "danger_loss": None}
-        self._snapshot: ModelSnapshot | None = None  # NumPy copy for planning, rebuilt after training
+        self._snapshot: Snapshot | None = None  # NumPy copy for planning, rebuilt after training
 
     @property
     def epsilon(self) -> float:
@@ -152,13 +170,14 @@ class Survive:
                 state = self._current_state()
                 # the least dangerous predicted future, epsilon-greedy; training keeps its plan (warm start)
                 action, self._plan = self._decide(state[None], self._plan, self.rng, deterministic=False)
-                obs, reward, terminated, truncated, info = env.step(int(action[0]))
+                obs, reward, terminated, truncated, info = env.step(self.actions.to_env(action[0]))
                 next_state = self._check(obs, f"env.step (training step {self.num_timesteps + 1})")[0]
-                self.replay.add(state, int(action[0]), next_state)
+                self.replay.add(state, action[0], next_state)
                 self._episode_states.append(next_state)
                 self.num_timesteps += 1
                 if terminated or truncated:
-                    self._end_episode(bool(terminated))  # label, remember, train D and P^1..N
+                    # label, remember, train D and the transition model
+                    self._end_episode(EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info))
                     self._start_episode()
                 else:
                     self._obs = next_state
@@ -174,6 +193,9 @@ class Survive:
         if not isinstance(total_timesteps, numbers.Integral) or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
         callback = as_callback(callback)
+        warning = failure_warning(self.env_id, self.config.failure)
+        if warning:
+            warnings.warn(warning, stacklevel=3)
         if progress_bar:
             callback = CallbackList([callback, ProgressBarCallback()])
         callback.init_callback(self)
@@ -196,31 +218,43 @@ class Survive:
         self._episode_states = [self._obs]
         self._plan = None
 
-    def _end_episode(self, terminated: bool) -> None:
-        """Label the finished episode's states (Eq. 7), remember them, and train both models."""
+    def _end_episode(self, end: EpisodeEnd) -> None:
+        """Label the finished episode's states (Eq. 7), remember them, and train both models.
+
+        The config's failure predicate decides whether the episode failed; a termination that is not
+        a failure (a landing) makes every state safe, a truncation leaves the head unlabelled.
+        """
         states = np.stack(self._episode_states)
-        labels, known = danger_labels(len(states), terminated, self.config.reverse_horizon, self.config.gamma)
-        if terminated and not self.config.keep_danger_memory:
+        failed = bool(self.is_failure(end))
+        c = self.config
+        labels, known = danger_labels(len(states), failed, c.reverse_horizon, c.gamma, safe_end=end.terminated)
+        if failed and not c.keep_danger_memory:
             self.danger_memory.clear()  # the paper's μ: only the last failed episode
         self.danger_memory.add(states, labels, known)
         self.episodes += 1
-        self.failures += int(terminated)
-        self._train()
+        self.failures += int(failed)
+        self._train(len(states) - 1)
         wall_s = time.perf_counter() - self._learn_start
         self.logger.record(
             timesteps=self.num_timesteps,
             episode=self.episodes,
             length=len(states) - 1,
-            terminated=terminated,
+            terminated=end.terminated,
+            failed=failed,
             failures=self.failures,
             epsilon=self.epsilon,
             wall_s=wall_s,
             **self._losses,
         )
         if self.verbose:
-            print(f"episode {self.episodes}: {len(states) - 1} steps, {'failed' if terminated else 'survived'}")
+            print(f"episode {self.episodes}: {len(states) - 1} steps, {'failed' if failed else 'survived'}")
 
-    def _train(self) -> None:
+    def _gradient_steps(self, maximum: int, episode_steps: int) -> int:
+        """The gradient steps after an episode of ``episode_steps`` steps (``gradient_steps_per_env_step``)."""
+        ratio = self.config.gradient_steps_per_env_step
+        return maximum if ratio is None else min(maximum, math.ceil(ratio * max(1, episode_steps)))
+
+    def _train(self, episode_steps: int) -> None:
         c = self.config
         self._snapshot = None
         if c.normalize:
@@ -230,13 +264,13 @@ class Survive:
         if c.transition_gradient_steps:
             self._losses["transition_loss"] = _fit(
                 self.transition_optimizer,
-                c.transition_gradient_steps,
+                self._gradient_steps(c.transition_gradient_steps, episode_steps),
                 lambda: self.transition_model.loss(*self.replay.sample(c.transition_batch_size, self.torch_rng)),
             )
         if self.danger_memory.ready and c.danger_gradient_steps:
             self._losses["danger_loss"] = _fit(
                 self.danger_optimizer,
-                c.danger_gradient_steps,
+                self._gradient_steps(c.danger_gradient_steps, episode_steps),
                 lambda: self._danger_loss(*self.danger_memory.sample(c.danger_batch_size, self.torch_rng)),
             )
 
@@ -244,8 +278,8 @@ class Survive:
         """Cross-entropy against the episode labels, raised by the model's one-step backup if enabled."""
         if self.config.danger_bootstrap:
             with torch.no_grad():
-                next_states = self.transition_model.predict_all(states)  # (n_actions, batch, obs_dim)
-                next_dangers = self.danger_model(next_states.flatten(0, 1)).reshape(self.n_actions, -1)
+                next_states = self.transition_model.predict_all(states)  # (n_candidates, batch, obs_dim)
+                next_dangers = self.danger_model(next_states.flatten(0, 1)).reshape(len(next_states), -1)
             labels = bootstrap_labels(labels, next_dangers, self.config.gamma)
         return self.danger_model.loss(states, labels)
 
@@ -256,24 +290,28 @@ class Survive:
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The action for one observation (obs_dim,) -> () or a batch (n, obs_dim) -> (n,).
+        """The action for one observation (*obs_shape) or a batch (n, *obs_shape).
+
+        Returns actions as the env takes them: () or (n,) ints for a Discrete space, (*action_shape) or
+        (n, *action_shape) floats for a Box; and the state.
 
         ``deterministic=True`` takes the planner's action, and the same observation and state give the
         same action on every call (the planner's samples come from a generator seeded by the agent's
         seed and the inputs); otherwise a random action replaces it with probability ``epsilon``, drawn
         from a generator of predict's own (training never sees it).
 
-        As in SB3, the returned state (the plans, (n, plan_length) int64) may go back in with the next
+        As in SB3, the returned state (the plans: (n, plan_length) int64 for discrete actions,
+        (n, plan_length, d) float32 in [-1, 1] for box actions) may go back in with the next
         observation; the planner then also tries the rest of its last plan (warm start). Rows where
         ``episode_start`` (n,) bool is True are planned from scratch, as is every row when no state is
         given: the plain ``action, _ = model.predict(obs)`` loop.
         """
-        states = self._check(observation, "predict")
+        states, single = flatten_observations(observation, self.obs_shape, "predict")
         previous = None if state is None else self._check_plans(state, len(states))
         restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         if previous is not None and restart.any():  # plan the restarting rows from scratch, the others warm
-            actions = np.empty(len(states), np.int64)
-            plans = np.empty((len(states), self.planner.plan_length), np.int64)
+            actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
+            plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)
             for rows, given in ((restart, None), (~restart, previous)):
                 if rows.any():
                     actions[rows], plans[rows] = self._predict_rows(
@@ -281,7 +319,8 @@ class Survive:
                     )
         else:
             actions, plans = self._predict_rows(states, previous, deterministic)
-        return (actions[0] if np.ndim(observation) == 1 else actions), plans
+        user = self.actions.to_user(actions)
+        return (user[0] if single else user), plans
 
     def _predict_rows(
         self, states: np.ndarray, previous: np.ndarray | None, deterministic: bool
@@ -297,41 +336,52 @@ class Survive:
     ) -> tuple[np.ndarray, np.ndarray]:
         """The one path from states to actions: plan, then (unless deterministic) explore epsilon-greedily.
 
-        states: (batch, obs_dim) float32; previous: (batch, plan_length) or None -> actions (batch,),
-        plans (batch, plan_length). The plan is kept even when a random action is taken.
+        states: (batch, obs_dim) float32; previous: a batch of plans or None -> internal actions
+        (batch, *action_shape), plans (batch, plan_length, *action_shape). The plan is kept even when a
+        random action is taken.
         """
         if self._snapshot is None:
-            self._snapshot = ModelSnapshot(self.transition_model, self.danger_model)
+            self._snapshot = snapshot(self.transition_model, self.danger_model)
         actions, plans = self.planner.plan(self._snapshot, states, rng, previous)
         if not deterministic:
             explore = rng.random(len(actions)) < self.epsilon
-            actions = np.where(explore, rng.integers(self.n_actions, size=len(actions)), actions)
-        return actions, plans
+            random = self.actions.random(rng, len(actions))
+            actions = np.where(explore.reshape(-1, *([1] * (actions.ndim - 1))), random, actions)
+        return actions.astype(self.actions.dtype), plans
 
     def _check(self, observations: np.ndarray, where: str) -> np.ndarray:
         """Observations as a float32 (batch, obs_dim) copy; a wrong shape or a NaN raises a ValueError."""
-        return check_observations(observations, self.obs_dim, where)
+        return flatten_observations(observations, self.obs_shape, where)[0]
 
     def _check_plans(self, state: Any, batch: int) -> np.ndarray:
         plans = np.asarray(state)
-        expected = (batch, self.planner.plan_length)
-        valid = plans.shape == expected and np.issubdtype(plans.dtype, np.integer)
-        if not valid or plans.min(initial=0) < 0 or plans.max(initial=0) >= self.n_actions:
+        expected = (batch, self.planner.plan_length, *self.actions.shape)
+        if self.actions.continuous:
+            valid = plans.shape == expected and np.issubdtype(plans.dtype, np.floating)
+            valid = valid and bool(np.all(np.abs(plans) <= 1.0))  # NaN fails too
+            allowed = "floats in [-1, 1]"
+        else:
+            valid = plans.shape == expected and np.issubdtype(plans.dtype, np.integer)
+            valid = valid and plans.min(initial=0) >= 0 and plans.max(initial=0) < self.actions.n_candidates
+            allowed = f"integers in [0, {self.actions.n_candidates})"
+        if not valid:
             raise ValueError(
-                f"predict: state must be the plans returned by the previous call: integers in [0, {self.n_actions}) "
+                f"predict: state must be the plans returned by the previous call: {allowed} "
                 f"of shape {expected}, got {plans.dtype} of shape {plans.shape}"
             )
-        return plans.astype(np.int64)
+        return plans.astype(self.actions.dtype)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
-        """The learned danger map: (n, obs_dim) -> (n,) float32 in [0, 1] (or one state -> a float)."""
-        batch = self._check(states, "danger")
+        """The learned danger map: (n, *obs_shape) -> (n,) float32 in [0, 1] (or one state -> a float)."""
+        batch, single = flatten_observations(states, self.obs_shape, "danger")
         with torch.inference_mode():
             values = self.danger_model(torch.from_numpy(batch)).numpy()
-        return values[0] if np.ndim(states) == 1 else values
+        return values[0] if single else values
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
-        """The transition models' prediction for every action: (n, obs_dim) -> (n_actions, n, obs_dim)."""
+        """The transition model's prediction for every candidate action (every action of a discrete
+        space; for a box, no push and a full push either way along each axis):
+        (n, *obs_shape) -> (n_candidates, n, obs_dim)."""
         batch = self._check(states, "predict_next_states")
         with torch.inference_mode():
             return self.transition_model.predict_all(torch.from_numpy(batch)).numpy()

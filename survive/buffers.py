@@ -10,8 +10,8 @@ import torch
 
 
 class TransitionBatch(NamedTuple):
-    """A minibatch of transitions <s, a, s'>: states (batch, obs_dim) float32, actions (batch,) int64,
-    next_states (batch, obs_dim) float32."""
+    """A minibatch of transitions <s, a, s'>: states (batch, obs_dim) float32, actions (batch,) int64 or
+    (batch, d) float32 (the agent's internal actions), next_states (batch, obs_dim) float32."""
 
     states: torch.Tensor
     actions: torch.Tensor
@@ -91,14 +91,20 @@ class RingBuffer:
 class ReplayBuffer(RingBuffer):
     """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M)."""
 
-    def __init__(self, capacity: int, obs_dim: int) -> None:
+    def __init__(
+        self, capacity: int, obs_dim: int, action_shape: tuple[int, ...] = (), action_dtype: Any = np.int64
+    ) -> None:
         super().__init__(
             capacity,
-            {"states": ((obs_dim,), np.float32), "actions": ((), np.int64), "next_states": ((obs_dim,), np.float32)},
+            {
+                "states": ((obs_dim,), np.float32),
+                "actions": (action_shape, action_dtype),
+                "next_states": ((obs_dim,), np.float32),
+            },
         )
 
-    def add(self, state: np.ndarray, action: int, next_state: np.ndarray) -> None:
-        """Store one transition: state, next_state (obs_dim,), action an int."""
+    def add(self, state: np.ndarray, action: Any, next_state: np.ndarray) -> None:
+        """Store one transition: state, next_state (obs_dim,); action internal (an int, or (d,) floats)."""
         self.extend(states=state[None], actions=np.array([action]), next_states=next_state[None])
 
     def sample(self, batch_size: int, generator: torch.Generator) -> TransitionBatch:

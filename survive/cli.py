@@ -188,6 +188,8 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
             kwargs.update(type=int, nargs="+", metavar="WIDTH")
         elif typing.get_origin(hint) is typing.Literal:
             kwargs["choices"] = typing.get_args(hint)
+        elif type(None) in typing.get_args(hint):  # "float | None": the flag takes the float
+            kwargs["type"] = next(t for t in typing.get_args(hint) if t is not type(None))
         else:
             kwargs["type"] = hint
         group.add_argument(flag, dest=f"config_{field.name}", **kwargs)

@@ -19,6 +19,8 @@ Planner = Literal["greedy", "shooting", "cem"]
 PLANNERS: tuple[str, ...] = get_args(Planner)
 PlanScore = Literal["max", "mean"]
 PLAN_SCORES: tuple[str, ...] = get_args(PlanScore)
+TransitionKind = Literal["auto", "per_action", "conditioned"]
+TRANSITION_KINDS: tuple[str, ...] = get_args(TransitionKind)
 PRESETS: tuple[str, ...] = ("default", "paper")
 """Names accepted by :meth:`SurviveConfig.preset` (and the CLI's ``--preset``)."""
 
@@ -83,8 +85,13 @@ class SurviveConfig:
     epsilon_decay_steps: int = 1_000
     """Training steps over which epsilon falls linearly from epsilon_start to epsilon_end."""
 
+    transition_model: TransitionKind = "auto"
+    """'per_action': the paper's one network per discrete action; 'conditioned': one network f(s, a)
+    with the action as an input (one-hot for discrete actions), whose cost does not grow with the
+    number of actions; 'auto': per_action for Discrete action spaces, conditioned for Box ones."""
+
     transition_hidden: tuple[int, ...] = (64,)
-    """Hidden layer widths of each action's transition model."""
+    """Hidden layer widths of the transition model (of each action's, with 'per_action')."""
 
     danger_hidden: tuple[int, ...] = (64,)
     """Hidden layer widths of the danger model."""
@@ -107,6 +114,11 @@ class SurviveConfig:
     danger_gradient_steps: int = 200
     """Gradient steps of the danger model after each episode that has taught it something."""
 
+    gradient_steps_per_env_step: float | None = None
+    """None: each model takes its full gradient steps after every episode. A number r: after an
+    episode of n steps each takes ceil(r * n) gradient steps, at most transition_gradient_steps and
+    danger_gradient_steps, so that many short early episodes do not dominate the wall-clock."""
+
     buffer_size: int = 100_000
     """Capacity of the replay buffer of <s, a, s'> transitions (oldest overwritten first)."""
 
@@ -124,6 +136,12 @@ class SurviveConfig:
 
     danger_prior: float = 0.02
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
+
+    failure: str = "terminated"
+    """What counts as a failure, judged on the step that ends an episode: a name from
+    survive.failure.FAILURES ('terminated': every termination; 'terminated_with_penalty': a
+    termination whose last reward is negative, e.g. LunarLander's crash; 'never') or 'info:<key>',
+    a failure when the last step's info[key] is true. Saved with the agent as this string."""
 
     def __post_init__(self) -> None:
         _check_int(self, "reverse_horizon", 1)
@@ -159,6 +177,16 @@ class SurviveConfig:
         _check_int(self, "danger_batch_size", 2)
         _check_int(self, "transition_gradient_steps", 0)
         _check_int(self, "danger_gradient_steps", 0)
+        if self.gradient_steps_per_env_step is not None:
+            _check_real(self, "gradient_steps_per_env_step", 0.0, math.inf, open_low=True, open_high=True)
+        if self.transition_model not in TRANSITION_KINDS:
+            _fail("transition_model", self.transition_model, f"one of {', '.join(map(repr, TRANSITION_KINDS))}")
+        from survive.failure import check_failure
+
+        try:
+            check_failure(self.failure)
+        except ValueError as error:
+            _fail("failure", self.failure, str(error))
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
         for name in ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap"):
             if not isinstance(getattr(self, name), bool):

@@ -1,4 +1,9 @@
-"""Making and checking environments: Survive needs a flat Box observation and Discrete actions."""
+"""Making and checking environments: Box observations of any shape and dtype, Discrete or bounded Box actions.
+
+Observations are flattened and cast to float32 on the way in (highway-env's (5, 5) kinematics, a
+MinAtar grid of bools), so the models always see (obs_dim,) vectors; the agent keeps the space's
+shape for plots.
+"""
 
 from __future__ import annotations
 
@@ -21,38 +26,39 @@ def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
 
 
 def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> None:
-    """Raise a ValueError that says what is supported unless observations are a flat Box and actions Discrete."""
-    if not isinstance(action_space, gym.spaces.Discrete):
-        hint = (
-            " For continuous actions, wrap the env in gymnasium.wrappers.DiscretizeAction(env, bins=...)."
-            if isinstance(action_space, gym.spaces.Box)
-            else ""
-        )
+    """Raise a ValueError that says what is supported unless observations are a Box and actions are
+    Discrete or a bounded Box."""
+    from survive.actions import action_set
+
+    action_set(action_space)
+    if not isinstance(observation_space, gym.spaces.Box) or not observation_space.shape:
         raise ValueError(
-            f"Survive needs a Discrete action space (one transition model per action), got {action_space}.{hint}"
-        )
-    if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
-        raise ValueError(
-            "Survive needs a flat Box observation space of shape (obs_dim,), got "
-            f"{observation_space}. Flatten it first, e.g. gymnasium.wrappers.FlattenObservation(env)."
+            "Survive needs a Box observation space (of any shape and dtype: it is flattened), got "
+            f"{observation_space}. Flatten other spaces first, e.g. gymnasium.wrappers.FlattenObservation(env)."
         )
 
 
-def check_observations(observations: np.ndarray, obs_dim: int, where: str) -> np.ndarray:
-    """Observations as a float32 (batch, obs_dim) copy (an env may reuse its observation buffer); a wrong
-    shape or a NaN/inf raises a ValueError."""
-    batch = np.array(observations, dtype=np.float32)
-    if batch.ndim == 1:
-        batch = batch[None]
-    if batch.ndim != 2 or batch.shape[1] != obs_dim:
+def flatten_observations(observations: np.ndarray, obs_shape: tuple[int, ...], where: str) -> tuple[np.ndarray, bool]:
+    """Observations as a float32 (batch, obs_dim) copy (an env may reuse its observation buffer), and
+    whether one observation (of shape ``obs_shape``) rather than a batch (n, *obs_shape) was given.
+
+    Any numeric or bool dtype is cast; a wrong shape or a NaN/inf raises a ValueError.
+    """
+    array = np.asarray(observations)
+    shape = tuple(obs_shape)
+    single = array.shape == shape
+    if not single and array.shape[1:] != shape:
         raise ValueError(
-            f"{where}: expected an observation of shape ({obs_dim},) or a batch (n, {obs_dim}), "
-            f"got shape {np.shape(observations)}"
+            f"{where}: expected an observation of shape {shape} or a batch (n, {', '.join(map(str, shape))}), "
+            f"got shape {array.shape}"
         )
+    if not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_):
+        raise ValueError(f"{where}: expected numbers or bools, got an array of dtype {array.dtype}")
+    batch = np.array(array, dtype=np.float32).reshape(1 if single else len(array), -1)
     if not np.isfinite(batch).all():
         bad = np.argwhere(~np.isfinite(batch))[0]
         raise ValueError(
-            f"{where}: observation contains {batch[tuple(bad)]} at index {tuple(int(i) for i in bad)}; "
+            f"{where}: observation contains {batch[tuple(bad)]} at (flattened) index {tuple(int(i) for i in bad)}; "
             "Survive only learns from finite observations"
         )
-    return batch
+    return batch, single

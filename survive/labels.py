@@ -6,13 +6,16 @@ import numpy as np
 import torch
 
 
-def danger_labels(n_states: int, terminated: bool, reverse_horizon: int, gamma: float) -> tuple[np.ndarray, np.ndarray]:
+def danger_labels(
+    n_states: int, failed: bool, reverse_horizon: int, gamma: float, safe_end: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """Label the states s_0..s_T of one episode, T = n_states - 1 (s_T is the last observation).
 
-    A terminated episode gives the head, t >= T - H_r, the danger gamma**(T - t) (1 at the terminal
-    state), and the tail, t < T - H_r, danger 0. A truncated episode (a time limit) survived: its tail
-    is safe as well, but its head is unknown, since nothing says what would have followed, so it gets
-    no label at all.
+    A failed episode gives the head, t >= T - H_r, the danger gamma**(T - t) (1 at the last state),
+    and the tail, t < T - H_r, danger 0. An episode that did not fail is safe in its tail as well; its
+    head is safe too when ``safe_end`` (it ended in a known non-failure, such as a landing), and
+    otherwise unknown (a time limit cut it short, and nothing says what would have followed), so it
+    gets no label at all.
 
     Returns:
         labels: (n_states,) float32, the danger of each state (0 where unknown).
@@ -23,11 +26,9 @@ def danger_labels(n_states: int, terminated: bool, reverse_horizon: int, gamma: 
     steps_to_end = np.arange(n_states - 1, -1, -1)  # T - t
     head = steps_to_end <= reverse_horizon
     labels = np.zeros(n_states, dtype=np.float32)
-    if terminated:
+    if failed:
         labels[head] = gamma ** steps_to_end[head]
-        known = np.ones(n_states, dtype=bool)
-    else:
-        known = ~head
+    known = np.ones(n_states, dtype=bool) if failed or safe_end else ~head
     return labels, known
 
 
@@ -36,6 +37,6 @@ def bootstrap_labels(labels: torch.Tensor, next_dangers: torch.Tensor, gamma: fl
 
     A state from which every action leads somewhere dangerous is itself dangerous, even when the
     episodes put it more than H_r steps before a failure (a cart running fast towards the edge).
-    labels: (batch,); next_dangers: (n_actions, batch), the danger of each action's predicted next state.
+    labels: (batch,); next_dangers: (n_candidates, batch), the danger of each candidate action's predicted next state.
     """
     return torch.maximum(labels, gamma * next_dangers.amin(dim=0))

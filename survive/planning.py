@@ -35,14 +35,16 @@ TIE_TOLERANCE = 1e-6
 class Dynamics(Protocol):
     """What a planner needs of the models (:class:`survive.models.snapshot.ModelSnapshot` provides it)."""
 
-    n_actions: int
+    n_candidates: int
+    """How many candidate actions the one-step rule chooses among (every action of a discrete space)."""
 
     def next_states_all(self, states: np.ndarray) -> np.ndarray:
-        """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
+        """(batch, obs_dim) -> (n_candidates, batch, obs_dim): the next state under every candidate action."""
         ...
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """(batch, obs_dim), (batch, horizon) int -> (horizon, batch, obs_dim): the states visited."""
+        """(batch, obs_dim), (batch, horizon) int candidate indices, or (batch, horizon, d) float internal
+        actions for a continuous space -> (horizon, batch, obs_dim): the states visited."""
         ...
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
@@ -70,16 +72,30 @@ def sequence_scores(
     'max': the worst discounted danger along it, log(discount**t * D_t) maximized over t, so of two
     sequences that both fail the later failure is preferred; 'mean': its mean discounted danger, which
     accepts a brief rise in danger for a lasting fall.
-    states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int -> (batch, n_sequences).
+    states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int, or (batch, n_sequences,
+    horizon, d) float for continuous actions -> (batch, n_sequences).
     """
-    batch, n_sequences, horizon = sequences.shape
+    batch, n_sequences, horizon = sequences.shape[:3]
     # row b * n_sequences + k follows sequence k from state b
-    visited = models.rollout(np.repeat(states, n_sequences, axis=0), sequences.reshape(-1, horizon))
+    flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:])
+    visited = models.rollout(np.repeat(states, n_sequences, axis=0), flat)
     logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
     steps = np.arange(horizon, dtype=np.float64)[:, None, None]
     if score == "mean":
         return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
+
+
+def persist(rng: np.random.Generator, sequences: np.ndarray, persistence: float) -> np.ndarray:
+    """Each step repeats the one before with probability ``persistence``: (batch, n, horizon, ...) -> same."""
+    if persistence <= 0:
+        return sequences
+    horizon = sequences.shape[2]
+    fresh = rng.random(sequences.shape[:3]) >= persistence
+    fresh[..., 0] = True
+    source = np.maximum.accumulate(np.where(fresh, np.arange(horizon), 0), axis=2)
+    index = source.reshape(*source.shape, *([1] * (sequences.ndim - 3)))
+    return np.take_along_axis(sequences, np.broadcast_to(index, sequences.shape), axis=2)
 
 
 def sample_sequences(rng: np.random.Generator, probs: np.ndarray, n_sequences: int, persistence: float) -> np.ndarray:
@@ -93,19 +109,15 @@ def sample_sequences(rng: np.random.Generator, probs: np.ndarray, n_sequences: i
     cumulative = np.cumsum(probs, axis=2)[:, None]  # (batch, 1, horizon, n_actions)
     draws = rng.random((batch, n_sequences, horizon, 1))
     sequences = np.minimum((draws > cumulative).sum(axis=3), n_actions - 1)
-    if persistence > 0:
-        fresh = rng.random(sequences.shape) >= persistence
-        fresh[..., 0] = True
-        source = np.maximum.accumulate(np.where(fresh, np.arange(horizon), 0), axis=2)
-        sequences = np.take_along_axis(sequences, source, axis=2)
+    sequences = persist(rng, sequences, persistence)
     shown = min(n_actions, n_sequences)
     sequences[:, :shown, 0] = np.arange(shown)
     return sequences
 
 
 def one_step(models: Dynamics, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every action's predicted next state and its danger logit: (batch, obs_dim) ->
-    (n_actions, batch, obs_dim), (n_actions, batch). The paper's rule takes the argmin over actions."""
+    """Every candidate action's predicted next state and its danger logit: (batch, obs_dim) ->
+    (n_candidates, batch, obs_dim), (n_candidates, batch). The paper's rule takes the argmin over them."""
     next_states = models.next_states_all(states)
     n_actions, batch, obs_dim = next_states.shape
     return next_states, models.danger_logits(next_states.reshape(-1, obs_dim)).reshape(n_actions, batch)
@@ -117,9 +129,9 @@ def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> 
     Open-loop random sequences rarely keep a fast unstable system alive for a long horizon, so their
     scores all saturate at "fails"; these follow a feedback rule through the models, so they can survive
     the horizon and tell the first actions apart (a rollout algorithm with the greedy rule as its base
-    policy). states: (batch, obs_dim) -> (batch, n_actions, horizon) int64.
+    policy). states: (batch, obs_dim) -> (batch, n_candidates, horizon) int64 candidate indices.
     """
-    batch, n_actions = len(states), models.n_actions
+    batch, n_actions = len(states), models.n_candidates
     rows = np.arange(batch * n_actions)
     sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
     sequences[:, 0] = np.tile(np.arange(n_actions), batch)
@@ -182,7 +194,7 @@ class ShootingPlanner:
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        batch, n_actions = len(states), models.n_actions
+        batch, n_actions = len(states), models.n_candidates
         probs = uniform(batch, self.plan_length, n_actions)
         candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts)
         if previous is not None and self.warm_start and self.sequences > n_actions:
@@ -212,7 +224,7 @@ class CEMPlanner(ShootingPlanner):
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        batch, n_actions, horizon = len(states), models.n_actions, self.plan_length
+        batch, n_actions, horizon = len(states), models.n_candidates, self.plan_length
         rows = np.arange(batch)
         probs = uniform(batch, horizon, n_actions)
         best = None
@@ -232,14 +244,105 @@ class CEMPlanner(ShootingPlanner):
         return best[:, 0], best
 
 
-Planner = GreedyPlanner | ShootingPlanner | CEMPlanner
+class ContinuousPlanner:
+    """Planning over continuous action sequences in [-1, 1]^d (the agent's internal box actions).
+
+    ``iterations`` = 1 is random shooting: ``sequences`` sequences drawn uniformly from the box. More
+    iterations are the cross-entropy method over a Gaussian per step and dimension, clipped to the box
+    (PETS): each round keeps the ``elites`` safest and moves the mean and standard deviation a fraction
+    ``smoothing`` towards theirs; the safest sequence of any round is the plan, and competes in the next.
+    As for discrete actions, the shifted previous plan (``warm_start``) and the closed-loop
+    :func:`greedy_continuations` over the candidate actions (``greedy_rollouts``) join the first round,
+    and every candidate action is tried as a first action. Plans are (batch, horizon, d) float32.
+
+    The models must provide ``candidates`` (k, d): the candidate actions as internal actions.
+    """
+
+    def __init__(
+        self,
+        horizon: int,
+        sequences: int,
+        iterations: int = 1,
+        elites: int = 8,
+        smoothing: float = 0.7,
+        persistence: float = 0.0,
+        score: str = "max",
+        discount: float = 1.0,
+        warm_start: bool = True,
+        greedy_rollouts: bool = False,
+    ) -> None:
+        self.plan_length, self.sequences, self.iterations = horizon, sequences, iterations
+        self.elites, self.smoothing, self.persistence = min(elites, sequences), smoothing, persistence
+        self.score, self.discount, self.warm_start, self.greedy_rollouts = score, discount, warm_start, greedy_rollouts
+
+    def _sample(
+        self,
+        rng: np.random.Generator,
+        candidates: np.ndarray,
+        batch: int,
+        mean: np.ndarray | None,
+        std: np.ndarray | None,
+    ) -> np.ndarray:
+        """(batch, horizon, d) mean and std, or None for uniform -> (batch, sequences, horizon, d)."""
+        shape = (batch, self.sequences, self.plan_length, candidates.shape[1])
+        if mean is None or std is None:
+            drawn = rng.uniform(-1.0, 1.0, size=shape)
+        else:
+            drawn = np.clip(mean[:, None] + std[:, None] * rng.standard_normal(shape), -1.0, 1.0)
+        drawn = persist(rng, drawn.astype(np.float32), self.persistence)
+        shown = min(len(candidates), self.sequences)
+        drawn[:, :shown, 0] = candidates[:shown]
+        return drawn
+
+    def plan(
+        self, models: Any, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        candidates = models.candidates
+        batch = len(states)
+        rows = np.arange(batch)
+        mean = std = best = None
+        if previous is not None and self.warm_start:
+            best = np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
+        for iteration in range(self.iterations):
+            sampled = self._sample(rng, candidates, batch, mean, std)
+            if iteration == 0 and self.greedy_rollouts:
+                greedy = candidates[greedy_continuations(models, states, self.plan_length)]
+                sampled = np.concatenate([greedy, sampled], axis=1)
+            if best is not None:
+                sampled[:, -1] = best  # elitism: the best so far competes in every round
+            scores = sequence_scores(models, states, sampled, self.score, self.discount)
+            best = sampled[rows, pick_least(scores, rng)]
+            elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]
+            chosen = np.take_along_axis(sampled, elite[:, :, None, None], axis=1)  # (batch, elites, horizon, d)
+            fitted_mean, fitted_std = chosen.mean(axis=1), chosen.std(axis=1)
+            if mean is None or std is None:
+                mean, std = fitted_mean, fitted_std
+            else:
+                mean = (1 - self.smoothing) * mean + self.smoothing * fitted_mean
+                std = (1 - self.smoothing) * std + self.smoothing * fitted_std
+        assert best is not None
+        return best[:, 0], best.astype(np.float32)
 
 
-def make_planner(config: SurviveConfig) -> Planner:
-    """The planner that ``config.planner`` names, with the config's sizes."""
+class ContinuousGreedyPlanner:
+    """The paper's one-step rule over the candidate actions of a box; plans are (batch, 1, d)."""
+
+    plan_length = 1
+
+    def plan(
+        self, models: Any, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        actions = models.candidates[pick_least(one_step(models, states)[1].T, rng)]
+        return actions, actions[:, None]
+
+
+Planner = GreedyPlanner | ShootingPlanner | CEMPlanner | ContinuousPlanner | ContinuousGreedyPlanner
+
+
+def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
+    """The planner that ``config.planner`` names, with the config's sizes, for discrete actions or
+    (``continuous``) the internal box actions of :mod:`survive.actions`."""
     c = config
-    if c.planner == "greedy":
-        return GreedyPlanner()
     shooting: dict[str, Any] = dict(
         persistence=c.plan_persistence,
         score=c.plan_score,
@@ -247,6 +350,13 @@ def make_planner(config: SurviveConfig) -> Planner:
         warm_start=c.plan_warm_start,
         greedy_rollouts=c.plan_greedy_rollouts,
     )
+    if continuous:
+        if c.planner == "greedy":
+            return ContinuousGreedyPlanner()
+        rounds: dict[str, Any] = dict(iterations=c.plan_iterations, elites=c.plan_elites, smoothing=c.plan_smoothing)
+        return ContinuousPlanner(c.plan_horizon, c.plan_sequences, **(rounds if c.planner == "cem" else {}), **shooting)
+    if c.planner == "greedy":
+        return GreedyPlanner()
     if c.planner == "shooting":
         return ShootingPlanner(c.plan_horizon, c.plan_sequences, **shooting)
     return CEMPlanner(c.plan_horizon, c.plan_sequences, c.plan_iterations, c.plan_elites, c.plan_smoothing, **shooting)

@@ -24,7 +24,8 @@ import numpy as np
 import torch
 
 FORMAT = "survive-agent"
-FORMAT_VERSION = 2  # 2: danger memory groups named dangerous/safe, predict generator saved
+FORMAT_VERSION = 3  # 2: danger memory groups named dangerous/safe, predict generator saved; 3: Box actions, dtypes
+READABLE_VERSIONS = (2, 3)  # version 2 differs only in what it cannot hold (Discrete actions, float32 observations)
 AGENT_JSON, WEIGHTS, MEMORY = "agent.json", "weights.safetensors", "memory.safetensors"
 FILES = {"weights": WEIGHTS, "memory": MEMORY}
 """The agent's tensor groups (:meth:`survive.Survive.state_dict`) and the file each is written to."""
@@ -52,7 +53,7 @@ def save_agent(agent: Any, folder: Path) -> Path:
         "gymnasium_version": gym.__version__,
         "env_id": agent.env_id,
         "observation_space": _box_to_json(agent.observation_space),
-        "action_space": {"type": "Discrete", "n": int(agent.action_space.n)},
+        "action_space": _space_to_json(agent.action_space),
         "config": agent.config.to_dict(),
         **state,
     }
@@ -71,7 +72,7 @@ def load_agent(cls: Any, path: Path, env: str | gym.Env | None) -> Any:
     meta = _read_meta(folder / AGENT_JSON)
     try:
         config = SurviveConfig.from_dict(meta["config"])
-        spaces = _box_from_json(meta["observation_space"]), gym.spaces.Discrete(int(meta["action_space"]["n"]))
+        spaces = _box_from_json(meta["observation_space"]), _space_from_json(meta["action_space"])
     except (ValueError, TypeError, KeyError) as error:
         raise AgentFileError(f"{folder / AGENT_JSON}: invalid config or spaces: {error!r}") from error
     if env is None and meta.get("env_id"):
@@ -104,10 +105,10 @@ def _read_meta(file: Path) -> dict[str, Any]:
         raise AgentFileError(f"{file}: not valid JSON ({error}); the file is damaged or not a survive agent") from error
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise AgentFileError(f'{file}: not a survive agent (expected "format": "{FORMAT}")')
-    if meta.get("format_version") != FORMAT_VERSION:
+    if meta.get("format_version") not in READABLE_VERSIONS:
         raise AgentFileError(
             f"{file}: format version {meta.get('format_version')!r} is not supported; this survive reads "
-            f"version {FORMAT_VERSION}"
+            f"versions {', '.join(map(str, READABLE_VERSIONS))}"
         )
     required = (
         "config",
@@ -142,15 +143,38 @@ def _read_tensors(file: Path) -> dict[str, torch.Tensor]:
         ) from error
 
 
+def _space_to_json(space: gym.Space) -> dict[str, Any]:
+    if isinstance(space, gym.spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    return _box_to_json(space)  # type: ignore[arg-type]  # the agent accepts only Discrete or Box
+
+
+def _space_from_json(data: dict[str, Any]) -> gym.Space:
+    if data["type"] == "Discrete":
+        return gym.spaces.Discrete(int(data["n"]), start=int(data.get("start", 0)))
+    if data["type"] == "Box":
+        return _box_from_json(data)
+    raise ValueError(f"unknown space type {data['type']!r}")
+
+
 def _box_to_json(space: gym.spaces.Box) -> dict[str, Any]:
     # JSON has no infinity: unbounded sides are stored as null
     def bound(values: np.ndarray) -> list[float | None]:
-        return [float(v) if math.isfinite(v) else None for v in values.reshape(-1)]
+        return [float(v) if math.isfinite(v) else None for v in values.reshape(-1).astype(np.float64)]
 
-    return {"type": "Box", "shape": list(space.shape), "low": bound(space.low), "high": bound(space.high)}
+    return {
+        "type": "Box",
+        "shape": list(space.shape),
+        "dtype": np.dtype(space.dtype).name,
+        "low": bound(space.low),
+        "high": bound(space.high),
+    }
 
 
 def _box_from_json(data: dict[str, Any]) -> gym.spaces.Box:
-    low = np.array([-np.inf if v is None else v for v in data["low"]], dtype=np.float32)
-    high = np.array([np.inf if v is None else v for v in data["high"]], dtype=np.float32)
-    return gym.spaces.Box(low.reshape(data["shape"]), high.reshape(data["shape"]), dtype=np.float32)
+    dtype = np.dtype(data.get("dtype", "float32"))  # version 2 saved float32 boxes only
+    low = np.array([-np.inf if v is None else v for v in data["low"]], dtype=np.float64)
+    high = np.array([np.inf if v is None else v for v in data["high"]], dtype=np.float64)
+    return gym.spaces.Box(
+        low.reshape(data["shape"]).astype(dtype), high.reshape(data["shape"]).astype(dtype), dtype=dtype
+    )

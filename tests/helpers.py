@@ -43,3 +43,58 @@ class StateReader:
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
         self.states_given += state is not None
         return np.int64(state is not None), np.zeros(1)
+
+
+class Balance(gym.Env):
+    """An unstable 1-D system with a continuous push: x' = 1.2 x + 0.1 a, a in [-2, 2]; it fails when
+    |x| > 1 and is cut at 100 steps (``tests/Balance-v0``). Pushing against x keeps it alive forever."""
+
+    observation_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    def __init__(self, render_mode=None):
+        self.render_mode = render_mode
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = float(self.np_random.uniform(-0.3, 0.3))
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action):
+        assert self.action_space.contains(np.asarray(action, np.float32)), action
+        self.x = 1.2 * self.x + 0.1 * float(np.asarray(action).reshape(-1)[0])
+        failed = abs(self.x) > 1.0
+        return np.array([self.x], np.float32), 1.0, failed, False, {"fell": failed}
+
+
+BALANCE = "tests/Balance-v0"
+if BALANCE not in gym.registry:
+    gym.register(BALANCE, entry_point=Balance, max_episode_steps=100)
+
+
+class GridWorld(gym.Env):
+    """Observations a user has: a (2, 3) grid of bools; every action moves the agent's cell right (action
+    1 by two cells), and leaving the grid's row terminates. ``land`` makes reaching the end a success (reward +1) rather
+    than a crash (reward -1)."""
+
+    observation_space = gym.spaces.Box(0, 1, (2, 3), np.bool_)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, land: bool = False, render_mode=None):
+        self.land, self.render_mode = land, render_mode
+
+    def _obs(self):
+        grid = np.zeros((2, 3), np.bool_)
+        grid[0, min(self.cell, 2)] = True
+        return grid
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.cell = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.cell += 1 + int(action)
+        done = self.cell > 2
+        reward = (1.0 if self.land else -1.0) if done else 0.0
+        return self._obs(), reward, done, False, {"crashed": done and not self.land}

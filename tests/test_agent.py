@@ -111,13 +111,18 @@ def test_same_seed_same_results_different_seed_differs(tiny_config, states):
     assert any(not torch.equal(v, weights(c)[k]) for k, v in weights(a).items())
 
 
-@pytest.mark.parametrize(
-    "env_id, message",
-    [("Pendulum-v1", "Discrete action space.*DiscretizeAction"), ("Blackjack-v1", "flat Box observation")],
-)
-def test_unsupported_spaces_are_explained(env_id, message):
-    with pytest.raises(ValueError, match=message):
-        Survive(env_id)
+def test_unsupported_spaces_are_explained():
+    with pytest.raises(ValueError, match="Box observation space.*FlattenObservation"):
+        Survive("Blackjack-v1")  # a Tuple of Discretes
+    unbounded = gym.spaces.Box(-np.inf, np.inf, (2,))
+    with pytest.raises(ValueError, match="bounded Box action space.*RescaleAction"):
+        Survive.from_spaces(gym.spaces.Box(-1, 1, (3,)), unbounded)
+    with pytest.raises(ValueError, match="Discrete or a bounded Box action space"):
+        Survive.from_spaces(gym.spaces.Box(-1, 1, (3,)), gym.spaces.MultiBinary(3))
+    with pytest.raises(ValueError, match="transition_model='per_action' needs a Discrete action space"):
+        Survive.from_spaces(
+            gym.spaces.Box(-1, 1, (3,)), gym.spaces.Box(-1, 1, (1,)), SurviveConfig(transition_model="per_action")
+        )
 
 
 def test_unknown_env_id_and_wrong_type():
@@ -143,7 +148,9 @@ class NaNAfter(gym.Wrapper):
 
 def test_nan_observation_stops_with_clear_error_and_keeps_progress(tiny_config, tmp_path):
     agent = Survive(NaNAfter(gym.make("CartPole-v1"), 60), config=tiny_config, seed=0)
-    with pytest.raises(ValueError, match=r"env.step \(training step 60\): observation contains nan at index \(0, 2\)"):
+    with pytest.raises(
+        ValueError, match=r"env.step \(training step 60\): observation contains nan at \(flattened\) index \(0, 2\)"
+    ):
         agent.learn(100)
     assert agent.num_timesteps == 59 and agent.episodes >= 1  # what was learned is still there
     agent.save(tmp_path / "agent")
@@ -292,3 +299,32 @@ def test_an_env_that_reuses_its_observation_buffer_is_stored_step_by_step(tiny_c
     agent = Survive(ReusedBuffer(gym.make("CartPole-v1")), config=tiny_config, seed=0).learn(60)
     states, _ = agent.danger_memory.labelled()
     assert len(np.unique(states, axis=0)) == len(states)  # no episode's states collapsed into its last one
+
+
+def test_grid_and_bool_observations_are_flattened_and_cast():
+    from tests.helpers import GridWorld
+
+    agent = Survive(GridWorld(), config=SurviveConfig(**TINY, reverse_horizon=1), seed=0).learn(30)
+    assert agent.obs_shape == (2, 3) and agent.obs_dim == 6  # the shape is kept, the models see 6 floats
+    assert agent.replay.view("states").dtype == np.float32 and agent.replay.view("states").max() == 1.0
+    grid = GridWorld().reset()[0]
+    action, _ = agent.predict(grid, deterministic=True)
+    assert np.ndim(action) == 0
+    assert agent.predict(np.stack([grid, grid, grid]), deterministic=True)[0].shape == (3,)
+    assert np.ndim(agent.danger(grid)) == 0 and agent.danger(np.stack([grid, grid])).shape == (2,)
+    with pytest.raises(ValueError, match=r"shape \(2, 3\) or a batch \(n, 2, 3\), got shape \(6,\)"):
+        agent.predict(grid.reshape(-1))
+
+
+@pytest.mark.parametrize("ratio, expected", [(None, [7, 7]), (0.5, [2, 3]), (10.0, [7, 7])])
+def test_gradient_steps_follow_the_episode_length(ratio, expected):
+    # two episodes of 3 and 5 steps: ceil(0.5 * 3) = 2 and ceil(0.5 * 5) = 3 gradient steps, at most 7
+    config = SurviveConfig(**{**TINY, "transition_gradient_steps": 7}, gradient_steps_per_env_step=ratio)
+    agent = Survive("CartPole-v1", config=config, seed=0)
+    agent.replay.add(np.zeros(4, np.float32), 0, np.ones(4, np.float32))
+    steps = []
+    for length in (3, 5):
+        before = agent.transition_optimizer.state_dict()["state"].get(0, {}).get("step", torch.tensor(0.0)).item()
+        agent._train(length)
+        steps.append(int(agent.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
+    assert steps == expected

@@ -53,8 +53,8 @@ def test_errors_are_clear(tmp_path, capsys):
     assert "neither a run folder" in capsys.readouterr().err
     assert main(["train", "--steps", "10", "--out", str(tmp_path / "x"), "--gamma", "2"]) == 2
     assert "SurviveConfig.gamma=2.0 is invalid" in capsys.readouterr().err
-    assert main(["train", "--env", "Pendulum-v1", "--steps", "10", "--out", str(tmp_path / "y")]) == 2
-    assert "DiscretizeAction" in capsys.readouterr().err
+    assert main(["train", "--env", "Blackjack-v1", "--steps", "10", "--out", str(tmp_path / "y")]) == 2
+    assert "FlattenObservation" in capsys.readouterr().err
 
 
 def test_help_documents_every_option_with_default(capsys):

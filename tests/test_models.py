@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from survive.models import DangerModel, Normalizer, StackedMLP, TransitionModel
-from survive.models.snapshot import ModelSnapshot
+from survive.models.snapshot import PerActionSnapshot
 
 
 def gen(seed=0):
@@ -80,7 +80,7 @@ def test_snapshot_matches_torch_models(hidden):
     states = torch.randn(200, 4, generator=gen(2)) * 3 + 1
     transition.fit_normalizers(states, states * 0.9 + 0.5)
     danger.normalizer.fit(states)
-    snapshot = ModelSnapshot(transition, danger)
+    snapshot = PerActionSnapshot(transition, danger)
     x = torch.randn(20, 4, generator=gen(4))
     with torch.no_grad():
         np.testing.assert_allclose(snapshot.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)

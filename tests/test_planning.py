@@ -19,7 +19,7 @@ from survive.planning import (
 class LineWorld:
     """A stand-in for the models: action 0 moves left, 1 right; danger grows to the right of 0."""
 
-    n_actions = 2
+    n_candidates = 2
 
     def next_states_all(self, states):
         return np.stack([states - 1.0, states + 1.0])
@@ -48,7 +48,7 @@ PLANNERS = [
 
 def test_models_satisfy_the_protocol():
     model: Dynamics = LineWorld()  # a structural type: the fake needs no base class
-    assert model.n_actions == 2
+    assert model.n_candidates == 2
 
 
 def test_pick_least_breaks_ties_at_random():

@@ -3,6 +3,6 @@
 from survive.models.danger import DangerModel
 from survive.models.normalizer import Normalizer
 from survive.models.stacked import StackedMLP
-from survive.models.transition import TransitionModel
+from survive.models.transition import ConditionedTransitionModel, TransitionModel
 
-__all__ = ["DangerModel", "Normalizer", "StackedMLP", "TransitionModel"]
+__all__ = ["ConditionedTransitionModel", "DangerModel", "Normalizer", "StackedMLP", "TransitionModel"]

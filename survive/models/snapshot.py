@@ -4,6 +4,11 @@ Planning rolls hundreds of action sequences through the transition models at eve
 this size PyTorch's per-operation overhead, not arithmetic, sets the latency. The snapshot folds the
 normalizers into the first and last layers and runs the same networks as a few NumPy matmuls; it is
 rebuilt whenever the models are trained (tests check it equals the PyTorch models).
+
+Both snapshots provide the planner's :class:`survive.planning.Dynamics`: ``n_candidates``,
+``next_states_all`` over the candidate actions, ``rollout`` of int sequences (indices into the
+candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d), and
+``danger_logits``.
 """
 
 from __future__ import annotations
@@ -14,7 +19,7 @@ import torch
 from survive.models.danger import DangerModel
 from survive.models.normalizer import Normalizer
 from survive.models.stacked import StackedMLP
-from survive.models.transition import TransitionModel
+from survive.models.transition import ConditionedTransitionModel, TransitionModel
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -54,11 +59,31 @@ def _block_diagonal(weights: np.ndarray) -> np.ndarray:
     return out
 
 
-class ModelSnapshot:
-    """Inference-only copies of a TransitionModel and a DangerModel (float32 NumPy)."""
+class _DangerSnapshot:
+    """The danger map's part of a snapshot."""
+
+    def __init__(self, danger: DangerModel) -> None:
+        self._d_layers = [(w[0], b[0]) for w, b in _folded_layers(danger.network, danger.normalizer, None)]
+
+    def danger_logits(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
+        x = states
+        for w, b in self._d_layers[:-1]:
+            x = np.maximum(x @ w + b, 0.0)
+        w, b = self._d_layers[-1]
+        return (x @ w + b)[:, 0]
+
+    def danger(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
+        return sigmoid(self.danger_logits(states))
+
+
+class PerActionSnapshot(_DangerSnapshot):
+    """Inference-only copies of a per-action TransitionModel and a DangerModel (float32 NumPy)."""
 
     def __init__(self, transition: TransitionModel, danger: DangerModel) -> None:
-        self.n_actions = transition.n_actions
+        super().__init__(danger)
+        self.n_candidates = n = transition.n_candidates
         layers = _folded_layers(transition.networks, transition.state_normalizer, transition.delta_normalizer)
         first_w, first_b = layers[0]
         # one matmul computes every action's first layer: (obs_dim, n_actions * width)
@@ -73,15 +98,15 @@ class ModelSnapshot:
         last_w, last_b = layers[-1]
         self._t_last_w = np.concatenate(list(last_w), axis=0)  # (n_actions * width, obs_dim)
         self._t_last_b = last_b[:, 0]  # (n_actions, obs_dim)
-        self._d_layers = [(w[0], b[0]) for w, b in _folded_layers(danger.network, danger.normalizer, None)]
+        self._n = n
 
     def next_states_all(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
         hidden = states @ self._t_first_w + self._t_first_b
         if not self._t_rest:  # a network without hidden layers
-            deltas = hidden.reshape(len(states), self.n_actions, -1).transpose(1, 0, 2)
+            deltas = hidden.reshape(len(states), self._n, -1).transpose(1, 0, 2)
         else:
-            hidden = np.maximum(hidden, 0.0).reshape(len(states), self.n_actions, self._t_width)
+            hidden = np.maximum(hidden, 0.0).reshape(len(states), self._n, self._t_width)
             deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
         return states[None] + deltas
 
@@ -94,9 +119,9 @@ class ModelSnapshot:
         if len(self._t_rest) == 0:
             raise ValueError("rollouts need transition models with at least one hidden layer")
         batch, horizon = actions.shape
-        one_hot = np.eye(self.n_actions, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
+        one_hot = np.eye(self._n, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
         # one mask per hidden layer: (horizon, batch, n_actions * width)
-        widths = [self._t_width] + [w.shape[1] // self.n_actions for w, _ in self._t_blocks]
+        widths = [self._t_width] + [w.shape[1] // self._n for w, _ in self._t_blocks]
         masks = [np.repeat(one_hot, width, axis=2) for width in widths]
         last_bias = self._t_last_b[actions].transpose(1, 0, 2)  # (horizon, batch, obs_dim)
         visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
@@ -108,14 +133,68 @@ class ModelSnapshot:
             x = visited[step] = x + hidden @ self._t_last_w + last_bias[step]
         return visited
 
-    def danger_logits(self, states: np.ndarray) -> np.ndarray:
-        """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
-        x = states
-        for w, b in self._d_layers[:-1]:
-            x = np.maximum(x @ w + b, 0.0)
-        w, b = self._d_layers[-1]
-        return (x @ w + b)[:, 0]
 
-    def danger(self, states: np.ndarray) -> np.ndarray:
-        """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
-        return sigmoid(self.danger_logits(states))
+class ConditionedSnapshot(_DangerSnapshot):
+    """Inference-only copies of a ConditionedTransitionModel f(s, a) and a DangerModel (float32 NumPy)."""
+
+    def __init__(self, transition: ConditionedTransitionModel, danger: DangerModel) -> None:
+        super().__init__(danger)
+        self.n_candidates = transition.n_candidates
+        self.candidates = transition.candidates.numpy().astype(np.float32)  # (k, input_dim) model inputs
+        self._encode_int = not transition.actions.continuous  # int sequences index the candidates
+        obs_dim = transition.state_normalizer.mean.shape[0]
+        layers = _folded_layers(
+            transition.network,
+            _StateOnly(transition.state_normalizer, self.candidates.shape[1]),
+            transition.delta_normalizer,
+        )
+        layers = [(w[0], b[0]) for w, b in layers]  # one member
+        first_w, self._first_b = layers[0]
+        self._w_state, self._w_action = first_w[:obs_dim], first_w[obs_dim:]
+        self._rest = layers[1:]
+
+    def _out(self, hidden: np.ndarray) -> np.ndarray:
+        x = np.maximum(hidden, 0.0) if self._rest else hidden
+        for i, (w, b) in enumerate(self._rest):
+            x = x @ w + b
+            if i < len(self._rest) - 1:
+                x = np.maximum(x, 0.0)
+        return x
+
+    def next_states_all(self, states: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim) -> (n_candidates, batch, obs_dim): the next state under every candidate action."""
+        from_state = states @ self._w_state + self._first_b  # (batch, width)
+        from_action = self.candidates @ self._w_action  # (k, width)
+        return states[None] + self._out(from_state[None] + from_action[:, None])
+
+    def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """states: (batch, obs_dim); actions: (batch, horizon) int (candidate indices) or (batch, horizon,
+        input_dim) float (internal actions) -> (horizon, batch, obs_dim), the predicted states after each step."""
+        inputs = self.candidates[actions] if np.issubdtype(actions.dtype, np.integer) else actions
+        from_action = np.matmul(inputs.astype(np.float32), self._w_action).transpose(1, 0, 2)  # (horizon, batch, width)
+        horizon, batch = from_action.shape[:2]
+        visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
+        x = states.astype(np.float32)
+        for step in range(horizon):
+            x = visited[step] = x + self._out(x @ self._w_state + self._first_b + from_action[step])
+        return visited
+
+
+class _StateOnly(Normalizer):
+    """The input normalizer of f(s, a): the state's statistics, identity on the action inputs."""
+
+    def __init__(self, states: Normalizer, action_dim: int) -> None:
+        super().__init__(len(states.mean) + action_dim)
+        with torch.no_grad():
+            self.mean[: len(states.mean)] = states.mean
+            self.std[: len(states.std)] = states.std
+
+
+Snapshot = PerActionSnapshot | ConditionedSnapshot
+
+
+def snapshot(transition: TransitionModel | ConditionedTransitionModel, danger: DangerModel) -> Snapshot:
+    """The NumPy snapshot of either kind of transition model, with the danger map."""
+    if isinstance(transition, ConditionedTransitionModel):
+        return ConditionedSnapshot(transition, danger)
+    return PerActionSnapshot(transition, danger)

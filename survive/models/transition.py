@@ -1,10 +1,20 @@
-"""Per-action transition models P^1..N: predict s_t+1 from s_t for every action at once."""
+"""Transition models: predict s_t+1 from s_t for every candidate action at once.
+
+Two kinds share one contract (``fit_normalizers``, ``predict_all``, ``forward``, ``loss``):
+
+- :class:`TransitionModel`: the paper's P^1..N, one network per discrete action (stacked).
+- :class:`ConditionedTransitionModel`: one network f(s, a) with the action as an input, for continuous
+  and multi-dimensional actions (and, as an option, discrete ones, one-hot), so that its cost does not
+  grow with the number of actions and every transition teaches it about every action.
+"""
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import nn
 
+from survive.actions import Actions
 from survive.models.normalizer import Normalizer
 from survive.models.stacked import StackedMLP
 
@@ -24,7 +34,7 @@ class TransitionModel(nn.Module):
 
     def __init__(self, obs_dim: int, n_actions: int, hidden: tuple[int, ...], generator: torch.Generator) -> None:
         super().__init__()
-        self.n_actions = n_actions
+        self.n_candidates = n_actions
         self.state_normalizer = Normalizer(obs_dim)
         self.delta_normalizer = Normalizer(obs_dim)
         self.networks = StackedMLP(n_actions, obs_dim, obs_dim, hidden, generator)
@@ -36,7 +46,7 @@ class TransitionModel(nn.Module):
 
     def _normalized_deltas(self, states: torch.Tensor) -> torch.Tensor:
         x = self.state_normalizer.normalize(states)
-        return self.networks(x.unsqueeze(0).expand(self.n_actions, -1, -1))
+        return self.networks(x.unsqueeze(0).expand(self.n_candidates, -1, -1))
 
     def predict_all(self, states: torch.Tensor) -> torch.Tensor:
         """Next state under every action: (batch, obs_dim) -> (n_actions, batch, obs_dim)."""
@@ -49,5 +59,61 @@ class TransitionModel(nn.Module):
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error of each taken action's network on normalized deltas."""
         predicted = self._normalized_deltas(states)[actions, torch.arange(len(states))]
+        target = self.delta_normalizer.normalize(next_states - states)
+        return torch.mean((predicted - target) ** 2)
+
+
+class ConditionedTransitionModel(nn.Module):
+    """f(s, a): one MLP on [normalized s, encoded a] that predicts the normalized change of state.
+
+    Actions arrive in the agent's internal form (:mod:`survive.actions`): a discrete action is one-hot
+    encoded, a box action is already in [-1, 1], so only states need normalizing.
+
+    Args:
+        obs_dim: state dimension.
+        actions: the agent's action set (its encoding and candidate actions).
+        hidden: hidden widths.
+        generator: source of the initial weights.
+    """
+
+    candidates: torch.Tensor
+
+    def __init__(self, obs_dim: int, actions: Actions, hidden: tuple[int, ...], generator: torch.Generator) -> None:
+        super().__init__()
+        self.actions = actions
+        self.n_candidates = actions.n_candidates
+        self.state_normalizer = Normalizer(obs_dim)
+        self.delta_normalizer = Normalizer(obs_dim)
+        self.network = StackedMLP(1, obs_dim + actions.input_dim, obs_dim, hidden, generator)
+        # a constant of the action space, not learned: left out of the state dict
+        self.register_buffer(
+            "candidates", torch.from_numpy(np.ascontiguousarray(actions.candidate_inputs())), persistent=False
+        )
+
+    def fit_normalizers(self, states: torch.Tensor, next_states: torch.Tensor) -> None:
+        """Set input and target statistics from transitions: both (n, obs_dim)."""
+        self.state_normalizer.fit(states)
+        self.delta_normalizer.fit(next_states - states)
+
+    def _normalized_deltas(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([self.state_normalizer.normalize(states), inputs], dim=1)
+        return self.network(x.unsqueeze(0))[0]
+
+    def _step(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        return states + self.delta_normalizer.denormalize(self._normalized_deltas(states, inputs))
+
+    def predict_all(self, states: torch.Tensor) -> torch.Tensor:
+        """Next state under every candidate action: (batch, obs_dim) -> (n_candidates, batch, obs_dim)."""
+        k, batch = len(self.candidates), len(states)
+        inputs = self.candidates.repeat_interleave(batch, dim=0)  # candidate-major rows
+        return self._step(states.repeat(k, 1), inputs).reshape(k, batch, -1)
+
+    def forward(self, states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Next state under the given internal actions: (batch, obs_dim), (batch, *action_shape) -> (batch, obs_dim)."""
+        return self._step(states, self.actions.encode(actions))
+
+    def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        """Mean squared error on normalized deltas."""
+        predicted = self._normalized_deltas(states, self.actions.encode(actions))
         target = self.delta_normalizer.normalize(next_states - states)
         return torch.mean((predicted - target) ** 2)

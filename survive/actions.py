@@ -1,0 +1,118 @@
+"""How the agent sees an env's actions: a discrete set, or a bounded box scaled to [-1, 1].
+
+The agent stores, models and plans actions in one *internal* form: an int64 index for a ``Discrete``
+space, a float32 vector in [-1, 1]^d for a ``Box`` space (scaled to the box's bounds only when it is
+sent to the env), so networks and planners never see an env's units.
+
+Both kinds also give a small set of *candidate* actions, the set the paper's one-step rule chooses from
+(and the danger backup minimizes over): every action of a discrete space; for a box, no push and a full
+push either way along each axis, 2d + 1 actions, which for a 1-D box is the 3-bin discretization.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+
+class DiscreteActions:
+    """Actions 0..n-1 of a ``Discrete(n)`` space (with its ``start`` added when sent to the env)."""
+
+    continuous = False
+
+    def __init__(self, space: gym.spaces.Discrete) -> None:
+        self.space = space
+        self.n = int(space.n)
+        self.start = int(space.start)
+        self.shape: tuple[int, ...] = ()
+        self.dtype = np.int64
+        self.input_dim = self.n  # one-hot, for an action-conditioned model
+        self.candidates = np.arange(self.n)
+
+    @property
+    def n_candidates(self) -> int:
+        return self.n
+
+    def encode(self, actions: torch.Tensor) -> torch.Tensor:
+        """Model input: (batch,) int64 -> (batch, n) one-hot float32."""
+        return F.one_hot(actions, self.n).to(torch.float32)
+
+    def candidate_inputs(self) -> np.ndarray:
+        """The candidates as model inputs: (n, n) float32."""
+        return np.eye(self.n, dtype=np.float32)
+
+    def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """Uniform random actions: (size,) int64."""
+        return rng.integers(self.n, size=size)
+
+    def to_env(self, action: np.ndarray) -> int:
+        """One internal action -> what ``env.step`` takes."""
+        return int(action) + self.start
+
+    def to_user(self, actions: np.ndarray) -> np.ndarray:
+        """Internal actions (batch,) -> the env's actions (batch,), as ``predict`` returns them."""
+        return actions + self.start
+
+
+class BoxActions:
+    """Actions of a bounded ``Box(low, high, (d,))`` space, held internally in [-1, 1]^d."""
+
+    continuous = True
+
+    def __init__(self, space: gym.spaces.Box) -> None:
+        self.space = space
+        self.low = space.low.astype(np.float64).reshape(-1)
+        self.high = space.high.astype(np.float64).reshape(-1)
+        self.dim = len(self.low)
+        self.shape = (self.dim,)
+        self.dtype = np.float32
+        self.input_dim = self.dim
+        axes = np.eye(self.dim, dtype=np.float32)
+        self.candidates = np.concatenate([np.zeros((1, self.dim), np.float32), axes, -axes])
+
+    @property
+    def n_candidates(self) -> int:
+        return len(self.candidates)
+
+    def encode(self, actions: torch.Tensor) -> torch.Tensor:
+        """Model input: (batch, d) in [-1, 1], unchanged."""
+        return actions
+
+    def candidate_inputs(self) -> np.ndarray:
+        """The candidates as model inputs: (2d + 1, d) float32."""
+        return self.candidates
+
+    def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
+        """Uniform random actions in the box: (size, d) float32 in [-1, 1]."""
+        return rng.uniform(-1.0, 1.0, size=(size, self.dim)).astype(np.float32)
+
+    def to_env(self, action: np.ndarray) -> np.ndarray:
+        """One internal action (d,) in [-1, 1] -> the env's units, in the space's shape and dtype."""
+        return self.to_user(np.asarray(action)[None])[0]
+
+    def to_user(self, actions: np.ndarray) -> np.ndarray:
+        """Internal actions (batch, d) in [-1, 1] -> the env's units (batch, *space.shape)."""
+        scaled = self.low + (np.clip(actions, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+        return scaled.astype(self.space.dtype).reshape(len(actions), *self.space.shape)
+
+
+Actions = DiscreteActions | BoxActions
+
+
+def action_set(space: gym.Space) -> Actions:
+    """The agent's view of ``space``; anything but Discrete or a bounded Box raises a ValueError."""
+    if isinstance(space, gym.spaces.Discrete):
+        return DiscreteActions(space)
+    if isinstance(space, gym.spaces.Box):
+        if not (np.isfinite(space.low).all() and np.isfinite(space.high).all()):
+            raise ValueError(
+                f"Survive needs a bounded Box action space (it plans within the bounds), got {space}; "
+                "clip it first, e.g. gymnasium.wrappers.ClipAction or RescaleAction(env, -1, 1)"
+            )
+        return BoxActions(space)
+    raise ValueError(
+        f"Survive needs a Discrete or a bounded Box action space, got {space}. "
+        "For other spaces, flatten them first (gymnasium.wrappers.FlattenObservation works on observations only)."
+    )

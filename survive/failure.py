@@ -1,0 +1,89 @@
+"""What counts as a failure: named predicates, saved with an agent as their name (data, not code).
+
+Survive learns its danger map from the states just before a failure. Gymnasium's ``terminated`` is
+often exactly that (CartPole's pole falls, Hopper falls over), but not always: LunarLander-v3 also
+terminates when it lands, Acrobot-v1 and MountainCar-v0 terminate when they reach the goal. A failure
+predicate says which episode ends are failures. It is judged on the step that ends an episode
+(terminated or truncated) and sees that step's observation, reward, flags and info.
+
+Names accepted by :class:`survive.SurviveConfig`'s ``failure``:
+
+- ``"terminated"`` (the default): every termination is a failure, no truncation is.
+- ``"terminated_with_penalty"``: a termination whose last reward is negative (LunarLander's crash
+  gives -100, its landing +100).
+- ``"never"``: nothing is a failure (termination is success); Survive then has nothing to learn from,
+  and says so.
+- ``"info:<key>"``: a failure when the last step's ``info[key]`` is true (e.g. ``"info:crashed"`` for
+  highway-env), whether the episode terminated or was truncated.
+
+:func:`register_failure` adds a named predicate of your own; an agent saved with it needs it
+registered again before loading.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+class EpisodeEnd(NamedTuple):
+    """The step that ended an episode, as ``env.step`` returned it."""
+
+    observation: np.ndarray
+    reward: float
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any]
+
+
+FailurePredicate = Callable[[EpisodeEnd], bool]
+
+FAILURES: dict[str, FailurePredicate] = {
+    "terminated": lambda end: end.terminated,
+    "terminated_with_penalty": lambda end: end.terminated and end.reward < 0,
+    "never": lambda end: False,
+}
+"""Named failure predicates; ``info:<key>`` is handled by :func:`failure_predicate`."""
+
+INFO_PREFIX = "info:"
+
+TERMINATION_IS_NOT_ALWAYS_FAILURE: dict[str, str] = {
+    "Acrobot": "termination is reaching the goal: survival is the wrong objective here",
+    "MountainCar": "termination is reaching the goal: survival is the wrong objective here",
+    "LunarLander": "landing terminates too: use failure='terminated_with_penalty'",
+}
+"""Env id prefixes whose terminations include successes, and what to do about it (a warning only)."""
+
+
+def check_failure(name: str) -> None:
+    """Raise a ValueError that lists the accepted names unless ``name`` is one (or ``info:<key>``)."""
+    if not isinstance(name, str) or not (name in FAILURES or (name.startswith(INFO_PREFIX) and name[5:])):
+        raise ValueError(f"one of {', '.join(map(repr, FAILURES))} or 'info:<key>'")
+
+
+def failure_predicate(name: str) -> FailurePredicate:
+    """The predicate a name stands for."""
+    check_failure(name)
+    if name.startswith(INFO_PREFIX):
+        key = name[len(INFO_PREFIX) :]
+        return lambda end: bool(end.info.get(key, False))
+    return FAILURES[name]
+
+
+def register_failure(name: str, predicate: FailurePredicate) -> None:
+    """Add a named predicate (``predicate(EpisodeEnd) -> bool``) to :data:`FAILURES`."""
+    if not name or name.startswith(INFO_PREFIX) or name in FAILURES:
+        raise ValueError(f"cannot register failure {name!r}: the name is empty, taken or starts with {INFO_PREFIX!r}")
+    FAILURES[name] = predicate
+
+
+def failure_warning(env_id: str | None, failure: str) -> str | None:
+    """A warning when an env is known to terminate on success and every termination counts as failure."""
+    if env_id is None or failure != "terminated":
+        return None
+    for prefix, advice in TERMINATION_IS_NOT_ALWAYS_FAILURE.items():
+        if env_id.split("/")[-1].startswith(prefix):
+            return f"{env_id}: {advice} (see survive.failure)"
+    return None

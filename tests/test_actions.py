@@ -1,0 +1,176 @@
+"""Continuous (Box) actions: their internal form, the action-conditioned model, the continuous planner,
+and the agent end to end on an unstable system."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive, SurviveConfig
+from survive.actions import BoxActions, DiscreteActions, action_set
+from survive.models import ConditionedTransitionModel, DangerModel
+from survive.models.snapshot import ConditionedSnapshot, snapshot
+from survive.planning import ContinuousGreedyPlanner, ContinuousPlanner, make_planner
+from tests.helpers import BALANCE, TINY
+
+
+def test_box_actions_scale_to_the_bounds_and_offer_axis_candidates():
+    actions = BoxActions(gym.spaces.Box(np.array([0, -4], np.float32), np.array([2, 4], np.float32)))
+    np.testing.assert_allclose(
+        actions.to_user(np.array([[-1.0, -1.0], [0.0, 0.5], [1.0, 3.0]])), [[0, -4], [1, 2], [2, 4]]
+    )
+    assert actions.to_env(np.array([1.0, 0.0])).dtype == np.float32
+    np.testing.assert_array_equal(actions.candidates, [[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1]])
+    draws = actions.random(np.random.default_rng(0), 1000)
+    assert draws.shape == (1000, 2) and draws.min() >= -1 and draws.max() <= 1 and draws.min() < -0.99
+
+
+def test_discrete_actions_keep_the_space_start():
+    actions = action_set(gym.spaces.Discrete(3, start=-1))
+    assert isinstance(actions, DiscreteActions) and actions.to_env(np.int64(0)) == -1
+    np.testing.assert_array_equal(actions.encode(torch.tensor([2, 0])), [[0, 0, 1], [1, 0, 0]])
+
+
+def _models(actions, hidden=(16,)):
+    generator = torch.Generator().manual_seed(0)
+    transition = ConditionedTransitionModel(2, actions, hidden, generator)
+    transition.fit_normalizers(torch.randn(50, 2) * 3 + 1, torch.randn(50, 2) * 2)
+    danger = DangerModel(2, (8,), 0.1, generator)
+    danger.normalizer.fit(torch.randn(50, 2))
+    torch.nn.init.normal_(danger.network.weights[-1])
+    return transition, danger
+
+
+@pytest.mark.parametrize("hidden", [(), (16,), (16, 8)])
+def test_conditioned_snapshot_matches_the_torch_model(hidden):
+    actions = BoxActions(gym.spaces.Box(-1, 1, (3,), np.float32))
+    transition, danger = _models(actions, hidden)
+    frozen = snapshot(transition, danger)
+    assert isinstance(frozen, ConditionedSnapshot) and frozen.n_candidates == 7
+    x = torch.randn(5, 2)
+    with torch.no_grad():
+        np.testing.assert_allclose(frozen.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)
+        np.testing.assert_allclose(frozen.danger(x.numpy()), danger(x).numpy(), atol=1e-6)
+        sequence = torch.rand(5, 4, 3) * 2 - 1  # float internal actions
+        expected, state = [], x
+        for t in range(4):
+            state = transition(state, sequence[:, t])
+            expected.append(state)
+        np.testing.assert_allclose(
+            frozen.rollout(x.numpy(), sequence.numpy()), torch.stack(expected).numpy(), atol=1e-4
+        )
+        # int sequences index the candidate actions
+        indices = np.array([[1, 2, 0, 6]] * 5)
+        as_floats = frozen.rollout(x.numpy(), actions.candidates[indices])
+        np.testing.assert_allclose(frozen.rollout(x.numpy(), indices), as_floats, atol=1e-6)
+
+
+def test_conditioned_model_learns_how_the_action_moves_the_state():
+    actions = BoxActions(gym.spaces.Box(-1, 1, (1,), np.float32))
+    model = ConditionedTransitionModel(1, actions, (32,), torch.Generator().manual_seed(0))
+    states, pushes = torch.randn(512, 1), torch.rand(512, 1) * 2 - 1
+    next_states = states + 0.5 * pushes  # the push, not the state, sets the change
+    model.fit_normalizers(states, next_states)
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
+    for _ in range(300):
+        loss = model.loss(states, pushes, next_states)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    with torch.no_grad():
+        predicted = model(torch.tensor([[0.3], [0.3]]), torch.tensor([[-1.0], [1.0]]))
+    np.testing.assert_allclose(predicted.numpy().ravel(), [-0.2, 0.8], atol=0.05)
+
+
+class Slide:
+    """A continuous stand-in for the models: the action moves the state; danger grows to the right of 0."""
+
+    candidates = np.array([[0.0], [1.0], [-1.0]], np.float32)
+    n_candidates = 3
+
+    def next_states_all(self, states):
+        return states[None] + self.candidates[:, None]
+
+    def rollout(self, states, actions):
+        pushes = self.candidates[actions] if np.issubdtype(actions.dtype, np.integer) else actions
+        return (states[:, None] + np.cumsum(pushes, axis=1)).transpose(1, 0, 2).astype(np.float32)
+
+    def danger_logits(self, states):
+        return 3.0 * states[:, 0]
+
+
+@pytest.mark.parametrize(
+    "planner",
+    [
+        ContinuousGreedyPlanner(),
+        ContinuousPlanner(horizon=3, sequences=16),
+        ContinuousPlanner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True),
+    ],
+    ids=["greedy", "shooting", "cem"],
+)
+def test_continuous_planners_push_away_from_danger(planner):
+    states = np.array([[0.5], [2.0]], np.float32)
+    actions, plans = planner.plan(Slide(), states, np.random.default_rng(0))
+    assert actions.shape == (2, 1) and plans.shape == (2, planner.plan_length, 1) and plans.dtype == np.float32
+    assert (actions < -0.9).all()  # the hardest push left
+    np.testing.assert_array_equal(plans[:, 0], actions)
+
+
+def test_continuous_warm_start_keeps_the_previous_plan():
+    planner = ContinuousPlanner(horizon=3, sequences=2)
+    previous = np.full((1, 3, 1), -1.0, np.float32)  # the best possible plan; two random samples rarely match it
+    actions, plans = planner.plan(Slide(), np.array([[0.0]], np.float32), np.random.default_rng(0), previous)
+    np.testing.assert_array_equal(plans[0, :2], previous[0, 1:])
+
+
+def test_make_planner_picks_the_continuous_planners():
+    assert isinstance(make_planner(SurviveConfig(planner="greedy"), continuous=True), ContinuousGreedyPlanner)
+    cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4), continuous=True)
+    assert isinstance(cem, ContinuousPlanner) and cem.iterations == 4
+    assert make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True).iterations == 1
+
+
+@pytest.fixture(scope="module")
+def balancer():
+    torch.set_num_threads(1)
+    return Survive(BALANCE, config=SurviveConfig(**{**TINY, "transition_gradient_steps": 50}), seed=0).learn(1500)
+
+
+def test_box_agent_predicts_actions_in_the_env_units(balancer):
+    assert isinstance(balancer.transition_model, ConditionedTransitionModel)  # 'auto' for a Box
+    action, plans = balancer.predict(np.array([0.5], np.float32), deterministic=True)
+    assert action.shape == (1,) and action.dtype == np.float32 and balancer.action_space.contains(action)
+    assert plans.shape == (1, balancer.config.plan_horizon, 1)
+    batch, _ = balancer.predict(np.zeros((6, 1), np.float32), state=np.repeat(plans, 6, axis=0))
+    assert batch.shape == (6, 1) and (np.abs(batch) <= 2).all()
+    with pytest.raises(ValueError, match=r"floats in \[-1, 1\]"):
+        balancer.predict(np.array([0.5], np.float32), state=plans * 3)
+
+
+def test_box_agent_learns_to_push_against_the_fall(balancer):
+    # once trained, it pushes left right of 0 and right left of 0, and survives the time limit
+    actions, _ = balancer.predict(np.array([[0.6], [-0.6]], np.float32), deterministic=True)
+    assert actions[0, 0] < 0 < actions[1, 0]
+    from survive.evaluation import evaluate
+
+    returns = evaluate(balancer, gym.make(BALANCE), 5, seed=10_000, pass_state=False)
+    assert (returns == 100).all()
+
+
+def test_box_agent_saves_and_loads(balancer, tmp_path):
+    balancer.save(tmp_path / "agent")
+    loaded = Survive.load(tmp_path / "agent")
+    assert loaded.action_space == balancer.action_space
+    states = np.linspace(-1, 1, 9, dtype=np.float32)[:, None]
+    np.testing.assert_array_equal(
+        loaded.predict(states, deterministic=True)[0], balancer.predict(states, deterministic=True)[0]
+    )
+    np.testing.assert_array_equal(loaded.replay.view("actions"), balancer.replay.view("actions"))
+
+
+def test_a_mujoco_task_with_native_continuous_actions_trains_and_predicts():
+    pytest.importorskip("mujoco")
+    agent = Survive("InvertedPendulum-v5", config=SurviveConfig(**TINY), seed=0).learn(60)
+    assert agent.failures >= 1 and agent.replay.view("actions").shape == (60, 1)
+    action, _ = agent.predict(agent.env.reset(seed=1)[0], deterministic=True)
+    assert agent.action_space.contains(action)
