@@ -1,4 +1,4 @@
-"""Sample efficiency of Survive's default config on CartPole-v1: steps, failures and seconds to solve.
+"""Sample efficiency of Survive's default config on a survival task: steps, failures and seconds to solve.
 
 The runs are ``survive compare --algos survive`` runs (survive.compare's machinery and protocol): each
 seed trains once, evaluated greedily every EVAL_EVERY steps over EVAL_EPISODES episodes on an env seeded
@@ -10,12 +10,14 @@ episodes that terminated (not cut by the time limit) by the solve step. Seconds 
 only. Predict latency = median time of ``predict(obs, deterministic=True)`` on one observation, over
 LATENCY_STATES states each seed's final agent visits, measured after all runs, on one torch thread.
 
-    python benchmarks/sample_efficiency.py [--seeds 20] [--budget 3000] [--workers 1]
+    python benchmarks/sample_efficiency.py [--env CartPole-v1] [--seeds 20] [--budget 3000] [--workers 1]
+        [--threshold R] [--config '{"field": value}']
 
-The runs go to benchmarks/results/sample_efficiency/ (a survive compare results folder, final agents
-in its agents/): rerunning resumes, and finished runs are never run again. The summary goes to
-benchmarks/results/sample_efficiency.json. Keep --workers 1 for the timings: runs sharing cores slow
-each other.
+The runs go to benchmarks/results/sample_efficiency/ for CartPole-v1, sample_efficiency_<env>/ for
+another env (a survive compare results folder, final agents in its agents/): rerunning resumes, and
+finished runs are never run again. The summary goes to the folder's name plus .json. --threshold
+replaces the env's reward threshold as "solved" (Hopper-v5's 3,800 is hopping; 950 is standing through
+its 1,000 steps). Keep --workers 1 for the timings: runs sharing cores slow each other.
 """
 
 from __future__ import annotations
@@ -40,13 +42,16 @@ HERE = Path(__file__).parent / "results"
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default=ENV, help="Gymnasium env id (its reward threshold is 'solved')")
+    parser.add_argument("--threshold", type=float, help="mean greedy return that counts as solved (default: the env's)")
+    parser.add_argument("--config", default="{}", help="SurviveConfig fields to change, as JSON")
     parser.add_argument("--seeds", default="20", help="a count (20: seeds 0-19) or a comma-separated list")
     parser.add_argument("--budget", type=int, default=3_000, help="training steps per seed")
     parser.add_argument("--eval-every", type=int, default=EVAL_EVERY, help="training steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES, help="greedy episodes per evaluation")
     parser.add_argument("--workers", type=int, default=1, help="seeds run in parallel (1 for clean timings)")
-    parser.add_argument("--out", type=Path, default=HERE / "sample_efficiency", help="results folder (resumed)")
-    parser.add_argument("--summary", type=Path, default=HERE / "sample_efficiency.json", help="JSON to write")
+    parser.add_argument("--out", type=Path, help="results folder (resumed); default from the env")
+    parser.add_argument("--summary", type=Path, help="JSON to write; default: the results folder's name + .json")
     parser.add_argument("--reps", type=int, default=2_000, help="bootstrap resamples of each median's CI")
     parser.add_argument(
         "--stop-when-solved",
@@ -65,13 +70,20 @@ def main(argv: list[str] | None = None) -> int:
     from survive.compare.runner import run_comparison
 
     seeds = parse_seeds(args.seeds)
-    config = SurviveConfig.preset("default")
+    config = SurviveConfig.preset("default", **json.loads(args.config))
+    slug = "" if args.env == ENV else "_" + args.env.split(":")[-1].replace("/", "_")
+    args.out = args.out or HERE / f"sample_efficiency{slug}"
+    args.summary = args.summary or args.out.with_name(args.out.name + ".json")
+    if args.threshold is None:
+        args.threshold = gym.spec(args.env).reward_threshold
+    if args.threshold is None:
+        parser.error(f"{args.env} has no reward threshold: give --threshold")
     command = shlex.join(["python", "benchmarks/sample_efficiency.py", *(sys.argv[1:] if argv is None else argv)])
-    print(f"{len(seeds)} seeds of Survive on {ENV}, {args.budget} steps each, into {args.out}", file=sys.stderr)
+    print(f"{len(seeds)} seeds of Survive on {args.env}, {args.budget} steps each, into {args.out}", file=sys.stderr)
     try:
         results, new = run_comparison(
             args.out,
-            ENV,
+            args.env,
             [ALGOS["survive"]],
             seeds,
             budget=args.budget,
@@ -82,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             keep_agents=True,
             workers=args.workers,
             command=command,
-            stop_at_return=float(gym.spec(ENV).reward_threshold) if args.stop_when_solved else None,
+            stop_at_return=float(args.threshold) if args.stop_when_solved else None,
         )
     except ValueError as error:  # the folder holds runs made with other settings
         print(f"sample_efficiency: {error}", file=sys.stderr)
@@ -109,8 +121,8 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
     from survive.compare.stats import failures_before, steps_to_solve
     from survive.compare.versions import versions
 
-    spec = gym.spec(ENV)
-    threshold, time_limit = float(spec.reward_threshold), spec.max_episode_steps
+    spec = gym.spec(args.env)
+    threshold, time_limit = float(args.threshold), spec.max_episode_steps
     seeds = sorted(runs)
     patterns = {}
     for pattern, key in EVAL_KEYS.items():
@@ -131,11 +143,11 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
             "failures_before_solve": failures,
             "train_s_to_solve": train_s,
         }
-    latencies = {s: predict_ms(agents / runs[s]["name"], runs[s]["eval_seed"]) for s in seeds}
+    latencies = {s: predict_ms(agents / runs[s]["name"], runs[s]["eval_seed"], args.env) for s in seeds}
     measured = [ms for ms in latencies.values() if ms is not None]
     return {
         "protocol": {
-            "env": ENV,
+            "env": args.env,
             "seeds": seeds,
             "budget": args.budget,
             "eval_every": args.eval_every,
@@ -160,7 +172,7 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
     }
 
 
-def predict_ms(agent_path: Path, seed: int) -> float | None:
+def predict_ms(agent_path: Path, seed: int, env_id: str = ENV) -> float | None:
     """Median milliseconds of ``predict(obs, deterministic=True)`` over the states a saved agent visits
     greedily (an env seeded ``seed``); None when the agent was not kept."""
     import gymnasium as gym
@@ -172,7 +184,7 @@ def predict_ms(agent_path: Path, seed: int) -> float | None:
         print(f"no saved agent at {agent_path}; its latency is not measured", file=sys.stderr)
         return None
     torch.set_num_threads(1)
-    agent, env = Survive.load(agent_path), gym.make(ENV)
+    agent, env = Survive.load(agent_path), gym.make(env_id)
     obs, _ = env.reset(seed=seed)
     times = []
     while len(times) < LATENCY_STATES:

@@ -57,12 +57,15 @@ class DiscreteActions:
 
 
 class BoxActions:
-    """Actions of a bounded ``Box(low, high, (d,))`` space, held internally in [-1, 1]^d."""
+    """Actions of a bounded ``Box(low, high, (d,))`` space, held internally in [-1, 1]^d.
+
+    ``grid``: random actions (:meth:`random`) take each dimension from {-1, 0, 1} instead of anywhere in [-1, 1].
+    """
 
     continuous = True
 
-    def __init__(self, space: gym.spaces.Box) -> None:
-        self.space = space
+    def __init__(self, space: gym.spaces.Box, grid: bool = False) -> None:
+        self.space, self.grid = space, grid
         self.low = space.low.astype(np.float64).reshape(-1)
         self.high = space.high.astype(np.float64).reshape(-1)
         self.dim = len(self.low)
@@ -84,8 +87,15 @@ class BoxActions:
         """The candidates as model inputs: (2d + 1, d) float32."""
         return self.candidates
 
+    def candidate_labels(self) -> list[str]:
+        """Short names of the candidates, for plots: "no push", "+a0", ..., "-a0", ..."""
+        axes = range(self.dim)
+        return ["no push", *(f"+a{i}" for i in axes), *(f"-a{i}" for i in axes)]
+
     def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
-        """Uniform random actions in the box: (size, d) float32 in [-1, 1]."""
+        """Uniform random actions in the box (or on its grid): (size, d) float32 in [-1, 1]."""
+        if self.grid:
+            return rng.integers(-1, 2, size=(size, self.dim)).astype(np.float32)
         return rng.uniform(-1.0, 1.0, size=(size, self.dim)).astype(np.float32)
 
     def to_env(self, action: np.ndarray) -> np.ndarray:
@@ -101,8 +111,9 @@ class BoxActions:
 Actions = DiscreteActions | BoxActions
 
 
-def action_set(space: gym.Space) -> Actions:
-    """The agent's view of ``space``; anything but Discrete or a bounded Box raises a ValueError."""
+def action_set(space: gym.Space, grid: bool = False) -> Actions:
+    """The agent's view of ``space`` (``grid``: see :class:`BoxActions`); anything but Discrete or a
+    bounded Box raises a ValueError."""
     if isinstance(space, gym.spaces.Discrete):
         return DiscreteActions(space)
     if isinstance(space, gym.spaces.Box):
@@ -111,7 +122,7 @@ def action_set(space: gym.Space) -> Actions:
                 f"Survive needs a bounded Box action space (it plans within the bounds), got {space}; "
                 "clip it first, e.g. gymnasium.wrappers.ClipAction or RescaleAction(env, -1, 1)"
             )
-        return BoxActions(space)
+        return BoxActions(space, grid)
     raise ValueError(
         f"Survive needs a Discrete or a bounded Box action space, got {space}. "
         "For other spaces, flatten them first (gymnasium.wrappers.FlattenObservation works on observations only)."

@@ -106,7 +106,8 @@ class Survive:
         self.num_timesteps = self.episodes = self.failures = 0
         self.obs_shape: tuple[int, ...] = tuple(observation_space.shape or ())
         self.obs_dim = int(np.prod(self.obs_shape))
-        self.actions = action_set(action_space)  # the internal form of actions: int index or [-1, 1]^d
+        # the internal form of actions: int index or [-1, 1]^d
+        self.actions = action_set(action_space, grid=c.plan_box_sampling == "grid")
         self.is_failure = failure_predicate(c.failure)
         kind = c.transition_model
         if kind == "auto":
@@ -227,7 +228,10 @@ class Survive:
         states = np.stack(self._episode_states)
         failed = bool(self.is_failure(end))
         c = self.config
-        labels, known = danger_labels(len(states), failed, c.reverse_horizon, c.gamma, safe_end=end.terminated)
+        horizon = c.reverse_horizon
+        if c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
+            horizon = min(horizon, math.ceil(c.reverse_horizon_share * (len(states) - 1)))
+        labels, known = danger_labels(len(states), failed, horizon, c.gamma, safe_end=end.terminated)
         if failed and not c.keep_danger_memory:
             self.danger_memory.clear()  # the paper's μ: only the last failed episode
         self.danger_memory.add(states, labels, known)

@@ -188,10 +188,9 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
             kwargs.update(type=int, nargs="+", metavar="WIDTH")
         elif typing.get_origin(hint) is typing.Literal:
             kwargs["choices"] = typing.get_args(hint)
-        elif type(None) in typing.get_args(hint):  # "float | None": the flag takes the float
-            kwargs["type"] = next(t for t in typing.get_args(hint) if t is not type(None))
-        else:
-            kwargs["type"] = hint
+        else:  # "float | None": the flag takes the float
+            kwargs["type"] = next((t for t in typing.get_args(hint) if t is not type(None)), hint)
+            kwargs["metavar"] = {int: "N", float: "X", str: "NAME"}.get(kwargs["type"], "VALUE")
         group.add_argument(flag, dest=f"config_{field.name}", **kwargs)
 
 

@@ -17,6 +17,8 @@ from typing import Any, Literal, get_args
 
 Planner = Literal["greedy", "shooting", "cem"]
 PLANNERS: tuple[str, ...] = get_args(Planner)
+BoxSampling = Literal["grid", "uniform"]
+BOX_SAMPLINGS: tuple[str, ...] = get_args(BoxSampling)
 PlanScore = Literal["max", "mean"]
 PLAN_SCORES: tuple[str, ...] = get_args(PlanScore)
 TransitionKind = Literal["auto", "per_action", "conditioned"]
@@ -34,6 +36,11 @@ class SurviveConfig:
 
     gamma: float = 0.95
     """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
+
+    reverse_horizon_share: float | None = None
+    """None: every failed episode labels its last reverse_horizon states. A share s in (0, 1]: an
+    episode of T steps labels at most ceil(s * T) of them, so that a short early episode, which failed
+    because the agent still played at random, does not mark its start states as dangerous."""
 
     planner: Planner = "shooting"
     """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);
@@ -55,6 +62,12 @@ class SurviveConfig:
 
     plan_smoothing: float = 0.7
     """Fraction of the way each round's distributions move towards the elites' frequencies ('cem')."""
+
+    plan_box_sampling: BoxSampling = "grid"
+    """Box actions only: how random actions are drawn, for exploration and for the planner's first round of
+    sequences. 'grid': each dimension full push either way or none ({-1, 0, 1} in the box's scaled
+    units; CEM's later rounds refine continuously); 'uniform': anywhere in the box. 'grid' solved
+    InvertedPendulum-v5 more often (benchmarks/README.md)."""
 
     plan_score: PlanScore = "max"
     """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger."""
@@ -146,8 +159,12 @@ class SurviveConfig:
     def __post_init__(self) -> None:
         _check_int(self, "reverse_horizon", 1)
         _check_real(self, "gamma", 0.0, 1.0, open_low=True, open_high=True)
+        if self.reverse_horizon_share is not None:
+            _check_real(self, "reverse_horizon_share", 0.0, 1.0, open_low=True)
         if self.planner not in PLANNERS:
             _fail("planner", self.planner, f"one of {', '.join(map(repr, PLANNERS))}")
+        if self.plan_box_sampling not in BOX_SAMPLINGS:
+            _fail("plan_box_sampling", self.plan_box_sampling, f"one of {', '.join(map(repr, BOX_SAMPLINGS))}")
         if self.plan_score not in PLAN_SCORES:
             _fail("plan_score", self.plan_score, f"one of {', '.join(map(repr, PLAN_SCORES))}")
         _check_int(self, "plan_horizon", 1)

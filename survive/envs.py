@@ -40,14 +40,15 @@ def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> None:
 
 def flatten_observations(observations: np.ndarray, obs_shape: tuple[int, ...], where: str) -> tuple[np.ndarray, bool]:
     """Observations as a float32 (batch, obs_dim) copy (an env may reuse its observation buffer), and
-    whether one observation (of shape ``obs_shape``) rather than a batch (n, *obs_shape) was given.
+    whether one observation (of shape ``obs_shape``, or flattened to (obs_dim,)) rather than a batch
+    (n, *obs_shape) or (n, obs_dim) was given.
 
     Any numeric or bool dtype is cast; a wrong shape or a NaN/inf raises a ValueError.
     """
     array = np.asarray(observations)
-    shape = tuple(obs_shape)
-    single = array.shape == shape
-    if not single and array.shape[1:] != shape:
+    shape, flat = tuple(obs_shape), (int(np.prod(obs_shape)),)
+    single = array.shape in (shape, flat)  # flattened states are accepted too (the plots make them)
+    if not single and array.shape[1:] not in (shape, flat):
         raise ValueError(
             f"{where}: expected an observation of shape {shape} or a batch (n, {', '.join(map(str, shape))}), "
             f"got shape {array.shape}"

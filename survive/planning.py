@@ -247,7 +247,8 @@ class CEMPlanner(ShootingPlanner):
 class ContinuousPlanner:
     """Planning over continuous action sequences in [-1, 1]^d (the agent's internal box actions).
 
-    ``iterations`` = 1 is random shooting: ``sequences`` sequences drawn uniformly from the box. More
+    ``iterations`` = 1 is random shooting: ``sequences`` sequences drawn uniformly from the box, or with
+    ``grid`` from its grid {-1, 0, 1}^d (full push either way or none, per dimension). More
     iterations are the cross-entropy method over a Gaussian per step and dimension, clipped to the box
     (PETS): each round keeps the ``elites`` safest and moves the mean and standard deviation a fraction
     ``smoothing`` towards theirs; the safest sequence of any round is the plan, and competes in the next.
@@ -270,8 +271,9 @@ class ContinuousPlanner:
         discount: float = 1.0,
         warm_start: bool = True,
         greedy_rollouts: bool = False,
+        grid: bool = False,
     ) -> None:
-        self.plan_length, self.sequences, self.iterations = horizon, sequences, iterations
+        self.plan_length, self.sequences, self.iterations, self.grid = horizon, sequences, iterations, grid
         self.elites, self.smoothing, self.persistence = min(elites, sequences), smoothing, persistence
         self.score, self.discount, self.warm_start, self.greedy_rollouts = score, discount, warm_start, greedy_rollouts
 
@@ -285,7 +287,9 @@ class ContinuousPlanner:
     ) -> np.ndarray:
         """(batch, horizon, d) mean and std, or None for uniform -> (batch, sequences, horizon, d)."""
         shape = (batch, self.sequences, self.plan_length, candidates.shape[1])
-        if mean is None or std is None:
+        if (mean is None or std is None) and self.grid:
+            drawn = rng.integers(-1, 2, size=shape).astype(np.float64)
+        elif mean is None or std is None:
             drawn = rng.uniform(-1.0, 1.0, size=shape)
         else:
             drawn = np.clip(mean[:, None] + std[:, None] * rng.standard_normal(shape), -1.0, 1.0)
@@ -354,7 +358,10 @@ def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
         if c.planner == "greedy":
             return ContinuousGreedyPlanner()
         rounds: dict[str, Any] = dict(iterations=c.plan_iterations, elites=c.plan_elites, smoothing=c.plan_smoothing)
-        return ContinuousPlanner(c.plan_horizon, c.plan_sequences, **(rounds if c.planner == "cem" else {}), **shooting)
+        grid = c.plan_box_sampling == "grid"
+        return ContinuousPlanner(
+            c.plan_horizon, c.plan_sequences, **(rounds if c.planner == "cem" else {}), **shooting, grid=grid
+        )
     if c.planner == "greedy":
         return GreedyPlanner()
     if c.planner == "shooting":

@@ -174,3 +174,26 @@ def test_a_mujoco_task_with_native_continuous_actions_trains_and_predicts():
     assert agent.failures >= 1 and agent.replay.view("actions").shape == (60, 1)
     action, _ = agent.predict(agent.env.reset(seed=1)[0], deterministic=True)
     assert agent.action_space.contains(action)
+
+
+def test_grid_sampling_pushes_fully_or_not_at_all():
+    actions = BoxActions(gym.spaces.Box(-1, 1, (2,), np.float32), grid=True)
+    assert set(np.unique(actions.random(np.random.default_rng(0), 200))) == {-1.0, 0.0, 1.0}
+    planner = ContinuousPlanner(horizon=4, sequences=64, grid=True)
+    drawn = planner._sample(np.random.default_rng(0), Slide.candidates, 2, None, None)
+    assert set(np.unique(drawn)) == {-1.0, 0.0, 1.0}
+    uniform = ContinuousPlanner(horizon=4, sequences=64)._sample(
+        np.random.default_rng(0), Slide.candidates, 2, None, None
+    )
+    assert len(np.unique(uniform)) > 100
+
+
+def test_the_agent_explores_on_the_grid_unless_told_otherwise():
+    def explored(sampling):
+        config = SurviveConfig(**TINY, epsilon_start=1.0, epsilon_end=1.0, plan_box_sampling=sampling)
+        return np.unique(Survive(BALANCE, config=config, seed=0).learn(50).replay.view("actions"))
+
+    assert set(explored("grid")) <= {-1.0, 0.0, 1.0}
+    assert len(explored("uniform")) > 40
+    with pytest.raises(ValueError, match="plan_box_sampling='cube' is invalid"):
+        SurviveConfig(plan_box_sampling="cube")

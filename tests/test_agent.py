@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
+from survive.failure import EpisodeEnd
 from tests.helpers import TINY
 
 
@@ -312,8 +313,10 @@ def test_grid_and_bool_observations_are_flattened_and_cast():
     assert np.ndim(action) == 0
     assert agent.predict(np.stack([grid, grid, grid]), deterministic=True)[0].shape == (3,)
     assert np.ndim(agent.danger(grid)) == 0 and agent.danger(np.stack([grid, grid])).shape == (2,)
-    with pytest.raises(ValueError, match=r"shape \(2, 3\) or a batch \(n, 2, 3\), got shape \(6,\)"):
-        agent.predict(grid.reshape(-1))
+    # flattened states (as the plots make them) are the same states
+    assert agent.danger(grid.reshape(-1)) == agent.danger(grid)
+    with pytest.raises(ValueError, match=r"shape \(2, 3\) or a batch \(n, 2, 3\), got shape \(5,\)"):
+        agent.predict(np.zeros(5))
 
 
 @pytest.mark.parametrize("ratio, expected", [(None, [7, 7]), (0.5, [2, 3]), (10.0, [7, 7])])
@@ -328,3 +331,20 @@ def test_gradient_steps_follow_the_episode_length(ratio, expected):
         agent._train(length)
         steps.append(int(agent.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
     assert steps == expected
+
+
+@pytest.mark.parametrize("share, dangerous", [(None, 4), (0.5, 3), (1.0, 4)])
+def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, dangerous):
+    # with H_r = 10 every state of a short failed episode is in the head, unless a share limits it
+    from tests.helpers import GridWorld
+
+    config = SurviveConfig(
+        reverse_horizon=10, reverse_horizon_share=share, transition_gradient_steps=0, danger_gradient_steps=0
+    )
+    agent = Survive(GridWorld(), config=config, seed=0)
+    agent._start_episode()
+    agent._episode_states += [agent._obs] * 3  # an episode of 3 steps: 4 states
+    agent._end_episode(EpisodeEnd(agent._obs, -1.0, True, False, {}))
+    # the head is min(H_r, ceil(share * 3)) + 1 states; the rest of the episode is safe
+    assert len(agent.danger_memory.dangerous) == dangerous
+    assert len(agent.danger_memory.dangerous) + len(agent.danger_memory.safe) == 4

@@ -76,6 +76,8 @@ ZOO_HYPERPARAMS: dict[str, dict[str, dict[str, Any]]] = {
             n_critic_updates=20,
         ),
     },
+    "sac": {},
+    "td3": {},
 }
 
 SURVIVE_BUDGETS: dict[str, int] = {"CartPole-v1": 20_000}
@@ -216,6 +218,10 @@ ALGOS: dict[str, AlgoSpec] = {
         _sb3("dqn", "stable-baselines3", "stable_baselines3.DQN"),
         _sb3("a2c", "stable-baselines3", "stable_baselines3.A2C"),
         _sb3("trpo", "sb3-contrib", "sb3_contrib.TRPO"),
+        # continuous actions only; the zoo tunes neither for the v5 MuJoCo tasks (its Hopper-v3 entry is
+        # the defaults with 1e6 steps and learning_starts=10000), so they run with SB3's defaults
+        _sb3("sac", "stable-baselines3", "stable_baselines3.SAC"),
+        _sb3("td3", "stable-baselines3", "stable_baselines3.TD3"),
     )
 }
 

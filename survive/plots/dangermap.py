@@ -53,7 +53,7 @@ def danger_pairs(
         the matplotlib figure and one DangerGrid per panel, in panel order.
     """
     plt = pyplot()
-    obs_dim = agent.observation_space.shape[0]
+    obs_dim = agent.obs_dim
     resolution = check_resolution(resolution)
     dims = check_dims(range(obs_dim) if dims is None else dims, obs_dim, "dims", minimum=2)
     info = state_info(agent.env_id, obs_dim)
@@ -119,7 +119,7 @@ def danger_surfaces(
         the figure and one DangerGrid per panel, row by row.
     """
     plt = pyplot()
-    obs_dim = agent.observation_space.shape[0]
+    obs_dim = agent.obs_dim
     info = state_info(agent.env_id, obs_dim)
     resolution = check_resolution(resolution)
     axes, values, vary = surface_panels(agent, axes, values, vary)
@@ -181,7 +181,7 @@ def surface_panels(
 
     Raises a ValueError that names what is wrong and what is accepted.
     """
-    obs_dim = agent.observation_space.shape[0]
+    obs_dim = agent.obs_dim
     first, second = check_dims(
         state_info(agent.env_id, obs_dim).surface_axes if axes is None else axes, obs_dim, "axes", exactly=2
     )

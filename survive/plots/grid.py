@@ -104,7 +104,7 @@ def slice_state(agent: Any, where: str | Sequence[float] | None) -> np.ndarray:
     where: None or "zero" for the origin, "mean" for the mean of the visited states, or one value per
     dimension (observation units).
     """
-    obs_dim = agent.observation_space.shape[0]
+    obs_dim = agent.obs_dim
     if where is None or (isinstance(where, str) and where == "zero"):
         return np.zeros(obs_dim, dtype=np.float32)
     if isinstance(where, str):

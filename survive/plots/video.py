@@ -61,8 +61,12 @@ def record_video(
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # rgb_array frames need no display; SDL would complain
     env = _render_env(agent, env)
     fps = fps or int(env.metadata.get("render_fps") or 30)
-    info = state_info(agent.env_id, agent.observation_space.shape[0])
-    names = [info.action_name(a) for a in range(int(agent.action_space.n))]
+    info = state_info(agent.env_id, agent.obs_dim)
+    names = (
+        agent.actions.candidate_labels()
+        if agent.actions.continuous
+        else [info.action_name(a) for a in range(agent.actions.n)]
+    )
     name = agent.env_id or type(env.unwrapped).__name__
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -79,18 +83,25 @@ def record_video(
                 state = np.asarray(obs, dtype=np.float32)
                 action_array, returned = agent.predict(state, state=plan, deterministic=True)
                 plan = returned if pass_state else None
-                action = int(action_array)
+                # a Box action is no candidate: its values go in the header and no bar is highlighted
+                continuous = agent.actions.continuous
+                action = action_array if continuous else int(action_array)
                 dangers = agent.danger(agent.predict_next_states(state[None])[:, 0])
                 header = f"{name}   episode {episode + 1}/{episodes}   step {step}   return {returns[episode]:g}"
-                details = tuple(_describe(d, v) for d, v in zip(info.dims, state))
-                sink.add(compose_frame(_frame(env), header, names, dangers, action, scale, details))
+                if continuous:
+                    header += "   action " + " ".join(f"{v:+.2f}" for v in np.ravel(action_array))
+                details = tuple(_describe(d, v) for d, v in zip(info.dims, state.reshape(-1).tolist()))
+                taken = None if continuous else action
+                sink.add(compose_frame(_frame(env), header, names, dangers, taken, scale, details))
                 obs, reward, terminated, truncated, _ = env.step(action)
                 returns[episode] += float(reward)
                 step += 1
                 done = bool(terminated or truncated)
                 status = "terminated (a failure)" if terminated else "truncated (survived the time limit)"
             header = f"{name}   episode {episode + 1}/{episodes}   {status} after {step} steps"
-            details = tuple(_describe(d, v) for d, v in zip(info.dims, np.asarray(obs, dtype=np.float32)))
+            details = tuple(
+                _describe(d, v) for d, v in zip(info.dims, np.asarray(obs, dtype=np.float32).reshape(-1).tolist())
+            )
             last = compose_frame(_frame(env), header, names, dangers, None, scale, details)
             for _ in range(max(1, fps // 2)):  # hold the end of an episode for half a second
                 sink.add(last)
