@@ -5,16 +5,23 @@ space, a float32 vector in [-1, 1]^d for a ``Box`` space (scaled to the box's bo
 sent to the env), so networks and planners never see an env's units.
 
 Both kinds also give a small set of *candidate* actions, the set the paper's one-step rule chooses from
-(and the danger backup minimizes over): every action of a discrete space; for a box, no push and a full
-push either way along each axis, 2d + 1 actions, which for a 1-D box is the 3-bin discretization.
+(and the danger backup minimizes over): every action of a discrete space; for a box of up to
+``GRID_CANDIDATES_UP_TO`` dimensions the whole grid {-1, 0, 1}^d (the 3-bin discretization: 3, 9 or 27
+actions), and past that no push and a full push either way along each axis, 2d + 1 actions (Walker2d's
+6-D grid would be 729).
 """
 
 from __future__ import annotations
+
+import itertools
 
 import gymnasium as gym
 import numpy as np
 import torch
 from torch.nn import functional as F
+
+GRID_CANDIDATES_UP_TO = 3
+"""Largest box dimension whose candidate actions are the whole grid {-1, 0, 1}^d (3^3 = 27)."""
 
 
 class DiscreteActions:
@@ -72,8 +79,16 @@ class BoxActions:
         self.shape = (self.dim,)
         self.dtype = np.float32
         self.input_dim = self.dim
-        axes = np.eye(self.dim, dtype=np.float32)
-        self.candidates = np.concatenate([np.zeros((1, self.dim), np.float32), axes, -axes])
+        if self.dim <= GRID_CANDIDATES_UP_TO:  # no push first, then the rest of the grid
+            # by how many dimensions push, then + before -: for a 1-D box [0, +1, -1], as in higher ones
+            points = sorted(
+                itertools.product((-1.0, 0.0, 1.0), repeat=self.dim),
+                key=lambda a: (np.abs(a).sum(), tuple(-v for v in a)),
+            )
+            self.candidates = np.array(points, np.float32)
+        else:
+            axes = np.eye(self.dim, dtype=np.float32)
+            self.candidates = np.concatenate([np.zeros((1, self.dim), np.float32), axes, -axes])
 
     @property
     def n_candidates(self) -> int:
@@ -88,9 +103,9 @@ class BoxActions:
         return self.candidates
 
     def candidate_labels(self) -> list[str]:
-        """Short names of the candidates, for plots: "no push", "+a0", ..., "-a0", ..."""
-        axes = range(self.dim)
-        return ["no push", *(f"+a{i}" for i in axes), *(f"-a{i}" for i in axes)]
+        """Short names of the candidates, for plots: "0" for no push, else e.g. "+a0 -a2"."""
+        signs = {1.0: "+", -1.0: "-"}
+        return [" ".join(f"{signs[v]}a{i}" for i, v in enumerate(c) if v) or "0" for c in self.candidates.tolist()]
 
     def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """Uniform random actions in the box (or on its grid): (size, d) float32 in [-1, 1]."""

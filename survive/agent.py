@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import contextlib
 import math
 import numbers
 import time
 import warnings
 import zlib
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -27,10 +25,10 @@ from survive.logger import EpisodeLogger
 from survive.models import ConditionedTransitionModel, DangerModel, TransitionModel
 from survive.models.snapshot import Snapshot, snapshot
 from survive.planning import make_planner
+from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
 
-DEFAULT_TORCH_THREADS = 1
-"""Threads PyTorch may use while Survive trains. Its networks are tiny: extra threads only add
-synchronization, which costs 8-20x when anything else runs on the machine (benchmarks/README.md)."""
+DEFAULT_TORCH_THREADS = DEFAULT_THREADS
+"""Threads PyTorch and NumPy's BLAS may use while Survive learns and plans (:mod:`survive.threads`)."""
 
 
 class Survive:
@@ -45,8 +43,8 @@ class Survive:
             first reset. None draws one.
         log_dir: where ``progress.csv`` (and TensorBoard events, when installed) are written.
         verbose: 1 prints a line per episode.
-        torch_threads: threads PyTorch may use during ``learn`` (restored afterwards); None leaves
-            PyTorch's own setting.
+        torch_threads: threads PyTorch and NumPy's BLAS may use in ``learn`` (both), ``predict`` and
+            ``danger`` (the BLAS), restored afterwards; None leaves the libraries' own settings.
         **overrides: config fields to change, e.g. ``Survive("CartPole-v1", reverse_horizon=15)``.
     """
 
@@ -166,7 +164,7 @@ class Survive:
             self.num_timesteps = 0 if reset_num_timesteps else self.num_timesteps
             self._start_episode()
         callback.on_training_start({"total_timesteps": int(total_timesteps)})
-        with self._torch_threads():
+        with limit_threads(self.torch_threads):
             for _ in range(int(total_timesteps)):
                 state = self._current_state()
                 # the least dangerous predicted future, epsilon-greedy; training keeps its plan (warm start)
@@ -310,6 +308,12 @@ class Survive:
         ``episode_start`` (n,) bool is True are planned from scratch, as is every row when no state is
         given: the plain ``action, _ = model.predict(obs)`` loop.
         """
+        with limit_blas(self.torch_threads):
+            return self._predict(observation, state, episode_start, deterministic)
+
+    def _predict(
+        self, observation: np.ndarray, state: Any, episode_start: Any, deterministic: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
         states, single = flatten_observations(observation, self.obs_shape, "predict")
         previous = None if state is None else self._check_plans(state, len(states))
         restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
@@ -378,7 +382,7 @@ class Survive:
     def danger(self, states: np.ndarray) -> np.ndarray:
         """The learned danger map: (n, *obs_shape) -> (n,) float32 in [0, 1] (or one state -> a float)."""
         batch, single = flatten_observations(states, self.obs_shape, "danger")
-        with torch.inference_mode():
+        with torch.inference_mode(), limit_blas(self.torch_threads):
             values = self.danger_model(torch.from_numpy(batch)).numpy()
         return values[0] if single else values
 
@@ -474,16 +478,6 @@ class Survive:
         from survive.serialization import load_agent
 
         return load_agent(cls, Path(path), env)
-
-    @contextlib.contextmanager
-    def _torch_threads(self) -> Iterator[None]:
-        before = torch.get_num_threads()
-        if self.torch_threads is not None:
-            torch.set_num_threads(self.torch_threads)
-        try:
-            yield
-        finally:
-            torch.set_num_threads(before)
 
 
 def _step_locals(

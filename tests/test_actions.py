@@ -14,13 +14,18 @@ from survive.planning import ContinuousGreedyPlanner, ContinuousPlanner, make_pl
 from tests.helpers import BALANCE, TINY
 
 
-def test_box_actions_scale_to_the_bounds_and_offer_axis_candidates():
+def test_box_actions_scale_to_the_bounds_and_offer_grid_or_axis_candidates():
     actions = BoxActions(gym.spaces.Box(np.array([0, -4], np.float32), np.array([2, 4], np.float32)))
     np.testing.assert_allclose(
         actions.to_user(np.array([[-1.0, -1.0], [0.0, 0.5], [1.0, 3.0]])), [[0, -4], [1, 2], [2, 4]]
     )
     assert actions.to_env(np.array([1.0, 0.0])).dtype == np.float32
-    np.testing.assert_array_equal(actions.candidates, [[0, 0], [1, 0], [0, 1], [-1, 0], [0, -1]])
+    # up to 3 dimensions the candidates are the grid {-1, 0, 1}^d, no push first
+    assert actions.n_candidates == 9 and (actions.candidates[0] == 0).all()
+    assert {tuple(c) for c in actions.candidates.tolist()} == {(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)}
+    wide = BoxActions(gym.spaces.Box(-1, 1, (6,), np.float32))  # past that: no push, then each axis both ways
+    np.testing.assert_array_equal(wide.candidates, np.concatenate([np.zeros((1, 6)), np.eye(6), -np.eye(6)]))
+    assert wide.candidate_labels()[:3] == ["0", "+a0", "+a1"]
     draws = actions.random(np.random.default_rng(0), 1000)
     assert draws.shape == (1000, 2) and draws.min() >= -1 and draws.max() <= 1 and draws.min() < -0.99
 
@@ -46,7 +51,7 @@ def test_conditioned_snapshot_matches_the_torch_model(hidden):
     actions = BoxActions(gym.spaces.Box(-1, 1, (3,), np.float32))
     transition, danger = _models(actions, hidden)
     frozen = snapshot(transition, danger)
-    assert isinstance(frozen, ConditionedSnapshot) and frozen.n_candidates == 7
+    assert isinstance(frozen, ConditionedSnapshot) and frozen.n_candidates == 27
     x = torch.randn(5, 2)
     with torch.no_grad():
         np.testing.assert_allclose(frozen.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)

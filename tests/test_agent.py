@@ -348,3 +348,19 @@ def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, danger
     # the head is min(H_r, ceil(share * 3)) + 1 states; the rest of the episode is safe
     assert len(agent.danger_memory.dangerous) == dangerous
     assert len(agent.danger_memory.dangerous) + len(agent.danger_memory.safe) == 4
+
+
+def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent, states):
+    from threadpoolctl import ThreadpoolController
+
+    blas = ThreadpoolController().select(user_api="blas")
+    seen = []
+    plan = trained_agent.planner.plan
+    trained_agent.planner.plan = lambda *a: seen.append(blas.info()[0]["num_threads"]) or plan(*a)
+    try:
+        with blas.limit(limits=2):
+            trained_agent.predict(states, deterministic=True)
+            after = blas.info()[0]["num_threads"]
+    finally:
+        del trained_agent.planner.plan
+    assert seen == [1] and after == 2
