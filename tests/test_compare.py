@@ -381,3 +381,16 @@ def test_budget_caps_each_algorithms_own_budget():
     assert by_algo["survive"].hyperparams == {"config": TINY, "n_timesteps": 20_000}
     assert "config" not in by_algo["ppo"].hyperparams and by_algo["ppo"].hyperparams["n_steps"] == 32
     assert all(t.eval_seed == EVAL_SEED_OFFSET and not t.eval_stateless for t in tasks)
+
+
+def test_algorithms_that_cannot_act_in_the_env_are_refused_before_anything_runs(tmp_path, tiny_survive, capsys):
+    from survive.compare.algos import DEFAULT_ALGOS, action_kind
+
+    out = tmp_path / "compare"
+    assert action_kind("Pendulum-v1") == "box" and action_kind("CartPole-v1") == "discrete"
+    assert "sac" in DEFAULT_ALGOS["box"] and "dqn" not in DEFAULT_ALGOS["box"]
+    assert main(compare_args(out, tiny_survive, "survive,dqn", "1", "--env", "Pendulum-v1")) == 2
+    assert "dqn cannot act in Pendulum-v1's box action space; choose from survive, ppo, a2c, trpo, sac, td3" in (
+        capsys.readouterr().err
+    )
+    assert not out.exists()

@@ -105,6 +105,7 @@ class AlgoSpec:
     train: trains it, recorded (:data:`Trainer`).
     tuned: per env id, the settings tuned for that env, ``n_timesteps`` its default budget.
     untuned: the settings on any other env (``n_timesteps`` None: no default budget, --budget needed).
+    action_spaces: the kinds of action space it supports: "discrete", "box".
     """
 
     name: str
@@ -113,6 +114,7 @@ class AlgoSpec:
     train: Trainer
     tuned: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     untuned: Mapping[str, Any] = field(default_factory=dict)
+    action_spaces: tuple[str, ...] = ("discrete", "box")
 
     def hyperparams(self, env_id: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
         """The full, JSON-ready settings of a run on ``env_id``: tuned (or untuned) ones, then ``overrides``."""
@@ -172,12 +174,12 @@ def _train_sb3(agent: Any, env: Any, recorder: CurveRecorder, budget: int, horiz
     agent.learn(horizon, callback=recording_callback(BaseCallback, recorder))
 
 
-def _sb3(name: str, library: str, algo_class_path: str) -> AlgoSpec:
+def _sb3(name: str, library: str, algo_class_path: str, action_spaces: tuple[str, ...]) -> AlgoSpec:
     """A baseline with the zoo's values for the envs the zoo tunes, the library's defaults elsewhere."""
     source = f"{ZOO}, hyperparams/{name}.yml"
     tuned = {env_id: {**zoo, "source": f"{source}, {env_id}"} for env_id, zoo in ZOO_HYPERPARAMS[name].items()}
     untuned = {"policy": "MlpPolicy", "n_envs": 1, "n_timesteps": None, "source": f"{library} defaults"}
-    return AlgoSpec(name, library, _build_sb3(algo_class_path), _train_sb3, tuned, untuned)
+    return AlgoSpec(name, library, _build_sb3(algo_class_path), _train_sb3, tuned, untuned, action_spaces)
 
 
 def _build_survive(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
@@ -214,16 +216,41 @@ ALGOS: dict[str, AlgoSpec] = {
     spec.name: spec
     for spec in (
         SURVIVE,
-        _sb3("ppo", "stable-baselines3", "stable_baselines3.PPO"),
-        _sb3("dqn", "stable-baselines3", "stable_baselines3.DQN"),
-        _sb3("a2c", "stable-baselines3", "stable_baselines3.A2C"),
-        _sb3("trpo", "sb3-contrib", "sb3_contrib.TRPO"),
+        _sb3("ppo", "stable-baselines3", "stable_baselines3.PPO", ("discrete", "box")),
+        _sb3("dqn", "stable-baselines3", "stable_baselines3.DQN", ("discrete",)),
+        _sb3("a2c", "stable-baselines3", "stable_baselines3.A2C", ("discrete", "box")),
+        _sb3("trpo", "sb3-contrib", "sb3_contrib.TRPO", ("discrete", "box")),
         # continuous actions only; the zoo tunes neither for the v5 MuJoCo tasks (its Hopper-v3 entry is
         # the defaults with 1e6 steps and learning_starts=10000), so they run with SB3's defaults
-        _sb3("sac", "stable-baselines3", "stable_baselines3.SAC"),
-        _sb3("td3", "stable-baselines3", "stable_baselines3.TD3"),
+        _sb3("sac", "stable-baselines3", "stable_baselines3.SAC", ("box",)),
+        _sb3("td3", "stable-baselines3", "stable_baselines3.TD3", ("box",)),
     )
 }
+
+DEFAULT_ALGOS = {"discrete": "survive,ppo,dqn,a2c,trpo", "box": "survive,ppo,sac,td3"}
+"""``survive compare --algos auto``: the paper's baselines for discrete actions, SB3's continuous-control
+algorithms for box actions."""
+
+
+def action_kind(env_id: str) -> str:
+    """ "discrete" or "box": the kind of the env's action space (the env is made once to read it)."""
+    import gymnasium as gym
+
+    env = gym.make(env_id)
+    try:
+        return "box" if isinstance(env.action_space, gym.spaces.Box) else "discrete"
+    finally:
+        env.close()
+
+
+def check_supported(algos: list[AlgoSpec], kind: str, env_id: str) -> None:
+    """Raise a ValueError naming the algorithms that cannot act in ``env_id``'s action space."""
+    unsupported = [spec.name for spec in algos if kind not in spec.action_spaces]
+    if unsupported:
+        fitting = [name for name, spec in ALGOS.items() if kind in spec.action_spaces]
+        raise ValueError(
+            f"{', '.join(unsupported)} cannot act in {env_id}'s {kind} action space; choose from {', '.join(fitting)}"
+        )
 
 
 def parse_algos(text: str) -> list[AlgoSpec]:

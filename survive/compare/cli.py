@@ -27,7 +27,12 @@ def add_compare_commands(commands: Any) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     compare.add_argument("--env", default="CartPole-v1", help="Gymnasium env id")
-    compare.add_argument("--algos", default="survive,ppo,dqn,a2c,trpo", help=f"comma-separated, of {','.join(ALGOS)}")
+    compare.add_argument(
+        "--algos",
+        default="auto",
+        help=f"comma-separated, of {','.join(ALGOS)}; 'auto': survive,ppo,dqn,a2c,trpo for discrete actions, "
+        "survive,ppo,sac,td3 for box actions",
+    )
     compare.add_argument("--seeds", default="10", help="a count (10: seeds 0-9) or a comma-separated list (3,7,11)")
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="results folder (created or resumed)")
     compare.add_argument(
@@ -96,19 +101,23 @@ def _add_report_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from survive.compare.algos import parse_algos
+    from survive.compare.algos import DEFAULT_ALGOS, action_kind, check_supported, parse_algos
     from survive.compare.plan import parse_seeds
     from survive.compare.results import ResultsDir
     from survive.compare.runner import run_comparison
     from survive.config import SurviveConfig
 
+    _check_env(args.env)
+    kind = action_kind(args.env)
+    if args.algos == "auto":
+        args.algos = DEFAULT_ALGOS[kind]
     algos, seeds = parse_algos(args.algos), parse_seeds(args.seeds)
+    check_supported(algos, kind, args.env)
     eval_every = None if args.eval_every == "auto" else _positive_int(args.eval_every, "--eval-every")
     config = SurviveConfig.preset(args.survive_preset)
     if args.survive_config is not None:
         changes = json.loads(args.survive_config.read_text())
         config = SurviveConfig.from_dict({**config.to_dict(), **changes})
-    _check_env(args.env)
     start = time.perf_counter()
     try:
         results, new = run_comparison(
