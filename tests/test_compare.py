@@ -394,3 +394,25 @@ def test_algorithms_that_cannot_act_in_the_env_are_refused_before_anything_runs(
         capsys.readouterr().err
     )
     assert not out.exists()
+
+
+def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive, capsys):
+    import gymnasium as gym
+
+    if "tests/SolvedCorridor-v0" not in gym.registry:  # any return solves it
+        gym.register(
+            "tests/SolvedCorridor-v0",
+            entry_point=gym.spec(CORRIDOR).entry_point,
+            max_episode_steps=5,
+            reward_threshold=0.0,
+        )
+    out = tmp_path / "compare"
+    assert main(compare_args(out, tiny_survive, "survive,ppo", "1", "--env", CORRIDOR, "--stop-when-solved")) == 2
+    assert "tests/Corridor-v0 has no reward threshold" in capsys.readouterr().err
+    args = compare_args(out, tiny_survive, "survive,ppo", "1", "--env", "tests/SolvedCorridor-v0", "--stop-when-solved")
+    assert main(args) == 0
+    runs = [json.loads(f.read_text()) for f in sorted((out / "runs").glob("*.json"))]
+    assert [r["algo"] for r in runs] == ["ppo", "survive"]
+    assert all(r["stopped_early"] and len(r["points"]) == 1 for r in runs)  # solved at the first evaluation
+    manifest = json.loads((out / "compare.json").read_text())
+    assert manifest["stop_at_return"] == 0.0 and "--stop-when-solved" in manifest["commands"][-1]

@@ -57,6 +57,13 @@ def add_compare_commands(commands: Any) -> None:
         "eval_return_mean_stateless; the usual evaluation passes it back (as SB3's evaluate_policy does)",
     )
     compare.add_argument(
+        "--stop-when-solved",
+        action="store_true",
+        help="end each run at the first evaluation that reaches the env's reward threshold (with "
+        "--eval-stateless, once both calling patterns have): steps-to-solve and failures before it at a "
+        "fraction of the compute, but nothing about how runs go on after solving",
+    )
+    compare.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (local processes or Ray CPUs)"
     )
     compare.add_argument("--backend", choices=("local", "ray"), default="local", help="where the runs go")
@@ -136,6 +143,7 @@ def _compare(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
             progress=args.progress,
             command=_command(args),
+            stop_at_return=_threshold(args.env) if args.stop_when_solved else None,
         )
     except KeyboardInterrupt:
         results = ResultsDir(args.out)
@@ -188,6 +196,15 @@ def _check_env(env_id: str) -> None:
         raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 
+def _threshold(env_id: str) -> float:
+    import gymnasium as gym
+
+    threshold = gym.spec(env_id).reward_threshold
+    if threshold is None:
+        raise ValueError(f"--stop-when-solved: {env_id} has no reward threshold to stop at")
+    return float(threshold)
+
+
 def _command(args: argparse.Namespace) -> str:
     """The command with every option that shapes the results spelled out, to rerun it exactly."""
     words = ["survive", "compare", "--env", args.env, "--algos", args.algos, "--seeds", args.seeds]
@@ -196,6 +213,8 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--budget", str(args.budget)]
     if args.eval_stateless:
         words += ["--eval-stateless"]
+    if args.stop_when_solved:
+        words += ["--stop-when-solved"]
     if args.keep_agents:
         words += ["--keep-agents"]
     words += ["--survive-preset", args.survive_preset]
