@@ -1,6 +1,6 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
-    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000 ...]
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -123,12 +123,37 @@ def after_3000() -> str:
     return "\n".join(lines)
 
 
+def suite() -> str:
+    """Survive's default config on every env with a sample_efficiency*.json: one row per env."""
+    lines = [
+        "| env (solved at) | seeds | budget | solved, passed / stateless | median steps-to-solve, passed "
+        "| median steps-to-solve, stateless | training failures before solving, stateless (median) "
+        "| training s to solve, stateless (median) | predict ms |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for file in sorted(RESULTS.glob("sample_efficiency*.json")):
+        data = json.loads(file.read_text())
+        protocol, patterns = data["protocol"], data["patterns"]
+        passed, stateless = patterns["state_passed"], patterns["stateless"]
+        n = len(protocol["seeds"])
+        seconds = stateless["median_train_s_to_solve"]
+        seconds_text = "–" if seconds is None else f"{seconds:.1f}"
+        lines.append(
+            f"| {protocol['env']} ({protocol['solved_at']:,.0f}) | {n} | {protocol['budget']:,} "
+            f"| {passed['solved']}/{n} / {stateless['solved']}/{n} | {_steps(passed)} | {_steps(stateless)} "
+            f"| {_steps(stateless, 'median_failures_before_solve', 1)} | {seconds_text} "
+            f"| {data['predict_ms']['median']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
     "variants": variants,
     "sample_efficiency": sample_efficiency,
     "after_3000": after_3000,
+    "suite": suite,
 }
 
 

@@ -102,7 +102,16 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
     episodes = [[20, 20.0, 20, True], [520, 500.0, 500, False], [700, 180.0, 180, True], [800, 100.0, 100, True]]
     legacy = [episode[:3] for episode in episodes]  # no flags: shorter than CartPole's 500 steps is a failure
     runs = {0: fake_run(0, 750, 1000, episodes), 1: fake_run(1, None, 250, legacy)}
-    args = argparse.Namespace(budget=1000, eval_every=250, eval_episodes=20, workers=1, out=tmp_path, reps=200)
+    args = argparse.Namespace(
+        env="CartPole-v1",
+        threshold=475.0,
+        budget=1000,
+        eval_every=250,
+        eval_episodes=20,
+        workers=1,
+        out=tmp_path,
+        reps=200,
+    )
     summary = sample_efficiency.summarize(runs, args, tmp_path / "agents", {})
     passed, stateless = summary["patterns"]["state_passed"], summary["patterns"]["stateless"]
     assert passed["steps_to_solve"] == [750, None] and stateless["steps_to_solve"] == [1000, 250]
@@ -119,4 +128,6 @@ def test_tables_render_the_committed_results(capsys):
     assert tables.main(["planners"]) == 0
     printed = capsys.readouterr().out
     assert "| `shooting_64x30` |" in printed and "predict ms" in printed
+    assert tables.main(["suite"]) == 0
+    assert "| CartPole-v1 (475) | 20 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
     assert tables.main(["nonsense"]) == 2
