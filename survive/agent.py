@@ -349,7 +349,8 @@ class Survive:
         random action is taken.
         """
         if self._snapshot is None:
-            self._snapshot = snapshot(self.transition_model, self.danger_model)
+            # predicted states are clipped to the data's range only where it is measured (normalize)
+            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
         actions, plans = self.planner.plan(self._snapshot, states, rng, previous)
         if not deterministic:
             explore = rng.random(len(actions)) < self.epsilon

@@ -94,3 +94,23 @@ def test_snapshot_matches_torch_models(hidden):
         np.testing.assert_allclose(
             snapshot.rollout(x.numpy(), actions.numpy()), torch.stack(expected).numpy(), atol=1e-4
         )
+
+
+def test_rollouts_of_a_diverging_model_stay_finite():
+    # a model that doubles the state every step would overflow float32 within ~130 steps of a rollout
+    transition = TransitionModel(2, 2, (8,), torch.Generator().manual_seed(0))
+    transition.fit_normalizers(torch.randn(100, 2), torch.randn(100, 2))
+    with torch.no_grad():
+        for w in transition.networks.weights:
+            w.zero_()
+        transition.networks.biases[-1].fill_(0.0)
+        transition.networks.weights[0][:, :, 0] = 1.0  # hidden unit 0 = x0 + x1 (normalized)
+        transition.networks.weights[-1][:, 0, :] = 3.0  # delta grows with the state
+    danger = DangerModel(2, (8,), 0.1, torch.Generator().manual_seed(1))
+    clipped = PerActionSnapshot(transition, danger).rollout(np.ones((3, 2), np.float32), np.zeros((3, 200), np.int64))
+    assert np.isfinite(clipped).all() and np.isfinite(PerActionSnapshot(transition, danger).danger(clipped[-1])).all()
+    with np.errstate(over="ignore", invalid="ignore"):
+        unclipped = PerActionSnapshot(transition, danger, clip=False).rollout(
+            np.ones((3, 2), np.float32), np.zeros((3, 200), np.int64)
+        )
+    assert not np.isfinite(unclipped).all()  # the case the clipping is for

@@ -21,6 +21,15 @@ from survive.models.normalizer import Normalizer
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, TransitionModel
 
+STATE_CLIP_STDS = 100.0
+"""Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
+
+A model compounding its own errors over a 30-step rollout of a fast unstable system (the double pendulum)
+can grow without bound until float32 overflows and the danger scores turn NaN; a state this far outside
+everything seen is an extrapolation anyway. The bound is far: at 10 standard deviations the narrow
+statistics of the first episodes clipped real predictions and changed a CartPole-v1 run; at 100 the
+3,000-step run of seed 0 is identical to one without clipping."""
+
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
     """1 / (1 + exp(-x)), written with tanh so that large |x| does not overflow."""
@@ -60,9 +69,12 @@ def _block_diagonal(weights: np.ndarray) -> np.ndarray:
 
 
 class _DangerSnapshot:
-    """The danger map's part of a snapshot."""
+    """The danger map's part of a snapshot, and the bounds predicted states are clipped to."""
 
-    def __init__(self, danger: DangerModel) -> None:
+    def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
+        mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
+        bound = STATE_CLIP_STDS * std if clip else np.full_like(std, np.inf)
+        self._low, self._high = mean - bound, mean + bound
         self._d_layers = [(w[0], b[0]) for w, b in _folded_layers(danger.network, danger.normalizer, None)]
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
@@ -81,8 +93,8 @@ class _DangerSnapshot:
 class PerActionSnapshot(_DangerSnapshot):
     """Inference-only copies of a per-action TransitionModel and a DangerModel (float32 NumPy)."""
 
-    def __init__(self, transition: TransitionModel, danger: DangerModel) -> None:
-        super().__init__(danger)
+    def __init__(self, transition: TransitionModel, danger: DangerModel, clip: bool = True) -> None:
+        super().__init__(danger, transition.state_normalizer, clip)
         self.n_candidates = n = transition.n_candidates
         layers = _folded_layers(transition.networks, transition.state_normalizer, transition.delta_normalizer)
         first_w, first_b = layers[0]
@@ -108,7 +120,7 @@ class PerActionSnapshot(_DangerSnapshot):
         else:
             hidden = np.maximum(hidden, 0.0).reshape(len(states), self._n, self._t_width)
             deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
-        return states[None] + deltas
+        return np.clip(states[None] + deltas, self._low, self._high)
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Follow each row's action sequence through the models.
@@ -130,15 +142,15 @@ class PerActionSnapshot(_DangerSnapshot):
             hidden = np.maximum(x @ self._t_first_w + self._t_first_b, 0.0) * masks[0][step]
             for (w, b), mask in zip(self._t_blocks, masks[1:]):
                 hidden = np.maximum(hidden @ w + b, 0.0) * mask[step]
-            x = visited[step] = x + hidden @ self._t_last_w + last_bias[step]
+            x = visited[step] = np.clip(x + hidden @ self._t_last_w + last_bias[step], self._low, self._high)
         return visited
 
 
 class ConditionedSnapshot(_DangerSnapshot):
     """Inference-only copies of a ConditionedTransitionModel f(s, a) and a DangerModel (float32 NumPy)."""
 
-    def __init__(self, transition: ConditionedTransitionModel, danger: DangerModel) -> None:
-        super().__init__(danger)
+    def __init__(self, transition: ConditionedTransitionModel, danger: DangerModel, clip: bool = True) -> None:
+        super().__init__(danger, transition.state_normalizer, clip)
         self.n_candidates = transition.n_candidates
         self.candidates = transition.candidates.numpy().astype(np.float32)  # (k, input_dim) model inputs
         self._encode_int = not transition.actions.continuous  # int sequences index the candidates
@@ -165,7 +177,7 @@ class ConditionedSnapshot(_DangerSnapshot):
         """(batch, obs_dim) -> (n_candidates, batch, obs_dim): the next state under every candidate action."""
         from_state = states @ self._w_state + self._first_b  # (batch, width)
         from_action = self.candidates @ self._w_action  # (k, width)
-        return states[None] + self._out(from_state[None] + from_action[:, None])
+        return np.clip(states[None] + self._out(from_state[None] + from_action[:, None]), self._low, self._high)
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """states: (batch, obs_dim); actions: (batch, horizon) int (candidate indices) or (batch, horizon,
@@ -176,7 +188,8 @@ class ConditionedSnapshot(_DangerSnapshot):
         visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
         x = states.astype(np.float32)
         for step in range(horizon):
-            x = visited[step] = x + self._out(x @ self._w_state + self._first_b + from_action[step])
+            step_to = x + self._out(x @ self._w_state + self._first_b + from_action[step])
+            x = visited[step] = np.clip(step_to, self._low, self._high)
         return visited
 
 
@@ -193,8 +206,11 @@ class _StateOnly(Normalizer):
 Snapshot = PerActionSnapshot | ConditionedSnapshot
 
 
-def snapshot(transition: TransitionModel | ConditionedTransitionModel, danger: DangerModel) -> Snapshot:
-    """The NumPy snapshot of either kind of transition model, with the danger map."""
+def snapshot(
+    transition: TransitionModel | ConditionedTransitionModel, danger: DangerModel, clip: bool = True
+) -> Snapshot:
+    """The NumPy snapshot of either kind of transition model, with the danger map. ``clip``: clip predicted
+    states to the fitted state normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted)."""
     if isinstance(transition, ConditionedTransitionModel):
-        return ConditionedSnapshot(transition, danger)
-    return PerActionSnapshot(transition, danger)
+        return ConditionedSnapshot(transition, danger, clip)
+    return PerActionSnapshot(transition, danger, clip)
