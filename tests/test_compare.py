@@ -84,7 +84,7 @@ def test_parse_seeds_and_algos():
             parse_seeds(bad)
     assert [s.name for s in parse_algos("trpo, survive")] == ["trpo", "survive"]
     with pytest.raises(ValueError, match="choose from"):
-        parse_algos("survive,sac")
+        parse_algos("survive,ddpg")
 
 
 def test_zoo_hyperparameters_reach_the_baselines():
