@@ -46,7 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     train.add_argument(
-        "--env", default="CartPole-v1", help="Gymnasium env id (flat Box observations, Discrete actions)"
+        "--env",
+        default="CartPole-v1",
+        help="Gymnasium env id (Box observations of any shape, Discrete or bounded Box actions)",
     )
     train.add_argument("--steps", type=int, default=5_000, help="environment steps of training")
     train.add_argument("--seed", type=int, default=0, help="seed of the models, exploration and the env")
