@@ -1,6 +1,6 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
-    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite ...]
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|screens ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -147,6 +147,30 @@ def suite() -> str:
     return "\n".join(lines)
 
 
+def screens() -> str:
+    """Every screen (benchmarks/screen.py): variants trained for a fixed budget, one stateless evaluation."""
+    parts = []
+    for file in sorted(RESULTS.glob("screen_*.json")):
+        data = json.loads(file.read_text())
+        p = data["protocol"]
+        lines = [
+            f"`{file.name}`: {p['env']}, seeds {p['seeds']}, {p['steps']:,} training steps, then {p['episodes']} "
+            "greedy stateless episodes.",
+            "",
+            "| variant | changes | mean return | seeds ≥ 950 | training failures (median) | training s (median) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, v in data["variants"].items():
+            changes = ", ".join(f"`{k}={val}`" for k, val in v["config"].items())
+            changes += f", DiscretizeAction({v['bins']})" if v.get("bins") else ""
+            lines.append(
+                f"| `{name}` | {changes or 'default'} | {v['mean_return']:.0f} | {v['seeds_at_950']}/{len(p['seeds'])} "
+                f"| {v['median_failures']:.0f} | {v['median_train_s']:.1f} |"
+            )
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
@@ -154,6 +178,7 @@ TABLES = {
     "sample_efficiency": sample_efficiency,
     "after_3000": after_3000,
     "suite": suite,
+    "screens": screens,
 }
 
 
