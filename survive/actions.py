@@ -120,6 +120,8 @@ class BoxActions:
     def to_user(self, actions: np.ndarray) -> np.ndarray:
         """Internal actions (batch, d) in [-1, 1] -> the env's units (batch, *space.shape)."""
         scaled = self.low + (np.clip(actions, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+        if np.issubdtype(self.space.dtype, np.integer):  # the nearest integer, not the floor
+            scaled = np.rint(scaled)
         return scaled.astype(self.space.dtype).reshape(len(actions), *self.space.shape)
 
 

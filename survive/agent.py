@@ -180,7 +180,8 @@ class Survive:
                     self._start_episode()
                 else:
                     self._obs = next_state
-                if not callback.on_step(_step_locals(next_state, action, reward, terminated, truncated, info)):
+                taken = self.actions.to_user(action)  # as the env took it
+                if not callback.on_step(_step_locals(next_state, taken, reward, terminated, truncated, info)):
                     break
         callback.on_training_end()
         self.logger.flush()
@@ -193,6 +194,8 @@ class Survive:
             raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
         callback = as_callback(callback)
         warning = failure_warning(self.env_id, self.config.failure)
+        if self.config.failure == "never":
+            warning = "failure='never': no episode can fail, so the danger map has nothing to learn from"
         if warning:
             warnings.warn(warning, stacklevel=3)
         if progress_bar:
@@ -227,7 +230,7 @@ class Survive:
         failed = bool(self.is_failure(end))
         c = self.config
         horizon = c.reverse_horizon
-        if c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
+        if failed and c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
             horizon = min(horizon, math.ceil(c.reverse_horizon_share * (len(states) - 1)))
         labels, known = danger_labels(len(states), failed, horizon, c.gamma, safe_end=end.terminated)
         if failed and not c.keep_danger_memory:
@@ -317,6 +320,10 @@ class Survive:
         states, single = flatten_observations(observation, self.obs_shape, "predict")
         previous = None if state is None else self._check_plans(state, len(states))
         restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        if restart.shape != (len(states),):
+            raise ValueError(
+                f"predict: episode_start must hold one bool per observation ({len(states)}), got {restart.shape}"
+            )
         if previous is not None and restart.any():  # plan the restarting rows from scratch, the others warm
             actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
             plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)

@@ -5,7 +5,7 @@ than the loop's local variables, so that renaming a variable in ``learn`` breaks
 steps one env, so every value holds one entry:
 
 - ``new_obs``: (1, obs_dim) float32, the observation the step returned;
-- ``actions``: (1,) int64, the action taken;
+- ``actions``: (1,) int64 or (1, *action_shape) float, the action taken, as the env took it;
 - ``rewards``: (1,) float, the env's reward (Survive does not learn from it);
 - ``dones``: (1,) bool, terminated or truncated;
 - ``terminated``, ``truncated``: (1,) bool, kept apart as Gymnasium does (only ``terminated`` is failure);

@@ -13,6 +13,7 @@ EPISODE_FIELDS = (
     "episode",
     "length",
     "terminated",
+    "failed",
     "failures",
     "epsilon",
     "transition_loss",

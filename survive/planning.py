@@ -312,8 +312,11 @@ class ContinuousPlanner:
             if iteration == 0 and self.greedy_rollouts:
                 greedy = candidates[greedy_continuations(models, states, self.plan_length)]
                 sampled = np.concatenate([greedy, sampled], axis=1)
-            if best is not None:
-                sampled[:, -1] = best  # elitism: the best so far competes in every round
+            if best is not None:  # elitism: the best so far competes in every round
+                if self.sequences > len(candidates):  # in place of a random sample, not a candidate's
+                    sampled[:, -1] = best
+                else:
+                    sampled = np.concatenate([sampled, best[:, None]], axis=1)
             scores = sequence_scores(models, states, sampled, self.score, self.discount)
             best = sampled[rows, pick_least(scores, rng)]
             elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]

@@ -158,8 +158,12 @@ def _space_from_json(data: dict[str, Any]) -> gym.Space:
 
 
 def _box_to_json(space: gym.spaces.Box) -> dict[str, Any]:
-    # JSON has no infinity: unbounded sides are stored as null
-    def bound(values: np.ndarray) -> list[float | None]:
+    integer = np.issubdtype(space.dtype, np.integer)
+
+    # integer bounds as exact JSON integers; float ones with unbounded sides as null (JSON has no infinity)
+    def bound(values: np.ndarray) -> list[Any]:
+        if integer:
+            return [int(v) for v in values.reshape(-1)]
         return [float(v) if math.isfinite(v) else None for v in values.reshape(-1).astype(np.float64)]
 
     return {
@@ -173,8 +177,12 @@ def _box_to_json(space: gym.spaces.Box) -> dict[str, Any]:
 
 def _box_from_json(data: dict[str, Any]) -> gym.spaces.Box:
     dtype = np.dtype(data.get("dtype", "float32"))  # version 2 saved float32 boxes only
-    low = np.array([-np.inf if v is None else v for v in data["low"]], dtype=np.float64)
-    high = np.array([np.inf if v is None else v for v in data["high"]], dtype=np.float64)
-    return gym.spaces.Box(
-        low.reshape(data["shape"]).astype(dtype), high.reshape(data["shape"]).astype(dtype), dtype=dtype
-    )
+    shape = data["shape"]
+    if np.issubdtype(dtype, np.integer) or dtype == np.bool_:
+        low, high = (np.array(data[side], dtype=dtype).reshape(shape) for side in ("low", "high"))
+    else:
+        low, high = (
+            np.array([sign * np.inf if v is None else v for v in data[side]], dtype=np.float64).reshape(shape)
+            for side, sign in (("low", -1), ("high", 1))
+        )
+    return gym.spaces.Box(low.astype(dtype), high.astype(dtype), dtype=dtype)

@@ -364,3 +364,29 @@ def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent
     finally:
         del trained_agent.planner.plan
     assert seen == [1] and after == 2
+
+
+def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own_numbers(tmp_path):
+    class Shifted(gym.ActionWrapper):  # CartPole's actions renumbered 5 and 6
+        def __init__(self, env):
+            super().__init__(env)
+            self.action_space = gym.spaces.Discrete(2, start=5)
+
+        def action(self, action):
+            assert action in (5, 6), action
+            return int(action) - 5
+
+    seen = []
+    agent = Survive(Shifted(gym.make("CartPole-v1")), config=SurviveConfig(**TINY), seed=0)
+    agent.learn(60, callback=lambda local, _: seen.append(int(local["actions"][0])) or True)
+    assert set(seen) <= {5, 6} and set(np.unique(agent.replay.view("actions"))) <= {0, 1}  # internal: 0 and 1
+    states = np.zeros((3, 4), np.float32)
+    actions, plans = agent.predict(states, deterministic=True)
+    assert set(actions.tolist()) <= {5, 6} and plans.min() >= 0 and plans.max() <= 1
+    again, _ = agent.predict(states, state=plans, episode_start=np.array([True, False, False]), deterministic=True)
+    assert set(again.tolist()) <= {5, 6}
+    with pytest.raises(ValueError, match="one bool per observation"):
+        agent.predict(states, state=plans, episode_start=np.array([True, False]))
+    agent.save(tmp_path / "agent")
+    loaded = Survive.load(tmp_path / "agent", env=Shifted(gym.make("CartPole-v1")))
+    np.testing.assert_array_equal(loaded.predict(states, deterministic=True)[0], actions)

@@ -416,3 +416,4 @@ def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive,
     assert all(r["stopped_early"] and len(r["points"]) == 1 for r in runs)  # solved at the first evaluation
     manifest = json.loads((out / "compare.json").read_text())
     assert manifest["stop_at_return"] == 0.0 and "--stop-when-solved" in manifest["commands"][-1]
+    assert "Every run stopped at its first evaluation reaching 0" in (out / "report.md").read_text()

@@ -31,7 +31,10 @@ def test_unknown_failure_names_are_refused_with_the_accepted_ones():
         SurviveConfig(failure="info:")
 
 
-def test_a_registered_predicate_can_be_used_and_names_cannot_be_taken_twice():
+def test_a_registered_predicate_can_be_used_and_names_cannot_be_taken_twice(monkeypatch):
+    from survive.failure import FAILURES
+
+    monkeypatch.setattr("survive.failure.FAILURES", dict(FAILURES))  # registering changes a module global
     register_failure("test_low_reward", lambda e: e.reward < -5)
     assert SurviveConfig(failure="test_low_reward").failure == "test_low_reward"
     with pytest.raises(ValueError, match="taken"):

@@ -204,7 +204,7 @@ def test_training_curves(agent, tmp_path):
     fig = plot_training_curves([agent.logger.log_dir, agent.logger.log_dir / "progress.csv"], window=3)
     assert [ax.get_title() for ax in fig.axes][:2] == [
         "episode length (steps)",
-        "failures (terminated episodes, cumulative)",
+        "failures (episodes the failure rule counts, cumulative)",
     ]
     assert_non_blank_png(save_figure(fig, tmp_path, "curves")[0])
     with pytest.raises(FileNotFoundError, match="no training log"):
@@ -267,3 +267,14 @@ def test_record_video_passes_the_state_back_or_drops_it(agent, tmp_path):
         assert (spy.states_given > 0) == pass_state
         expected = evaluate(agent, gym.make("CartPole-v1", max_episode_steps=15), 2, seed=0, pass_state=pass_state)
         np.testing.assert_array_equal(returns, expected)
+
+
+def test_danger_maps_of_a_multi_dimensional_observation_use_its_flattened_dimensions():
+    from tests.helpers import GridWorld
+
+    agent = Survive(GridWorld(), config=SurviveConfig(**TINY, reverse_horizon=1), seed=0).learn(40)
+    bounds = grid_bounds(agent)
+    assert bounds.shape == (6, 2) and (bounds[:, 0] == 0).all() and (bounds[:, 1] == 1).all()
+    _, grids = danger_pairs(agent, resolution=5)
+    assert len(grids) == 15  # one panel per pair of the 6 flattened dimensions
+    np.testing.assert_array_equal(grids[0].values, agent.danger(grids[0].states).reshape(5, 5))

@@ -104,3 +104,15 @@ def test_env_with_other_spaces_is_refused(trained_agent, tmp_path):
     folder = trained_agent.save(tmp_path / "agent")
     with pytest.raises(AgentFileError, match="does not fit the given env"):
         Survive.load(folder, env="Acrobot-v1")
+
+
+def test_integer_and_bool_observation_spaces_round_trip_exactly(tmp_path):
+    import gymnasium as gym
+
+    from survive import Survive
+
+    for space in (gym.spaces.Box(-np.inf, np.inf, (3,), np.int64), gym.spaces.Box(0, 1, (2, 3), np.bool_)):
+        agent = Survive.from_spaces(space, gym.spaces.Discrete(3, start=-1), seed=0)
+        agent.save(tmp_path / "agent")
+        loaded = Survive.load(tmp_path / "agent")
+        assert loaded.observation_space == space and loaded.action_space == gym.spaces.Discrete(3, start=-1)

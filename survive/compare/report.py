@@ -251,7 +251,14 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
         lines += [f"- `{run['name']}`: {run['error']}" for run in failed]
     lines += ["", "## How it was made", "", "```"]
     lines += manifest.get("commands", [])
-    lines += ["```", "", f"Settings: `{_settings(manifest)}`", "", "Versions:", ""]
+    lines += ["```", "", f"Settings: `{_settings(manifest)}`", ""]
+    if manifest.get("stop_at_return") is not None:  # then "final" return and wall-clock are those at solving
+        lines += [
+            f"Every run stopped at its first evaluation reaching {manifest['stop_at_return']:g} "
+            "(`--stop-when-solved`): its final return and wall-clock are those at that point.",
+            "",
+        ]
+    lines += ["Versions:", ""]
     seen = {tuple(sorted(run.get("versions", {}).items())) for s in summaries.values() for run in s.runs}
     lines += [f"- {', '.join(f'{k} {v}' for k, v in found)}" for found in sorted(seen)]
     report_versions = versions(REPORT_PACKAGES, python=False)

@@ -13,7 +13,7 @@ from survive.logger import EPISODE_FIELDS
 
 PANELS = (
     ("length", "episode length (steps)", "linear"),
-    ("failures", "failures (terminated episodes, cumulative)", "linear"),
+    ("failures", "failures (episodes the failure rule counts, cumulative)", "linear"),
     ("danger_loss", "danger-model loss", "log"),
     ("transition_loss", "transition-model loss", "log"),
     ("epsilon", "exploration epsilon", "linear"),

@@ -82,7 +82,9 @@ def grid_bounds(agent: Any, padding: float = 0.1) -> np.ndarray:
     when nothing was visited.
     """
     space = agent.observation_space
-    low, high = np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
+    # flattened, as the models see a multi-dimensional observation
+    low = np.asarray(space.low, dtype=np.float64).reshape(-1)
+    high = np.asarray(space.high, dtype=np.float64).reshape(-1)
     bounds = np.stack([low, high], axis=1)
     states, _ = visited_states(agent)
     for i in range(len(bounds)):

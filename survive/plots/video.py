@@ -13,6 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from survive.failure import EpisodeEnd
 from survive.plots.state_info import state_info
 
 TAKEN, OTHER, INK, PAPER = (255, 127, 14), (158, 158, 158), (20, 20, 20), (255, 255, 255)
@@ -91,13 +92,15 @@ def record_video(
                 if continuous:
                     header += "   action " + " ".join(f"{v:+.2f}" for v in np.ravel(action_array))
                 details = tuple(_describe(d, v) for d, v in zip(info.dims, state.reshape(-1).tolist()))
-                taken = None if continuous else action
+                taken = None if continuous else action - agent.actions.start  # bars are numbered from 0
                 sink.add(compose_frame(_frame(env), header, names, dangers, taken, scale, details))
-                obs, reward, terminated, truncated, _ = env.step(action)
+                obs, reward, terminated, truncated, step_info = env.step(action)
                 returns[episode] += float(reward)
                 step += 1
                 done = bool(terminated or truncated)
-                status = "terminated (a failure)" if terminated else "truncated (survived the time limit)"
+                end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), step_info)
+                ended = "terminated" if terminated else "truncated"
+                status = f"{ended} ({'a failure' if agent.is_failure(end) else 'not a failure'})"
             header = f"{name}   episode {episode + 1}/{episodes}   {status} after {step} steps"
             details = tuple(
                 _describe(d, v) for d, v in zip(info.dims, np.asarray(obs, dtype=np.float32).reshape(-1).tolist())
