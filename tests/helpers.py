@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 TINY = dict(plan_sequences=16, plan_horizon=4, transition_gradient_steps=5, danger_gradient_steps=5)
 """Small and fast SurviveConfig fields: unit tests check behaviour, not learning quality."""
@@ -98,3 +99,14 @@ class GridWorld(gym.Env):
         done = self.cell > 2
         reward = (1.0 if self.land else -1.0) if done else 0.0
         return self._obs(), reward, done, False, {"crashed": done and not self.land}
+
+
+def fit_transitions(model, states, actions, next_states, steps: int = 300, lr: float = 1e-2) -> None:
+    """Train a transition model on fixed transitions with Adam: what its learning tests share."""
+    model.fit_normalizers(states, next_states)
+    optimizer = torch.optim.Adam(model.parameters(), lr=lr)
+    for _ in range(steps):
+        loss = model.loss(states, actions, next_states)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()

@@ -11,7 +11,7 @@ from survive.actions import BoxActions, DiscreteActions, action_set
 from survive.models import ConditionedTransitionModel, DangerModel
 from survive.models.snapshot import ConditionedSnapshot, snapshot
 from survive.planning import ContinuousGreedyPlanner, ContinuousPlanner, make_planner
-from tests.helpers import BALANCE, TINY
+from tests.helpers import BALANCE, TINY, fit_transitions
 
 
 def test_box_actions_scale_to_the_bounds_and_offer_grid_or_axis_candidates():
@@ -75,13 +75,7 @@ def test_conditioned_model_learns_how_the_action_moves_the_state():
     model = ConditionedTransitionModel(1, actions, (32,), torch.Generator().manual_seed(0))
     states, pushes = torch.randn(512, 1), torch.rand(512, 1) * 2 - 1
     next_states = states + 0.5 * pushes  # the push, not the state, sets the change
-    model.fit_normalizers(states, next_states)
-    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
-    for _ in range(300):
-        loss = model.loss(states, pushes, next_states)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    fit_transitions(model, states, pushes, next_states)
     with torch.no_grad():
         predicted = model(torch.tensor([[0.3], [0.3]]), torch.tensor([[-1.0], [1.0]]))
     np.testing.assert_allclose(predicted.numpy().ravel(), [-0.2, 0.8], atol=0.05)

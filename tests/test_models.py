@@ -4,6 +4,7 @@ import torch
 
 from survive.models import DangerModel, Normalizer, StackedMLP, TransitionModel
 from survive.models.snapshot import PerActionSnapshot
+from tests.helpers import fit_transitions
 
 
 def gen(seed=0):
@@ -43,13 +44,7 @@ def test_transition_model_learns_per_action_deltas():
     states = torch.randn(512, 2, generator=gen(2))
     actions = torch.randint(2, (512,), generator=gen(3))
     next_states = states + torch.where(actions[:, None] == 0, 0.1, -0.2)
-    model.fit_normalizers(states, next_states)
-    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
-    for _ in range(300):
-        loss = model.loss(states, actions, next_states)
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
+    fit_transitions(model, states, actions, next_states)
     predicted = model.predict_all(torch.zeros(1, 2)).detach()
     torch.testing.assert_close(predicted[:, 0], torch.tensor([[0.1, 0.1], [-0.2, -0.2]]), atol=0.02, rtol=0)
     assert model(torch.zeros(2, 2), torch.tensor([1, 0])).shape == (2, 2)

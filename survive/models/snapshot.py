@@ -95,7 +95,7 @@ class PerActionSnapshot(_DangerSnapshot):
 
     def __init__(self, transition: TransitionModel, danger: DangerModel, clip: bool = True) -> None:
         super().__init__(danger, transition.state_normalizer, clip)
-        self.n_candidates = n = transition.n_candidates
+        self.n_candidates = transition.n_candidates  # one network per action
         layers = _folded_layers(transition.networks, transition.state_normalizer, transition.delta_normalizer)
         first_w, first_b = layers[0]
         # one matmul computes every action's first layer: (obs_dim, n_actions * width)
@@ -110,15 +110,14 @@ class PerActionSnapshot(_DangerSnapshot):
         last_w, last_b = layers[-1]
         self._t_last_w = np.concatenate(list(last_w), axis=0)  # (n_actions * width, obs_dim)
         self._t_last_b = last_b[:, 0]  # (n_actions, obs_dim)
-        self._n = n
 
     def next_states_all(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
         hidden = states @ self._t_first_w + self._t_first_b
         if not self._t_rest:  # a network without hidden layers
-            deltas = hidden.reshape(len(states), self._n, -1).transpose(1, 0, 2)
+            deltas = hidden.reshape(len(states), self.n_candidates, -1).transpose(1, 0, 2)
         else:
-            hidden = np.maximum(hidden, 0.0).reshape(len(states), self._n, self._t_width)
+            hidden = np.maximum(hidden, 0.0).reshape(len(states), self.n_candidates, self._t_width)
             deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
         return np.clip(states[None] + deltas, self._low, self._high)
 
@@ -131,9 +130,9 @@ class PerActionSnapshot(_DangerSnapshot):
         if len(self._t_rest) == 0:
             raise ValueError("rollouts need transition models with at least one hidden layer")
         batch, horizon = actions.shape
-        one_hot = np.eye(self._n, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
+        one_hot = np.eye(self.n_candidates, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
         # one mask per hidden layer: (horizon, batch, n_actions * width)
-        widths = [self._t_width] + [w.shape[1] // self._n for w, _ in self._t_blocks]
+        widths = [self._t_width] + [w.shape[1] // self.n_candidates for w, _ in self._t_blocks]
         masks = [np.repeat(one_hot, width, axis=2) for width in widths]
         last_bias = self._t_last_b[actions].transpose(1, 0, 2)  # (horizon, batch, obs_dim)
         visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
