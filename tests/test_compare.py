@@ -18,6 +18,7 @@ from survive.compare.stats import (
     UNSOLVED,
     curve_matrix,
     failures_before,
+    interval_estimates,
     paired_difference,
     probability_fewer_steps,
     steps_to_solve,
@@ -109,6 +110,21 @@ def test_steps_to_solve_and_probability():
     # unsolved runs tie with each other and lose to solved ones, whatever the budgets were
     both_unsolved = probability_fewer_steps(np.array([UNSOLVED, UNSOLVED]), np.array([UNSOLVED, 500.0]), reps=50)
     assert both_unsolved.value == pytest.approx(0.25)
+
+
+def test_intervals_are_the_same_whatever_numpys_global_generator_holds():
+    # rliable draws from np.random's global state: the report must not (same folder, same report)
+    values = np.random.default_rng(1).normal(size=(10, 1)) * 1000
+    np.random.seed(1)  # noqa: NPY002 (the global generator is the point)
+    first = interval_estimates(values, "median", reps=200)
+    np.random.seed(2)  # noqa: NPY002 (the global generator is the point)
+    second = interval_estimates(values, "median", reps=200)
+    assert first == second
+    np.random.seed(3)  # noqa: NPY002 (the global generator is the point)
+    expected_next = np.random.random()  # noqa: NPY002
+    np.random.seed(3)  # noqa: NPY002 (the global generator is the point)
+    probability_fewer_steps(np.array([1.0, 2.0]), np.array([2.0, 3.0]), reps=50)
+    assert np.random.random() == expected_next  # noqa: NPY002, and the caller's global generator is left as it was
 
 
 def test_steps_to_solve_reads_the_key_it_is_given():

@@ -136,11 +136,21 @@ def paired_difference(
 
 
 def _bootstrap(scores: dict[str, Any], func: Any, reps: int, seed: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    """rliable's stratified bootstrap, reproducible (seeded), quiet about arch's RandomState deprecation."""
+    """rliable's stratified bootstrap, reproducible (seeded), quiet about arch's RandomState deprecation.
+
+    rliable 1.2 draws its resamples from NumPy's global generator whatever ``random_state`` it is
+    given, so the same folder gave different intervals on every report: the global generator is
+    seeded here for the call and given back as it was, so nothing outside sees a change.
+    """
     import warnings
 
     from rliable import library
 
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
-        return library.get_interval_estimates(scores, func, reps=reps, random_state=np.random.RandomState(seed))
+    outside = np.random.get_state()  # noqa: NPY002 (rliable reads the global one)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+            return library.get_interval_estimates(scores, func, reps=reps, random_state=np.random.RandomState(seed))
+    finally:
+        np.random.set_state(outside)  # noqa: NPY002
