@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from survive.actions import action_set
+from survive.batch_random import Random, RowGenerators
 from survive.buffers import DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback
 from survive.config import SurviveConfig
@@ -302,8 +303,9 @@ class Survive:
 
         ``deterministic=True`` takes the planner's action, and the same observation and state give the
         same action on every call (the planner's samples come from a generator seeded by the agent's
-        seed and the inputs); otherwise a random action replaces it with probability ``epsilon``, drawn
-        from a generator of predict's own (training never sees it).
+        seed and the row's own inputs, so a batch gets the actions its rows would get one by one);
+        otherwise a random action replaces it with probability ``epsilon``, drawn from a generator of
+        predict's own (training never sees it).
 
         As in SB3, the returned state (the plans: (n, plan_length) int64 for discrete actions,
         (n, plan_length, d) float32 in [-1, 1] for box actions) may go back in with the next
@@ -342,12 +344,19 @@ class Survive:
     ) -> tuple[np.ndarray, np.ndarray]:
         if not deterministic:
             return self._decide(states, previous, self.predict_rng, deterministic=False)
-        entropy = [zlib.crc32(states.tobytes()), zlib.crc32(b"" if previous is None else previous.tobytes())]
-        rng = np.random.default_rng([self._decision_key, *entropy])
+        # each row's samples are seeded by its own observation and plan: a batch decides as one-by-one calls
+        rng = RowGenerators(
+            [
+                np.random.default_rng(
+                    [self._decision_key, zlib.crc32(row.tobytes()), zlib.crc32(b"" if plan is None else plan.tobytes())]
+                )
+                for row, plan in zip(states, [None] * len(states) if previous is None else previous)
+            ]
+        )
         return self._decide(states, previous, rng, deterministic=True)
 
     def _decide(
-        self, states: np.ndarray, previous: np.ndarray | None, rng: np.random.Generator, deterministic: bool
+        self, states: np.ndarray, previous: np.ndarray | None, rng: Random, deterministic: bool
     ) -> tuple[np.ndarray, np.ndarray]:
         """The one path from states to actions: plan, then (unless deterministic) explore epsilon-greedily.
 
@@ -360,6 +369,7 @@ class Survive:
             self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
         actions, plans = self.planner.plan(self._snapshot, states, rng, previous)
         if not deterministic:
+            assert isinstance(rng, np.random.Generator)  # exploring draws from one generator
             explore = rng.random(len(actions)) < self.epsilon
             random = self.actions.random(rng, len(actions))
             actions = np.where(explore.reshape(-1, *([1] * (actions.ndim - 1))), random, actions)

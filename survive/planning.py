@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from survive.batch_random import Random
 from survive.config import SurviveConfig
 
 TIE_TOLERANCE = 1e-6
@@ -57,7 +58,7 @@ def log_danger(logits: np.ndarray) -> np.ndarray:
     return -np.logaddexp(0.0, -logits)
 
 
-def pick_least(scores: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+def pick_least(scores: np.ndarray, rng: Random) -> np.ndarray:
     """Row-wise argmin with ties broken uniformly at random: (batch, n) -> (batch,) int64."""
     ties = scores <= scores.min(axis=1, keepdims=True) + TIE_TOLERANCE
     noise = np.where(ties, rng.random(scores.shape), -1.0)
@@ -86,7 +87,7 @@ def sequence_scores(
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
 
 
-def persist(rng: np.random.Generator, sequences: np.ndarray, persistence: float) -> np.ndarray:
+def persist(rng: Random, sequences: np.ndarray, persistence: float) -> np.ndarray:
     """Each step repeats the one before with probability ``persistence``: (batch, n, horizon, ...) -> same."""
     if persistence <= 0:
         return sequences
@@ -98,7 +99,7 @@ def persist(rng: np.random.Generator, sequences: np.ndarray, persistence: float)
     return np.take_along_axis(sequences, np.broadcast_to(index, sequences.shape), axis=2)
 
 
-def sample_sequences(rng: np.random.Generator, probs: np.ndarray, n_sequences: int, persistence: float) -> np.ndarray:
+def sample_sequences(rng: Random, probs: np.ndarray, n_sequences: int, persistence: float) -> np.ndarray:
     """Action sequences drawn step by step from ``probs``: (batch, horizon, n_actions) -> (batch, n_sequences, horizon).
 
     Each action repeats the one before with probability ``persistence`` (else it is drawn from that
@@ -154,7 +155,7 @@ class GreedyPlanner:
     plan_length = 1
 
     def plan(
-        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         actions = pick_least(one_step(models, states)[1].T, rng)
         return actions, actions[:, None]
@@ -183,7 +184,7 @@ class ShootingPlanner:
         self.greedy_rollouts = greedy_rollouts
 
     def candidates(
-        self, models: Dynamics, states: np.ndarray, probs: np.ndarray, rng: np.random.Generator, greedy: bool
+        self, models: Dynamics, states: np.ndarray, probs: np.ndarray, rng: Random, greedy: bool
     ) -> np.ndarray:
         """Sequences sampled from ``probs``, after the greedy continuations if ``greedy``: (batch, n, horizon)."""
         sampled = sample_sequences(rng, probs, self.sequences, self.persistence)
@@ -192,7 +193,7 @@ class ShootingPlanner:
         return np.concatenate([greedy_continuations(models, states, self.plan_length), sampled], axis=1)
 
     def plan(
-        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         batch, n_actions = len(states), models.n_candidates
         probs = uniform(batch, self.plan_length, n_actions)
@@ -222,7 +223,7 @@ class CEMPlanner(ShootingPlanner):
         self.iterations, self.elites, self.smoothing = iterations, min(elites, sequences), smoothing
 
     def plan(
-        self, models: Dynamics, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         batch, n_actions, horizon = len(states), models.n_candidates, self.plan_length
         rows = np.arange(batch)
@@ -279,7 +280,7 @@ class ContinuousPlanner:
 
     def _sample(
         self,
-        rng: np.random.Generator,
+        rng: Random,
         candidates: np.ndarray,
         batch: int,
         mean: np.ndarray | None,
@@ -299,7 +300,7 @@ class ContinuousPlanner:
         return drawn
 
     def plan(
-        self, models: Any, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+        self, models: Any, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         candidates = models.candidates
         batch = len(states)
@@ -337,7 +338,7 @@ class ContinuousGreedyPlanner:
     plan_length = 1
 
     def plan(
-        self, models: Any, states: np.ndarray, rng: np.random.Generator, previous: np.ndarray | None = None
+        self, models: Any, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         actions = models.candidates[pick_least(one_step(models, states)[1].T, rng)]
         return actions, actions[:, None]

@@ -40,6 +40,34 @@ def test_predict_single_and_batch(trained_agent, states):
         trained_agent.predict(states, state=plans[:, :2])
 
 
+@pytest.mark.parametrize("planner", ["shooting", "cem"])
+def test_a_batch_of_greedy_decisions_equals_the_same_decisions_one_by_one(tiny_config, states, planner):
+    # what lets an evaluation step all its episodes through one predict call and score what users get
+    agent = Survive("CartPole-v1", config=tiny_config.replace(planner=planner, plan_persistence=0.5), seed=0)
+    agent.learn(200)
+    batch, plans = agent.predict(states, deterministic=True)
+    alone = [agent.predict(state, deterministic=True) for state in states]
+    np.testing.assert_array_equal(batch, [action for action, _ in alone])
+    np.testing.assert_array_equal(plans, np.concatenate([plan for _, plan in alone]))
+    # warm-started from the plans, with some rows starting a new episode
+    restart = np.arange(len(states)) % 3 == 0
+    warm, _ = agent.predict(states, state=plans, episode_start=restart, deterministic=True)
+    one_by_one = [
+        agent.predict(state, state=None if start else plan[None], deterministic=True)[0]
+        for state, plan, start in zip(states, plans, restart)
+    ]
+    np.testing.assert_array_equal(warm, one_by_one)
+
+
+def test_a_batch_of_box_decisions_equals_the_same_decisions_one_by_one():
+    from tests.helpers import Balance
+
+    agent = Survive(Balance(), config=SurviveConfig(**TINY), seed=0).learn(20)  # early: many ties, broken at random
+    states = np.random.default_rng(0).uniform(-0.5, 0.5, (12, *agent.obs_shape)).astype(np.float32)
+    batch, _ = agent.predict(states, deterministic=True)
+    np.testing.assert_array_equal(batch, np.stack([agent.predict(s, deterministic=True)[0] for s in states]))
+
+
 def test_danger_shape_and_range(trained_agent, states):
     danger = trained_agent.danger(states)
     assert danger.shape == (32,) and danger.dtype == np.float32
