@@ -15,12 +15,12 @@ steps one env, so every value holds one entry:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
 
-from survive.evaluation import evaluate
+from survive.evaluation import evaluate, make_eval_envs
 
 
 class BaseCallback:
@@ -130,10 +130,12 @@ class EvalCallback(BaseCallback):
     """Evaluate greedily every ``eval_freq`` steps on an env of its own; optionally stop once solved.
 
     Args:
-        eval_env: an env used only for evaluation.
+        eval_env: an env id (its episodes are then played all at once, one env each, one ``predict``
+            call per step), a list of ``n_eval_episodes`` envs (the same), or one env (episodes one
+            after another); used only for evaluation.
         eval_freq: steps between evaluations.
         n_eval_episodes: episodes per evaluation.
-        seed: seed of the evaluation env, reset with it at every evaluation (the same start states each time).
+        seed: episode i of every evaluation starts from ``reset(seed=seed + i)`` (the same start states each time).
         stop_at_return: stop training once the mean return reaches it (e.g. the env's reward threshold).
 
     After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation.
@@ -141,7 +143,7 @@ class EvalCallback(BaseCallback):
 
     def __init__(
         self,
-        eval_env: gym.Env,
+        eval_env: str | gym.Env | Sequence[gym.Env],
         eval_freq: int = 250,
         n_eval_episodes: int = 20,
         seed: int | None = None,
@@ -151,6 +153,8 @@ class EvalCallback(BaseCallback):
         super().__init__(verbose)
         if eval_freq < 1 or n_eval_episodes < 1:
             raise ValueError(f"eval_freq and n_eval_episodes must be >= 1, got {eval_freq}, {n_eval_episodes}")
+        if isinstance(eval_env, str):
+            eval_env = make_eval_envs(eval_env, n_eval_episodes)
         self.eval_env, self.eval_freq, self.n_eval_episodes = eval_env, eval_freq, n_eval_episodes
         self.seed, self.stop_at_return = seed, stop_at_return
         self.evaluations: list[tuple[int, float, float]] = []

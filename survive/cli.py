@@ -208,8 +208,7 @@ def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
 
 def _train(args: argparse.Namespace) -> int:
     from survive import Survive
-    from survive.envs import make_env
-    from survive.evaluation import evaluate
+    from survive.evaluation import evaluate, make_eval_envs
 
     if args.steps < 1 or args.eval_episodes < 1:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
@@ -226,8 +225,9 @@ def _train(args: argparse.Namespace) -> int:
     train_s = time.perf_counter() - start
     agent.save(out / "agent")
     eval_seed = args.seed + EVAL_SEED_OFFSET
-    returns = evaluate(agent, make_env(args.env), args.eval_episodes, seed=eval_seed)
-    stateless = evaluate(agent, make_env(args.env), args.eval_episodes, seed=eval_seed, pass_state=False)
+    envs = make_eval_envs(args.env, args.eval_episodes)  # all episodes at once, one predict call per step
+    returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
+    stateless = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, pass_state=False, progress=args.progress)
     summary = {
         "env": args.env,
         "seed": args.seed,
@@ -271,7 +271,7 @@ def resolve_agent_path(path: Path) -> Path:
 
 def _eval(args: argparse.Namespace) -> int:
     from survive import Survive
-    from survive.evaluation import evaluate
+    from survive.evaluation import evaluate, make_eval_envs
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
@@ -284,7 +284,8 @@ def _eval(args: argparse.Namespace) -> int:
 
         returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps, pass_state=args.pass_state)
     else:
-        returns = evaluate(agent, agent.env, args.episodes, seed=seed, pass_state=args.pass_state)
+        envs = make_eval_envs(agent.env_id, args.episodes) if agent.env_id else agent.env
+        returns = evaluate(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
     print(f"{agent.env_id}: greedy episodes ({args.episodes}, {pattern}, env seed {seed}): {_returns_line(returns)}")
     if args.video is not None:

@@ -17,6 +17,9 @@ class Corridor(gym.Env):
     observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
     action_space = gym.spaces.Discrete(2)
 
+    def __init__(self, render_mode=None):
+        self.render_mode = render_mode
+
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         return np.zeros(1, np.float32), {}
@@ -42,8 +45,11 @@ class StateReader:
         self.states_given = 0
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
-        self.states_given += state is not None
-        return np.int64(state is not None), np.zeros(1)
+        rows = len(observation) if np.ndim(observation) == 2 else None  # a batch: one action per row
+        self.states_given += (state is not None) * (rows or 1)
+        if rows is None:
+            return np.int64(state is not None), np.zeros(1)
+        return np.full(rows, int(state is not None)), np.zeros((rows, 1))
 
 
 class Balance(gym.Env):

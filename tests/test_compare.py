@@ -70,9 +70,12 @@ def rows(out):
 def test_eval_schedule():
     assert eval_schedule(300, 100) == [100, 200, 300]
     assert eval_schedule(350, 100) == [100, 200, 300, 350]
-    default = eval_schedule(100_000)
-    assert default[:2] == [250, 500] and 5_000 in default and 7_500 in default and default[-1] == 100_000
-    assert eval_schedule(120_000)[-2:] == [110_000, 120_000]
+    default = np.array(eval_schedule(100_000))
+    assert default[:4].tolist() == [250, 270, 290, 310] and default[-1] == 100_000
+    gaps = np.diff(default) / default[:-1]
+    assert gaps.max() <= 0.10 and gaps[:-1].min() >= 0.06  # every algorithm resolved to within 10%
+    assert 55 <= len(default) <= 75  # and not thousands of evaluations
+    assert eval_schedule(200) == [200]
     with pytest.raises(ValueError):
         eval_schedule(0)
 

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from survive.evaluation import evaluate
+from survive.evaluation import evaluate, make_eval_envs
 from tests.helpers import CORRIDOR, StateReader
 
 
@@ -26,3 +26,45 @@ def test_without_pass_state_predict_never_gets_a_state():
 def test_evaluate_needs_an_episode():
     with pytest.raises(ValueError, match="n_episodes must be >= 1"):
         evaluate(StateReader(), gym.make(CORRIDOR), 0)
+
+
+@pytest.mark.parametrize("pass_state", [True, False])
+def test_a_batched_evaluation_scores_what_one_episode_at_a_time_scores(trained_agent, pass_state):
+    # episode i starts from reset(seed + i) either way, and Survive decides a batch as one-by-one calls
+    one_by_one = evaluate(trained_agent, gym.make("CartPole-v1"), 6, seed=3, pass_state=pass_state)
+    batched = evaluate(trained_agent, make_eval_envs("CartPole-v1", 6), 6, seed=3, pass_state=pass_state)
+    np.testing.assert_array_equal(batched, one_by_one)
+    assert len(set(one_by_one.tolist())) > 1  # the episodes differ: their start states are not one replayed
+
+
+def test_episode_i_starts_from_reset_with_seed_plus_i():
+    starts = []
+
+    class Recorder:
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            starts.append(np.array(observation, copy=True))
+            raise StopIteration  # one observation per episode is all this test needs
+
+    env = gym.make("CartPole-v1")
+    for i in range(3):
+        with pytest.raises(StopIteration):
+            evaluate(Recorder(), env, 3, seed=7 + i)  # the first episode of each call
+    expected = [gym.make("CartPole-v1").reset(seed=7 + i)[0] for i in range(3)]
+    np.testing.assert_array_equal(np.array(starts), expected)
+    starts.clear()
+    with pytest.raises(StopIteration):
+        evaluate(Recorder(), make_eval_envs("CartPole-v1", 3), 3, seed=7)
+    np.testing.assert_array_equal(starts[0], expected)  # the batch's rows are episodes 0, 1, 2
+
+
+def test_batched_evaluation_passes_the_state_back_only_to_running_episodes():
+    agent = StateReader()
+    returns = evaluate(agent, make_eval_envs(CORRIDOR, 3), 3, seed=0)
+    np.testing.assert_array_equal(returns, [4.0, 4.0, 4.0])
+    assert agent.states_given == 3 * 4
+    np.testing.assert_array_equal(evaluate(agent, make_eval_envs(CORRIDOR, 3), 3, pass_state=False), [0, 0, 0])
+
+
+def test_a_batched_evaluation_needs_one_env_per_episode():
+    with pytest.raises(ValueError, match="one episode per env: got 2 envs for 3"):
+        evaluate(StateReader(), make_eval_envs(CORRIDOR, 2), 3)

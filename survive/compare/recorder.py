@@ -31,8 +31,10 @@ class CurveRecorder:
     once, and points skipped over are not evaluated twice.
 
     Args:
-        eval_env: an env used for nothing else, reset with ``eval_seed`` at every evaluation, so every
-            point is scored on the same start states.
+        eval_env: the envs of a batched evaluation (:func:`survive.evaluation.make_eval_envs`, one per
+            episode, stepped together), or one env; used for nothing else and reset with ``eval_seed``
+            (episode i: ``eval_seed + i``) at every evaluation, so every point is scored on the same
+            start states.
         schedule: increasing environment steps, e.g. from :func:`survive.compare.schedule.eval_schedule`;
             the last one is the run's budget.
         n_eval_episodes: greedy episodes per point.
@@ -48,7 +50,7 @@ class CurveRecorder:
 
     def __init__(
         self,
-        eval_env: gym.Env,
+        eval_env: gym.Env | Sequence[gym.Env],
         schedule: Sequence[int],
         n_eval_episodes: int,
         eval_seed: int | None,

@@ -15,6 +15,7 @@ from typing import Any
 from survive.compare.algos import AlgoSpec
 from survive.compare.plan import plan_tasks
 from survive.compare.results import ResultsDir
+from survive.compare.schedule import AUTO
 from survive.compare.task import RunTask, failed_result, run_task
 from survive.evaluation import EVAL_SEED_OFFSET
 
@@ -68,7 +69,7 @@ def run_comparison(
         {
             "env": env_id,
             "budget": budget,
-            "eval_every": "auto" if eval_every is None else str(eval_every),
+            "eval_every": AUTO if eval_every is None else str(eval_every),
             "eval_episodes": eval_episodes,
             "eval_stateless": eval_stateless,
             "stop_at_return": stop_at_return,

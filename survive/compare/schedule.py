@@ -2,24 +2,34 @@
 
 from __future__ import annotations
 
-DEFAULT_SCHEDULE: tuple[tuple[int, int], ...] = ((250, 5_000), (2_500, 100_000), (10_000, 10**12))
-"""The default evaluation schedule as (every, until) pieces: every 250 steps up to 5,000 (Survive's
-steps-to-solve), every 2,500 up to 100,000 (the baselines' zoo budgets), then every 10,000."""
+FIRST_POINT = 250
+"""The first evaluation of the default schedule (no algorithm here solves CartPole sooner)."""
+RELATIVE_SPACING = 0.10
+"""The default schedule's points lie at most this fraction of the step count apart."""
+AUTO = f"{RELATIVE_SPACING:.0%} apart"
+"""How a results folder names the default schedule (folders from before it say "auto": another schedule)."""
 
 
 def eval_schedule(budget: int, every: int | None = None) -> list[int]:
     """The environment steps at which to evaluate, ending at ``budget``.
 
-    ``every=None`` is :data:`DEFAULT_SCHEDULE`: it resolves a fast learner's steps-to-solve finely
-    without letting evaluation dominate a 100,000-step (or A2C's 500,000-step) run.
+    ``every=None``, the default: from :data:`FIRST_POINT` on, each point lies 10% of its step count
+    (rounded down to a multiple of 10, at least 10) past the previous one: 250, 270, 290, 310, 340,
+    ... 9,000, 9,900, ... So every algorithm's steps-to-solve is resolved to within 10%, a slow
+    learner's as finely as a fast one's, with about 25 points per tenfold of steps. (The schedule
+    before it evaluated every 250 steps up to 5,000 and every 2,500 after, which rounded a baseline's
+    steps-to-solve up by as much as 2,500 and Survive's by 250.) ``every``: a point every that many.
     """
     if budget < 1 or (every is not None and every < 1):
         raise ValueError(f"budget and the evaluation interval must be >= 1, got {budget} and {every}")
-    pieces = ((every, budget),) if every is not None else DEFAULT_SCHEDULE
     points: list[int] = []
-    for step, until in pieces:
-        start = points[-1] if points else 0
-        points += list(range(start + step, min(until, budget) + 1, step))
+    if every is not None:
+        points = list(range(every, budget + 1, every))
+    else:
+        step = FIRST_POINT
+        while step <= budget:
+            points.append(step)
+            step += max(10, int(step * RELATIVE_SPACING) // 10 * 10)
     if not points or points[-1] != budget:
         points.append(budget)
     return points

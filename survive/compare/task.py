@@ -60,15 +60,18 @@ def run_task(task: RunTask) -> dict[str, Any]:
     start = time.perf_counter()
     recorder: CurveRecorder | None = None
     try:
-        import gymnasium as gym
-
         from survive.compare.algos import ALGOS
+        from survive.evaluation import make_eval_envs
 
         spec = ALGOS[task.algo]
         agent, train_env = spec.build(task.env_id, task.seed, task.hyperparams)
-        eval_env = gym.make(task.env_id)
         recorder = CurveRecorder(
-            eval_env, task.schedule, task.eval_episodes, task.eval_seed, task.eval_stateless, task.stop_at_return
+            make_eval_envs(task.env_id, task.eval_episodes),
+            task.schedule,
+            task.eval_episodes,
+            task.eval_seed,
+            task.eval_stateless,
+            task.stop_at_return,
         )
         # schedules that follow the run length (SB3's) follow the algorithm's own budget, even when capped
         horizon = max(task.budget, int(task.hyperparams.get("n_timesteps") or task.budget))

@@ -75,10 +75,8 @@ def record_video(
     scale = GIF_SCREEN_SCALE if suffix == ".gif" else 1.0
     returns = np.zeros(episodes)
     try:
-        obs, _ = env.reset(seed=seed)
-        for episode in range(episodes):
-            if episode:
-                obs, _ = env.reset()
+        for episode in range(episodes):  # episode i starts from reset(seed + i), as in evaluate()
+            obs, _ = env.reset(seed=None if seed is None else seed + episode)
             step, done, status, plan = 0, False, "", None  # plan: predict's state, threaded as in evaluate()
             while not done:
                 state = np.asarray(obs, dtype=np.float32)
