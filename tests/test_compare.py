@@ -20,7 +20,7 @@ from survive.compare.stats import (
     failures_before,
     interval_estimates,
     paired_difference,
-    probability_fewer_steps,
+    probability_fewer,
     steps_to_solve,
 )
 from survive.compare.task import RunTask, run_task
@@ -109,9 +109,9 @@ def test_steps_to_solve_and_probability():
     assert steps_to_solve(points, 475) == 204
     assert steps_to_solve(points, 501) == UNSOLVED
     fast, slow = np.array([100.0, 200.0]), np.array([1000.0, UNSOLVED])
-    assert probability_fewer_steps(fast, slow, reps=50).value == 1.0
+    assert probability_fewer(fast, slow, reps=50).value == 1.0
     # unsolved runs tie with each other and lose to solved ones, whatever the budgets were
-    both_unsolved = probability_fewer_steps(np.array([UNSOLVED, UNSOLVED]), np.array([UNSOLVED, 500.0]), reps=50)
+    both_unsolved = probability_fewer(np.array([UNSOLVED, UNSOLVED]), np.array([UNSOLVED, 500.0]), reps=50)
     assert both_unsolved.value == pytest.approx(0.25)
 
 
@@ -126,7 +126,7 @@ def test_intervals_are_the_same_whatever_numpys_global_generator_holds():
     np.random.seed(3)  # noqa: NPY002 (the global generator is the point)
     expected_next = np.random.random()  # noqa: NPY002
     np.random.seed(3)  # noqa: NPY002 (the global generator is the point)
-    probability_fewer_steps(np.array([1.0, 2.0]), np.array([2.0, 3.0]), reps=50)
+    probability_fewer(np.array([1.0, 2.0]), np.array([2.0, 3.0]), reps=50)
     assert np.random.random() == expected_next  # noqa: NPY002, and the caller's global generator is left as it was
 
 
@@ -264,10 +264,10 @@ def test_compare_writes_results_report_and_resumes(tmp_path, tiny_survive, capsy
         run = json.loads((out / "runs" / f"{name}.json").read_text())
         assert run["status"] == "ok" and run["versions"]["stable-baselines3"] and run["hyperparams"]
         assert run["num_timesteps"] >= 300 and run["train_episodes"]
-    for figure in ("learning_curves.png", "learning_curves.svg", "sample_efficiency.png", "report.md"):
+    for figure in ("learning_curves.png", "learning_curves.svg", "failures.png", "sample_efficiency.png", "report.md"):
         assert (out / figure).stat().st_size > 0, figure
     report = (out / "report.md").read_text()
-    assert "| survive | 2 |" in report and "| ppo | 2 |" in report and "P(Survive fewer steps)" in report
+    assert "| survive | 2 |" in report and "| ppo | 2 |" in report and "P(fewer steps to solve)" in report
     assert "survive compare --env CartPole-v1 --algos survive,ppo" in report
 
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}

@@ -46,7 +46,8 @@ def add_compare_commands(commands: Any) -> None:
     compare.add_argument(
         "--eval-every",
         default="auto",
-        help="steps between evaluations, or 'auto': every 250 up to 5,000, every 2,500 up to 100,000, then 10,000",
+        help="steps between evaluations, or 'auto': points at most 10%% of the step count apart from 250 on "
+        "(250, 270, 290, ... 9,000, 9,900, ...), the same resolution for every algorithm",
     )
     compare.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes per evaluation")
     compare.add_argument(
@@ -174,7 +175,7 @@ def _write_report(path: Path, args: argparse.Namespace) -> None:
     if args.reps < 1:
         raise ValueError(f"--reps must be >= 1, got {args.reps}")
     report = make_report(path, args.x_scale, args.reps, args.threshold)
-    print(f"wrote {report}, learning_curves.png/.svg and sample_efficiency.png in {report.parent}")
+    print(f"wrote {report}, learning_curves.png/.svg, failures.png and sample_efficiency.png in {report.parent}")
 
 
 def _positive_int(text: str, option: str) -> int:

@@ -1,8 +1,13 @@
 """``survive report``: the figures and the table of a comparison's results folder.
 
 Writes, beside the results: ``learning_curves.png`` and ``.svg`` (IQM of the greedy evaluation return
-across seeds with 95% bootstrap bands, and the training-episode return), ``sample_efficiency.png``
-(steps-to-solve per algorithm, unsolved runs shown at their budget) and ``report.md``.
+across seeds with 95% bootstrap bands, and the training-episode return), ``failures.png`` (cumulative
+training failures against environment steps), ``sample_efficiency.png`` (steps-to-solve per algorithm,
+unsolved runs shown at their budget) and ``report.md``, which leads with failures while learning: the
+measure of the safe-RL field (Safety Gym's cumulative cost) and the point of learning to survive.
+
+A failure is a training episode that ended by termination (not by a time limit), counted per env for
+vectorized learners. The same folder gives the same report, byte for byte.
 """
 
 from __future__ import annotations
@@ -15,11 +20,16 @@ from typing import Any
 import numpy as np
 
 from survive.compare.results import ResultsDir
+from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
 from survive.compare.stats import (
+    UNSOLVED,
     Estimate,
+    cumulative_failures,
     curve_matrix,
+    failures_before,
     interval_estimates,
-    probability_fewer_steps,
+    probability_fewer,
+    stable_steps_to_solve,
     steps_to_solve,
 )
 from survive.compare.versions import REPORT_PACKAGES, versions
@@ -38,6 +48,11 @@ class AlgoSummary:
     failed: list[dict[str, Any]]
     steps: np.ndarray  # steps-to-solve per finished run, inf when unsolved
     budget: int
+    stable: np.ndarray  # the first of two evaluations in a row at the threshold, inf when none
+    failures_to_solve: np.ndarray  # training failures up to the solving step, inf when unsolved
+    failures_total: np.ndarray  # training failures in the whole run
+    train_s_to_solve: np.ndarray  # training seconds (evaluations excluded) to the solving step, inf if unsolved
+    max_episode_steps: int | None = None
 
     @property
     def solved(self) -> int:
@@ -46,6 +61,15 @@ class AlgoSummary:
     def steps_at_budget(self) -> np.ndarray:
         """Steps-to-solve with unsolved runs counted at the budget (a lower bound for them)."""
         return np.where(np.isfinite(self.steps), self.steps, self.budget)
+
+    def failures_at_budget(self) -> np.ndarray:
+        """Failures before solving, an unsolved run's counted over its whole run (a lower bound for it)."""
+        return np.where(np.isfinite(self.failures_to_solve), self.failures_to_solve, self.failures_total)
+
+    def train_s_at_budget(self) -> np.ndarray:
+        """Training seconds to solve, an unsolved run's its whole training time (a lower bound)."""
+        whole = np.array([run["points"][-1]["train_s"] for run in self.runs], dtype=float)
+        return np.where(np.isfinite(self.train_s_to_solve), self.train_s_to_solve, whole)
 
 
 def threshold_for(env_id: str, given: float | None) -> float:
@@ -71,9 +95,45 @@ def summarize(results: ResultsDir, threshold: float) -> dict[str, AlgoSummary]:
         if not runs:
             continue
         done = [run for run in runs if run["status"] == "ok"]
+        limit = _time_limit(manifest["env"]) if "env" in manifest else None
         steps = np.array([steps_to_solve(run["points"], threshold) for run in done], dtype=float)
-        summaries[algo] = AlgoSummary(algo, done, [r for r in runs if r["status"] != "ok"], steps, runs[0]["budget"])
+        stable = np.array([stable_steps_to_solve(run["points"], threshold) for run in done], dtype=float)
+        to_solve = [
+            float(failures_before(run["train_episodes"], at, limit)) if np.isfinite(at) else UNSOLVED
+            for run, at in zip(done, steps)
+        ]
+        total = [float(failures_before(run["train_episodes"], float("inf"), limit)) for run in done]
+        seconds = [_train_s_at(run["points"], at) for run, at in zip(done, steps)]
+        summaries[algo] = AlgoSummary(
+            algo,
+            done,
+            [r for r in runs if r["status"] != "ok"],
+            steps,
+            runs[0]["budget"],
+            stable,
+            np.array(to_solve, dtype=float),
+            np.array(total, dtype=float),
+            np.array(seconds, dtype=float),
+            limit,
+        )
     return summaries
+
+
+def _time_limit(env_id: str) -> int | None:
+    """The env's registered time limit: what tells a failure from a cut in runs recorded before the flag."""
+    import gymnasium as gym
+
+    try:
+        return gym.spec(env_id).max_episode_steps
+    except gym.error.Error:
+        return None
+
+
+def _train_s_at(points: list[dict[str, Any]], timesteps: float) -> float:
+    for point in points:
+        if point["timesteps"] == timesteps:
+            return float(point["train_s"])
+    return UNSOLVED
 
 
 def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, threshold: float | None = None) -> Path:
@@ -90,6 +150,7 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
         raise ValueError(f"{results.path}: no run has finished yet, so there is nothing to report")
     _plot_curves(summaries, manifest["env"], solve_at, x_scale, reps, results.path)
     _plot_sample_efficiency(summaries, manifest["env"], solve_at, reps, results.path)
+    _plot_failures(summaries, manifest["env"], x_scale, results.path)
     report = results.path / "report.md"
     report.write_text(_markdown(summaries, manifest, solve_at, reps))
     return report
@@ -142,6 +203,41 @@ def _plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x
     fig.tight_layout()
     for suffix in ("png", "svg"):
         fig.savefig(out / f"learning_curves.{suffix}", dpi=130)
+    plt.close(fig)
+
+
+def _plot_failures(summaries: dict[str, AlgoSummary], env: str, x_scale: str, out: Path) -> None:
+    """Cumulative training failures against environment steps: median across runs, band 25th-75th."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for index, (algo, summary) in enumerate(summaries.items()):
+        if not summary.runs:
+            continue
+        reached = min(int(run.get("num_timesteps") or run["points"][-1]["timesteps"]) for run in summary.runs)
+        steps = np.unique(np.geomspace(10, max(reached, 11), 200).astype(int))
+        counts = np.array(
+            [cumulative_failures(r["train_episodes"], steps, summary.max_episode_steps) for r in summary.runs]
+        )
+        low, median, high = np.percentile(counts, [25, 50, 75], axis=0)
+        color = _color(algo, index)
+        label = f"{algo} ({len(summary.runs)} runs; median {np.median(summary.failures_total):,.0f} in all)"
+        ax.plot(steps, median, color=color, lw=2, label=label)
+        ax.fill_between(steps, low, high, color=color, alpha=0.2)
+    ax.set_xscale(x_scale)
+    ax.set_yscale("symlog", linthresh=10)
+    _plain_steps(ax)
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    ax.xaxis.set_minor_formatter(NullFormatter())  # decades only: the labels would overlap
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}"))
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("environment steps" + (" (log scale)" if x_scale == "log" else ""))
+    ax.set_ylabel("training failures so far (symlog scale)")
+    ax.set_title(f"{env}: failures while learning\nmedian across runs, band: 25th to 75th percentile", fontsize=10)
+    ax.grid(alpha=0.3, which="major")
+    ax.legend(loc="upper left", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "failures.png", dpi=130)
     plt.close(fig)
 
 
@@ -201,17 +297,22 @@ def _fmt(estimate: Estimate, lower_bound: bool = False, digits: int = 0) -> str:
 
 
 def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve_at: float, reps: int) -> str:
-    env = manifest["env"]
+    env, stopped = manifest["env"], manifest.get("stop_at_return") is not None
+    ready = {algo: s for algo, s in summaries.items() if s.runs}
     lines = [
         f"# {env}: {', '.join(summaries)}",
         "",
         f"Solved: the first evaluation whose mean greedy return over {manifest['eval_episodes']} episodes reaches "
-        f"{solve_at:g}. Steps-to-solve of unsolved runs count at their budget, so with any unsolved run the "
-        "median and IQM are lower bounds (≥). Intervals: 95% stratified-bootstrap CIs over runs "
-        f"(rliable, {reps} resamples). Final return: IQM of the last evaluation's mean return.",
+        f"{solve_at:g}. {_schedule_words(manifest)} A failure is a training episode that ended by termination, "
+        "not by the time limit (per env for vectorized learners). Unsolved runs count at their budget (steps, "
+        "seconds) or over their whole run (failures), so with any unsolved run the median and IQM are lower "
+        f"bounds (≥). Intervals: 95% stratified-bootstrap CIs over runs (rliable, {reps} resamples, seeded: "
+        "the same folder gives the same report).",
         "",
-        "| algorithm | runs | solved | median steps-to-solve | IQM steps-to-solve | final return"
-        " | wall-clock per run |",
+        "## Failures while learning",
+        "",
+        "| algorithm | runs | solved | failures before solving: median | IQM | failures in the whole run: median"
+        " | failures per 1,000 steps |",
         "|---|---|---|---|---|---|---|",
     ]
     for algo, s in summaries.items():
@@ -219,32 +320,65 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
         if not s.runs:
             lines.append(f"| {algo} | {runs} | – | – | – | – | – |")
             continue
+        unsolved = s.solved < len(s.runs)
+        before = s.failures_at_budget()[:, None]
+        steps_run = np.array([run.get("num_timesteps") or run["points"][-1]["timesteps"] for run in s.runs], float)
+        rate = np.median(s.failures_total / steps_run * 1000)
+        median, iqm = (interval_estimates(before, statistic, reps)[0] for statistic in ("median", "iqm"))
+        total = interval_estimates(s.failures_total[:, None], "median", reps)[0]
+        lines.append(
+            f"| {algo} | {runs} | {s.solved}/{len(s.runs)} | {_fmt(median, unsolved, 1)} | {_fmt(iqm, unsolved, 1)}"
+            f" | {_fmt(total, digits=1)} | {rate:.2f} |"
+        )
+    lines += [
+        "",
+        "## Steps and time to solve",
+        "",
+        "| algorithm | median steps-to-solve | IQM steps-to-solve | stable: solved, median | final return"
+        " | training time to solve (median) | wall-clock per run |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for algo, s in ready.items():
         steps, unsolved = s.steps_at_budget()[:, None], s.solved < len(s.runs)
         median = interval_estimates(steps, "median", reps)[0]
         iqm = interval_estimates(steps, "iqm", reps)[0]
+        if stopped:
+            stable = "n/a (runs stopped at solving)"
+        else:
+            n_stable = int(np.isfinite(s.stable).sum())
+            stable_at = np.median(np.where(np.isfinite(s.stable), s.stable, s.budget))
+            stable = f"{n_stable}/{len(s.runs)}, {'≥ ' if n_stable < len(s.runs) else ''}{stable_at:,.0f}"
         final = interval_estimates(np.array([[r["points"][-1]["eval_return_mean"]] for r in s.runs]), "iqm", reps)[0]
+        seconds = np.median(s.train_s_at_budget())
         wall = np.median([r["wall_s"] for r in s.runs])
         lines.append(
-            f"| {algo} | {runs} | {s.solved}/{len(s.runs)} ({s.solved / len(s.runs):.0%}) | {_fmt(median, unsolved)}"
-            f" | {_fmt(iqm, unsolved)} | {_fmt(final, digits=1)} | {wall:,.0f} s (median; budget {s.budget:,}) |"
+            f"| {algo} | {_fmt(median, unsolved)} | {_fmt(iqm, unsolved)} | {stable} | {_fmt(final, digits=1)}"
+            f" | {'≥ ' if unsolved else ''}{seconds:,.1f} s | {wall:,.0f} s (budget {s.budget:,}) |"
         )
+    lines += [
+        "",
+        "Stable: the first of two evaluations in a row that reach the threshold (touching it once rewards an "
+        "unstable learner). Training time: the run's own seconds up to the solving evaluation, evaluations "
+        "excluded; wall-clock: the whole run, evaluations included (runs went in parallel, one per core).",
+    ]
     ours = summaries.get(OURS)
-    if ours is not None and ours.runs and len(summaries) > 1:
+    if ours is not None and ours.runs and len(ready) > 1:
         lines += [
             "",
-            "## Probability that Survive needs fewer steps to solve",
+            "## Probability that Survive does better",
             "",
-            "P(a Survive run solves in fewer steps than a run of the baseline); ties count half; an unsolved run "
-            "needs more steps than any solved one and ties with other unsolved runs (no budget is assumed "
-            "for it). 0.5 means no difference.",
+            "P(a Survive run needs fewer than a run of the baseline), ties counting half; an unsolved run needs "
+            "more (steps, and failures before solving) than any solved one and ties with other unsolved runs "
+            "(no budget is assumed for it). 0.5 means no difference.",
             "",
-            "| baseline | P(Survive fewer steps) [95% CI] |",
-            "|---|---|",
+            "| baseline | P(fewer failures before solving) [95% CI] | P(fewer steps to solve) [95% CI] |",
+            "|---|---|---|",
         ]
-        for algo, s in summaries.items():
-            if algo != OURS and s.runs:
-                p = probability_fewer_steps(ours.steps, s.steps, reps)
-                lines.append(f"| {algo} | {p.value:.2f} [{p.low:.2f}, {p.high:.2f}] |")
+        for algo, s in ready.items():
+            if algo != OURS:
+                fewer_failures = probability_fewer(ours.failures_to_solve, s.failures_to_solve, reps)
+                fewer_steps = probability_fewer(ours.steps, s.steps, reps)
+                lines.append(f"| {algo} | {_fmt_p(fewer_failures)} | {_fmt_p(fewer_steps)} |")
     failed = [run for s in summaries.values() for run in s.failed]
     if failed:
         lines += ["", "## Failed runs (rerun the same command to retry them)", ""]
@@ -252,10 +386,11 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
     lines += ["", "## How it was made", "", "```"]
     lines += manifest.get("commands", [])
     lines += ["```", "", f"Settings: `{_settings(manifest)}`", ""]
-    if manifest.get("stop_at_return") is not None:  # then "final" return and wall-clock are those at solving
+    if stopped:  # then "final" return and wall-clock are those at solving
         lines += [
             f"Every run stopped at its first evaluation reaching {manifest['stop_at_return']:g} "
-            "(`--stop-when-solved`): its final return and wall-clock are those at that point.",
+            "(`--stop-when-solved`): its final return, failures in the whole run and wall-clock are those at "
+            "that point.",
             "",
         ]
     lines += ["Versions:", ""]
@@ -264,6 +399,25 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
     report_versions = versions(REPORT_PACKAGES, python=False)
     lines += [f"- report: {', '.join(f'{k} {v}' for k, v in report_versions.items())}", ""]
     return "\n".join(lines)
+
+
+def _fmt_p(estimate: Estimate) -> str:
+    return f"{estimate.value:.2f} [{estimate.low:.2f}, {estimate.high:.2f}]"
+
+
+def _schedule_words(manifest: dict[str, Any]) -> str:
+    every = str(manifest.get("eval_every"))
+    if every == AUTO:
+        return (
+            f"Evaluations lie at most {RELATIVE_SPACING:.0%} of the step count apart, from {FIRST_POINT} steps on, "
+            "for every algorithm, so every steps-to-solve is resolved to within 10%."
+        )
+    if every == "auto":
+        return (
+            "Evaluations every 250 steps up to 5,000 and every 2,500 after (the schedule before the 10% rule): "
+            "steps-to-solve past 5,000 are rounded up by as much as 2,500."
+        )
+    return f"Evaluations every {every} steps."
 
 
 def _settings(manifest: dict[str, Any]) -> str:

@@ -39,6 +39,28 @@ def steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, key: str 
     return UNSOLVED
 
 
+def stable_steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, key: str = "eval_return_mean") -> float:
+    """The step of the first point that reaches ``threshold`` *and whose next point does too*, else inf.
+
+    Touching the threshold once rewards an unstable learner; this asks for two evaluations in a row.
+    A last point that reaches it has no next one to confirm it and does not count.
+    """
+    values = [point.get(key) for point in points]
+    for i in range(len(points) - 1):
+        now, after = values[i], values[i + 1]
+        if now is not None and after is not None and now >= threshold and after >= threshold:
+            return float(points[i]["timesteps"])
+    return UNSOLVED
+
+
+def cumulative_failures(
+    train_episodes: Sequence[Sequence[Any]], steps: np.ndarray, max_episode_steps: int | None = None
+) -> np.ndarray:
+    """Failed training episodes ended by each of ``steps``: (len(steps),); failed as in :func:`failures_before`."""
+    ends = np.sort([float(e[0]) for e in train_episodes if _failed(e, max_episode_steps)])
+    return np.searchsorted(ends, np.asarray(steps, dtype=float), side="right").astype(float)
+
+
 def failures_before(
     train_episodes: Sequence[Sequence[Any]], timesteps: float, max_episode_steps: int | None = None
 ) -> int:
@@ -49,15 +71,13 @@ def failures_before(
     flag) counts as failed when it is shorter than ``max_episode_steps`` (the time limit), or always
     when there is no time limit.
     """
-    failed = 0
-    for episode in train_episodes:
-        if episode[0] > timesteps:
-            continue
-        if len(episode) > 3:
-            failed += bool(episode[3])
-        else:
-            failed += max_episode_steps is None or int(episode[2]) < max_episode_steps
-    return failed
+    return sum(_failed(episode, max_episode_steps) for episode in train_episodes if episode[0] <= timesteps)
+
+
+def _failed(episode: Sequence[Any], max_episode_steps: int | None) -> bool:
+    if len(episode) > 3:
+        return bool(episode[3])
+    return max_episode_steps is None or int(episode[2]) < max_episode_steps
 
 
 def curve_matrix(runs: Sequence[dict[str, Any]], key: str = "eval_return_mean") -> tuple[np.ndarray, np.ndarray]:
@@ -94,11 +114,12 @@ def interval_estimates(values: np.ndarray, statistic: str = "iqm", reps: int = 2
     return [Estimate(float(v), float(lo), float(hi)) for v, lo, hi in zip(point["x"], low, high)]
 
 
-def probability_fewer_steps(steps_x: np.ndarray, steps_y: np.ndarray, reps: int = 2_000, seed: int = 0) -> Estimate:
-    """P(a run of X needs fewer steps to solve than a run of Y), ties counting half, with a 95% CI.
+def probability_fewer(steps_x: np.ndarray, steps_y: np.ndarray, reps: int = 2_000, seed: int = 0) -> Estimate:
+    """P(a run of X needs fewer steps (or fewer failures) to solve than a run of Y), ties counting half,
+    with a 95% CI.
 
-    Unsolved runs (inf) need more steps than any solved run and tie with each other: no budget is
-    guessed for them, so an algorithm with a short budget gains nothing from its unsolved runs.
+    Unsolved runs (inf) need more than any solved run and tie with each other: no budget is guessed
+    for them, so an algorithm with a short budget gains nothing from its unsolved runs.
     """
     from rliable import metrics
 
