@@ -18,7 +18,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 demo: install
-	$(BIN)/survive train --env CartPole-v1 --steps 3000 --seed 0 --out runs/cartpole
+	$(BIN)/survive train --env CartPole-v1 --steps 3000 --seed 0 --out runs/cartpole --overwrite
 	$(BIN)/survive eval runs/cartpole --episodes 20
 
 test: install

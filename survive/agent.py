@@ -171,7 +171,11 @@ class Survive:
                 # the least dangerous predicted future, epsilon-greedy; training keeps its plan (warm start)
                 action, self._plan = self._decide(state[None], self._plan, self.rng, deterministic=False)
                 obs, reward, terminated, truncated, info = env.step(self.actions.to_env(action[0]))
-                next_state = self._check(obs, f"env.step (training step {self.num_timesteps + 1})")[0]
+                try:
+                    next_state = self._check(obs, f"env.step (training step {self.num_timesteps + 1})")[0]
+                except ValueError:
+                    self._obs = None  # the env has moved past the last good state: continuing starts a new episode
+                    raise
                 self.replay.add(state, action[0], next_state)
                 self._episode_states.append(next_state)
                 self.num_timesteps += 1
@@ -216,6 +220,7 @@ class Survive:
             fresh = self.num_timesteps == 0 and self.episodes == 0
             seed = self.seed if fresh else int(self.rng.integers(2**31))
             self._env_seeded = True
+        self._obs = None  # a reset that fails leaves no episode in progress, not the last one's end state
         obs, _ = self.env.reset(seed=seed)
         self._obs = self._check(obs, "env.reset")[0]
         self._episode_states = [self._obs]
@@ -411,6 +416,11 @@ class Survive:
         batch = self._check(states, "predict_next_states")
         with torch.inference_mode():
             return self.transition_model.predict_all(torch.from_numpy(batch)).numpy()
+
+    def set_log_dir(self, log_dir: str | Path | None) -> None:
+        """Write ``progress.csv`` (appending to one that exists) and TensorBoard events to ``log_dir`` from now on."""
+        self.logger.flush()
+        self.logger = EpisodeLogger(log_dir)
 
     def get_env(self) -> gym.Env | None:
         return self.env

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shutil
 import sys
 import time
 import typing
@@ -47,12 +48,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument(
         "--env",
-        default="CartPole-v1",
-        help="Gymnasium env id (Box observations of any shape, Discrete or bounded Box actions)",
+        default=None,
+        help="Gymnasium env id (Box observations of any shape, Discrete or bounded Box actions) "
+        "(default: CartPole-v1; with --resume, the saved agent's)",
     )
     train.add_argument("--steps", type=int, default=5_000, help="environment steps of training")
     train.add_argument("--seed", type=int, default=0, help="seed of the models, exploration and the env")
-    train.add_argument("--out", type=Path, default=Path("runs/cartpole"), help="run folder to write")
+    train.add_argument(
+        "--out", type=Path, default=None, help="run folder to write (default: runs/ENV, e.g. runs/CartPole-v1)"
+    )
+    existing = train.add_mutually_exclusive_group()
+    existing.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the agent saved in OUT for --steps more steps (its config, its step count and log)",
+    )
+    existing.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the run in OUT (its agent, config, summary, log, figures); other files are kept",
+    )
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
     train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
     train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
@@ -206,52 +221,126 @@ def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
     return base.replace(**changes)
 
 
+RUN_FILES = ("agent", "config.json", "summary.json", "progress.csv", "training_curves.png", "figures")
+"""What ``survive train`` writes into a run folder (and ``--overwrite`` replaces), besides TensorBoard events."""
+DEFAULT_ENV = "CartPole-v1"
+EXIT_TRAINING_ERROR, EXIT_INTERRUPTED = 1, 130
+
+
 def _train(args: argparse.Namespace) -> int:
-    from survive import Survive
     from survive.evaluation import evaluate, make_eval_envs
 
     if args.steps < 1 or args.eval_episodes < 1:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
-    config = _config_from_args(args)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-    agent = Survive(args.env, config=config, seed=args.seed, log_dir=out)
-    start = time.perf_counter()
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    # everything is checked and the agent built before the run folder is touched: a bad option leaves it as it was
+    agent, out = _resumed_agent(args) if args.resume else _new_agent(args)
+    env_id = agent.env_id or args.env
+    start, status, error = time.perf_counter(), "finished", None
     try:
-        agent.learn(args.steps, progress_bar=args.progress)
+        agent.learn(args.steps, progress_bar=args.progress, reset_num_timesteps=not args.resume)
     except KeyboardInterrupt:
+        status = "interrupted"
         print(f"interrupted at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
+    except ValueError as failure:  # e.g. the env returned NaN: keep everything learned up to that step
+        status, error = "error", str(failure)
     train_s = time.perf_counter() - start
     agent.save(out / "agent")
-    eval_seed = args.seed + EVAL_SEED_OFFSET
-    envs = make_eval_envs(args.env, args.eval_episodes)  # all episodes at once, one predict call per step
-    returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
-    stateless = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, pass_state=False, progress=args.progress)
-    summary = {
-        "env": args.env,
-        "seed": args.seed,
+    summary: dict[str, Any] = {
+        "env": env_id,
+        "seed": agent.seed,
+        "status": status,
+        "error": error,
         "timesteps": agent.num_timesteps,
         "episodes": agent.episodes,
         "failures": agent.failures,
         "train_s": round(train_s, 2),
-        "eval_episodes": args.eval_episodes,
-        "eval_seed": eval_seed,
-        "eval_return_mean": float(returns.mean()),
-        "eval_return_std": float(returns.std()),
-        "eval_return_mean_stateless": float(stateless.mean()),
-        "eval_return_std_stateless": float(stateless.std()),
     }
+    returns = stateless = None
+    if status != "error":
+        eval_seed = agent.seed + EVAL_SEED_OFFSET
+        try:
+            envs = make_eval_envs(env_id, args.eval_episodes)  # all episodes at once, one predict call per step
+            returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
+            stateless = evaluate(agent, envs, args.eval_episodes, eval_seed, pass_state=False, progress=args.progress)
+        except KeyboardInterrupt:
+            status = summary["status"] = "interrupted"
+            print("evaluation interrupted; the agent is saved", file=sys.stderr)
+        if stateless is not None and returns is not None:
+            summary.update(
+                eval_episodes=args.eval_episodes,
+                eval_seed=eval_seed,
+                eval_return_mean=float(returns.mean()),
+                eval_return_std=float(returns.std()),
+                eval_return_mean_stateless=float(stateless.mean()),
+                eval_return_std_stateless=float(stateless.std()),
+            )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(
-        f"trained {agent.num_timesteps} steps in {train_s:.1f} s: "
-        f"{agent.episodes} episodes, {agent.failures} failures\n"
-        f"greedy evaluation over {args.eval_episodes} episodes (env seed {eval_seed}):\n"
-        f"  predict's state passed back (evaluate_policy): {_returns_line(returns)}\n"
-        f"  plain predict(obs) loop, state dropped:        {_returns_line(stateless)}\n"
-        f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}"
-    )
-    return 0
+    counts = f"{agent.episodes} episodes, {agent.failures} failures"
+    print(f"trained to step {agent.num_timesteps} in {train_s:.1f} s: {counts}")
+    if returns is not None and stateless is not None:
+        print(
+            f"greedy evaluation over {args.eval_episodes} episodes "
+            f"(env seeds {eval_seed}-{eval_seed + args.eval_episodes - 1}):\n"
+            f"  predict's state passed back (evaluate_policy): {_returns_line(returns)}\n"
+            f"  plain predict(obs) loop, state dropped:        {_returns_line(stateless)}"
+        )
+    print(f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}")
+    if status == "error":
+        print(f"survive train: error: training stopped at step {agent.num_timesteps}: {error}", file=sys.stderr)
+        return EXIT_TRAINING_ERROR
+    return EXIT_INTERRUPTED if status == "interrupted" else 0
+
+
+def _new_agent(args: argparse.Namespace) -> tuple[Any, Path]:
+    from survive import Survive
+
+    env_id = args.env or DEFAULT_ENV
+    out: Path = args.out or Path("runs") / env_id.replace("/", "_").replace(":", "_")
+    written = [name for name in RUN_FILES if (out / name).exists()] + [
+        p.name for p in out.glob("events.out.tfevents.*")
+    ]
+    if written and not args.overwrite:
+        raise ValueError(
+            f"{out} already holds a run ({', '.join(sorted(written))}): pass --resume to continue its agent, "
+            "--overwrite to replace it, or another --out"
+        )
+    config = _config_from_args(args)
+    agent = Survive(env_id, config=config, seed=args.seed)
+    for name in written:
+        path = out / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    agent.set_log_dir(out)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    return agent, out
+
+
+def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path]:
+    from survive import Survive
+    from survive.serialization import AGENT_JSON
+
+    if args.out is None:
+        raise ValueError("--resume needs --out: the run folder whose agent to continue")
+    out: Path = args.out
+    if not (out / "agent" / AGENT_JSON).is_file():
+        raise FileNotFoundError(f"--resume: {out} holds no saved agent (agent/{AGENT_JSON}); train into it first")
+    given = [
+        f"--{f.name.replace('_', '-')}"
+        for f in dataclasses.fields(SurviveConfig)
+        if getattr(args, f"config_{f.name}") is not None
+    ]
+    if given or args.preset != "default":
+        raise ValueError(
+            f"--resume continues the saved agent with its own config; drop {', '.join(given) or '--preset'} "
+            "(or train a new run with --overwrite)"
+        )
+    agent = Survive.load(out / "agent", env=args.env)
+    if args.env is not None and agent.env_id not in (None, args.env):
+        raise ValueError(f"--resume: the agent in {out} was trained on {agent.env_id}, not {args.env}")
+    agent.set_log_dir(out)  # progress.csv goes on, its step counts continuing
+    return agent, out
 
 
 def _returns_line(returns: Any) -> str:
@@ -275,6 +364,8 @@ def _eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.seed is not None and args.seed < 0:
+        raise ValueError(f"--seed must be >= 0 (episode i is played from seed + i), got {args.seed}")
     agent = Survive.load(resolve_agent_path(args.run_path))
     if agent.env is None:
         raise ValueError(f"the saved env {agent.env_id!r} cannot be made here, so the agent cannot be evaluated")

@@ -107,6 +107,30 @@ class GridWorld(gym.Env):
         return self._obs(), reward, done, False, {"crashed": done and not self.land}
 
 
+class Glitch(gym.Wrapper):
+    """CartPole whose observation turns NaN: at training step ``nan_step`` (counted over all episodes) or
+    at reset number ``nan_reset`` (1 is the first); ``tests/Glitch-v0`` turns NaN at step 150."""
+
+    def __init__(self, nan_step=None, nan_reset=None, render_mode=None):
+        super().__init__(gym.make("CartPole-v1", render_mode=render_mode))
+        self.nan_step, self.nan_reset, self.steps, self.resets = nan_step, nan_reset, 0, 0
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.resets += 1
+        return (np.full_like(obs, np.nan) if self.resets == self.nan_reset else obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        return (np.full_like(obs, np.nan) if self.steps == self.nan_step else obs), reward, terminated, truncated, info
+
+
+GLITCH = "tests/Glitch-v0"
+if GLITCH not in gym.registry:
+    gym.register(GLITCH, entry_point=Glitch, kwargs={"nan_step": 150})
+
+
 def fit_transitions(model, states, actions, next_states, steps: int = 300, lr: float = 1e-2) -> None:
     """Train a transition model on fixed transitions with Adam: what its learning tests share."""
     model.fit_normalizers(states, next_states)

@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import shlex
+import signal
 import sys
 import time
 from pathlib import Path
@@ -124,9 +125,10 @@ def _compare(args: argparse.Namespace) -> int:
     eval_every = None if args.eval_every == "auto" else _positive_int(args.eval_every, "--eval-every")
     config = SurviveConfig.preset(args.survive_preset)
     if args.survive_config is not None:
-        changes = json.loads(args.survive_config.read_text())
-        config = SurviveConfig.from_dict({**config.to_dict(), **changes})
+        config = SurviveConfig.from_dict({**config.to_dict(), **_config_changes(args.survive_config)})
+    _check_before_running(args)
     start = time.perf_counter()
+    previous_handler = signal.signal(signal.SIGTERM, _terminate)
     try:
         results, new = run_comparison(
             args.out,
@@ -146,14 +148,16 @@ def _compare(args: argparse.Namespace) -> int:
             command=_command(args),
             stop_at_return=_threshold(args.env) if args.stop_when_solved else None,
         )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
         print(
-            f"\ninterrupted: {len(results.finished())} finished runs are saved in {results.path}; "
-            "rerun the same command to resume",
+            f"\n{'terminated' if isinstance(stop, Terminated) else 'interrupted'}: {len(results.finished())} "
+            f"finished runs are saved in {results.path}; rerun the same command to resume",
             file=sys.stderr,
         )
-        return 130
+        return 143 if isinstance(stop, Terminated) else 130
+    finally:
+        signal.signal(signal.SIGTERM, previous_handler)
     failed = [r for r in new if r["status"] != "ok"]
     print(
         f"{len(new)} runs in {time.perf_counter() - start:.0f} s ({len(failed)} failed); "
@@ -162,6 +166,49 @@ def _compare(args: argparse.Namespace) -> int:
     if args.report and results.finished():
         _write_report(results.path, args)
     return 1 if failed else 0
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: the runs in flight are stopped, finished ones are kept."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _config_changes(path: Path) -> dict[str, Any]:
+    """The SurviveConfig fields a --survive-config file changes: a JSON object, or a clear error."""
+    try:
+        changes = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"--survive-config: no file {path}") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"--survive-config: {path} is not JSON ({error})") from None
+    if not isinstance(changes, dict):
+        raise ValueError(
+            f"--survive-config: {path} must hold a JSON object of SurviveConfig fields, e.g. "
+            f'{{"reverse_horizon": 5}}, got a {type(changes).__name__}'
+        )
+    return changes
+
+
+def _check_before_running(args: argparse.Namespace) -> None:
+    """Every option that could fail later, checked before the first run (and before the folder is written)."""
+    from survive.compare.report import threshold_for
+
+    if args.workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    if args.eval_episodes < 1:
+        raise ValueError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
+    if args.budget is not None and args.budget < 1:
+        raise ValueError(f"--budget must be >= 1, got {args.budget}")
+    if args.report and args.reps < 1:
+        raise ValueError(f"--reps must be >= 1, got {args.reps}")
+    if args.report or args.stop_when_solved:
+        try:
+            threshold_for(args.env, args.threshold)
+        except ValueError as error:
+            raise ValueError(f"{error} (or --no-report)") from None
 
 
 def _report(args: argparse.Namespace) -> int:

@@ -138,6 +138,7 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
 
     # spawn: a fresh interpreter per worker, never a fork of a process that holds torch threads
     pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn"))
+    futures: dict[Any, RunTask] = {}
     try:
         futures = {pool.submit(run_task, task): task for task in tasks}
         for future in as_completed(futures):
@@ -146,7 +147,13 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
             except Exception as error:  # the worker died (run_task itself never raises)
                 yield failed_result(futures[future], error)
     finally:
+        # stopped early (Ctrl-C, SIGTERM): end the runs in flight too, or their workers go on orphaned.
+        # ProcessPoolExecutor has no public way to (terminate_workers comes with Python 3.14).
+        stopped_early = not all(future.done() for future in futures)
+        workers_left = list((getattr(pool, "_processes", None) or {}).values()) if stopped_early else []
         pool.shutdown(wait=False, cancel_futures=True)
+        for process in workers_left:
+            process.terminate()
 
 
 def _run_ray(tasks: list[RunTask], workers: int, address: str | None) -> Iterator[dict[str, Any]]:

@@ -1,0 +1,197 @@
+"""Nothing a user owns is damaged or lost: run folders, errors mid-training, interruptions, bad options."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from survive import Survive, SurviveConfig
+from survive.cli import main
+from tests.helpers import GLITCH, TINY, TINY_FLAGS, Glitch
+
+TRAIN = ["train", "--steps", "120", "--eval-episodes", "2", "--no-progress", *TINY_FLAGS]
+
+
+def contents(folder):
+    """Every file under ``folder`` with its bytes: what a command must leave as it was."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def progress_rows(folder):
+    lines = (folder / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    return [dict(zip(header, line.split(","))) for line in lines[1:]]
+
+
+def test_a_failed_train_into_an_existing_run_leaves_it_as_it_was(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    before = contents(out)
+    # the repro of the issue: another env and config into a used folder
+    assert main(["train", "--env", "Pendulum-v1", "--gamma", "0.5", "--steps", "10", "--out", str(out)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    # and with --overwrite, a bad option is found before anything is removed
+    assert main([*TRAIN, "--out", str(out), "--overwrite", "--gamma", "2"]) == 2
+    assert "SurviveConfig.gamma=2.0 is invalid" in capsys.readouterr().err
+    assert main([*TRAIN, "--out", str(out), "--overwrite", "--env", "Blackjack-v1"]) == 2
+    assert contents(out) == before
+
+
+def test_a_used_run_folder_is_refused_unless_resumed_or_overwritten(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    first = progress_rows(out)
+    assert main([*TRAIN, "--out", str(out)]) == 2
+    assert "--resume to continue its agent, --overwrite to replace it" in capsys.readouterr().err
+
+    (out / "notes.txt").write_text("mine")
+    assert main([*TRAIN, "--out", str(out), "--overwrite", "--seed", "3"]) == 0
+    replaced = progress_rows(out)
+    assert int(replaced[0]["timesteps"]) < int(first[-1]["timesteps"])  # a new run's log, not appended to
+    assert json.loads((out / "summary.json").read_text())["seed"] == 3
+    assert (out / "notes.txt").read_text() == "mine"  # files survive train did not write are kept
+
+    assert main(["train", "--steps", "80", "--eval-episodes", "2", "--no-progress", "--out", str(out), "--resume"]) == 0
+    resumed = progress_rows(out)
+    steps = [int(row["timesteps"]) for row in resumed]
+    assert resumed[: len(replaced)] == replaced and steps == sorted(steps) and len(resumed) > len(replaced)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timesteps"] == 120 + 80 and summary["status"] == "finished" and summary["seed"] == 3
+    assert Survive.load(out / "agent").num_timesteps == 200
+
+
+def test_resume_refuses_what_it_cannot_honour(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(tmp_path / "empty"), "--resume"]) != 0
+    assert "holds no saved agent" in capsys.readouterr().err
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    assert main(["train", "--steps", "10", "--out", str(out), "--resume", "--gamma", "0.5"]) == 2
+    assert "drop --gamma" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse: the two exclude each other
+        main(["train", "--out", str(out), "--resume", "--overwrite"])
+
+
+def test_the_default_run_folder_is_named_after_the_env(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([*TRAIN, "--env", "CartPole-v1", "--steps", "30"]) == 0
+    assert (tmp_path / "runs" / "CartPole-v1" / "agent" / "agent.json").is_file()
+
+
+def test_an_observation_turning_nan_keeps_what_was_learned_and_names_the_step(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--env", GLITCH, "--steps", "400", "--out", str(out), "--no-progress", *TINY_FLAGS]) == 1
+    err = capsys.readouterr().err
+    assert "training stopped at step 149" in err and "contains nan" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "error" and "training step 150" in summary["error"] and summary["timesteps"] == 149
+    agent = Survive.load(out / "agent", env="CartPole-v1")
+    assert agent.num_timesteps == 149 and len(agent.replay) == 149  # every good step is kept
+
+
+def test_a_nan_reset_leaves_no_stale_episode_to_continue_from():
+    env = Glitch(nan_reset=2)
+    agent = Survive(env, config=SurviveConfig(**TINY), seed=0)
+    with pytest.raises(ValueError, match="env.reset"):
+        agent.learn(500)  # the first episode ends, the second reset is NaN
+    stored = len(agent.replay)
+    end_state = agent.replay.view("next_states")[stored - 1].copy()
+    agent.learn(5, reset_num_timesteps=False)
+    assert env.resets == 3  # continuing reset the env again...
+    first_new = agent.replay.view("states")[stored]
+    assert not np.array_equal(first_new, end_state)  # ...rather than stepping on from the failed episode's end
+
+
+def test_ctrl_c_during_train_saves_says_so_and_exits_non_zero(tmp_path, monkeypatch):
+    original = Survive.learn
+
+    def interrupted(self, total_timesteps, callback=None, **kwargs):
+        def stop(step_locals, step_globals):
+            if self.num_timesteps >= 50:
+                raise KeyboardInterrupt
+
+        return original(self, total_timesteps, callback=stop, **kwargs)
+
+    monkeypatch.setattr(Survive, "learn", interrupted)
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(out)]) == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["timesteps"] == 50
+    assert "eval_return_mean" in summary  # it was still evaluated
+    assert Survive.load(out / "agent").num_timesteps == 50
+
+
+def test_eval_options_get_clear_errors(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main([*TRAIN, "--out", str(out)]) == 0
+    assert main(["eval", str(out), "--seed", "-5"]) == 2
+    assert "--seed must be >= 0" in capsys.readouterr().err
+    assert main([*TRAIN, "--out", str(tmp_path / "other"), "--seed", "-1"]) == 2
+
+
+@pytest.mark.compare
+def test_compare_checks_every_option_before_the_first_run(tmp_path, capsys):
+    base = ["compare", "--algos", "survive", "--seeds", "1", "--budget", "50", "--eval-episodes", "1", "--no-progress"]
+    config = tmp_path / "list.json"
+    config.write_text("[1, 2]")
+    for extra, message in (
+        (["--workers", "0"], "--workers must be >= 1"),
+        (["--reps", "0"], "--reps must be >= 1"),
+        (["--env", "tests/Corridor-v0"], "has no reward_threshold"),
+        (["--survive-config", str(config)], "must hold a JSON object of SurviveConfig fields"),
+        (["--survive-config", str(tmp_path / "missing.json")], "no file"),
+    ):
+        out = tmp_path / extra[0].strip("-")
+        assert main([*base, "--out", str(out), *extra]) == 2, extra
+        assert message in capsys.readouterr().err, extra
+        assert not out.exists(), extra  # nothing written, nothing run
+
+
+def _children(pid):
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        found.append(int(entry))
+            except (FileNotFoundError, ProcessLookupError, IndexError, ValueError):
+                pass
+    return found
+
+
+def _alive(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.compare
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigterm_to_compare_stops_its_workers_and_keeps_finished_runs(tmp_path):
+    out = tmp_path / "compare"
+    command = [sys.executable, "-m", "survive.cli", "compare", "--algos", "survive", "--seeds", "4", "--budget"]
+    command += ["100000", "--eval-episodes", "1", "--workers", "2", "--no-progress", "--out", str(out)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    workers = []
+    while time.monotonic() < deadline and len(workers) < 2:  # both spawn workers started
+        time.sleep(0.5)
+        workers = [pid for pid in _children(process.pid) if b"spawn_main" in open(f"/proc/{pid}/cmdline", "rb").read()]
+    assert len(workers) == 2, "the workers never started"
+    time.sleep(3)  # let them import and begin their runs
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 143, err
+    assert "terminated" in err and "rerun the same command to resume" in err
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.2)
+    assert not any(_alive(pid) for pid in workers), "workers left running after SIGTERM"
+    assert (out / "compare.json").is_file()  # the folder can be resumed
