@@ -1,10 +1,41 @@
-"""survive: model-based reinforcement learning by modeling survival (Moazami & Doerschuk)."""
+"""survive: model-based reinforcement learning by modeling survival (Moazami & Doerschuk).
 
-from survive.agent import Survive
-from survive.callbacks import BaseCallback, CallbackList, EvalCallback
-from survive.config import SurviveConfig
-from survive.evaluation import evaluate
+The public names are imported on first use (PEP 562), so ``survive --help`` and ``survive.config`` do not
+pay for importing PyTorch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from survive.agent import Survive
+    from survive.callbacks import BaseCallback, CallbackList, EvalCallback
+    from survive.config import SurviveConfig
+    from survive.evaluation import evaluate
 
 __version__ = "0.1.0"
 
+_WHERE = {
+    "Survive": "survive.agent",
+    "BaseCallback": "survive.callbacks",
+    "CallbackList": "survive.callbacks",
+    "EvalCallback": "survive.callbacks",
+    "SurviveConfig": "survive.config",
+    "evaluate": "survive.evaluation",
+}
+
 __all__ = ["BaseCallback", "CallbackList", "EvalCallback", "Survive", "SurviveConfig", "__version__", "evaluate"]
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'survive' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name]), name)
+    globals()[name] = value  # imported once
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -91,3 +91,10 @@ def test_entry_point_runs_for_real(tmp_path):
     assert (out / "agent" / "agent.json").is_file()
     help_text = subprocess.run([sys.executable, "-m", "survive.cli", "--help"], capture_output=True, text=True)
     assert "train" in help_text.stdout and "eval" in help_text.stdout
+
+
+def test_help_does_not_import_torch():
+    # survive --help took 3 s when the package imported PyTorch eagerly
+    code = "import sys; from survive.cli import build_parser; build_parser(); print('torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.strip() == "False", result.stderr
