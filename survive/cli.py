@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         nargs="+",
         default=[0.0, 1.0, 2.0, 3.0, 4.0],
-        help="values each other dimension takes, one surface panel each",
+        help="values each other dimension takes, one surface panel each, in observation units (radians for "
+        "angles: the panel titles show both, the axes degrees)",
     )
     dangermap.add_argument(
         "--vary",
@@ -183,7 +184,13 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument(
         "--out", type=Path, default=None, help="image to write, .png/.svg/.pdf (default: RUN/training_curves.png)"
     )
-    plot.add_argument("--window", type=int, default=20, help="episodes in the moving average of noisy curves")
+    plot.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        help="episodes in the centred moving average of noisy curves (default: a fifth of the run's episodes, "
+        "at most 20)",
+    )
     plot.set_defaults(run=_plot)
 
     from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5

@@ -131,8 +131,10 @@ def test_danger_surfaces_one_panel_per_value_of_each_other_dimension(agent, tmp_
     (path,) = save_figure(fig, tmp_path, "danger_surfaces")
     assert_non_blank_png(path)
 
-    _, chosen = danger_surfaces(agent, axes=(1, 3), values=[-0.5, 0.5], vary=[2], resolution=6)
+    fig, chosen = danger_surfaces(agent, axes=(1, 3), values=[-0.5, 0.5], vary=[2], resolution=6)
     assert [(g.dims, float(g.base[2])) for g in chosen] == [((1, 3), -0.5), ((1, 3), 0.5)]
+    # --values are radians; the title says what the degree axes would show too
+    assert fig.axes[1].get_title() == "pole angle = 0.5 (obs. units) = 28.6 deg"
 
 
 def test_visited_overlay(agent, tmp_path):
@@ -196,6 +198,15 @@ def test_danger_grid_is_batched_without_changing_values(agent):
     batched = danger_in_batches(agent, whole.states, batch_size=7)
     # batches change only the float rounding of the matrix products
     np.testing.assert_allclose(batched.reshape(30, 30), whole.values, rtol=0, atol=1e-6)
+
+
+def test_the_moving_average_is_centred_and_its_default_follows_the_run_length():
+    from survive.plots.curves import auto_window, moving_average
+
+    steps = np.array([0.0, 0, 0, 10, 10, 10])
+    np.testing.assert_allclose(moving_average(steps, 3), [0, 0, 10 / 3, 20 / 3, 10, 10])  # no lag at the jump
+    np.testing.assert_allclose(moving_average(np.array([1.0, np.nan, 3.0]), 3), [1, 2, 3])
+    assert (auto_window(12), auto_window(100), auto_window(1000), auto_window(3)) == (2, 20, 20, 1)
 
 
 def test_training_curves(agent, tmp_path):

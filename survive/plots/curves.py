@@ -38,12 +38,14 @@ def read_progress(path: str | Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r.get(k) not in ("", None) else np.nan for r in rows]) for k in columns}
 
 
-def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int = 20) -> Any:
+def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int | None = None) -> Any:
     """One panel per logged scalar against environment steps, one line per run.
 
     Args:
         runs: run folders (or progress.csv files); several are overlaid, labelled by folder name.
-        window: episodes in the moving average drawn over each noisy curve (1 draws the raw values only).
+        window: episodes in the centred moving average drawn over each noisy curve (1 draws the raw values
+            only); None: a fifth of the run's episodes, at most 20 (a 12-episode run gets 2, not a
+            20-episode mean that lags the whole run).
 
     Returns:
         the matplotlib figure.
@@ -51,7 +53,7 @@ def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int = 
     from survive.plots.figure import pyplot
 
     plt = pyplot()
-    if window < 1:
+    if window is not None and window < 1:
         raise ValueError(f"window must be >= 1 episode, got {window}")
     paths = [Path(runs)] if isinstance(runs, str | Path) else [Path(r) for r in runs]
     if not paths:
@@ -64,15 +66,16 @@ def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int = 
     for k, (path, log) in enumerate(zip(paths, logs)):
         name, color = _run_name(path), colors[k % len(colors)]
         x = log["timesteps"]
+        width = window if window is not None else auto_window(len(x))
         for ax, (column, _, yscale) in zip(axes.flat, PANELS):
             y = log.get(column)
             if y is None or not np.isfinite(y).any():
                 continue
-            smooth = column in ("length", "danger_loss", "transition_loss") and window > 1
+            smooth = column in ("length", "danger_loss", "transition_loss") and width > 1
             ax.plot(x, y, color=color, alpha=0.3 if smooth else 1.0, linewidth=0.8,
                     label=None if smooth else name)  # fmt: skip
             if smooth:
-                ax.plot(x, _moving_average(y, window), color=color, linewidth=1.8, label=f"{name} ({window}-ep mean)")
+                ax.plot(x, moving_average(y, width), color=color, linewidth=1.8, label=f"{name} ({width}-ep mean)")
             if yscale == "log" and np.nanmin(y) > 0:
                 ax.set_yscale("log")
     for ax, (_, title, _) in zip(axes.flat, PANELS):
@@ -87,15 +90,25 @@ def plot_training_curves(runs: str | Path | Sequence[str | Path], window: int = 
     return fig
 
 
-def _moving_average(y: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over the last ``window`` finite values (shorter at the start), NaN-aware."""
+def auto_window(episodes: int) -> int:
+    """The default moving-average width: a fifth of the episodes, between 1 and 20."""
+    return max(1, min(20, episodes // 5))
+
+
+def moving_average(y: np.ndarray, window: int) -> np.ndarray:
+    """Centred mean of the ``window`` finite values around each point (fewer at the ends), NaN-aware.
+
+    Centred rather than trailing, so a curve that rises is not drawn ``window / 2`` episodes late.
+    """
     finite = np.isfinite(y)
-    sums = np.cumsum(np.where(finite, y, 0.0))
-    counts = np.cumsum(finite)
-    sums[window:] = sums[window:] - sums[:-window]
-    counts[window:] = counts[window:] - counts[:-window]
+    sums = np.concatenate([[0.0], np.cumsum(np.where(finite, y, 0.0))])
+    counts = np.concatenate([[0], np.cumsum(finite)])
+    index = np.arange(len(y))
+    low = np.clip(index - window // 2, 0, len(y))
+    high = np.clip(index + (window - 1) // 2 + 1, 0, len(y))
+    total, count = sums[high] - sums[low], counts[high] - counts[low]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+        return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
 def _run_name(path: Path) -> str:

@@ -157,7 +157,9 @@ def danger_surfaces(
         ax.view_init(elev=28, azim=-60)
         if dim is not None:
             shown = info.dims[dim]
-            ax.set_title(f"{shown.name} = {value * shown.scale:g} {shown.unit}".rstrip(), fontsize=9)
+            # --values are observation units; where the axis shows them scaled (radians as degrees), say both
+            given = f"{value:g}" if shown.scale == 1 else f"{value:g} (obs. units) = {value * shown.scale:.3g}"
+            ax.set_title(f"{shown.name} = {given} {shown.unit}".rstrip(), fontsize=9)
     fig.colorbar(surface, ax=fig.axes, label="danger D", shrink=0.6, ticks=np.linspace(0, 1, 6))
     held = [d for d in range(obs_dim) if d not in axes]
     fig.suptitle(
