@@ -24,7 +24,8 @@ from survive.compare.stats import (
     steps_to_solve,
 )
 from survive.compare.task import RunTask, run_task
-from survive.evaluation import EVAL_SEED_OFFSET
+from survive.config import SurviveConfig
+from survive.evaluation import EVAL_SEED_OFFSET, make_eval_envs
 from tests.helpers import CORRIDOR, TINY, StateReader
 
 
@@ -186,6 +187,30 @@ def test_recorder_notes_episodes_records_due_points_and_stops_at_the_budget():
     assert [p["train_return_mean"] for p in recorder.points] == [2.0, 2.0]
     assert all(p["eval_return_mean"] == 4.0 and p["eval_return_std"] == 0.0 for p in recorder.points)
     assert all("eval_return_mean_stateless" not in p for p in recorder.points)
+
+
+def test_recorder_evaluates_again_only_when_what_predict_reads_has_changed(monkeypatch):
+    from survive import Survive
+    from survive.compare import recorder as recorder_module
+
+    calls = []
+    real = recorder_module.evaluate
+    monkeypatch.setattr(recorder_module, "evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
+    recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [1, 2, 3, 4], n_eval_episodes=2, eval_seed=0)
+    recorder.record(agent, 1)
+    agent.learn(3, reset_num_timesteps=False)  # a few steps, no episode ends: the models are unchanged
+    recorder.record(agent, 2)
+    assert len(calls) == 1 and recorder.points[1]["eval_reused"] and not recorder.points[0]["eval_reused"]
+    assert recorder.points[1]["eval_return_mean"] == recorder.points[0]["eval_return_mean"]
+    agent.learn(60, reset_num_timesteps=False)  # episodes end, the models are trained
+    recorder.record(agent, 3)
+    assert len(calls) == 2 and not recorder.points[2]["eval_reused"]
+    # an agent whose state is unknown (no torch policy) is evaluated at every point
+    other = CurveRecorder(gym.make(CORRIDOR), [1, 2], n_eval_episodes=2, eval_seed=0)
+    other.record(StateReader(), 1)
+    other.record(StateReader(), 2)
+    assert len(calls) == 4
 
 
 def test_recorder_can_also_evaluate_with_the_state_dropped():

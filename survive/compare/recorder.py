@@ -70,6 +70,7 @@ class CurveRecorder:
         self._episodes_seen = 0
         self._start = time.perf_counter()
         self._eval_s = 0.0
+        self._last: tuple[str, dict[str, float]] | None = None  # (fingerprint, evaluation) of the last point
 
     def add_episode(self, timesteps: int, episode_return: float, length: int, terminated: bool) -> None:
         """Note one finished training episode; ``terminated``: it failed (False: cut by a time limit)."""
@@ -105,24 +106,18 @@ class CurveRecorder:
         while self._next < len(self.schedule) and self.schedule[self._next] <= num_timesteps:
             self._next += 1
         start = time.perf_counter()
-        returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed)
-        stateless = None
-        if self.stateless:
-            stateless = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=False)
+        fingerprint = policy_fingerprint(agent)
+        if fingerprint is not None and self._last is not None and self._last[0] == fingerprint:
+            # nothing greedy predict reads has changed since the last point: its evaluation is this one's
+            scores, reused = dict(self._last[1]), True
+        else:
+            scores, reused = self._evaluate(agent), False
+            self._last = None if fingerprint is None else (fingerprint, scores)
         self._eval_s += time.perf_counter() - start
         new = [episode[1] for episode in self.episodes[self._episodes_seen :]]
         self._episodes_seen = len(self.episodes)
         wall_s = time.perf_counter() - self._start
-        point = {
-            "timesteps": int(num_timesteps),
-            "target_timesteps": int(target),
-            "eval_return_mean": float(returns.mean()),
-            "eval_return_std": float(returns.std()),
-        }
-        if stateless is not None:
-            point.update(
-                eval_return_mean_stateless=float(stateless.mean()), eval_return_std_stateless=float(stateless.std())
-            )
+        point = {"timesteps": int(num_timesteps), "target_timesteps": int(target), **scores, "eval_reused": reused}
         point.update(
             train_episodes=len(self.episodes),
             # mean return of the training episodes that ended since the previous point (NaN if none did)
@@ -136,6 +131,43 @@ class CurveRecorder:
         ):
             self._next, self.stopped_early = len(self.schedule), True
         return point
+
+    def _evaluate(self, agent: Any) -> dict[str, float]:
+        returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed)
+        scores = {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std())}
+        if self.stateless:
+            stateless = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=False)
+            scores.update(
+                eval_return_mean_stateless=float(stateless.mean()), eval_return_std_stateless=float(stateless.std())
+            )
+        return scores
+
+
+def policy_fingerprint(agent: Any) -> str | None:
+    """A hash of every tensor greedy ``predict`` reads, or None when that is not known for ``agent``.
+
+    Survive: its transition and danger models (normalizers included; it trains only at episode ends, so
+    many early points see the same models). Stable-Baselines3: its ``policy`` module. Greedy play is a
+    function of these and of the evaluation seeds alone, so equal fingerprints give equal evaluations.
+    """
+    import hashlib
+
+    import torch
+
+    from survive.agent import Survive
+
+    if isinstance(agent, Survive):
+        modules = [agent.transition_model, agent.danger_model]
+    elif isinstance(getattr(agent, "policy", None), torch.nn.Module):
+        modules = [agent.policy]
+    else:
+        return None
+    digest = hashlib.sha1()
+    for module in modules:
+        for name, tensor in module.state_dict().items():
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
 
 
 def recording_callback(base: Any, recorder: CurveRecorder) -> Any:
