@@ -25,7 +25,7 @@ from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
 from survive.models import ConditionedTransitionModel, DangerModel, TransitionModel
 from survive.models.snapshot import Snapshot, snapshot
-from survive.planning import make_planner
+from survive.planning import greedy_continuations, make_planner, sequence_scores
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
 
 DEFAULT_TORCH_THREADS = DEFAULT_THREADS
@@ -408,6 +408,24 @@ class Survive:
         with torch.inference_mode(), limit_blas(self.torch_threads):
             values = self.danger_model(torch.from_numpy(batch)).numpy()
         return values[0] if single else values
+
+    def planned_dangers(self, states: np.ndarray) -> np.ndarray:
+        """What the planner foresees after each candidate first action: (n, *obs_shape) -> (n, n_candidates).
+
+        For each candidate action, the danger of its closed-loop rollout over the plan horizon (that
+        action, then the one-step rule at every predicted state: the planner's greedy continuation),
+        scored as the planner scores (``plan_score``, ``plan_discount``): the worst discounted danger, or
+        the mean. With the one-step planner it is the danger of the predicted next state. The planner
+        also weighs random and warm-started sequences, so its action is usually, not always, the lowest.
+        """
+        batch = self._check(states, "planned_dangers")
+        if self._snapshot is None:
+            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
+        with limit_blas(self.torch_threads):
+            sequences = greedy_continuations(self._snapshot, batch, self.planner.plan_length)
+            c = self.config
+            scores = sequence_scores(self._snapshot, batch, sequences, c.plan_score, c.plan_discount)
+        return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
         """The transition model's prediction for every candidate action (every action of a discrete

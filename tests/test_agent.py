@@ -68,6 +68,19 @@ def test_a_batch_of_box_decisions_equals_the_same_decisions_one_by_one():
     np.testing.assert_array_equal(batch, np.stack([agent.predict(s, deterministic=True)[0] for s in states]))
 
 
+def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(trained_agent, states):
+    planned = trained_agent.planned_dangers(states)
+    assert planned.shape == (32, 2) and ((planned >= 0) & (planned <= 1)).all()
+    one_step = trained_agent.danger(trained_agent.predict_next_states(states).reshape(-1, 4)).reshape(2, 32).T
+    # the worst danger along a rollout includes its first state's, and looks further
+    assert (planned >= one_step - 1e-6).all() and (planned > one_step + 1e-3).any()
+    greedy = Survive.from_spaces(
+        trained_agent.observation_space, trained_agent.action_space, trained_agent.config.replace(planner="greedy")
+    )
+    greedy.load_state_dict(*trained_agent.state_dict())
+    np.testing.assert_allclose(greedy.planned_dangers(states), one_step, rtol=1e-5, atol=1e-6)  # the paper's rule
+
+
 def test_danger_shape_and_range(trained_agent, states):
     danger = trained_agent.danger(states)
     assert danger.shape == (32,) and danger.dtype == np.float32

@@ -35,10 +35,10 @@ def record_video(
 
     ``pass_state`` as in :func:`survive.evaluation.evaluate`: predict's state passed back, or dropped.
 
-    Every frame shows the env's ``rgb_array`` rendering and, for each action, the danger the agent predicts
-    for the state that action leads to (``agent.danger`` of ``agent.predict_next_states``), with the action
-    the agent took highlighted. The planner may look further ahead than one step, so the action taken is not
-    always the one with the lowest one-step danger.
+    Every frame shows the env's ``rgb_array`` rendering and, for each candidate action, the danger the
+    planner foresees after it (``agent.planned_dangers``: the worst danger along the closed-loop rollout of
+    that first action over the plan horizon; one step for the paper's planner), with the action taken
+    highlighted. (A one-step danger contradicted the planner, which decided 30 steps ahead.)
 
     Args:
         agent: a trained Survive.
@@ -70,6 +70,8 @@ def record_video(
     )
     name = agent.env_id or type(env.unwrapped).__name__
 
+    horizon = agent.planner.plan_length
+    caption = "predicted danger D of the next state" if horizon == 1 else f"worst danger D foreseen, {horizon} steps"
     path.parent.mkdir(parents=True, exist_ok=True)
     sink = _GifSink(path, fps) if suffix == ".gif" else _Mp4Sink(path, fps)
     scale = GIF_SCREEN_SCALE if suffix == ".gif" else 1.0
@@ -85,13 +87,13 @@ def record_video(
                 # a Box action is no candidate: its values go in the header and no bar is highlighted
                 continuous = agent.actions.continuous
                 action = action_array if continuous else int(action_array)
-                dangers = agent.danger(agent.predict_next_states(state[None])[:, 0])
+                dangers = agent.planned_dangers(state[None])[0]  # what the planner foresees per first action
                 header = f"{name}   episode {episode + 1}/{episodes}   step {step}   return {returns[episode]:g}"
                 if continuous:
                     header += "   action " + " ".join(f"{v:+.2f}" for v in np.ravel(action_array))
                 details = tuple(_describe(d, v) for d, v in zip(info.dims, state.reshape(-1).tolist()))
                 taken = None if continuous else action - agent.actions.start  # bars are numbered from 0
-                sink.add(compose_frame(_frame(env), header, names, dangers, taken, scale, details))
+                sink.add(compose_frame(_frame(env), header, names, dangers, taken, scale, details, caption))
                 obs, reward, terminated, truncated, step_info = env.step(action)
                 returns[episode] += float(reward)
                 step += 1
@@ -103,7 +105,7 @@ def record_video(
             details = tuple(
                 _describe(d, v) for d, v in zip(info.dims, np.asarray(obs, dtype=np.float32).reshape(-1).tolist())
             )
-            last = compose_frame(_frame(env), header, names, dangers, None, scale, details)
+            last = compose_frame(_frame(env), header, names, dangers, None, scale, details, caption)
             for _ in range(max(1, fps // 2)):  # hold the end of an episode for half a second
                 sink.add(last)
     finally:
@@ -119,11 +121,13 @@ def compose_frame(
     taken: int | None,
     screen_scale: float = 1.0,
     details: tuple[str, ...] = (),
+    caption: str = "predicted danger D of the next state",
 ) -> np.ndarray:
     """One video frame, (height, width, 3) uint8: a header line, the env's screen and a danger bar per action.
 
     screen: (h, w, 3) the env's rendering, shrunk by ``screen_scale``; dangers: (n_actions,); taken: the action
-    highlighted (None for none); details: lines of text under the bars (the state). Width and height are
+    highlighted (None for none); details: lines of text under the bars (the state); caption: what the
+    bars are. Width and height are
     padded to multiples of 16, as video encoders want.
     """
     from PIL import Image, ImageDraw, ImageFont
@@ -140,7 +144,7 @@ def compose_frame(
     font = ImageFont.load_default(size=14)
     draw.text((8, 7), header, fill=INK, font=font)
     left, top = image.width + 12, HEADER_HEIGHT + 6
-    draw.text((left, top), "predicted danger D of the next state", fill=INK, font=font)
+    draw.text((left, top), caption, fill=INK, font=font)
     draw.text((left, top + 18), "orange: the action taken", fill=TAKEN if taken is not None else OTHER, font=font)
     label_width = max(int(draw.textlength(name, font=font)) for name in action_names) + 8
     bar_left = left + label_width
