@@ -385,7 +385,8 @@ def _eval(args: argparse.Namespace) -> int:
         envs = make_eval_envs(agent.env_id, args.episodes) if agent.env_id else agent.env
         returns = evaluate(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
-    print(f"{agent.env_id}: greedy episodes ({args.episodes}, {pattern}, env seed {seed}): {_returns_line(returns)}")
+    seeds = f"env seeds {seed}-{seed + args.episodes - 1}" if args.episodes > 1 else f"env seed {seed}"
+    print(f"{agent.env_id}: greedy episodes ({args.episodes}, {pattern}, {seeds}): {_returns_line(returns)}")
     if args.video is not None:
         print(f"wrote the episodes to {args.video}")
     return 0

@@ -29,7 +29,7 @@ def test_train_then_eval(tmp_path, capsys):
     for target in (out, out / "agent"):
         assert main(["eval", str(target), "--episodes", "2"]) == 0
         printed = capsys.readouterr().out
-        assert "greedy episodes (2, state passed back, env seed 10001)" in printed
+        assert "greedy episodes (2, state passed back, env seeds 10001-10002)" in printed
         # the same return as train's own evaluation: same agent, same env seed
         assert f"return {summary['eval_return_mean']:.1f}" in printed
     assert main(["eval", str(out), "--episodes", "2", "--no-pass-state"]) == 0
