@@ -54,17 +54,17 @@ def train(seed: int, steps: int):
 
 
 def measure(agent, changes: dict, seed: int, episodes: int) -> dict:
-    import gymnasium as gym
     import numpy as np
 
-    from survive.evaluation import EVAL_SEED_OFFSET, evaluate
+    from survive.evaluation import EVAL_SEED_OFFSET, evaluate, make_eval_envs
     from survive.planning import make_planner
 
     agent.config = agent.config.replace(**changes)
     agent.planner = make_planner(agent.config)
     result: dict = {}
     for name, pass_state in (("state", True), ("stateless", False)):
-        returns = evaluate(agent, gym.make("CartPole-v1"), episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
+        envs = make_eval_envs("CartPole-v1", episodes)  # all episodes at once: one predict call per step
+        returns = evaluate(agent, envs, episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
         result[f"return_mean_{name}"] = float(returns.mean())
         result[f"solved_episodes_{name}"] = int((returns >= 500).sum())
     latencies = []

@@ -56,7 +56,8 @@ def run(variant: str, spec: dict[str, Any], env_id: str, seed: int, steps: int, 
     start = time.perf_counter()
     agent.learn(steps)
     train_s = time.perf_counter() - start
-    returns = evaluate(agent, make(), episodes, seed=seed + EVAL_SEED_OFFSET, pass_state=False)
+    envs = [make() for _ in range(episodes)]  # all episodes at once: one predict call per step
+    returns = evaluate(agent, envs, episodes, seed=seed + EVAL_SEED_OFFSET, pass_state=False)
     return {
         "variant": variant,
         "seed": seed,
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     jobs = [
         (name, spec, args.env, seed, args.steps, args.episodes) for name, spec in variants.items() for seed in seeds
     ]
-    with ProcessPoolExecutor(args.workers, initializer=_one_thread) as pool:
+    with ProcessPoolExecutor(args.workers) as pool:  # Survive picks its own thread count (survive.threads)
         rows = list(pool.map(run, *zip(*jobs)))
     summary: dict[str, Any] = {
         "protocol": {
@@ -130,12 +131,6 @@ def _variant(text: str) -> tuple[str, dict[str, Any]]:
     name, _, fields = text.partition("=")
     config = json.loads(fields or "{}")
     return name, {"config": {k: v for k, v in config.items() if k != "bins"}, "bins": config.get("bins")}
-
-
-def _one_thread() -> None:
-    import torch
-
-    torch.set_num_threads(1)
 
 
 if __name__ == "__main__":
