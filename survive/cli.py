@@ -71,6 +71,13 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
     train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
     train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
+    train.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="threads PyTorch and NumPy's BLAS may use while the agent works (the networks are tiny: more "
+        "threads made training 8x slower on a busy 2-core machine); 0 leaves the libraries' own settings",
+    )
     config_group = train.add_argument_group("agent config (SurviveConfig; unset options keep the preset's value)")
     _add_config_options(config_group)
     train.set_defaults(run=_train)
@@ -241,9 +248,12 @@ def _train(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.threads < 0:
+        raise ValueError(f"--threads must be >= 1, or 0 for the libraries' own settings, got {args.threads}")
     # everything is checked and the agent built before the run folder is touched: a bad option leaves it as it was
     agent, out = _resumed_agent(args) if args.resume else _new_agent(args)
     env_id = agent.env_id or args.env
+    agent.torch_threads = args.threads or None
     start, status, error = time.perf_counter(), "finished", None
     try:
         agent.learn(args.steps, progress_bar=args.progress, reset_num_timesteps=not args.resume)

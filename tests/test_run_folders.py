@@ -195,3 +195,23 @@ def test_sigterm_to_compare_stops_its_workers_and_keeps_finished_runs(tmp_path):
         time.sleep(0.2)
     assert not any(_alive(pid) for pid in workers), "workers left running after SIGTERM"
     assert (out / "compare.json").is_file()  # the folder can be resumed
+
+
+def test_train_runs_on_the_threads_it_is_given(tmp_path, monkeypatch):
+    import torch
+
+    seen = []
+    original = Survive.learn
+
+    def spy(self, *args, **kwargs):
+        seen.append(self.torch_threads)
+        kwargs["callback"] = lambda step_locals, _: seen.append(torch.get_num_threads()) and None
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(Survive, "learn", spy)
+    assert main([*TRAIN, "--out", str(tmp_path / "a"), "--steps", "5", "--threads", "2"]) == 0
+    assert seen[0] == 2 and set(seen[1:]) == {2}
+    seen.clear()
+    assert main([*TRAIN, "--out", str(tmp_path / "b"), "--steps", "5", "--threads", "0"]) == 0
+    assert seen[0] is None
+    assert main([*TRAIN, "--out", str(tmp_path / "c"), "--threads", "-1"]) == 2
