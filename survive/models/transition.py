@@ -19,11 +19,27 @@ from survive.models.normalizer import Normalizer
 from survive.models.stacked import StackedMLP
 
 
-class TransitionModel(nn.Module):
-    """One MLP per discrete action, stacked; each predicts the normalized change of state.
+class _DeltaModel(nn.Module):
+    """What both kinds share: following mbrl-lib, the networks see normalized states and predict
+    normalized deltas (s_t+1 - s_t), which keeps targets of every dimension on one scale."""
 
-    Following mbrl-lib, the networks see normalized states and predict normalized deltas
-    (s_t+1 - s_t), which keeps targets of every dimension on one scale.
+    def __init__(self, obs_dim: int) -> None:
+        super().__init__()
+        self.state_normalizer = Normalizer(obs_dim)
+        self.delta_normalizer = Normalizer(obs_dim)
+
+    def fit_normalizers(self, states: torch.Tensor, next_states: torch.Tensor) -> None:
+        """Set input and target statistics from transitions: both (n, obs_dim)."""
+        self.state_normalizer.fit(states)
+        self.delta_normalizer.fit(next_states - states)
+
+    def _squared_error(self, predicted: torch.Tensor, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        """Mean squared error of predicted normalized deltas against the transitions' own."""
+        return torch.mean((predicted - self.delta_normalizer.normalize(next_states - states)) ** 2)
+
+
+class TransitionModel(_DeltaModel):
+    """One MLP per discrete action, stacked; each predicts the normalized change of state.
 
     Args:
         obs_dim: state dimension.
@@ -33,16 +49,9 @@ class TransitionModel(nn.Module):
     """
 
     def __init__(self, obs_dim: int, n_actions: int, hidden: tuple[int, ...], generator: torch.Generator) -> None:
-        super().__init__()
+        super().__init__(obs_dim)
         self.n_candidates = n_actions
-        self.state_normalizer = Normalizer(obs_dim)
-        self.delta_normalizer = Normalizer(obs_dim)
         self.networks = StackedMLP(n_actions, obs_dim, obs_dim, hidden, generator)
-
-    def fit_normalizers(self, states: torch.Tensor, next_states: torch.Tensor) -> None:
-        """Set input and target statistics from transitions: both (n, obs_dim)."""
-        self.state_normalizer.fit(states)
-        self.delta_normalizer.fit(next_states - states)
 
     def _normalized_deltas(self, states: torch.Tensor) -> torch.Tensor:
         x = self.state_normalizer.normalize(states)
@@ -59,11 +68,10 @@ class TransitionModel(nn.Module):
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error of each taken action's network on normalized deltas."""
         predicted = self._normalized_deltas(states)[actions, torch.arange(len(states))]
-        target = self.delta_normalizer.normalize(next_states - states)
-        return torch.mean((predicted - target) ** 2)
+        return self._squared_error(predicted, states, next_states)
 
 
-class ConditionedTransitionModel(nn.Module):
+class ConditionedTransitionModel(_DeltaModel):
     """f(s, a): one MLP on [normalized s, encoded a] that predicts the normalized change of state.
 
     Actions arrive in the agent's internal form (:mod:`survive.actions`): a discrete action is one-hot
@@ -79,21 +87,14 @@ class ConditionedTransitionModel(nn.Module):
     candidates: torch.Tensor
 
     def __init__(self, obs_dim: int, actions: Actions, hidden: tuple[int, ...], generator: torch.Generator) -> None:
-        super().__init__()
+        super().__init__(obs_dim)
         self.actions = actions
         self.n_candidates = actions.n_candidates
-        self.state_normalizer = Normalizer(obs_dim)
-        self.delta_normalizer = Normalizer(obs_dim)
         self.network = StackedMLP(1, obs_dim + actions.input_dim, obs_dim, hidden, generator)
         # a constant of the action space, not learned: left out of the state dict
         self.register_buffer(
             "candidates", torch.from_numpy(np.ascontiguousarray(actions.candidate_inputs())), persistent=False
         )
-
-    def fit_normalizers(self, states: torch.Tensor, next_states: torch.Tensor) -> None:
-        """Set input and target statistics from transitions: both (n, obs_dim)."""
-        self.state_normalizer.fit(states)
-        self.delta_normalizer.fit(next_states - states)
 
     def _normalized_deltas(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
         x = torch.cat([self.state_normalizer.normalize(states), inputs], dim=1)
@@ -115,5 +116,4 @@ class ConditionedTransitionModel(nn.Module):
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error on normalized deltas."""
         predicted = self._normalized_deltas(states, self.actions.encode(actions))
-        target = self.delta_normalizer.normalize(next_states - states)
-        return torch.mean((predicted - target) ** 2)
+        return self._squared_error(predicted, states, next_states)
