@@ -19,13 +19,13 @@ from survive.batch_random import Random, RowGenerators
 from survive.buffers import DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback
 from survive.config import SurviveConfig
-from survive.envs import check_spaces, flatten_observations, make_env
+from survive.envs import ObservationError, check_spaces, flatten_observations, make_env
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
 from survive.models import ConditionedTransitionModel, DangerModel, TransitionModel
 from survive.models.snapshot import Snapshot, snapshot
-from survive.planning import greedy_continuations, make_planner, sequence_scores
+from survive.planning import greedy_continuations, make_planner, one_step, sequence_scores
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
 
 DEFAULT_TORCH_THREADS = DEFAULT_THREADS
@@ -165,15 +165,24 @@ class Survive:
             self.num_timesteps = 0 if reset_num_timesteps else self.num_timesteps
             self._start_episode()
         callback.on_training_start({"total_timesteps": int(total_timesteps)})
+        try:
+            self._steps(env, int(total_timesteps), callback)
+        finally:  # also when a step raises: the progress bar closes and the log is written out
+            callback.on_training_end()
+            self.logger.flush()
+        return self
+
+    def _steps(self, env: gym.Env, total_timesteps: int, callback: BaseCallback) -> None:
+        """The loop of Algorithm 1, ``total_timesteps`` times (or until a callback says stop)."""
         with limit_threads(self.torch_threads):
-            for _ in range(int(total_timesteps)):
+            for _ in range(total_timesteps):
                 state = self._current_state()
                 # the least dangerous predicted future, epsilon-greedy; training keeps its plan (warm start)
                 action, self._plan = self._decide(state[None], self._plan, self.rng, deterministic=False)
                 obs, reward, terminated, truncated, info = env.step(self.actions.to_env(action[0]))
                 try:
                     next_state = self._check(obs, f"env.step (training step {self.num_timesteps + 1})")[0]
-                except ValueError:
+                except ObservationError:
                     self._obs = None  # the env has moved past the last good state: continuing starts a new episode
                     raise
                 self.replay.add(state, action[0], next_state)
@@ -188,9 +197,6 @@ class Survive:
                 taken = self.actions.to_user(action)  # as the env took it
                 if not callback.on_step(_step_locals(next_state, taken, reward, terminated, truncated, info)):
                     break
-        callback.on_training_end()
-        self.logger.flush()
-        return self
 
     def _check_learn(self, total_timesteps: int, callback: Any, progress_bar: bool) -> tuple[gym.Env, BaseCallback]:
         if self.env is None:
@@ -308,7 +314,8 @@ class Survive:
 
         ``deterministic=True`` takes the planner's action, and the same observation and state give the
         same action on every call (the planner's samples come from a generator seeded by the agent's
-        seed and the row's own inputs, so a batch gets the actions its rows would get one by one);
+        seed and the row's own inputs, so a batch gets the actions its rows would get one by one, up to
+        float rounding at near-ties);
         otherwise a random action replaces it with probability ``epsilon``, drawn from a generator of
         predict's own (training never sees it).
 
@@ -410,7 +417,8 @@ class Survive:
         return values[0] if single else values
 
     def planned_dangers(self, states: np.ndarray) -> np.ndarray:
-        """What the planner foresees after each candidate first action: (n, *obs_shape) -> (n, n_candidates).
+        """What the planner foresees after each candidate first action: (n, *obs_shape) or one observation
+        -> (n, n_candidates) (one row for one observation).
 
         For each candidate action, the danger of its closed-loop rollout over the plan horizon (that
         action, then the one-step rule at every predicted state: the planner's greedy continuation),
@@ -421,9 +429,11 @@ class Survive:
         batch = self._check(states, "planned_dangers")
         if self._snapshot is None:
             self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
+        c = self.config
         with limit_blas(self.torch_threads):
+            if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
+                return (1.0 / (1.0 + np.exp(-one_step(self._snapshot, batch)[1].T))).astype(np.float32)
             sequences = greedy_continuations(self._snapshot, batch, self.planner.plan_length)
-            c = self.config
             scores = sequence_scores(self._snapshot, batch, sequences, c.plan_score, c.plan_discount)
         return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
 

@@ -4,7 +4,8 @@ A greedy decision draws its samples from a generator seeded by the agent's seed 
 (its observation and plan). :class:`RowGenerators` keeps one such generator per row and answers the
 planners' batch-shaped draws ``(batch, ...)`` by stacking each row's draw of ``(...)``: a row gets the
 numbers it would get alone, whatever else is in the batch. That is what lets an evaluation step twenty
-episodes through one ``predict`` call and score exactly the actions a user's one-at-a-time loop takes.
+episodes through one ``predict`` call and score the actions a user's one-at-a-time loop takes (up to
+float rounding of batched products, which could only flip a near-tie).
 """
 
 from __future__ import annotations

@@ -155,6 +155,8 @@ class EvalCallback(BaseCallback):
             raise ValueError(f"eval_freq and n_eval_episodes must be >= 1, got {eval_freq}, {n_eval_episodes}")
         if isinstance(eval_env, str):
             eval_env = make_eval_envs(eval_env, n_eval_episodes)
+        elif not isinstance(eval_env, gym.Env) and len(eval_env) != n_eval_episodes:
+            raise ValueError(f"EvalCallback: {len(eval_env)} envs for {n_eval_episodes} episodes; give one per episode")
         self.eval_env, self.eval_freq, self.n_eval_episodes = eval_env, eval_freq, n_eval_episodes
         self.seed, self.stop_at_return = seed, stop_at_return
         self.evaluations: list[tuple[int, float, float]] = []

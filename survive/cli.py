@@ -242,6 +242,7 @@ EXIT_TRAINING_ERROR, EXIT_INTERRUPTED = 1, 130
 
 
 def _train(args: argparse.Namespace) -> int:
+    from survive.envs import ObservationError
     from survive.evaluation import evaluate, make_eval_envs
 
     if args.steps < 1 or args.eval_episodes < 1:
@@ -260,7 +261,7 @@ def _train(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         status = "interrupted"
         print(f"interrupted at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
-    except ValueError as failure:  # e.g. the env returned NaN: keep everything learned up to that step
+    except ObservationError as failure:  # the env returned NaN: keep everything learned up to that step
         status, error = "error", str(failure)
     train_s = time.perf_counter() - start
     agent.save(out / "agent")

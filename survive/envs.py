@@ -11,6 +11,10 @@ import gymnasium as gym
 import numpy as np
 
 
+class ObservationError(ValueError):
+    """An observation Survive cannot take: a wrong shape or dtype, or a NaN or infinity."""
+
+
 def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
     """An env instance from an id (``"CartPole-v1"``) or the env itself, checked by :func:`check_spaces`."""
     if isinstance(env, str):
@@ -43,22 +47,22 @@ def flatten_observations(observations: np.ndarray, obs_shape: tuple[int, ...], w
     whether one observation (of shape ``obs_shape``, or flattened to (obs_dim,)) rather than a batch
     (n, *obs_shape) or (n, obs_dim) was given.
 
-    Any numeric or bool dtype is cast; a wrong shape or a NaN/inf raises a ValueError.
+    Any numeric or bool dtype is cast; a wrong shape or a NaN/inf raises an :class:`ObservationError`.
     """
     array = np.asarray(observations)
     shape, flat = tuple(obs_shape), (int(np.prod(obs_shape)),)
     single = array.shape in (shape, flat)  # flattened states are accepted too (the plots make them)
     if not single and array.shape[1:] not in (shape, flat):
-        raise ValueError(
+        raise ObservationError(
             f"{where}: expected an observation of shape {shape} or a batch (n, {', '.join(map(str, shape))}), "
             f"got shape {array.shape}"
         )
     if not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_):
-        raise ValueError(f"{where}: expected numbers or bools, got an array of dtype {array.dtype}")
+        raise ObservationError(f"{where}: expected numbers or bools, got an array of dtype {array.dtype}")
     batch = np.array(array, dtype=np.float32).reshape(1 if single else len(array), -1)
     if not np.isfinite(batch).all():
         bad = np.argwhere(~np.isfinite(batch))[0]
-        raise ValueError(
+        raise ObservationError(
             f"{where}: observation contains {batch[tuple(bad)]} at (flattened) index {tuple(int(i) for i in bad)}; "
             "Survive only learns from finite observations"
         )

@@ -2,8 +2,9 @@
 
 Episode i starts from ``reset(seed=seed + i)``, whether the episodes are played one after another in
 one env or all at once, one env each, through one ``predict`` call per step for the whole batch. For
-Survive the two give the same returns (a batch decides as one-by-one calls; see ``Survive.predict``);
-the batch is many times faster, since the planner's cost is per call more than per row.
+Survive the two give the same returns (a batch draws as one-by-one calls do, see ``Survive.predict``;
+BLAS may round a batch's products differently in the last bit, which could only flip a near-tie: it has
+not in any check here), and the batch is faster, since much of a decision's cost is per call.
 """
 
 from __future__ import annotations
@@ -56,10 +57,11 @@ def evaluate(
 
 
 def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
-    """n_episodes fresh copies of ``env_id`` (with ``survive.envs.make_env``), for a batched evaluation."""
-    from survive.envs import make_env
-
-    return [make_env(env_id) for _ in range(n_episodes)]
+    """n_episodes fresh copies of ``env_id``, for a batched evaluation (any algorithm's: no space checks)."""
+    try:
+        return [gym.make(env_id) for _ in range(n_episodes)]
+    except gym.error.Error as error:
+        raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 
 def _evaluate_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool) -> float:

@@ -79,6 +79,9 @@ def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(t
     )
     greedy.load_state_dict(*trained_agent.state_dict())
     np.testing.assert_allclose(greedy.planned_dangers(states), one_step, rtol=1e-5, atol=1e-6)  # the paper's rule
+    # the one-step rule needs no rollout, so linear transition models (no hidden layer) work too
+    linear = Survive("CartPole-v1", config=SurviveConfig(**TINY, planner="greedy", transition_hidden=()), seed=0)
+    assert linear.learn(40).planned_dangers(states).shape == (32, 2)
 
 
 def test_danger_shape_and_range(trained_agent, states):

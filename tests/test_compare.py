@@ -12,7 +12,7 @@ from survive.compare import algos as algos_module
 from survive.compare.algos import ALGOS, AlgoSpec, parse_algos
 from survive.compare.plan import parse_seeds, plan_tasks
 from survive.compare.recorder import CurveRecorder
-from survive.compare.results import ResultsDir
+from survive.compare.results import EVAL_PROTOCOL, ResultsDir
 from survive.compare.schedule import eval_schedule
 from survive.compare.stats import (
     UNSOLVED,
@@ -21,6 +21,7 @@ from survive.compare.stats import (
     interval_estimates,
     paired_difference,
     probability_fewer,
+    stable_steps_to_solve,
     steps_to_solve,
 )
 from survive.compare.task import RunTask, run_task
@@ -142,6 +143,31 @@ def test_steps_to_solve_reads_the_key_it_is_given():
     assert steps_to_solve(points, 475, key="eval_return_mean_stateless") == 300
     assert steps_to_solve(points, 495, key="eval_return_mean_stateless") == UNSOLVED
     assert steps_to_solve(points, 0, key="train_return_mean") == UNSOLVED
+
+
+def test_stable_solve_needs_a_second_new_evaluation_at_the_threshold():
+    def point(t, value, reused=False):
+        return {"timesteps": t, "eval_return_mean": value, "eval_reused": reused}
+
+    # 480 at 100 is not confirmed (300 next); 490 at 300 is "confirmed" at 400 only by a reused evaluation
+    points = [point(100, 480), point(200, 300), point(300, 490), point(400, 490, True), point(500, 100)]
+    assert stable_steps_to_solve(points, 475) == UNSOLVED and steps_to_solve(points, 475) == 100
+    points.append(point(600, 500))
+    points.append(point(700, 499))
+    assert stable_steps_to_solve(points, 475) == 600
+    assert stable_steps_to_solve(points[:-1], 475) == UNSOLVED  # a last reaching point has nothing after it
+
+
+def test_the_fingerprint_follows_an_sb3_policy_update():
+    from stable_baselines3 import PPO
+
+    from survive.compare.recorder import policy_fingerprint
+
+    model = PPO("MlpPolicy", "CartPole-v1", n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    before = policy_fingerprint(model)
+    assert before == policy_fingerprint(model)  # reading it changes nothing
+    model.learn(64)
+    assert policy_fingerprint(model) != before and policy_fingerprint(object()) is None
 
 
 def test_failures_before_count_terminated_episodes_up_to_a_step():
@@ -336,6 +362,9 @@ def test_a_folder_from_before_eval_stateless_resumes_without_it(tmp_path):
     assert results.manifest()["seeds"] == [0, 1]
     with pytest.raises(ValueError, match="eval_stateless: False there, True asked"):
         results.open({**settings, "eval_stateless": True})
+    # but runs evaluated under today's seeding (episode i from seed + i) are never mixed into it
+    with pytest.raises(ValueError, match="evaluation protocol before this version"):
+        results.open({**settings, "eval_stateless": False, "eval_protocol": EVAL_PROTOCOL})
 
 
 def test_the_committed_comparison_is_still_readable(tmp_path):

@@ -68,3 +68,7 @@ def test_batched_evaluation_passes_the_state_back_only_to_running_episodes():
 def test_a_batched_evaluation_needs_one_env_per_episode():
     with pytest.raises(ValueError, match="one episode per env: got 2 envs for 3"):
         evaluate(StateReader(), make_eval_envs(CORRIDOR, 2), 3)
+    from survive import EvalCallback
+
+    with pytest.raises(ValueError, match="2 envs for 3 episodes"):  # when the callback is made, not mid-training
+        EvalCallback(make_eval_envs(CORRIDOR, 2), n_eval_episodes=3)

@@ -204,7 +204,9 @@ def _check_before_running(args: argparse.Namespace) -> None:
         raise ValueError(f"--budget must be >= 1, got {args.budget}")
     if args.report and args.reps < 1:
         raise ValueError(f"--reps must be >= 1, got {args.reps}")
-    if args.report or args.stop_when_solved:
+    if args.stop_when_solved:
+        _threshold(args.env)
+    if args.report:
         try:
             threshold_for(args.env, args.threshold)
         except ValueError as error:

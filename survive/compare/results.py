@@ -37,9 +37,21 @@ CSV_FIELDS = (
     "eval_return_mean_stateless",  # empty unless the comparison asked for --eval-stateless
     "eval_return_std_stateless",
 )
-SHARED_SETTINGS = ("env", "budget", "eval_every", "eval_episodes", "eval_stateless", "stop_at_return", "survive_config")
+EVAL_PROTOCOL = 2
+"""How evaluations are seeded: 2, episode i from ``reset(seed=seed + i)``; 1 (folders before it), only the
+first reset seeded. Runs of the two cannot be mixed in one folder."""
+SHARED_SETTINGS = (
+    "env",
+    "budget",
+    "eval_every",
+    "eval_episodes",
+    "eval_stateless",
+    "stop_at_return",
+    "survive_config",
+    "eval_protocol",
+)
 """Settings that must agree between a results folder and a command that adds to it."""
-SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": None}
+SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": None, "eval_protocol": 1}
 """The value of a setting newer than a folder, so that folders written before it can still be resumed."""
 
 
@@ -76,6 +88,12 @@ class ResultsDir:
                 for key in SHARED_SETTINGS
                 if there[key] != asked[key]
             ]
+            if there["eval_protocol"] != asked["eval_protocol"]:
+                raise ValueError(
+                    f"{self.path} holds a comparison made with the evaluation protocol before this version "
+                    "(only the first reset seeded; evaluations every 250 steps up to 5,000, then every 2,500): "
+                    "its runs cannot be continued with today's; use another --out"
+                )
             if conflicts:
                 raise ValueError(
                     f"{self.path} holds a comparison with other settings ({'; '.join(conflicts)}); "

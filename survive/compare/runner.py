@@ -14,7 +14,7 @@ from typing import Any
 
 from survive.compare.algos import AlgoSpec
 from survive.compare.plan import plan_tasks
-from survive.compare.results import ResultsDir
+from survive.compare.results import EVAL_PROTOCOL, ResultsDir
 from survive.compare.schedule import AUTO
 from survive.compare.task import RunTask, failed_result, run_task
 from survive.evaluation import EVAL_SEED_OFFSET
@@ -74,6 +74,7 @@ def run_comparison(
             "eval_stateless": eval_stateless,
             "stop_at_return": stop_at_return,
             "eval_seed_offset": EVAL_SEED_OFFSET,
+            "eval_protocol": EVAL_PROTOCOL,
             "survive_config": survive_config,
             "algos": [spec.name for spec in algos],
             "seeds": seeds,

@@ -40,16 +40,17 @@ def steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, key: str 
 
 
 def stable_steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, key: str = "eval_return_mean") -> float:
-    """The step of the first point that reaches ``threshold`` *and whose next point does too*, else inf.
+    """The step of the first point that reaches ``threshold`` *and whose next new evaluation does too*.
 
-    Touching the threshold once rewards an unstable learner; this asks for two evaluations in a row.
-    A last point that reaches it has no next one to confirm it and does not count.
+    Touching the threshold once rewards an unstable learner; this asks for two evaluations in a row of
+    policies that differ: points that reused the last evaluation (``eval_reused``: nothing predict reads
+    had changed) confirm nothing and are skipped. A reaching point with no new evaluation after it does
+    not count. Returns inf when no point qualifies.
     """
-    values = [point.get(key) for point in points]
-    for i in range(len(points) - 1):
-        now, after = values[i], values[i + 1]
-        if now is not None and after is not None and now >= threshold and after >= threshold:
-            return float(points[i]["timesteps"])
+    fresh = [point for point in points if not point.get("eval_reused")]
+    for now, after in zip(fresh, fresh[1:]):
+        if all(p.get(key) is not None and p[key] >= threshold for p in (now, after)):
+            return float(now["timesteps"])
     return UNSOLVED
 
 

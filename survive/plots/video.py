@@ -71,7 +71,13 @@ def record_video(
     name = agent.env_id or type(env.unwrapped).__name__
 
     horizon = agent.planner.plan_length
-    caption = "predicted danger D of the next state" if horizon == 1 else f"worst danger D foreseen, {horizon} steps"
+    scored = "worst" if agent.config.plan_score == "max" else "mean"
+    discounted = " (discounted)" if agent.config.plan_discount < 1 else ""
+    caption = (
+        "predicted danger D of the next state"
+        if horizon == 1
+        else f"{scored} danger D foreseen{discounted}, {horizon} steps"
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     sink = _GifSink(path, fps) if suffix == ".gif" else _Mp4Sink(path, fps)
     scale = GIF_SCREEN_SCALE if suffix == ".gif" else 1.0
