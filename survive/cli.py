@@ -53,7 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: CartPole-v1; with --resume, the saved agent's)",
     )
     train.add_argument("--steps", type=int, default=5_000, help="environment steps of training")
-    train.add_argument("--seed", type=int, default=0, help="seed of the models, exploration and the env")
+    train.add_argument(
+        "--seed", type=int, default=None, help="seed of the models, exploration and the env (default: 0)"
+    )
     train.add_argument(
         "--out", type=Path, default=None, help="run folder to write (default: runs/ENV, e.g. runs/CartPole-v1)"
     )
@@ -247,6 +249,9 @@ def _train(args: argparse.Namespace) -> int:
 
     if args.steps < 1 or args.eval_episodes < 1:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
+    if args.resume and args.seed is not None:
+        raise ValueError("--resume continues the saved agent with its own seed; drop --seed")
+    args.seed = 0 if args.seed is None else args.seed
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.threads < 0:

@@ -72,6 +72,8 @@ def test_resume_refuses_what_it_cannot_honour(tmp_path, capsys):
     assert main([*TRAIN, "--out", str(out)]) == 0
     assert main(["train", "--steps", "10", "--out", str(out), "--resume", "--gamma", "0.5"]) == 2
     assert "drop --gamma" in capsys.readouterr().err
+    assert main(["train", "--steps", "10", "--out", str(out), "--resume", "--seed", "4"]) == 2
+    assert "drop --seed" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # argparse: the two exclude each other
         main(["train", "--out", str(out), "--resume", "--overwrite"])
 
