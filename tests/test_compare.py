@@ -490,3 +490,41 @@ def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive,
     manifest = json.loads((out / "compare.json").read_text())
     assert manifest["stop_at_return"] == 0.0 and "--stop-when-solved" in manifest["commands"][-1]
     assert "Every run stopped at its first evaluation reaching 0" in (out / "report.md").read_text()
+
+
+def _made_up_run(algo, seed, returns, failure_steps, budget=750):
+    points = [
+        {"timesteps": t, "target_timesteps": t, "eval_return_mean": r, "eval_return_std": 0.0, "train_s": t / 100,
+         "wall_s": t / 50}
+        for t, r in zip((250, 500, 750), returns)
+    ]  # fmt: skip
+    episodes = [[t, 10.0, 10, True] for t in failure_steps] + [[budget, 500.0, 500, False]]
+    return {"name": f"{algo}__seed{seed}", "algo": algo, "seed": seed, "status": "ok", "error": None,
+            "budget": budget, "num_timesteps": budget, "points": points, "train_episodes": episodes,
+            "wall_s": 10.0, "versions": {"survive": "test"}}  # fmt: skip
+
+
+def test_the_report_counts_failures_and_solves_of_a_folder_whose_answers_are_known(tmp_path):
+    from survive.compare.report import make_report
+
+    results = ResultsDir(tmp_path)
+    results.open({"env": "CartPole-v1", "budget": 750, "eval_every": "250", "eval_episodes": 20,
+                  "survive_config": {}, "algos": ["survive", "ppo"], "commands": ["made up"]})  # fmt: skip
+    for run in (
+        _made_up_run("survive", 0, (100, 480, 490), (20, 100, 300, 600)),  # solves at 500 after 3 failures; 4 in all
+        _made_up_run("survive", 1, (480, 100, 490), (50,)),  # solves at 250 after 1; never twice in a row
+        _made_up_run("survive", 2, (100, 100, 100), (10, 20)),  # never solves: 2 failures, a lower bound
+        *(_made_up_run("ppo", seed, (100, 100, 480), range(5, 505, 5)) for seed in range(3)),  # 100 failures each
+    ):
+        results.save(run)
+    report = make_report(tmp_path, reps=200)
+    text = report.read_text()
+    assert "| survive | 3 | 2/3 | ≥ 2.0 [" in text  # failures before solving [3, 1, ≥2]: median ≥ 2
+    assert "| ppo | 3 | 3/3 | 100.0 [100.0, 100.0] | 100.0 [100.0, 100.0] | 100.0 [100.0, 100.0] |" in text
+    assert "| survive | ≥ 500 [" in text and "| 1/3, ≥ 750 |" in text  # stable: only seed 0, at 500
+    assert "| ppo | 750 [750, 750] |" in text and "| 0/3, ≥ 750 |" in text  # solved at the last point only
+    # failures before solving: survive beats ppo on its two solved seeds, loses on the unsolved one: 6/9
+    assert "| ppo | 0.67 [" in text
+    first = text
+    make_report(tmp_path, reps=200)
+    assert report.read_text() == first  # the same folder, the same report, byte for byte
