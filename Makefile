@@ -6,7 +6,7 @@ VENV ?= .venv
 TORCH ?= torch==2.13.0
 BIN := $(VENV)/bin
 
-.PHONY: demo test install
+.PHONY: demo test install mutate
 
 install: $(VENV)/.installed
 
@@ -26,3 +26,10 @@ test: install
 	$(BIN)/ruff format --check survive tests benchmarks
 	$(BIN)/mypy survive
 	$(BIN)/python -m pytest -q -n 2
+
+# Mutation testing of the core modules (not in CI: minutes to an hour per module here; resumable).
+# make mutate MODULES=labels,compare.stats
+MODULES ?= labels,buffers,evaluation,planning,callbacks,serialization,agent,compare.stats,compare.report,compare.results,compare.plan
+mutate: install
+	$(BIN)/python -m pip install --quiet -e ".[mutation]"
+	$(BIN)/python benchmarks/mutation.py --modules $(MODULES)

@@ -25,9 +25,11 @@ def test_episode_shorter_than_horizon_is_all_head():
     assert not known_trunc.any()
 
 
-def test_empty_episode_is_rejected():
+def test_empty_episode_is_rejected_and_a_one_state_episode_is_its_own_failure():
     with pytest.raises(ValueError, match="at least one state"):
         danger_labels(0, True, 3, 0.9)
+    labels, known = danger_labels(1, True, 3, 0.9)  # the boundary: s_0 is also the failed s_T
+    assert labels.tolist() == [1.0] and known.tolist() == [True]
 
 
 def test_bootstrap_raises_labels_only_where_every_action_is_dangerous():
