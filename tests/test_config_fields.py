@@ -1,0 +1,147 @@
+"""Each option does what it says: tests that fail if the agent ignores a config field or a callback rule.
+
+Found by breaking one behaviour at a time (issue 12): these stayed green before. Tiny configs, fast.
+"""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import CallbackList, EvalCallback, Survive, SurviveConfig
+from survive.callbacks import BaseCallback
+from survive.evaluation import make_eval_envs
+from tests.helpers import CORRIDOR, TINY
+
+
+def test_epsilon_decays_linearly_over_its_steps_then_stays():
+    config = SurviveConfig(**TINY, epsilon_start=1.0, epsilon_end=0.2, epsilon_decay_steps=100)
+    agent = Survive("CartPole-v1", config=config, seed=0)
+    assert agent.epsilon == 1.0
+    agent.learn(50)
+    assert agent.epsilon == pytest.approx(0.6)
+    agent.learn(100, reset_num_timesteps=False)
+    assert agent.epsilon == pytest.approx(0.2)
+    # and the log records the epsilon each episode ended with
+    logged = agent.logger.records[-1]
+    expected = max(0.2, 1.0 - 0.8 * logged["timesteps"] / 100)
+    assert logged["epsilon"] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "attribute"),
+    [
+        ("plan_horizon", 7, "plan_length"),
+        ("plan_sequences", 33, "sequences"),
+        ("plan_persistence", 0.4, "persistence"),
+        ("plan_score", "mean", "score"),
+        ("plan_discount", 0.9, "discount"),
+        ("plan_warm_start", False, "warm_start"),
+        ("plan_greedy_rollouts", False, "greedy_rollouts"),
+    ],
+)
+def test_every_planner_field_reaches_the_agents_planner(field, value, attribute):
+    for planner in ("shooting", "cem"):
+        agent = Survive("CartPole-v1", config=SurviveConfig(**{**TINY, field: value}, planner=planner), seed=0)
+        assert getattr(agent.planner, attribute) == value, (planner, field)
+
+
+def test_cem_fields_reach_the_planner():
+    config = SurviveConfig(**TINY, planner="cem", plan_iterations=4, plan_elites=3, plan_smoothing=0.3)
+    planner = Survive("CartPole-v1", config=config, seed=0).planner
+    assert (planner.iterations, planner.elites, planner.smoothing) == (4, 3, 0.3)
+
+
+def test_plan_score_and_persistence_change_the_decisions():
+    states = np.random.default_rng(0).normal(0, 0.05, (64, 4)).astype(np.float32)
+    base = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(300)
+    actions, plans = base.predict(states, deterministic=True)
+    for change in ({"plan_score": "mean"}, {"plan_persistence": 0.9}):
+        other = Survive.from_spaces(base.observation_space, base.action_space, base.config.replace(**change), seed=0)
+        other.load_state_dict(*base.state_dict())
+        _, other_plans = other.predict(states, deterministic=True)
+        assert not np.array_equal(other_plans, plans), change
+    # persistence makes plans repeat their actions more often
+    persistent = Survive.from_spaces(
+        base.observation_space, base.action_space, base.config.replace(plan_persistence=0.9), seed=0
+    )
+    persistent.load_state_dict(*base.state_dict())
+    _, sticky = persistent.predict(states, deterministic=True)
+    assert (np.diff(sticky, axis=1) == 0).mean() > (np.diff(plans, axis=1) == 0).mean()
+
+
+def test_the_danger_backup_raises_labels_only_when_enabled():
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(200)
+    with torch.no_grad():
+        agent.danger_model.network.biases[-1].fill_(8.0)  # every predicted next state looks deadly
+    states = torch.from_numpy(agent.replay.view("states")[:32])
+    labels = torch.zeros(32)
+    with_backup = agent._danger_loss(states, labels)
+    agent.config = agent.config.replace(danger_bootstrap=False)
+    without = agent._danger_loss(states, labels)
+    assert with_backup < without  # the backup raised the labels towards gamma * D(s') ~ gamma
+
+
+def test_models_learn_from_episodes_cut_by_a_time_limit_too():
+    agent = Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0)  # never fails, cut at 5 steps
+    before = {k: v.clone() for k, v in agent.transition_model.state_dict().items()}
+    agent.learn(20)
+    assert agent.failures == 0 and agent.episodes == 4
+    after = agent.transition_model.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+
+
+def test_a_callback_list_stops_as_soon_as_one_callback_asks():
+    class StopAt(BaseCallback):
+        def __init__(self, step):
+            super().__init__()
+            self.step = step
+
+        def _on_step(self):
+            return self.num_timesteps < self.step
+
+    class Always(BaseCallback):
+        def _on_step(self):
+            return True
+
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)
+    agent.learn(100, callback=CallbackList([Always(), StopAt(7), Always()]))
+    assert agent.num_timesteps == 7
+
+
+def test_eval_callback_stops_training_once_the_return_is_reached():
+    stop = EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=10, n_eval_episodes=2, seed=0, stop_at_return=0.0)
+    agent = Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0).learn(100, callback=stop)
+    assert agent.num_timesteps == 10 and len(stop.evaluations) == 1
+    goes_on = EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=10, n_eval_episodes=2, seed=0)
+    assert Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0).learn(30, callback=goes_on).num_timesteps == 30
+
+
+def test_tensorboard_gets_the_episode_scalars(tmp_path):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0, log_dir=tmp_path).learn(100)
+    events = EventAccumulator(str(tmp_path))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"charts/episode_length", "charts/failures", "charts/epsilon"} <= tags
+    assert len(events.Scalars("charts/episode_length")) >= 2
+
+
+def test_a_loaded_agent_holds_the_same_memories_optimizers_and_generators(tmp_path):
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(150)
+    loaded = Survive.load(agent.save(tmp_path / "agent"))
+    (tensors, meta), (loaded_tensors, loaded_meta) = agent.state_dict(), loaded.state_dict()
+    for group in ("weights", "memory"):
+        assert tensors[group].keys() == loaded_tensors[group].keys()
+        for name, tensor in tensors[group].items():
+            assert torch.equal(tensor, loaded_tensors[group][name]), name
+    assert meta == loaded_meta  # counters, NumPy generators, optimizer step counts
+    # and so both go on identically
+    agent.set_env(gym.make("CartPole-v1"))
+    loaded.set_env(gym.make("CartPole-v1"))
+    agent.learn(50, reset_num_timesteps=False)
+    loaded.learn(50, reset_num_timesteps=False)
+    for name, tensor in agent.state_dict()[0]["weights"].items():
+        assert torch.equal(tensor, loaded.state_dict()[0]["weights"][name]), name
