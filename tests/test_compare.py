@@ -528,3 +528,52 @@ def test_the_report_counts_failures_and_solves_of_a_folder_whose_answers_are_kno
     first = text
     make_report(tmp_path, reps=200)
     assert report.read_text() == first  # the same folder, the same report, byte for byte
+
+
+def test_a_capped_baseline_run_is_the_start_of_the_zoos_run_not_a_compressed_copy(monkeypatch):
+    import dataclasses
+
+    seen = {}
+    spec = ALGOS["a2c"]
+
+    def spy(agent, env, recorder, budget, horizon):
+        spec.train(agent, env, recorder, budget, horizon)
+        seen.update(budget=budget, horizon=horizon, remaining=agent._current_progress_remaining)
+
+    monkeypatch.setitem(ALGOS, "a2c", dataclasses.replace(spec, train=spy))
+    (task,) = plan_tasks("CartPole-v1", [ALGOS["a2c"]], [3], 200, 100, 1, EVAL_SEED_OFFSET)
+    assert task.eval_seed == 3 + EVAL_SEED_OFFSET  # evaluation is seeded apart from training
+    result = run_task(task)
+    assert result["status"] == "ok", result["error"]
+    assert seen["budget"] == 200 and seen["horizon"] == 500_000  # the zoo's A2C budget for CartPole
+    # SB3's schedules have moved 200 steps into a 500,000-step run, not to the end of a 200-step one
+    assert seen["remaining"] > 0.99
+
+
+def test_finished_runs_are_skipped_and_failed_ones_retried(tmp_path):
+    results = ResultsDir(tmp_path)
+    results.open({"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2, "survive_config": {}})
+    results.save({"name": "ppo__seed0", "algo": "ppo", "seed": 0, "status": "ok", "points": []})
+    results.save({"name": "ppo__seed1", "algo": "ppo", "seed": 1, "status": "error", "error": "x", "points": []})
+    assert results.finished() == {"ppo__seed0"}
+
+
+@pytest.mark.parametrize(
+    ("setting", "value"), [("budget", 400), ("survive_config", {"gamma": 0.5}), ("eval_episodes", 3)]
+)
+def test_a_folder_refuses_a_command_with_other_settings(tmp_path, setting, value):
+    settings = {"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2, "survive_config": {}}
+    ResultsDir(tmp_path).open(settings)
+    with pytest.raises(ValueError, match=f"{setting}: "):
+        ResultsDir(tmp_path).open({**settings, setting: value})
+
+
+@pytest.mark.compare
+def test_the_survive_preset_reaches_the_runs(tmp_path):
+    out = tmp_path / "paper"
+    args = ["compare", "--algos", "survive", "--seeds", "1", "--budget", "30", "--eval-every", "30"]
+    args += ["--eval-episodes", "1", "--survive-preset", "paper", "--no-report", "--workers", "1", "--no-progress"]
+    assert main([*args, "--out", str(out)]) == 0
+    assert json.loads((out / "compare.json").read_text())["survive_config"]["planner"] == "greedy"
+    run = json.loads((out / "runs" / "survive__seed0.json").read_text())
+    assert run["hyperparams"]["config"] == SurviveConfig.paper().to_dict()

@@ -145,3 +145,30 @@ def test_a_loaded_agent_holds_the_same_memories_optimizers_and_generators(tmp_pa
     loaded.learn(50, reset_num_timesteps=False)
     for name, tensor in agent.state_dict()[0]["weights"].items():
         assert torch.equal(tensor, loaded.state_dict()[0]["weights"][name]), name
+
+
+def test_continuing_learn_keeps_the_episode_in_progress():
+    class Counting(gym.Wrapper):
+        resets = 0
+
+        def reset(self, **kwargs):
+            Counting.resets += 1
+            return self.env.reset(**kwargs)
+
+    agent = Survive(Counting(gym.make(CORRIDOR)), config=SurviveConfig(**TINY), seed=0)
+    agent.learn(3)
+    agent.learn(2, reset_num_timesteps=False)  # steps 4 and 5 of the same 5-step episode
+    assert Counting.resets == 2 and agent.episodes == 1  # one reset to start, one after the episode ended
+    agent.learn(2)  # a fresh count starts a new episode
+    assert Counting.resets == 3
+
+
+def test_predict_plans_restarting_rows_from_scratch(trained_agent, states):
+    _, plans = trained_agent.predict(states, deterministic=True)
+    fresh, fresh_plans = trained_agent.predict(states, deterministic=True)
+    restarted, restarted_plans = trained_agent.predict(
+        states, state=plans[::-1].copy(), episode_start=np.ones(len(states), bool), deterministic=True
+    )
+    np.testing.assert_array_equal(restarted_plans, fresh_plans)  # the other episodes' plans are ignored
+    warm, warm_plans = trained_agent.predict(states, state=plans[::-1].copy(), deterministic=True)
+    assert not np.array_equal(warm_plans, fresh_plans)  # without episode_start, they are tried
