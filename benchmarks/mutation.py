@@ -10,13 +10,16 @@ left). Not part of CI: a module takes minutes to an hour on this 2-core machine.
     python benchmarks/mutation.py [--modules labels,compare.stats] [--timeout 120]
 
 Writes benchmarks/results/mutation.json: per module, killed / survived / incompetent (the mutant did
-not import or run) and the score killed / (killed + survived), with every survivor's diff.
+not import or run) / equivalent (survivors that only change a type annotation: every core module has
+``from __future__ import annotations``, so no code ever evaluates them) and the score killed /
+(killed + survived - equivalent), with every other survivor's diff.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -62,16 +65,38 @@ def run_module(module: str, timeout: float) -> dict:
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
     subprocess.run([*cosmic, "exec", str(config), str(session)], cwd=copy, check=True)
     dump = subprocess.run([*cosmic, "dump", str(session)], cwd=copy, check=True, capture_output=True, text=True)
-    counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0}
+    counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0}
     survivors = []
     for line in dump.stdout.splitlines():
         item, result = json.loads(line)
         outcome = (result or {}).get("test_outcome") or "pending"
         counts[outcome] += 1
         if outcome == "survived":
-            survivors.append(result.get("diff"))
-    judged = counts["killed"] + counts["survived"]
+            if annotation_only(result.get("diff") or ""):
+                counts["equivalent"] += 1
+            else:
+                survivors.append(result.get("diff"))
+    judged = counts["killed"] + counts["survived"] - counts["equivalent"]
     return {**counts, "score": round(counts["killed"] / judged, 3) if judged else None, "survivors": survivors}
+
+
+def annotation_only(diff: str) -> bool:
+    """Whether a mutant only replaces the ``|`` of an optional type annotation (``int | None`` -> ``int - None``)."""
+    removed = [line[1:] for line in diff.splitlines() if line.startswith("-") and not line.startswith("---")]
+    added = [line[1:] for line in diff.splitlines() if line.startswith("+") and not line.startswith("+++")]
+    if len(removed) != 1 or len(added) != 1:
+        return False
+    before, after = removed[0], added[0]
+    start = 0
+    while start < min(len(before), len(after)) and before[start] == after[start]:
+        start += 1
+    end = 0
+    while end < min(len(before), len(after)) - start and before[-1 - end] == after[-1 - end]:
+        end += 1
+    changed = before[start : len(before) - end].strip()
+    annotated = re.match(r"\s*(def |\w+\s*:|[\w\[\], ]*\) ->)", before) is not None or ": " in before[:start]
+    optional = before[len(before) - end :].lstrip().startswith("None")  # the "X | None" of an annotation
+    return changed == "|" and annotated and optional
 
 
 def _refresh_copy() -> None:

@@ -577,3 +577,24 @@ def test_the_survive_preset_reaches_the_runs(tmp_path):
     assert json.loads((out / "compare.json").read_text())["survive_config"]["planner"] == "greedy"
     run = json.loads((out / "runs" / "survive__seed0.json").read_text())
     assert run["hyperparams"]["config"] == SurviveConfig.paper().to_dict()
+
+
+def test_statistics_at_their_boundaries():
+    # reaching the threshold exactly counts as solved, for both measures
+    points = [{"timesteps": 100, "eval_return_mean": 475.0}, {"timesteps": 200, "eval_return_mean": 475.0}]
+    assert steps_to_solve(points, 475) == 100 and stable_steps_to_solve(points, 475) == 100
+    # IQM and median per column of a (runs, points) matrix
+    values = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0], [100.0, 1000.0]])
+    iqm = interval_estimates(values, "iqm", reps=50)
+    median = interval_estimates(values, "median", reps=50)
+    from scipy.stats import trim_mean
+
+    assert [e.value for e in iqm] == pytest.approx(trim_mean(values, 0.25, axis=0).tolist())
+    assert [e.value for e in median] == [3.0, 30.0]
+    # the probability's interval has a low end below its high end, and the default resamples are 2,000
+    mixed = probability_fewer(np.array([1.0, 5.0, 3.0, 8.0]), np.array([4.0, 2.0, 6.0, 7.0]), reps=200)
+    assert mixed.low < mixed.value < mixed.high
+    x, y = np.array([1.0, 5.0, 3.0]), np.array([4.0, 2.0, 6.0])
+    assert probability_fewer(x, y) == probability_fewer(x, y, reps=2_000)
+    with pytest.raises(ValueError, match="one length"):
+        paired_difference(np.zeros(3), np.zeros(2))
