@@ -38,9 +38,10 @@ class SurviveConfig:
     """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
 
     reverse_horizon_share: float | None = None
-    """None: every failed episode labels its last reverse_horizon states. A share s in (0, 1]: an
-    episode of T steps labels at most ceil(s * T) of them, so that a short early episode, which failed
-    because the agent still played at random, does not mark its start states as dangerous."""
+    """None: a failed episode's dangerous head reaches back reverse_horizon steps before the failure. A
+    share s in (0, 1]: in an episode of T steps it reaches back at most ceil(s * T) steps (ceil(s * T) + 1
+    states, the failure's own included), so that a short early episode, which failed because the agent
+    still played at random, does not mark its start states as dangerous."""
 
     planner: Planner = "shooting"
     """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);

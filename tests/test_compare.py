@@ -525,6 +525,10 @@ def test_the_report_counts_failures_and_solves_of_a_folder_whose_answers_are_kno
     assert "| ppo | 750 [750, 750] |" in text and "| 0/3, ≥ 750 |" in text  # solved at the last point only
     # failures before solving: survive beats ppo on its two solved seeds, loses on the unsolved one: 6/9
     assert "| ppo | 0.67 [" in text
+    # failures per 1,000 steps: survive's [4, 1, 2] in 750 steps, ppo's 100; seconds of training to solve
+    assert "| 2.67 |" in text and "| 133.33 |" in text
+    assert "| ≥ 5.0 s |" in text and "| 7.5 s |" in text  # survive: 5.0, 2.5 and its unsolved run's whole 7.5
+    assert text.index("## Failures while learning") < text.index("## Steps and time to solve")
     first = text
     make_report(tmp_path, reps=200)
     assert report.read_text() == first  # the same folder, the same report, byte for byte

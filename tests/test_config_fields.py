@@ -172,3 +172,81 @@ def test_predict_plans_restarting_rows_from_scratch(trained_agent, states):
     np.testing.assert_array_equal(restarted_plans, fresh_plans)  # the other episodes' plans are ignored
     warm, warm_plans = trained_agent.predict(states, state=plans[::-1].copy(), deterministic=True)
     assert not np.array_equal(warm_plans, fresh_plans)  # without episode_start, they are tried
+
+
+def test_a_nan_from_step_leaves_no_stale_episode_either():
+    from tests.helpers import Glitch
+
+    env = Glitch(nan_step=30)
+    agent = Survive(env, config=SurviveConfig(**TINY), seed=0)
+    with pytest.raises(ValueError, match="training step 30"):
+        agent.learn(100)
+    resets, stored = env.resets, len(agent.replay)
+    agent.learn(3, reset_num_timesteps=False)
+    assert env.resets == resets + 1  # a new episode, not a step on from the state before the NaN
+    assert len(agent.replay) == stored + 3
+
+
+def test_callbacks_may_be_a_plain_list_and_any_member_stops_learning():
+    calls = []
+
+    class StopAt(BaseCallback):
+        def _on_step(self):
+            return self.num_timesteps < 7
+
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)
+    agent.learn(100, callback=[lambda step_locals, _: calls.append(1), StopAt()])
+    assert agent.num_timesteps == 7 and len(calls) == 7
+
+
+def test_callbacks_see_termination_and_truncation_apart():
+    seen = []
+    record = lambda step_locals, _: seen.append(  # noqa: E731
+        (bool(step_locals["terminated"][0]), bool(step_locals["truncated"][0]), bool(step_locals["dones"][0]))
+    )
+    Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0).learn(5, callback=record)
+    assert seen[-1] == (False, True, True) and seen[0] == (False, False, False)  # Corridor is cut at 5 steps
+    seen.clear()
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(60, callback=record)
+    assert agent.failures >= 1 and (True, False, True) in seen
+
+
+def test_the_log_holds_both_losses_after_a_failure(tmp_path):
+    from survive.plots.curves import read_progress
+
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0, log_dir=tmp_path).learn(100)
+    log = read_progress(tmp_path)
+    assert agent.failures >= 1
+    assert np.isfinite(log["transition_loss"][-1]) and np.isfinite(log["danger_loss"][-1])
+
+
+def test_auto_picks_per_action_networks_for_discrete_and_conditioned_works_there_too(tmp_path):
+    from survive.models import ConditionedTransitionModel, TransitionModel
+
+    assert isinstance(Survive("CartPole-v1", config=SurviveConfig(**TINY)).transition_model, TransitionModel)
+    config = SurviveConfig(**TINY, transition_model="conditioned")
+    agent = Survive("CartPole-v1", config=config, seed=0).learn(120)
+    assert isinstance(agent.transition_model, ConditionedTransitionModel)
+    states = agent.replay.view("states")[:16]
+    actions, _ = agent.predict(states, deterministic=True)
+    assert set(actions.tolist()) <= {0, 1}
+    loaded = Survive.load(agent.save(tmp_path / "agent"))
+    np.testing.assert_array_equal(loaded.predict(states, deterministic=True)[0], actions)
+
+
+def test_a_new_agent_starts_with_the_danger_prior_everywhere():
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY, danger_prior=0.05), seed=0)
+    states = np.random.default_rng(0).normal(0, 1, (50, 4)).astype(np.float32)
+    np.testing.assert_allclose(agent.danger(states), 0.05, rtol=1e-4)
+
+
+def test_learn_runs_on_one_thread_by_default_and_restores_the_setting():
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        seen = []
+        agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)  # no torch_threads given
+        agent.learn(5, callback=lambda step_locals, _: seen.append(torch.get_num_threads()))
+        assert set(seen) == {1} and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
