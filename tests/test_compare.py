@@ -602,3 +602,31 @@ def test_statistics_at_their_boundaries():
     assert probability_fewer(x, y) == probability_fewer(x, y, reps=2_000)
     with pytest.raises(ValueError, match="one length"):
         paired_difference(np.zeros(3), np.zeros(2))
+
+
+def test_each_algorithm_trains_for_its_zoo_budget_when_nothing_caps_it():
+    tasks = plan_tasks("CartPole-v1", parse_algos("survive,ppo,dqn,a2c,trpo"), [0], None, None, 20, EVAL_SEED_OFFSET)
+    budgets = {t.algo: t.budget for t in tasks}
+    assert budgets == {"survive": 20_000, "ppo": 100_000, "dqn": 50_000, "a2c": 500_000, "trpo": 100_000}
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--budget", "0"], "--budget must be >= 1"),
+        (["--eval-episodes", "0"], "--eval-episodes must be >= 1"),
+    ],
+)
+def test_compare_refuses_counts_below_one_before_writing(tmp_path, capsys, extra, message):
+    out = tmp_path / "out"
+    assert main(["compare", "--algos", "survive", "--seeds", "1", "--no-progress", "--out", str(out), *extra]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
+
+
+def test_compare_refuses_an_invalid_survive_config_before_writing(tmp_path, capsys):
+    config = tmp_path / "bad.json"
+    config.write_text('{"gamma": 2}')
+    out = tmp_path / "out"
+    args = ["compare", "--algos", "survive", "--seeds", "1", "--survive-config", str(config), "--out", str(out)]
+    assert main(args) == 2
+    assert "SurviveConfig.gamma=2" in capsys.readouterr().err and not out.exists()

@@ -61,6 +61,12 @@ def test_paper_preset_is_one_step_and_forgetful():
     paper = SurviveConfig.paper()
     assert paper.planner == "greedy" and not paper.keep_danger_memory and not paper.normalize
     assert SurviveConfig.paper(gamma=0.5).gamma == 0.5
+    # the literal reading, field by field; everything the paper does not give keeps the default
+    literal = dict(planner="greedy", plan_greedy_rollouts=False, keep_danger_memory=False, normalize=False,
+                   danger_bootstrap=False, gamma=0.9, reverse_horizon=10)  # fmt: skip
+    default = SurviveConfig().to_dict()
+    assert paper.to_dict() == {**default, **literal}
+    assert SurviveConfig.preset("paper") == paper and SurviveConfig.preset("default") == SurviveConfig()
 
 
 def test_dict_round_trip_and_unknown_keys():
