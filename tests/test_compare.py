@@ -630,3 +630,28 @@ def test_compare_refuses_an_invalid_survive_config_before_writing(tmp_path, caps
     args = ["compare", "--algos", "survive", "--seeds", "1", "--survive-config", str(config), "--out", str(out)]
     assert main(args) == 2
     assert "SurviveConfig.gamma=2" in capsys.readouterr().err and not out.exists()
+
+
+def test_statistics_defaults_and_shapes_are_pinned():
+    from survive.compare.stats import Estimate, cumulative_failures
+
+    x, y = np.array([1.0, 5.0, 3.0, 9.0]), np.array([4.0, 2.0, 6.0, 2.0])
+    values = np.array([[1.0], [2.0], [4.0], [8.0]])
+    assert interval_estimates(values) == interval_estimates(values, "iqm", reps=2_000, seed=0)
+    assert paired_difference(x, y) == paired_difference(x, y, "mean", reps=2_000, seed=0)
+    # the paired interval is the 2.5th and 97.5th percentile of resampled means
+    diff = x - y
+    resampled = diff[np.random.default_rng(0).integers(4, size=(2_000, 4))].mean(axis=1)
+    low, high = np.percentile(resampled, [2.5, 97.5])
+    estimate = paired_difference(x, y)
+    assert (estimate.low, estimate.high) == pytest.approx((low, high))
+    with pytest.raises(ValueError, match="two \\(runs,\\) arrays"):
+        paired_difference(np.float64(1.0), np.float64(2.0))  # one number each is not a set of runs
+    with pytest.raises(AttributeError):
+        estimate.value = 0.0  # estimates are frozen
+    assert isinstance(estimate, Estimate)
+    # failures are counted at their episodes' end steps (not their returns), legacy entries by length
+    episodes = [[10, 99.0, 10, True], [30, 7.0, 20, False], [50, 3.0, 20, True]]
+    np.testing.assert_array_equal(cumulative_failures(episodes, np.array([5, 10, 49, 50])), [0, 1, 1, 2])
+    legacy = [[10, 99.0, 10], [30, 7.0, 500], [50, 600.0, 20]]  # (end step, return, length), limit 500
+    assert failures_before(legacy, 100, max_episode_steps=500) == 2
