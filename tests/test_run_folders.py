@@ -217,3 +217,33 @@ def test_train_runs_on_the_threads_it_is_given(tmp_path, monkeypatch):
     assert main([*TRAIN, "--out", str(tmp_path / "b"), "--steps", "5", "--threads", "0"]) == 0
     assert seen[0] is None
     assert main([*TRAIN, "--out", str(tmp_path / "c"), "--threads", "-1"]) == 2
+
+
+def test_every_kind_of_config_option_reaches_the_saved_config(tmp_path):
+    out = tmp_path / "run"
+    flags = ["--transition-hidden", "32", "16", "--failure", "info:crashed", "--reverse-horizon-share", "0.5"]
+    flags += ["--plan-box-sampling", "uniform", "--no-plan-warm-start", "--plan-discount", "0.95"]
+    assert main([*TRAIN, "--steps", "5", "--out", str(out), *flags]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["transition_hidden"] == [32, 16] and config["failure"] == "info:crashed"
+    assert config["reverse_horizon_share"] == 0.5 and config["plan_box_sampling"] == "uniform"
+    assert config["plan_warm_start"] is False and config["plan_discount"] == 0.95
+    assert Survive.load(out / "agent").config.transition_hidden == (32, 16)
+
+
+def test_evaluations_step_every_episode_through_one_predict_call(monkeypatch):
+    from survive import EvalCallback
+
+    batches = []
+    original = Survive.predict
+
+    def spy(self, observation, *args, **kwargs):
+        batches.append(np.shape(observation))
+        return original(self, observation, *args, **kwargs)
+
+    evaluations = EvalCallback("CartPole-v1", eval_freq=20, n_eval_episodes=4, seed=0)
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)
+    monkeypatch.setattr(Survive, "predict", spy)
+    agent.learn(20, callback=evaluations)
+    assert batches[0] == (4, 4)  # four episodes, one call, at the first step of the evaluation
+    assert all(len(shape) == 2 and shape[0] <= 4 for shape in batches)
