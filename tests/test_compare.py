@@ -635,23 +635,33 @@ def test_compare_refuses_an_invalid_survive_config_before_writing(tmp_path, caps
 def test_statistics_defaults_and_shapes_are_pinned():
     from survive.compare.stats import Estimate, cumulative_failures
 
-    x, y = np.array([1.0, 5.0, 3.0, 9.0]), np.array([4.0, 2.0, 6.0, 2.0])
-    values = np.array([[1.0], [2.0], [4.0], [8.0]])
+    # continuous values, so that any other resample count, seed or percentile moves the interval
+    rng = np.random.default_rng(7)
+    x, y, values = rng.normal(size=30), rng.normal(size=30), rng.normal(size=(30, 1))
     assert interval_estimates(values) == interval_estimates(values, "iqm", reps=2_000, seed=0)
+    assert interval_estimates(values) != interval_estimates(values, "iqm", reps=2_001, seed=0)
+    assert interval_estimates(values) != interval_estimates(values, "iqm", reps=2_000, seed=1)
+    fewer = probability_fewer(x, y)
+    assert fewer == probability_fewer(x, y, reps=2_000, seed=0)
+    assert fewer != probability_fewer(x, y, reps=2_001) and fewer != probability_fewer(x, y, seed=1)
     assert paired_difference(x, y) == paired_difference(x, y, "mean", reps=2_000, seed=0)
+    assert paired_difference(x, y) != paired_difference(x, y, "mean", reps=2_001, seed=0)
+    assert paired_difference(x, y) != paired_difference(x, y, "mean", reps=2_000, seed=1)
     # the paired interval is the 2.5th and 97.5th percentile of resampled means
     diff = x - y
-    resampled = diff[np.random.default_rng(0).integers(4, size=(2_000, 4))].mean(axis=1)
+    resampled = diff[np.random.default_rng(0).integers(30, size=(2_000, 30))].mean(axis=1)
     low, high = np.percentile(resampled, [2.5, 97.5])
     estimate = paired_difference(x, y)
     assert (estimate.low, estimate.high) == pytest.approx((low, high))
     with pytest.raises(ValueError, match="two \\(runs,\\) arrays"):
         paired_difference(np.float64(1.0), np.float64(2.0))  # one number each is not a set of runs
+    with pytest.raises(ValueError, match="two \\(runs,\\) arrays"):
+        paired_difference(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(AttributeError):
         estimate.value = 0.0  # estimates are frozen
     assert isinstance(estimate, Estimate)
     # failures are counted at their episodes' end steps (not their returns), legacy entries by length
     episodes = [[10, 99.0, 10, True], [30, 7.0, 20, False], [50, 3.0, 20, True]]
     np.testing.assert_array_equal(cumulative_failures(episodes, np.array([5, 10, 49, 50])), [0, 1, 1, 2])
-    legacy = [[10, 99.0, 10], [30, 7.0, 500], [50, 600.0, 20]]  # (end step, return, length), limit 500
-    assert failures_before(legacy, 100, max_episode_steps=500) == 2
+    legacy = [[10, 99.0, 10], [30, 7.0, 500], [50, 600.0, 20], [60, 700.0, 30]]  # (end, return, length)
+    assert failures_before(legacy, 100, max_episode_steps=500) == 3  # the one 500 steps long was cut
