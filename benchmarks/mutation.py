@@ -45,13 +45,13 @@ MODULES: dict[str, list[str]] = {
 """Core module (under survive/) -> the test files that run against each of its mutants."""
 
 
-def run_module(module: str, timeout: float) -> dict:
+def run_module(module: str, timeout: float, scratch: Path) -> dict:
     """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts."""
-    copy = SCRATCH / "repo"
+    copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
-    config = SCRATCH / f"{module}.toml"
-    session = SCRATCH / f"{module}.sqlite"
+    config = scratch / f"{module}.toml"
+    session = scratch / f"{module}.sqlite"
     config.write_text(
         "[cosmic-ray]\n"
         f'module-path = "{source}"\n'
@@ -99,12 +99,12 @@ def annotation_only(diff: str) -> bool:
     return changed == "|" and annotated and optional
 
 
-def _refresh_copy() -> None:
+def _refresh_copy(scratch: Path) -> None:
     """The scratch copy of the working tree that cosmic-ray may edit (fresh unless sessions are pending)."""
-    copy = SCRATCH / "repo"
+    copy = scratch / "repo"
     if copy.exists():
         shutil.rmtree(copy)
-    ignore = shutil.ignore_patterns(".venv", ".git", ".mutation", "runs", "__pycache__", "*.egg-info", "results")
+    ignore = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info", "results")
     shutil.copytree(ROOT, copy, ignore=ignore)
 
 
@@ -113,6 +113,9 @@ def main() -> int:
     parser.add_argument("--modules", default=",".join(MODULES), help="comma-separated, of " + ", ".join(MODULES))
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds one mutant's tests may take")
     parser.add_argument("--fresh", action="store_true", help="drop the kept sessions and start again")
+    parser.add_argument(
+        "--scratch", type=Path, default=SCRATCH, help="folder of the copy and sessions (one per parallel run)"
+    )
     args = parser.parse_args()
     modules = [m.strip() for m in args.modules.split(",") if m.strip()]
     unknown = [m for m in modules if m not in MODULES]
@@ -122,14 +125,16 @@ def main() -> int:
         import cosmic_ray  # noqa: F401
     except ImportError:
         parser.error("needs cosmic-ray: pip install -e '.[mutation]' (or make mutate)")
-    if args.fresh and SCRATCH.exists():
-        shutil.rmtree(SCRATCH)
-    SCRATCH.mkdir(exist_ok=True)
-    if not any(SCRATCH.glob("*.sqlite")):
-        _refresh_copy()  # sessions in progress keep the copy they were made on
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}
+    scratch: Path = args.scratch
+    if args.fresh and scratch.exists():
+        shutil.rmtree(scratch)
+    scratch.mkdir(exist_ok=True)
+    if not any(scratch.glob("*.sqlite")):
+        _refresh_copy(scratch)  # sessions in progress keep the copy they were made on
     for module in modules:
-        results["modules"][module] = {"tests": MODULES[module], **run_module(module, args.timeout)}
+        measured = {"tests": MODULES[module], **run_module(module, args.timeout, scratch)}
+        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
+        results["modules"][module] = measured
         summary = {k: v for k, v in results["modules"][module].items() if k != "survivors"}
         print(module, summary, file=sys.stderr, flush=True)
         RESULTS.write_text(json.dumps(results, indent=1) + "\n")
