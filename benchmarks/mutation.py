@@ -125,7 +125,7 @@ def main() -> int:
         import cosmic_ray  # noqa: F401
     except ImportError:
         parser.error("needs cosmic-ray: pip install -e '.[mutation]' (or make mutate)")
-    scratch: Path = args.scratch
+    scratch: Path = args.scratch.resolve()  # cosmic-ray runs inside the copy
     if args.fresh and scratch.exists():
         shutil.rmtree(scratch)
     scratch.mkdir(exist_ok=True)
