@@ -45,7 +45,7 @@ MODULES: dict[str, list[str]] = {
 """Core module (under survive/) -> the test files that run against each of its mutants."""
 
 
-def run_module(module: str, timeout: float, scratch: Path) -> dict:
+def run_module(module: str, timeout: float, scratch: Path, run: bool = True) -> dict:
     """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts."""
     copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
@@ -63,7 +63,8 @@ def run_module(module: str, timeout: float, scratch: Path) -> dict:
     cosmic = [sys.executable, "-m", "cosmic_ray.cli"]
     if not session.exists():
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
-    subprocess.run([*cosmic, "exec", str(config), str(session)], cwd=copy, check=True)
+    if run:  # else: what the session holds so far, the rest counted as pending
+        subprocess.run([*cosmic, "exec", str(config), str(session)], cwd=copy, check=True)
     dump = subprocess.run([*cosmic, "dump", str(session)], cwd=copy, check=True, capture_output=True, text=True)
     counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0}
     survivors = []
@@ -96,7 +97,8 @@ def annotation_only(diff: str) -> bool:
     changed = before[start : len(before) - end].strip()
     annotated = re.match(r"\s*(def |\w+\s*:|[\w\[\], ]*\) ->)", before) is not None or ": " in before[:start]
     optional = before[len(before) - end :].lstrip().startswith("None")  # the "X | None" of an annotation
-    return changed == "|" and annotated and optional
+    parameter = re.fullmatch(r"\s*\w+: [^=]*,\s*", before) is not None  # "    env: A | B," in a signature
+    return changed == "|" and (annotated and optional or parameter)
 
 
 def _refresh_copy(scratch: Path) -> None:
@@ -113,6 +115,9 @@ def main() -> int:
     parser.add_argument("--modules", default=",".join(MODULES), help="comma-separated, of " + ", ".join(MODULES))
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds one mutant's tests may take")
     parser.add_argument("--fresh", action="store_true", help="drop the kept sessions and start again")
+    parser.add_argument(
+        "--record-only", action="store_true", help="record what the kept sessions hold so far; run nothing"
+    )
     parser.add_argument(
         "--scratch", type=Path, default=SCRATCH, help="folder of the copy and sessions (one per parallel run)"
     )
@@ -132,7 +137,7 @@ def main() -> int:
     if not any(scratch.glob("*.sqlite")):
         _refresh_copy(scratch)  # sessions in progress keep the copy they were made on
     for module in modules:
-        measured = {"tests": MODULES[module], **run_module(module, args.timeout, scratch)}
+        measured = {"tests": MODULES[module], **run_module(module, args.timeout, scratch, not args.record_only)}
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
         results["modules"][module] = measured
         summary = {k: v for k, v in results["modules"][module].items() if k != "survivors"}

@@ -72,3 +72,36 @@ def test_a_batched_evaluation_needs_one_env_per_episode():
 
     with pytest.raises(ValueError, match="2 envs for 3 episodes"):  # when the callback is made, not mid-training
         EvalCallback(make_eval_envs(CORRIDOR, 2), n_eval_episodes=3)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batched):
+    from survive import evaluation
+
+    updates = []
+
+    class Bar:
+        def __init__(self, progress, total):
+            self.total = total
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def update(self, n=1):
+            updates.append(n)
+
+    monkeypatch.setattr(evaluation, "_bar", Bar)
+    envs = make_eval_envs(CORRIDOR, 3) if batched else gym.make(CORRIDOR)
+    evaluate(StateReader(), envs, 3, seed=0, progress=True)
+    assert sum(updates) == 3  # the batch's three episodes end together: one update of 3, or three of 1
+
+
+def test_one_episode_is_enough_and_the_evaluation_seeds_sit_10000_past_training():
+    from survive.evaluation import EVAL_SEED_OFFSET
+
+    assert evaluate(StateReader(), gym.make(CORRIDOR), 1, seed=0).shape == (1,)
+    assert evaluate(StateReader(), make_eval_envs(CORRIDOR, 1), 1, seed=0).shape == (1,)
+    assert EVAL_SEED_OFFSET == 10_000  # what the README and every committed result say
