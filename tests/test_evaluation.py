@@ -94,9 +94,10 @@ def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batche
             updates.append(n)
 
     monkeypatch.setattr(evaluation, "_bar", Bar)
-    envs = make_eval_envs(CORRIDOR, 3) if batched else gym.make(CORRIDOR)
-    evaluate(StateReader(), envs, 3, seed=0, progress=True)
-    assert sum(updates) == 3  # the batch's three episodes end together: one update of 3, or three of 1
+    envs = make_eval_envs("CartPole-v1", 6) if batched else gym.make("CartPole-v1")
+    returns = evaluate(StateReader(), envs, 6, seed=0, progress=True)
+    assert len(set(returns.tolist())) > 1  # the episodes end at different steps, some while others go on
+    assert sum(updates) == 6 and all(n >= 1 for n in updates)
 
 
 def test_one_episode_is_enough_and_the_evaluation_seeds_sit_10000_past_training():
