@@ -376,16 +376,20 @@ class Survive:
         (batch, *action_shape), plans (batch, plan_length, *action_shape). The plan is kept even when a
         random action is taken.
         """
-        if self._snapshot is None:
-            # predicted states are clipped to the data's range only where it is measured (normalize)
-            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
-        actions, plans = self.planner.plan(self._snapshot, states, rng, previous)
+        actions, plans = self.planner.plan(self._planning_models(), states, rng, previous)
         if not deterministic:
             assert isinstance(rng, np.random.Generator)  # exploring draws from one generator
             explore = rng.random(len(actions)) < self.epsilon
             random = self.actions.random(rng, len(actions))
             actions = np.where(explore.reshape(-1, *([1] * (actions.ndim - 1))), random, actions)
         return actions.astype(self.actions.dtype), plans
+
+    def _planning_models(self) -> Snapshot:
+        """The NumPy snapshot planners roll out, made once per training of the models."""
+        if self._snapshot is None:
+            # predicted states are clipped to the data's range only where it is measured (normalize)
+            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
+        return self._snapshot
 
     def _check(self, observations: np.ndarray, where: str) -> np.ndarray:
         """Observations as a float32 (batch, obs_dim) copy; a wrong shape or a NaN raises a ValueError."""
@@ -426,15 +430,12 @@ class Survive:
         the mean. With the one-step planner it is the danger of the predicted next state. The planner
         also weighs random and warm-started sequences, so its action is usually, not always, the lowest.
         """
-        batch = self._check(states, "planned_dangers")
-        if self._snapshot is None:
-            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
-        c = self.config
+        batch, models, c = self._check(states, "planned_dangers"), self._planning_models(), self.config
         with limit_blas(self.torch_threads):
             if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
-                return (1.0 / (1.0 + np.exp(-one_step(self._snapshot, batch)[1].T))).astype(np.float32)
-            sequences = greedy_continuations(self._snapshot, batch, self.planner.plan_length)
-            scores = sequence_scores(self._snapshot, batch, sequences, c.plan_score, c.plan_discount)
+                return (1.0 / (1.0 + np.exp(-one_step(models, batch)[1].T))).astype(np.float32)
+            sequences = greedy_continuations(models, batch, self.planner.plan_length)
+            scores = sequence_scores(models, batch, sequences, c.plan_score, c.plan_discount)
         return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
