@@ -5,22 +5,30 @@ constant, a removed ``not``, ...), runs the module's tests against each and reco
 failed (killed) or passed (survived: a behaviour no test pins down). Mutants are made in a scratch
 copy of the repository (cosmic-ray edits files in place), and each module's session is kept in
 ``.mutation/``, so an interrupted run resumes where it stopped (``make mutate`` reruns only what is
-left). Not part of CI: a module takes minutes to an hour on this 2-core machine.
+left). Not part of CI: a whole module takes up to hours on this 2-core machine, so by default each
+module is measured on a seeded random sample of its mutants (``--sample 0``: all of them), and the
+score comes with a 95% Wilson interval for the whole module.
 
-    python benchmarks/mutation.py [--modules labels,compare.stats] [--timeout 120]
+    python benchmarks/mutation.py [--modules labels,compare.stats] [--sample 80] [--timeout 120]
+    python benchmarks/mutation.py --retry-survivors   # after new tests: rerun only the survivors
 
 Writes benchmarks/results/mutation.json: per module, killed / survived / incompetent (the mutant did
-not import or run) / equivalent (survivors that only change a type annotation: every core module has
-``from __future__ import annotations``, so no code ever evaluates them) and the score killed /
-(killed + survived - equivalent), with every other survivor's diff.
+not import or run) / equivalent / skipped (not in the sample) and the score killed / (killed +
+survived - equivalent), with every other survivor's diff. Equivalent survivors are the ones no test
+can kill, for two reasons only: a change to a type annotation (every core module has ``from
+__future__ import annotations``, so no code evaluates them), or a change listed with its reason in
+``benchmarks/mutation_equivalent.json`` after reading it (``x is not 0`` for a small int, ...).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import random
 import re
 import shutil
+import sqlite3
 import subprocess
 import sys
 from pathlib import Path
@@ -28,25 +36,32 @@ from pathlib import Path
 ROOT = Path(__file__).parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "mutation.json"
 SCRATCH = ROOT / ".mutation"
+EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"
 
 MODULES: dict[str, list[str]] = {
     "labels": ["tests/test_labels.py"],
-    "buffers": ["tests/test_buffers.py"],
+    "buffers": ["tests/test_buffers.py", "tests/test_save_load.py"],
     "evaluation": ["tests/test_evaluation.py"],
-    "planning": ["tests/test_planning.py"],
-    "callbacks": ["tests/test_agent.py"],
-    "serialization": ["tests/test_save_load.py"],
-    "agent": ["tests/test_agent.py", "tests/test_learning.py"],
+    "planning": ["tests/test_planning.py", "tests/test_config_fields.py"],
+    "callbacks": ["tests/test_agent.py", "tests/test_config_fields.py"],
+    "serialization": ["tests/test_save_load.py", "tests/test_run_folders.py"],
+    "agent": ["tests/test_agent.py", "tests/test_config_fields.py", "tests/test_save_load.py"],
     "compare.stats": ["tests/test_compare.py"],
     "compare.report": ["tests/test_compare.py"],
     "compare.results": ["tests/test_compare.py"],
     "compare.plan": ["tests/test_compare.py"],
 }
-"""Core module (under survive/) -> the test files that run against each of its mutants."""
+"""Core module (under survive/) -> the test files that run against each of its mutants (the learning
+test is left out: 100 s a mutant, and what it checks end to end the faster tests check in parts)."""
 
 
-def run_module(module: str, timeout: float, scratch: Path, run: bool = True) -> dict:
-    """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts."""
+def run_module(
+    module: str, timeout: float, scratch: Path, run: bool = True, sample: int = 0, retry: bool = False
+) -> dict:
+    """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts.
+
+    ``sample`` > 0 marks all but that many mutants (a seeded draw) as skipped when the session is made;
+    ``retry`` makes the survivors pending again, so only they run against the current tests."""
     copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
@@ -63,22 +78,80 @@ def run_module(module: str, timeout: float, scratch: Path, run: bool = True) -> 
     cosmic = [sys.executable, "-m", "cosmic_ray.cli"]
     if not session.exists():
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
+        if sample:
+            _keep_sample(session, sample, seed=0)
+    if retry:
+        _forget_survivors(session)
     if run:  # else: what the session holds so far, the rest counted as pending
         subprocess.run([*cosmic, "exec", str(config), str(session)], cwd=copy, check=True)
     dump = subprocess.run([*cosmic, "dump", str(session)], cwd=copy, check=True, capture_output=True, text=True)
-    counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0}
-    survivors = []
+    counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0, "skipped": 0}
+    judged_by_hand = _judged_equivalent(module)
+    survivors, equivalent = [], []
     for line in dump.stdout.splitlines():
         item, result = json.loads(line)
+        if (result or {}).get("worker_outcome") == "skipped":
+            counts["skipped"] += 1
+            continue
         outcome = (result or {}).get("test_outcome") or "pending"
         counts[outcome] += 1
         if outcome == "survived":
-            if annotation_only(result.get("diff") or ""):
+            diff = result.get("diff") or ""
+            reason = judged_by_hand.get(changed_lines(diff))
+            if annotation_only(diff) or reason:
                 counts["equivalent"] += 1
-            else:
-                survivors.append(result.get("diff"))
+            if reason:
+                equivalent.append({"change": " -> ".join(changed_lines(diff)), "why": reason})
+            elif not annotation_only(diff):
+                survivors.append(diff)
     judged = counts["killed"] + counts["survived"] - counts["equivalent"]
-    return {**counts, "score": round(counts["killed"] / judged, 3) if judged else None, "survivors": survivors}
+    score, low, high = _score(counts["killed"], judged)
+    return {**counts, "score": score, "score_95ci": [low, high], "survivors": survivors, "equivalent": equivalent}
+
+
+def _score(killed: int, judged: int) -> tuple[float | None, float | None, float | None]:
+    """killed / judged with its 95% Wilson interval (the module's score, estimated from its sample)."""
+    if not judged:
+        return None, None, None
+    z, p = 1.96, killed / judged
+    centre = (p + z * z / (2 * judged)) / (1 + z * z / judged)
+    half = z * math.sqrt(p * (1 - p) / judged + z * z / (4 * judged * judged)) / (1 + z * z / judged)
+    return round(p, 3), round(max(0.0, centre - half), 3), round(min(1.0, centre + half), 3)
+
+
+def _keep_sample(session: Path, size: int, seed: int) -> None:
+    """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the job ids."""
+    from cosmic_ray.work_db import use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(session)) as db:
+        jobs = sorted(item.job_id for item in db.work_items)
+        kept = set(random.Random(seed).sample(jobs, min(size, len(jobs))))
+        skipped = [job for job in jobs if job not in kept]
+        db.set_multiple_results(skipped, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
+
+
+def _forget_survivors(session: Path) -> None:
+    """Drop the survivors' results, so the next exec runs them (and only them) against today's tests."""
+    with sqlite3.connect(session) as db:
+        db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")  # the enum's name, as stored
+
+
+def changed_lines(diff: str) -> tuple[str, str]:
+    """The one line a mutant removes and the one it adds, stripped ("" where there is not exactly one)."""
+    removed = [line[1:] for line in diff.splitlines() if line.startswith("-") and not line.startswith("---")]
+    added = [line[1:] for line in diff.splitlines() if line.startswith("+") and not line.startswith("+++")]
+    if len(removed) != 1 or len(added) != 1:
+        return "", ""
+    return removed[0].strip(), added[0].strip()
+
+
+def _judged_equivalent(module: str) -> dict[tuple[str, str], str]:
+    """(removed line, added line) -> why no test can tell them apart, for ``module``, as read by hand."""
+    if not EQUIVALENT.exists():
+        return {}
+    entries = json.loads(EQUIVALENT.read_text()).get(module, [])
+    return {(entry["before"], entry["after"]): entry["why"] for entry in entries}
 
 
 def annotation_only(diff: str) -> bool:
@@ -101,13 +174,30 @@ def annotation_only(diff: str) -> bool:
     return changed == "|" and (annotated and optional or parameter)
 
 
+IGNORED = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info", "results")
+
+
 def _refresh_copy(scratch: Path) -> None:
     """The scratch copy of the working tree that cosmic-ray may edit (fresh unless sessions are pending)."""
     copy = scratch / "repo"
     if copy.exists():
         shutil.rmtree(copy)
-    ignore = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info", "results")
-    shutil.copytree(ROOT, copy, ignore=ignore)
+    shutil.copytree(ROOT, copy, ignore=IGNORED)
+
+
+def _update_copy(scratch: Path) -> None:
+    """Bring today's code and tests into a kept copy, for a retry; refused if a mutated module changed.
+
+    A session's mutants are positions in the module as it was when the session was made, so every
+    module with a session here must be unchanged; everything else (tests, other modules) may move on."""
+    copy = scratch / "repo"
+    for module in sorted(session.stem for session in scratch.glob("*.sqlite")):
+        source = Path("survive", *module.split(".")).with_suffix(".py")
+        if (copy / source).exists() and (copy / source).read_bytes() != (ROOT / source).read_bytes():
+            raise SystemExit(f"{source} changed since its session was made: rerun it with --fresh, not --retry")
+    for folder in ("survive", "tests"):
+        shutil.rmtree(copy / folder)
+        shutil.copytree(ROOT / folder, copy / folder, ignore=IGNORED)
 
 
 def main() -> int:
@@ -119,6 +209,12 @@ def main() -> int:
         "--record-only", action="store_true", help="record what the kept sessions hold so far; run nothing"
     )
     parser.add_argument(
+        "--sample", type=int, default=80, help="mutants per module, a seeded draw (0: all), fixed with the session"
+    )
+    parser.add_argument(
+        "--retry-survivors", action="store_true", help="rerun the kept sessions' survivors against today's tests"
+    )
+    parser.add_argument(
         "--scratch", type=Path, default=SCRATCH, help="folder of the copy and sessions (one per parallel run)"
     )
     args = parser.parse_args()
@@ -126,6 +222,10 @@ def main() -> int:
     unknown = [m for m in modules if m not in MODULES]
     if unknown:
         parser.error(f"unknown modules {unknown}; choose from {', '.join(MODULES)}")
+    if args.sample < 0:
+        parser.error(f"--sample must be >= 0 (0: every mutant), got {args.sample}")
+    if args.retry_survivors and (args.fresh or args.record_only):
+        parser.error("--retry-survivors reruns kept sessions: it cannot go with --fresh or --record-only")
     try:
         import cosmic_ray  # noqa: F401
     except ImportError:
@@ -136,11 +236,14 @@ def main() -> int:
     scratch.mkdir(exist_ok=True)
     if not any(scratch.glob("*.sqlite")):
         _refresh_copy(scratch)  # sessions in progress keep the copy they were made on
+    elif args.retry_survivors:
+        _update_copy(scratch)
     for module in modules:
-        measured = {"tests": MODULES[module], **run_module(module, args.timeout, scratch, not args.record_only)}
+        measured = run_module(module, args.timeout, scratch, not args.record_only, args.sample, args.retry_survivors)
+        measured = {"tests": MODULES[module], **measured}
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
         results["modules"][module] = measured
-        summary = {k: v for k, v in results["modules"][module].items() if k != "survivors"}
+        summary = {k: v for k, v in measured.items() if k not in ("survivors", "equivalent")}
         print(module, summary, file=sys.stderr, flush=True)
         RESULTS.write_text(json.dumps(results, indent=1) + "\n")
     return 0

@@ -2,6 +2,9 @@
 
 import csv
 import json
+import os
+import signal
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -665,3 +668,123 @@ def test_statistics_defaults_and_shapes_are_pinned():
     np.testing.assert_array_equal(cumulative_failures(episodes, np.array([5, 10, 49, 50])), [0, 1, 1, 2])
     legacy = [[10, 99.0, 10], [30, 7.0, 500], [50, 600.0, 20], [60, 700.0, 30]]  # (end, return, length)
     assert failures_before(legacy, 100, max_episode_steps=500) == 3  # the one 500 steps long was cut
+
+
+def _build_cartpole(env_id, seed, hyperparams):
+    agent = StateReader()
+    agent.seed = seed
+    return agent, gym.wrappers.RecordEpisodeStatistics(gym.make(env_id))
+
+
+def _stopped_on_seed_1(signum):
+    """A trainer that plays like the corridor's, but on seed 1 stops the whole comparison with ``signum``."""
+
+    def train(agent, env, recorder, budget, horizon):
+        if agent.seed == 1 and _stopped_on_seed_1.armed:
+            os.kill(os.getpid(), signum)  # as Ctrl-C (SIGINT) or timeout / Slurm / docker stop (SIGTERM) would
+        _train_corridor(agent, env, recorder, budget, horizon)
+
+    return train
+
+
+STOPS = [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated")]
+
+
+@pytest.mark.parametrize("signum, code, word", STOPS)
+def test_a_stopped_comparison_keeps_each_run_saved_as_it_finished_and_resumes(
+    tmp_path, monkeypatch, capsys, signum, code, word
+):
+    spec = AlgoSpec("fake", "tests", _build_cartpole, _stopped_on_seed_1(signum), untuned={"n_timesteps": 20})
+    monkeypatch.setitem(algos_module.ALGOS, "fake", spec)
+    monkeypatch.setattr(_stopped_on_seed_1, "armed", True, raising=False)
+    handler_before = signal.getsignal(signal.SIGTERM)
+    out = tmp_path / "compare"
+    command = ["compare", "--algos", "fake", "--seeds", "0,1", "--eval-every", "10", "--eval-episodes", "1"]
+    command += ["--workers", "1", "--no-progress", "--no-report", "--out", str(out)]
+    assert main(command) == code
+    assert signal.getsignal(signal.SIGTERM) is handler_before  # the CLI puts the test process's handler back
+    err = capsys.readouterr().err
+    assert f"{word}: 1 finished runs are saved" in err and "rerun the same command to resume" in err
+    first = out / "runs" / "fake__seed0.json"
+    assert json.loads(first.read_text())["status"] == "ok"  # saved when it finished, before the stop
+    assert not (out / "runs" / "fake__seed1.json").exists()
+    stamp = first.stat().st_mtime_ns
+    _stopped_on_seed_1.armed = False
+    assert main(command) == 0
+    assert "1 of 2 runs already finished" in capsys.readouterr().err
+    assert first.stat().st_mtime_ns == stamp and {r["seed"] for r in rows(out)} == {"0", "1"}
+
+
+def test_compare_runs_on_every_cpu_unless_told_and_passes_the_backend_on(tmp_path, monkeypatch):
+    from survive.compare import runner
+
+    seen = {}
+
+    def spy(out, env_id, algos, seeds, **kwargs):
+        seen.update(kwargs)
+        return ResultsDir(out), []
+
+    monkeypatch.setattr(runner, "run_comparison", spy)
+    monkeypatch.setattr(os, "cpu_count", lambda: 7)  # the default is read when the parser is built
+    base = ["compare", "--algos", "ppo", "--seeds", "1", "--no-progress", "--no-report", "--out", str(tmp_path / "c")]
+    assert main(base) == 0
+    assert seen["workers"] == 7 and seen["backend"] == "local" and seen["ray_address"] is None
+    assert main([*base, "--workers", "3", "--backend", "ray", "--ray-address", "ray://head:10001"]) == 0
+    assert seen["workers"] == 3 and seen["backend"] == "ray" and seen["ray_address"] == "ray://head:10001"
+
+
+class Ref:
+    """A Ray object reference: hashable, holding the finished task's result."""
+
+    def __init__(self, result):
+        self.result = result
+
+
+class FakeRay:
+    """The part of Ray that the runner uses, run in this process: what it was asked to start is kept."""
+
+    def __init__(self):
+        self.inits, self.shut_down, self.cancelled = [], False, []
+
+    def is_initialized(self):
+        return False
+
+    def init(self, **kwargs):
+        self.inits.append(kwargs)
+
+    def remote(self, **resources):
+        assert resources == {"num_cpus": 1, "max_retries": 0}  # one CPU per run, a failed run is not rerun
+        return lambda func: type("Remote", (), {"remote": staticmethod(lambda task: Ref(func(task)))})
+
+    def wait(self, refs, num_returns):
+        return refs[:num_returns], refs[num_returns:]
+
+    def get(self, ref):
+        return ref.result
+
+    def cancel(self, ref, force):
+        self.cancelled.append(ref)
+
+    def shutdown(self):
+        self.shut_down = True
+
+
+@pytest.mark.parametrize(
+    "address, started", [(None, {"num_cpus": 3}), ("ray://head:10001", {"address": "ray://head:10001"})]
+)
+def test_the_ray_backend_joins_the_given_cluster_or_starts_one_of_workers_cpus(tmp_path, monkeypatch, address, started):
+    from survive.compare.runner import run_all
+
+    fake = FakeRay()
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    spec = AlgoSpec("corridor", "tests", _build_corridor, _train_corridor, untuned={"n_timesteps": 6})
+    monkeypatch.setitem(algos_module.ALGOS, "corridor", spec)
+    tasks = plan_tasks(CORRIDOR, [spec], [0, 1], None, 3, 1, EVAL_SEED_OFFSET)
+    results = ResultsDir(tmp_path)
+    results.open({"env": CORRIDOR, "algos": ["corridor"], "seeds": [0, 1]})
+    done = run_all(tasks, results, workers=3, backend="ray", ray_address=address, progress=False)
+    assert sorted(r["name"] for r in done) == ["corridor__seed0", "corridor__seed1"]
+    assert all(r["status"] == "ok" for r in done) and results.finished() == {"corridor__seed0", "corridor__seed1"}
+    (kwargs,) = fake.inits
+    assert {k: v for k, v in kwargs.items() if k in ("num_cpus", "address")} == started
+    assert fake.shut_down and not fake.cancelled  # it started Ray, so it stops it; nothing was left to cancel

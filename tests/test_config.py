@@ -80,3 +80,67 @@ def test_every_field_has_a_docstring():
     docs = field_docs(SurviveConfig)
     assert set(docs) == {f.name for f in dataclasses.fields(SurviveConfig)}
     assert all(len(d) > 10 for d in docs.values())
+
+
+GREEDY = {"planner": "greedy"}  # the one planner that accepts a transition model without hidden layers
+BOUNDS = {
+    # field: (values at the edge of what is accepted, values just past it), with any other settings needed
+    "reverse_horizon": ([1], [0, 1.5, True]),
+    "gamma": ([1e-9, 1 - 1e-9], [0.0, 1.0, float("nan"), "0.9"]),
+    "reverse_horizon_share": ([None, 1.0, 1e-9], [0.0, 1.5]),
+    "planner": (["greedy", "shooting", "cem"], ["beam"]),
+    "plan_horizon": ([1], [0]),
+    "plan_sequences": ([1], [0, 2.5]),
+    "plan_iterations": ([1], [0]),
+    "plan_elites": ([1], [0]),
+    "plan_smoothing": ([1.0, 1e-9], [0.0, 1.5]),
+    "plan_box_sampling": (["grid", "uniform"], ["sobol"]),
+    "plan_score": (["max", "mean"], ["min"]),
+    "plan_discount": ([1.0, 1e-9], [0.0, 1.5]),
+    "plan_persistence": ([0.0, 1 - 1e-9], [1.0, -0.1]),
+    "plan_greedy_rollouts": ([True, False], [1]),
+    "plan_warm_start": ([True, False], [0]),
+    "epsilon_start": ([0.0, 1.0], [-0.1, 1.5]),
+    "epsilon_end": ([0.0, 1.0], [-0.1, 1.5]),
+    "epsilon_decay_steps": ([0], [-1, 10.0]),
+    "transition_model": (["auto", "per_action", "conditioned"], ["shared"]),
+    "transition_hidden": ([(1,), (8, 8)], [(64, 0), [64], (2.0,)]),
+    "danger_hidden": ([(), (1,)], [(0,), [64]]),
+    "transition_lr": ([1.0, 1e-9], [0.0, 1.5]),
+    "danger_lr": ([1.0, 1e-9], [0.0, 1.5]),
+    "transition_batch_size": ([1], [0]),
+    "danger_batch_size": ([2], [1]),
+    "transition_gradient_steps": ([0], [-1]),
+    "danger_gradient_steps": ([0], [-1]),
+    "gradient_steps_per_env_step": ([None, 1e-9, 64], [0.0, float("inf"), -1]),
+    "buffer_size": ([1], [0]),
+    "danger_memory_size": ([11], [10]),  # at least reverse_horizon (10) + 1
+    "keep_danger_memory": ([True, False], [1]),
+    "danger_bootstrap": ([True, False], [0]),
+    "normalize": ([True, False], ["yes"]),
+    "danger_prior": ([1e-9, 1 - 1e-9], [0.0, 1.0]),
+    "failure": (["terminated", "info:crashed"], ["crashed", "info:", 3]),
+}
+
+
+def test_every_field_has_its_bounds_tested():
+    assert set(BOUNDS) == {field.name for field in dataclasses.fields(SurviveConfig)}
+
+
+@pytest.mark.parametrize("field", sorted(BOUNDS))
+def test_every_field_accepts_its_edges_and_names_what_is_past_them(field):
+    accepted, refused = BOUNDS[field]
+    for value in accepted:
+        assert getattr(SurviveConfig(**{field: value}), field) == value
+    for value in refused:
+        with pytest.raises(ValueError) as error:
+            SurviveConfig(**{field: value})
+        message = str(error.value)
+        assert f"SurviveConfig.{field}={value!r} is invalid: expected " in message, message
+
+
+def test_a_transition_model_without_hidden_layers_is_only_for_the_greedy_planner():
+    assert SurviveConfig(**GREEDY, transition_hidden=()).transition_hidden == ()
+    for planner in ("shooting", "cem"):
+        with pytest.raises(ValueError, match=f"planner='{planner}'"):
+            SurviveConfig(planner=planner, transition_hidden=())

@@ -289,3 +289,35 @@ def test_danger_maps_of_a_multi_dimensional_observation_use_its_flattened_dimens
     _, grids = danger_pairs(agent, resolution=5)
     assert len(grids) == 15  # one panel per pair of the 6 flattened dimensions
     np.testing.assert_array_equal(grids[0].values, agent.danger(grids[0].states).reshape(5, 5))
+
+
+def test_the_video_bars_are_what_the_planner_foresees_and_the_orange_one_is_the_action_taken(
+    agent, tmp_path, monkeypatch
+):
+    pytest.importorskip("pygame")
+    from survive.plots import video
+
+    foreseen, shown = [], []
+    planned = type(agent).planned_dangers
+
+    def spy_planned(self, states):
+        foreseen.append((np.array(states[0]), planned(self, states)[0]))
+        return planned(self, states)
+
+    def spy_frame(screen, header, names, dangers, taken, scale, details, caption):
+        shown.append((np.array(dangers), taken, caption))
+        return np.zeros((16, 16, 3), np.uint8)
+
+    monkeypatch.setattr(type(agent), "planned_dangers", spy_planned)
+    monkeypatch.setattr(video, "compose_frame", spy_frame)
+    env = gym.make("CartPole-v1", render_mode="rgb_array", max_episode_steps=6)
+    record_video(agent, tmp_path / "e.gif", episodes=1, seed=0, env=env, fps=2, pass_state=False)
+    steps = shown[: len(foreseen)]  # then the held last frame, with no action taken
+    assert len(foreseen) == 6 and shown[6:] and all(taken is None for _, taken, _ in shown[6:])
+    for (state, dangers), (bars, taken, caption) in zip(foreseen, steps):
+        np.testing.assert_array_equal(bars, dangers)
+        action, _ = agent.predict(state, deterministic=True)  # as the video asked it, the state dropped
+        assert taken == int(action)
+        assert caption == f"worst danger D foreseen, {agent.planner.plan_length} steps"
+    one_step = [agent.danger(agent.predict_next_states(state[None])[:, 0]) for state, _ in foreseen]
+    assert any(not np.allclose(bars, d) for (bars, _, _), d in zip(steps, one_step))  # not the one-step danger
