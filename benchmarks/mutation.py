@@ -154,24 +154,29 @@ def _judged_equivalent(module: str) -> dict[tuple[str, str], str]:
     return {(entry["before"], entry["after"]): entry["why"] for entry in entries}
 
 
+ANNOTATED = re.compile(r"\s*(def |\w+\s*:|[\w\[\], |.]*\) ->|(\w+, )*\w+: )")
+"""A line that holds annotations: a def, an annotated name, a signature's tail or a parameter."""
+
+
 def annotation_only(diff: str) -> bool:
-    """Whether a mutant only replaces the ``|`` of an optional type annotation (``int | None`` -> ``int - None``)."""
-    removed = [line[1:] for line in diff.splitlines() if line.startswith("-") and not line.startswith("---")]
-    added = [line[1:] for line in diff.splitlines() if line.startswith("+") and not line.startswith("+++")]
-    if len(removed) != 1 or len(added) != 1:
+    """Whether a mutant only replaces the ``|`` between two types of an annotation (``str | Path`` -> ``str * Path``).
+
+    With postponed annotations no code evaluates them, so no test can tell the mutant apart."""
+    before, after = changed_lines(diff)
+    if not before:
         return False
-    before, after = removed[0], added[0]
     start = 0
     while start < min(len(before), len(after)) and before[start] == after[start]:
         start += 1
     end = 0
     while end < min(len(before), len(after)) - start and before[-1 - end] == after[-1 - end]:
         end += 1
-    changed = before[start : len(before) - end].strip()
-    annotated = re.match(r"\s*(def |\w+\s*:|[\w\[\], ]*\) ->)", before) is not None or ": " in before[:start]
-    optional = before[len(before) - end :].lstrip().startswith("None")  # the "X | None" of an annotation
-    parameter = re.fullmatch(r"\s*\w+: [^=]*,\s*", before) is not None  # "    env: A | B," in a signature
-    return changed == "|" and (annotated and optional or parameter)
+    changed, left, right = before[start : len(before) - end].strip(), before[:start], before[len(before) - end :]
+    # the annotation the operator sits in: after the last ":" or "->" before it, with no "=" (a default) between
+    opening = max(left.rfind(": "), left.rfind("-> "))
+    in_annotation = opening >= 0 and "=" not in left[opening:] and ANNOTATED.match(before)
+    between_types = re.search(r"[\w\]]\s*$", left) is not None and re.match(r"\s*[A-Za-z_]", right) is not None
+    return changed == "|" and bool(in_annotation) and between_types
 
 
 IGNORED = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info", "results")
