@@ -434,3 +434,45 @@ def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent", env=Shifted(gym.make("CartPole-v1")))
     np.testing.assert_array_equal(loaded.predict(states, deterministic=True)[0], actions)
+
+
+def test_the_log_and_verbose_lines_give_each_episodes_length_and_whether_it_failed(tiny_config, tmp_path, capsys):
+    env = gym.make("CartPole-v1", max_episode_steps=12)  # some episodes fail, some reach the limit
+    agent = Survive(env, config=tiny_config, seed=0, log_dir=tmp_path, verbose=1).learn(150)
+    agent.logger.flush()
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    ends = [int(r["timesteps"]) for r in rows]
+    assert [int(r["length"]) for r in rows] == [b - a for a, b in zip([0, *ends], ends)]  # steps since the last end
+    failed = [r["failed"] == "1" for r in rows]
+    assert any(failed) and not all(failed)
+    printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode ")]
+    expected = [
+        f"episode {i + 1}: {r['length']} steps, {'failed' if f else 'survived'}"
+        for i, (r, f) in enumerate(zip(rows, failed))
+    ]
+    assert printed == expected
+
+
+def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_config):
+    seeds = {}
+    for seed in (0, 1):
+        agent = Survive("CartPole-v1", config=tiny_config, seed=seed).learn(20)
+        env = gym.make("CartPole-v1")
+        given = []
+        original = env.reset
+        env.reset = lambda seed=None, options=None, given=given, reset=original: (
+            given.append(seed) or reset(seed=seed, options=options)
+        )
+        agent.set_env(env)
+        agent.learn(40, reset_num_timesteps=False)
+        assert given[0] is not None and all(s is None for s in given[1:])  # seeded once, then it runs on
+        seeds[seed] = given[0]
+    assert seeds[0] != seeds[1] and all(0 <= s < 2**31 for s in seeds.values())
+
+
+def test_box_actions_are_planned_on_the_grid_only_when_asked():
+    env = gym.make("Pendulum-v1")
+    for sampling, grid in (("grid", True), ("uniform", False)):
+        assert Survive(env, config=SurviveConfig(**TINY, plan_box_sampling=sampling)).actions.grid is grid

@@ -788,3 +788,15 @@ def test_the_ray_backend_joins_the_given_cluster_or_starts_one_of_workers_cpus(t
     (kwargs,) = fake.inits
     assert {k: v for k, v in kwargs.items() if k in ("num_cpus", "address")} == started
     assert fake.shut_down and not fake.cancelled  # it started Ray, so it stops it; nothing was left to cancel
+
+
+def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_its_training():
+    ppo = parse_algos("ppo")
+    for budget, episodes in ((0, 1), (1, 0), (-5, 1)):
+        with pytest.raises(ValueError, match="must be >= 1"):
+            plan_tasks("CartPole-v1", ppo, [0], budget, None, episodes, EVAL_SEED_OFFSET)
+    (task,) = plan_tasks("CartPole-v1", ppo, [0], 1, None, 1, EVAL_SEED_OFFSET)
+    assert task.budget == 1 and task.eval_episodes == 1
+    tasks = plan_tasks("CartPole-v1", ppo, [3, 16, 10_000], 300, 100, 2, EVAL_SEED_OFFSET)
+    assert [t.eval_seed for t in tasks] == [3 + EVAL_SEED_OFFSET, 16 + EVAL_SEED_OFFSET, 10_000 + EVAL_SEED_OFFSET]
+    assert [t.schedule for t in tasks] == [(100, 200, 300)] * 3 and [t.seed for t in tasks] == [3, 16, 10_000]
