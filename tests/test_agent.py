@@ -456,20 +456,17 @@ def test_the_log_and_verbose_lines_give_each_episodes_length_and_whether_it_fail
 
 
 def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_config):
-    seeds = {}
-    for seed in (0, 1):
-        agent = Survive("CartPole-v1", config=tiny_config, seed=seed).learn(20)
-        env = gym.make("CartPole-v1")
-        given = []
-        original = env.reset
-        env.reset = lambda seed=None, options=None, given=given, reset=original: (
-            given.append(seed) or reset(seed=seed, options=options)
-        )
-        agent.set_env(env)
-        agent.learn(40, reset_num_timesteps=False)
-        assert given[0] is not None and all(s is None for s in given[1:])  # seeded once, then it runs on
-        seeds[seed] = given[0]
-    assert seeds[0] != seeds[1] and all(0 <= s < 2**31 for s in seeds.values())
+    import copy
+
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(20)
+    env = gym.make("CartPole-v1")
+    given = []
+    original = env.reset
+    env.reset = lambda seed=None, options=None: given.append(seed) or original(seed=seed, options=options)
+    agent.set_env(env)
+    expected = int(copy.deepcopy(agent.rng).integers(2**31))  # its next draw, over every seed an env takes
+    agent.learn(40, reset_num_timesteps=False)
+    assert given[0] == expected and expected > 1 and all(s is None for s in given[1:])  # once, then it runs on
 
 
 def test_box_actions_are_planned_on_the_grid_only_when_asked():
