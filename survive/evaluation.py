@@ -9,7 +9,7 @@ not in any check here), and the batch is faster, since much of a decision's cost
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -80,7 +80,7 @@ def _evaluate_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool) 
 
 
 def _evaluate_batch(
-    agent: Any, envs: list[gym.Env], seed: int | None, pass_state: bool, done: Any = None
+    agent: Any, envs: list[gym.Env], seed: int | None, pass_state: bool, done: Callable[[int], Any]
 ) -> np.ndarray:
     """One episode in each env, stepped together: (len(envs),) returns; ``done(k)`` as k more end."""
     observations = [env.reset(seed=_seed(seed, i))[0] for i, env in enumerate(envs)]
@@ -99,10 +99,10 @@ def _evaluate_batch(
             returns[i] += float(reward)
             if not (terminated or truncated):
                 going_on.append(row)
-        if done is not None and len(going_on) < len(running):
+        if len(going_on) < len(running):
             done(len(running) - len(going_on))
         running = [running[row] for row in going_on]
-        if pass_state and state is not None:
+        if state is not None:  # only ever set when passed back (SB3's feed-forward policies return None)
             state = _rows(state, going_on)
     return returns
 

@@ -800,3 +800,12 @@ def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_it
     tasks = plan_tasks("CartPole-v1", ppo, [3, 16, 10_000], 300, 100, 2, EVAL_SEED_OFFSET)
     assert [t.eval_seed for t in tasks] == [3 + EVAL_SEED_OFFSET, 16 + EVAL_SEED_OFFSET, 10_000 + EVAL_SEED_OFFSET]
     assert [t.schedule for t in tasks] == [(100, 200, 300)] * 3 and [t.seed for t in tasks] == [3, 16, 10_000]
+
+
+def test_an_old_run_without_terminated_flags_counts_only_episodes_cut_short_as_failures():
+    # lengths and the limit as they come from a results file: equal numbers, not the same int objects
+    episodes = json.loads("[[500, 500.0, 500], [620, 120.0, 120], [1120, 500.0, 500], [1130, 10.0, 10, false]]")
+    limit = int("500")
+    assert failures_before(episodes, float("inf"), limit) == 1  # the 120-step one; the flagged one did not fail
+    assert failures_before(episodes, float("inf")) == 3  # no time limit: every unflagged end is a failure
+    assert failures_before(episodes, 619, limit) == 0

@@ -106,3 +106,23 @@ def test_one_episode_is_enough_and_the_evaluation_seeds_sit_10000_past_training(
     assert evaluate(StateReader(), gym.make(CORRIDOR), 1, seed=0).shape == (1,)
     assert evaluate(StateReader(), make_eval_envs(CORRIDOR, 1), 1, seed=0).shape == (1,)
     assert EVAL_SEED_OFFSET == 10_000  # what the README and every committed result say
+
+
+def test_a_batched_evaluation_refuses_more_envs_than_episodes_too():
+    with pytest.raises(ValueError, match="one episode per env: got 3 envs for 2"):
+        evaluate(StateReader(), make_eval_envs(CORRIDOR, 3), 2)
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_no_progress_bar_unless_asked_and_none_left_behind_when_asked(capsys, batched):
+    envs = lambda: make_eval_envs(CORRIDOR, 3) if batched else gym.make(CORRIDOR)  # noqa: E731
+    evaluate(StateReader(), envs(), 3, seed=0)
+    assert capsys.readouterr().err == ""  # the default is quiet
+    evaluate(StateReader(), envs(), 3, seed=0, progress=True)
+    err = capsys.readouterr().err
+    assert "Evaluating" in err and "\n" not in err and err.endswith("\r")  # shown while it runs, then cleared
+
+
+def test_an_unknown_env_id_for_evaluation_envs_is_a_clear_error():
+    with pytest.raises(ValueError, match="cannot make env 'NoSuchEnv-v9'"):
+        make_eval_envs("NoSuchEnv-v9", 2)
