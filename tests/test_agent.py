@@ -473,3 +473,32 @@ def test_box_actions_are_planned_on_the_grid_only_when_asked():
     env = gym.make("Pendulum-v1")
     for sampling, grid in (("grid", True), ("uniform", False)):
         assert Survive(env, config=SurviveConfig(**TINY, plan_box_sampling=sampling)).actions.grid is grid
+
+
+def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_path):
+    config = SurviveConfig(**{**TINY, "transition_gradient_steps": 10_000}, gradient_steps_per_env_step=0.5)
+    agent = Survive(gym.make("CartPole-v1", max_episode_steps=15), config=config, seed=0, log_dir=tmp_path).learn(80)
+    agent.logger.flush()
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    lengths = [int(line.split(",")[2]) for line in lines[1:]]
+    steps = agent.transition_optimizer.state_dict()["state"][0]["step"].item()
+    assert len(lengths) >= 3 and steps == sum(-(-length // 2) for length in lengths)  # ceil(0.5 * length) each
+
+
+def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused():
+    agent = Survive("Pendulum-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
+    obs = np.zeros(3, np.float32)
+    _, plan = agent.predict(obs, deterministic=True)
+    assert plan.shape == (1, agent.planner.plan_length, 1) and np.all(np.abs(plan) <= 1)
+    edge = np.clip(np.round(plan), -1, 1)  # on the bounds themselves
+    agent.predict(obs, state=edge, deterministic=True)
+    for bad in (plan * 0 + 1.5, plan * np.nan):
+        with pytest.raises(ValueError, match=r"floats in \[-1, 1\]"):
+            agent.predict(obs, state=bad, deterministic=True)
+
+
+def test_learns_warnings_point_at_the_line_that_called_learn():
+    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY, failure="never"), seed=0)
+    with pytest.warns(UserWarning, match="no episode can fail") as record:
+        agent.learn(5)
+    assert record[0].filename == __file__
