@@ -490,7 +490,7 @@ def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused()
     obs = np.zeros(3, np.float32)
     _, plan = agent.predict(obs, deterministic=True)
     assert plan.shape == (1, agent.planner.plan_length, 1) and np.all(np.abs(plan) <= 1)
-    edge = np.clip(np.round(plan), -1, 1)  # on the bounds themselves
+    edge = np.where(plan >= 0, 1.0, -1.0).astype(plan.dtype)  # on the bounds themselves
     agent.predict(obs, state=edge, deterministic=True)
     for bad in (plan * 0 + 1.5, plan * np.nan):
         with pytest.raises(ValueError, match=r"floats in \[-1, 1\]"):
@@ -502,3 +502,18 @@ def test_learns_warnings_point_at_the_line_that_called_learn():
     with pytest.warns(UserWarning, match="no episode can fail") as record:
         agent.learn(5)
     assert record[0].filename == __file__
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 0.2, 1.0])
+def test_a_stochastic_decision_replaces_the_planned_action_with_probability_epsilon(tiny_config, states, epsilon):
+    agent = Survive("CartPole-v1", config=tiny_config.replace(epsilon_start=epsilon, epsilon_end=epsilon), seed=0)
+    plan = agent.planner.plan
+
+    def always_left(*args):
+        actions, plans = plan(*args)
+        return np.zeros_like(actions), plans
+
+    agent.planner.plan = always_left
+    actions, _ = agent.predict(np.repeat(states, 64, axis=0))  # 2,048 decisions
+    # a random action is one of the two, so it differs from the plan half the time it is taken
+    assert abs(actions.mean() - epsilon / 2) < 0.03
