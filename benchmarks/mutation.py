@@ -87,7 +87,7 @@ def run_module(
     dump = subprocess.run([*cosmic, "dump", str(session)], cwd=copy, check=True, capture_output=True, text=True)
     counts = {"killed": 0, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0, "skipped": 0}
     judged_by_hand = _judged_equivalent(module)
-    survivors, equivalent = [], []
+    survivors, judged = [], []
     for line in dump.stdout.splitlines():
         item, result = json.loads(line)
         if (result or {}).get("worker_outcome") == "skipped":
@@ -101,12 +101,12 @@ def run_module(
             if annotation_only(diff) or reason:
                 counts["equivalent"] += 1
             if reason:
-                equivalent.append({"change": " -> ".join(changed_lines(diff)), "why": reason})
+                judged.append({"change": " -> ".join(changed_lines(diff)), "why": reason})
             elif not annotation_only(diff):
                 survivors.append(diff)
-    judged = counts["killed"] + counts["survived"] - counts["equivalent"]
-    score, low, high = _score(counts["killed"], judged)
-    return {**counts, "score": score, "score_95ci": [low, high], "survivors": survivors, "equivalent": equivalent}
+    not_equivalent = counts["killed"] + counts["survived"] - counts["equivalent"]
+    score, low, high = _score(counts["killed"], not_equivalent)
+    return {**counts, "score": score, "score_95ci": [low, high], "survivors": survivors, "judged_equivalent": judged}
 
 
 def _score(killed: int, judged: int) -> tuple[float | None, float | None, float | None]:
@@ -248,7 +248,7 @@ def main() -> int:
         measured = {"tests": MODULES[module], **measured}
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
         results["modules"][module] = measured
-        summary = {k: v for k, v in measured.items() if k not in ("survivors", "equivalent")}
+        summary = {k: v for k, v in measured.items() if k not in ("survivors", "judged_equivalent")}
         print(module, summary, file=sys.stderr, flush=True)
         RESULTS.write_text(json.dumps(results, indent=1) + "\n")
     return 0

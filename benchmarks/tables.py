@@ -1,6 +1,6 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
-    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|screens ...]
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|screens|mutation ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -171,6 +171,27 @@ def screens() -> str:
     return "\n\n".join(parts)
 
 
+def mutation() -> str:
+    """Mutation score per core module (benchmarks/mutation.py): killed / non-equivalent mutants."""
+    modules = json.loads((RESULTS / "mutation.json").read_text())["modules"]
+    lines = [
+        "| module | mutants run (of all) | killed | survived | equivalent | score [95% CI] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, m in modules.items():
+        run = m["killed"] + m["survived"] + m["incompetent"]
+        total = run + m["pending"] + m.get("skipped", 0)
+        low, high = m.get("score_95ci") or (None, None)
+        interval = f" [{low:.0%}, {high:.0%}]" if low is not None else ""
+        score = "–" if m["score"] is None else f"{m['score']:.1%}{interval}"
+        pending = f", {m['pending']} pending" if m["pending"] else ""
+        lines.append(
+            f"| {name} | {run} ({total}){pending} | {m['killed']} | {m['survived'] - m['equivalent']} "
+            f"| {m['equivalent']} | {score} |"
+        )
+    return "\n".join(lines)
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
@@ -179,6 +200,7 @@ TABLES = {
     "after_3000": after_3000,
     "suite": suite,
     "screens": screens,
+    "mutation": mutation,
 }
 
 

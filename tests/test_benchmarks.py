@@ -133,6 +133,16 @@ def test_tables_render_the_committed_results(capsys):
     assert tables.main(["nonsense"]) == 2
 
 
+def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_mutants(tmp_path, monkeypatch, capsys):
+    tables = load("tables")
+    module = {"killed": 45, "survived": 15, "incompetent": 0, "pending": 20, "skipped": 920, "equivalent": 10}
+    module.update(score=0.9, score_95ci=[0.786, 0.957])
+    (tmp_path / "mutation.json").write_text(json.dumps({"modules": {"agent": module}}))
+    monkeypatch.setattr(tables, "RESULTS", tmp_path)
+    assert tables.main(["mutation"]) == 0
+    assert "| agent | 60 (1000), 20 pending | 45 | 5 | 10 | 90.0% [79%, 96%] |" in capsys.readouterr().out
+
+
 def _diff(before, after):
     return f"--- a/m.py\n+++ b/m.py\n@@ -1 +1 @@\n-{before}\n+{after}\n"
 
