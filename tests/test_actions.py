@@ -196,3 +196,63 @@ def test_the_agent_explores_on_the_grid_unless_told_otherwise():
     assert len(explored("uniform")) > 40
     with pytest.raises(ValueError, match="plan_box_sampling='cube' is invalid"):
         SurviveConfig(plan_box_sampling="cube")
+
+
+class Target(Slide):
+    """Safe only where the state lands at 0.6: the best push from s is 0.6 - s."""
+
+    def danger_logits(self, states):
+        return 50.0 * np.abs(states[:, 0] - 0.6) - 5.0
+
+
+TARGET_STATES = np.linspace(-0.3, 0.3, 20, dtype=np.float32)[:, None]
+
+
+def _cem_rounds(seed, smoothing=0.5, iterations=6):
+    """The samples of each round of a continuous CEM on Target: (rounds) of (batch, drawn, 1, 1)."""
+    planner = ContinuousPlanner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False)
+    rounds = []
+    sample = planner._sample
+
+    def spy(*args):
+        drawn = sample(*args)
+        rounds.append(drawn[:, 3:])  # past the forced candidate rows
+        return drawn
+
+    planner._sample = spy
+    planner.plan(Target(), TARGET_STATES, np.random.default_rng(seed))
+    return rounds
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(seed):
+    rounds = _cem_rounds(seed)
+    best = 0.6 - TARGET_STATES[:, 0]
+    off = [float(np.abs(drawn.mean(axis=1)[:, 0, 0] - best).mean()) for drawn in rounds]
+    spreads = [float(drawn.std(axis=1).mean()) for drawn in rounds]
+    assert len(rounds) == 6 and off[0] > 0.2 and off[-1] < 0.08, off  # uniform at first, then around the best
+    assert all(later < earlier for earlier, later in zip(spreads[1:], spreads[2:])), spreads
+
+
+def test_with_as_many_sequences_as_candidates_the_warm_plan_joins_them_all():
+    class OnlyBack(Slide):
+        """Only the last candidate (a push of -1) is safe; the previous plan (pushes of +1) is not."""
+
+        def danger_logits(self, states):
+            return np.where(states[:, 0] < -0.5, -10.0, 10.0)
+
+    previous = np.ones((1, 1, 1), np.float32)
+    planner = ContinuousPlanner(horizon=1, sequences=3)  # the three candidates and nothing drawn
+    actions, plans = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(0), previous)
+    assert actions.tolist() == [[-1.0]]
+
+
+def test_box_sampling_reaches_the_continuous_planner():
+    for sampling, grid in (("grid", True), ("uniform", False)):
+        config = SurviveConfig(planner="shooting", plan_box_sampling=sampling)
+        assert make_planner(config, continuous=True).grid is grid
+    drawn = ContinuousPlanner(horizon=4, sequences=64, grid=True)._sample(
+        np.random.default_rng(0), Slide.candidates, 2, None, None
+    )
+    for value in (-1.0, 0.0, 1.0):  # all three, in every row
+        assert ((drawn[:, 3:] == value).mean(axis=(1, 2, 3)) > 0.2).all()

@@ -171,3 +171,38 @@ def test_greedy_rollouts_find_the_plan_that_random_sequences_miss():
     )[0, 0]
     assert sum(survives(closed, s) for s in range(10)) == 10
     assert sum(survives(plain, s) for s in range(10)) <= 1
+
+
+def test_a_planner_acts_on_the_first_step_of_its_plan_when_the_plan_turns():
+    # from 0 in the corridor the one safe plan alternates, so a plan's first and second actions differ
+    states = np.zeros((1, 1), dtype=np.float32)
+    planners = (
+        CEMPlanner(horizon=4, sequences=32, iterations=3, elites=4, discount=0.9, warm_start=False),
+        ShootingPlanner(horizon=4, sequences=64, discount=0.9, warm_start=False),
+    )
+    for planner in planners:
+        actions, plans = planner.plan(Corridor(), states, np.random.default_rng(0))
+        assert plans[0, 0] != plans[0, 1], type(planner).__name__
+        assert actions.tolist() == [plans[0, 0]], type(planner).__name__
+
+
+def test_the_mean_score_is_the_mean_discounted_danger_along_the_sequence():
+    states = np.array([[0.0]], dtype=np.float32)
+    sequences = np.array([[[1, 1, 0], [0, 0, 0]]])  # visits x = 1, 2, 1 and x = -1, -2, -3
+    scores = sequence_scores(LineWorld(), states, sequences, "mean", discount=0.5)
+    sigmoid = lambda x: 1 / (1 + np.exp(-np.asarray(x, dtype=float)))  # noqa: E731  # danger logits max(x, 0)
+    right = (sigmoid(1) + 0.5 * sigmoid(2) + 0.25 * sigmoid(1)) / 3
+    left = (1 + 0.5 + 0.25) * sigmoid(0) / 3
+    np.testing.assert_allclose(scores, [[right, left]], rtol=1e-6)
+
+
+def test_a_draw_past_the_last_cumulative_probability_still_picks_the_last_action():
+    class Late:
+        """A generator whose draws all lie at the top of [0, 1): past a cumulative sum rounded below 1."""
+
+        def random(self, shape):
+            return np.full(shape, np.nextafter(1.0, 0.0))
+
+    probs = np.tile([0.3, 0.3, 0.4 - 1e-9], (1, 5, 1))  # what smoothed frequencies can sum to
+    sequences = sample_sequences(Late(), probs, 4, 0.0)
+    assert sequences[:, 3:].tolist() == [[[2] * 5]]  # the last action, not an index past it
