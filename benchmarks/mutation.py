@@ -81,7 +81,7 @@ def run_module(
         if sample:
             _keep_sample(session, sample, seed=0)
     if retry:
-        _forget_survivors(session)
+        _forget_survivors(session, module)
     if run:  # else: what the session holds so far, the rest counted as pending
         subprocess.run([*cosmic, "exec", str(config), str(session)], cwd=copy, check=True)
     dump = subprocess.run([*cosmic, "dump", str(session)], cwd=copy, check=True, capture_output=True, text=True)
@@ -131,10 +131,21 @@ def _keep_sample(session: Path, size: int, seed: int) -> None:
         db.set_multiple_results(skipped, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
 
 
-def _forget_survivors(session: Path) -> None:
-    """Drop the survivors' results, so the next exec runs them (and only them) against today's tests."""
-    with sqlite3.connect(session) as db:
-        db.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'")  # the enum's name, as stored
+def _forget_survivors(session: Path, module: str) -> None:
+    """Drop the results of the survivors that a test could kill (not the equivalent ones), so the next
+    exec runs them, and only them, against today's tests."""
+    from cosmic_ray.work_db import use_db
+
+    judged_by_hand = _judged_equivalent(module)
+    with use_db(str(session)) as db:
+        again = [
+            item.job_id
+            for item, result in db.completed_work_items
+            if result.test_outcome == "survived"
+            and not (annotation_only(result.diff or "") or changed_lines(result.diff or "") in judged_by_hand)
+        ]
+    with sqlite3.connect(session) as connection:
+        connection.executemany("DELETE FROM work_results WHERE job_id = ?", [(job,) for job in again])
 
 
 def changed_lines(diff: str) -> tuple[str, str]:
