@@ -58,3 +58,25 @@ def test_danger_memory_not_ready_without_a_failure():
     memory = DangerMemory(10, 1)
     memory.add(np.zeros((5, 1), np.float32), np.zeros(5, np.float32), np.ones(5, bool))
     assert not memory.ready
+
+
+def test_loading_rows_of_the_wrong_shape_or_a_missing_column_is_refused_and_says_which():
+    buffer = ReplayBuffer(5, 2)
+    good = ReplayBuffer(5, 2)
+    good.extend(states=np.ones((3, 2)), actions=np.arange(3), next_states=np.zeros((3, 2)))
+    tensors = good.state_dict()
+    with pytest.raises(ValueError, match=r"column 'next_states' has rows of shape \(3,\), expected \(2,\)"):
+        buffer.load_state_dict({**tensors, "next_states": torch.zeros(3, 3)})
+    with pytest.raises(ValueError, match=r"missing columns \['actions'\]"):
+        buffer.load_state_dict({k: v for k, v in tensors.items() if k != "actions"})
+    assert len(buffer) == 0  # nothing half-loaded
+
+
+@pytest.mark.parametrize("batch_size", [10, 11])
+def test_a_danger_batch_is_half_dangerous_and_the_rest_safe(batch_size):
+    memory = DangerMemory(100, 1)
+    labels = np.array([0.0] * 6 + [0.5, 1.0], dtype=np.float32)
+    memory.add(np.arange(8, dtype=np.float32)[:, None], labels, np.ones(8, bool))
+    _, batch_labels = memory.sample(batch_size, torch.Generator().manual_seed(0))
+    half = batch_size // 2
+    assert len(batch_labels) == batch_size and (batch_labels[:half] > 0).all() and (batch_labels[half:] == 0).all()
