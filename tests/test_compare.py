@@ -88,7 +88,8 @@ def test_eval_schedule():
 def test_parse_seeds_and_algos():
     assert parse_seeds("3") == [0, 1, 2]
     assert parse_seeds("3,7,11") == [3, 7, 11]
-    for bad in ("0", "x", "-1,2"):
+    assert parse_seeds("0,3") == [0, 3] and parse_seeds("1") == [0] and parse_seeds("5,5,2") == [5, 2]
+    for bad in ("0", "x", "-1,2", ",", "2,x"):
         with pytest.raises(ValueError, match="--seeds"):
             parse_seeds(bad)
     assert [s.name for s in parse_algos("trpo, survive")] == ["trpo", "survive"]
