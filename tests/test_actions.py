@@ -234,7 +234,8 @@ def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(
     assert all(later < earlier for earlier, later in zip(spreads[1:], spreads[2:])), spreads
 
 
-def test_with_as_many_sequences_as_candidates_the_warm_plan_joins_them_all():
+@pytest.mark.parametrize("sequences", [3, 4])
+def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
     class OnlyBack(Slide):
         """Only the last candidate (a push of -1) is safe; the previous plan (pushes of +1) is not."""
 
@@ -242,9 +243,10 @@ def test_with_as_many_sequences_as_candidates_the_warm_plan_joins_them_all():
             return np.where(states[:, 0] < -0.5, -10.0, 10.0)
 
     previous = np.ones((1, 1, 1), np.float32)
-    planner = ContinuousPlanner(horizon=1, sequences=3)  # the three candidates and nothing drawn
-    actions, plans = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(0), previous)
-    assert actions.tolist() == [[-1.0]]
+    planner = ContinuousPlanner(horizon=1, sequences=sequences)  # the three candidates, and one draw with 4
+    for seed in range(10):
+        actions, _ = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(seed), previous)
+        assert actions.tolist() == [[-1.0]], seed
 
 
 def test_box_sampling_reaches_the_continuous_planner():
@@ -256,3 +258,20 @@ def test_box_sampling_reaches_the_continuous_planner():
     )
     for value in (-1.0, 0.0, 1.0):  # all three, in every row
         assert ((drawn[:, 3:] == value).mean(axis=(1, 2, 3)) > 0.2).all()
+
+
+def test_continuous_persistence_repeats_the_whole_action_of_the_step_before():
+    planner = ContinuousPlanner(horizon=20, sequences=200, persistence=0.8)
+    drawn = planner._sample(np.random.default_rng(0), np.zeros((1, 2), np.float32), 1, None, None)[:, 1:]
+    repeated = np.all(drawn[:, :, 1:] == drawn[:, :, :-1], axis=-1)  # both dimensions at once
+    moved = np.any(drawn[:, :, 1:] != drawn[:, :, :-1], axis=-1)
+    assert 0.75 < repeated.mean() < 0.85 and np.array_equal(moved, ~repeated)
+
+
+def test_the_continuous_planners_defaults_are_the_configs():
+    config, planner = SurviveConfig(), ContinuousPlanner(horizon=5, sequences=64, iterations=2)
+    assert (planner.elites, planner.smoothing, planner.warm_start) == (
+        config.plan_elites,
+        config.plan_smoothing,
+        config.plan_warm_start,
+    )

@@ -206,3 +206,25 @@ def test_a_draw_past_the_last_cumulative_probability_still_picks_the_last_action
     probs = np.tile([0.3, 0.3, 0.4 - 1e-9], (1, 5, 1))  # what smoothed frequencies can sum to
     sequences = sample_sequences(Late(), probs, 4, 0.0)
     assert sequences[:, 3:].tolist() == [[[2] * 5]]  # the last action, not an index past it
+
+
+def test_cem_joins_the_greedy_continuations_in_its_first_round():
+    states = np.array([[0.4]], dtype=np.float32)
+    cem = CEMPlanner(horizon=12, sequences=16, iterations=1, elites=4, warm_start=False, greedy_rollouts=True)
+    plans = [cem.plan(Pendulum(), states, np.random.default_rng(s))[1] for s in range(10)]
+    assert all(survived(sequence_scores(Pendulum(), states, plan[:, None]))[0, 0] for plan in plans)
+
+
+class RightIsSafe(LineWorld):
+    """Safe only right of 0: from 0, the one safe first action is 1."""
+
+    def danger_logits(self, states):
+        return np.where(states[:, 0] > 0.5, -10.0, 10.0)
+
+
+def test_cems_best_so_far_takes_a_random_samples_place_never_a_first_actions():
+    # three sequences of one step: the two first actions and one random; the previous plan (left) is unsafe
+    cem = CEMPlanner(horizon=1, sequences=3, iterations=1, elites=1)
+    states, previous = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int64)
+    chosen = [int(cem.plan(RightIsSafe(), states, np.random.default_rng(s), previous)[0][0]) for s in range(20)]
+    assert chosen == [1] * 20
