@@ -211,6 +211,9 @@ def _update_copy(scratch: Path) -> None:
         source = Path("survive", *module.split(".")).with_suffix(".py")
         if (copy / source).exists() and (copy / source).read_bytes() != (ROOT / source).read_bytes():
             raise SystemExit(f"{source} changed since its session was made: rerun it with --fresh, not --retry")
+    if not copy.exists():  # sessions brought from another scratch folder, to retry beside its running stream
+        _refresh_copy(scratch)
+        return
     for folder in ("survive", "tests"):
         shutil.rmtree(copy / folder)
         shutil.copytree(ROOT / folder, copy / folder, ignore=IGNORED)
