@@ -810,3 +810,41 @@ def test_an_old_run_without_terminated_flags_counts_only_episodes_cut_short_as_f
     assert failures_before(episodes, float("inf"), limit) == 1  # the 120-step one; the flagged one did not fail
     assert failures_before(episodes, float("inf")) == 3  # no time limit: every unflagged end is a failure
     assert failures_before(episodes, 619, limit) == 0
+
+
+def _run(algo, seed, status="ok", points=((100, 50.0),)):
+    return {"name": f"{algo}__seed{seed}", "algo": algo, "seed": seed, "status": status, "error": None,
+            "points": [{"timesteps": t, "target_timesteps": t, "eval_return_mean": r} for t, r in points]}  # fmt: skip
+
+
+def test_a_results_folder_merges_what_each_command_adds_and_keeps_its_json_standard(tmp_path):
+    results = ResultsDir(tmp_path)
+    settings = {"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2, "survive_config": {}}
+    results.open({**settings, "algos": ["ppo", "survive"], "seeds": [17, 1], "commands": ["first"]})
+    results.open({**settings, "algos": ["dqn", "ppo"], "seeds": [2, 1], "commands": ["second"]})
+    manifest = results.manifest()
+    assert manifest["algos"] == ["ppo", "survive", "dqn"] and manifest["seeds"] == [1, 2, 17]
+    assert manifest["commands"] == ["first", "second"]
+    results.save(_run("ppo", 1, points=((100, float("nan")), (200, float("inf")))))
+    results.save({**_run("dqn", 0, status="error"), "error": "boom"})
+    results.save(_run("ppo", 0))
+    text = (tmp_path / "runs" / "ppo__seed1.json").read_text()
+    parsed = json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in a results JSON"))
+    assert [p["eval_return_mean"] for p in parsed["points"]] == [None, None]
+    assert [(r["algo"], r["seed"]) for r in results.runs()] == [("dqn", 0), ("ppo", 0), ("ppo", 1)]
+    assert results.finished() == {"ppo__seed0", "ppo__seed1"}  # the failed run is retried, not skipped
+    table = rows(tmp_path)
+    assert [(r["seed"], r["timesteps"]) for r in table] == [("0", "100"), ("1", "100"), ("1", "200")]
+    assert all(r["algo"] == "ppo" for r in table) and table[1]["eval_return_mean"] == ""  # NaN: an empty cell
+
+
+def test_the_csv_is_rebuilt_from_the_run_files_when_a_comparison_opens(tmp_path):
+    results = ResultsDir(tmp_path)
+    settings = {"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2, "survive_config": {}}
+    results.open({**settings, "algos": ["ppo"], "seeds": [0, 1]})
+    results.save(_run("ppo", 0))
+    results.save(_run("ppo", 1))
+    results.csv_path.write_text(results.csv_path.read_text() + "ppo,1,100,100,50.0\n")  # a row written twice
+    (tmp_path / "runs" / "ppo__seed0.json").unlink()  # a run file gone: its rows go too
+    results.open({**settings, "algos": ["ppo"], "seeds": [0, 1]})
+    assert [(r["seed"], r["timesteps"]) for r in rows(tmp_path)] == [("1", "100")]
