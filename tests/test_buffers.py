@@ -80,3 +80,19 @@ def test_a_danger_batch_is_half_dangerous_and_the_rest_safe(batch_size):
     _, batch_labels = memory.sample(batch_size, torch.Generator().manual_seed(0))
     half = batch_size // 2
     assert len(batch_labels) == batch_size and (batch_labels[:half] > 0).all() and (batch_labels[half:] == 0).all()
+
+
+def test_the_danger_memory_is_ready_once_it_holds_one_dangerous_and_one_safe_state():
+    memory = DangerMemory(10, 1)
+    memory.add(np.zeros((1, 1), np.float32), np.array([0.9], np.float32), np.ones(1, bool))
+    assert not memory.ready  # dangerous only: nothing safe to balance it with
+    memory.add(np.ones((1, 1), np.float32), np.zeros(1, np.float32), np.ones(1, bool))
+    assert memory.ready
+
+
+def test_a_saved_buffer_with_a_column_this_version_does_not_use_still_loads():
+    old = ReplayBuffer(5, 2)
+    old.extend(states=np.ones((3, 2)), actions=np.arange(3), next_states=np.zeros((3, 2)))
+    buffer = ReplayBuffer(5, 2)
+    buffer.load_state_dict({**old.state_dict(), "rewards": torch.zeros(3)})
+    assert len(buffer) == 3 and buffer.view("actions").tolist() == [0, 1, 2]
