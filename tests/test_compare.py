@@ -828,7 +828,11 @@ def test_a_results_folder_merges_what_each_command_adds_and_keeps_its_json_stand
     results.save(_run("ppo", 1, points=((100, float("nan")), (200, float("inf")))))
     results.save({**_run("dqn", 0, status="error"), "error": "boom"})
     results.save(_run("ppo", 0))
+    assert (
+        results.agents_path == tmp_path / "agents" and results.run_path("a__seed1") == tmp_path / "runs/a__seed1.json"
+    )
     text = (tmp_path / "runs" / "ppo__seed1.json").read_text()
+    assert text.startswith('{\n "name": "ppo__seed1",\n')  # one key per line: committed results diff readably
     parsed = json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in a results JSON"))
     assert [p["eval_return_mean"] for p in parsed["points"]] == [None, None]
     assert [(r["algo"], r["seed"]) for r in results.runs()] == [("dqn", 0), ("ppo", 0), ("ppo", 1)]
@@ -844,6 +848,7 @@ def test_the_csv_is_rebuilt_from_the_run_files_when_a_comparison_opens(tmp_path)
     results.open({**settings, "algos": ["ppo"], "seeds": [0, 1]})
     results.save(_run("ppo", 0))
     results.save(_run("ppo", 1))
+    results.save(_run("dqn", 0, status="error"))  # a failed run's points stay out of the table
     results.csv_path.write_text(results.csv_path.read_text() + "ppo,1,100,100,50.0\n")  # a row written twice
     (tmp_path / "runs" / "ppo__seed0.json").unlink()  # a run file gone: its rows go too
     results.open({**settings, "algos": ["ppo"], "seeds": [0, 1]})

@@ -14,6 +14,9 @@ def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path
     assert {p.name for p in folder.iterdir()} == {AGENT_JSON, WEIGHTS, MEMORY}
     loaded = Survive.load(folder)
     assert loaded.config == trained_agent.config and loaded.num_timesteps == trained_agent.num_timesteps
+    # CartPole's box is unbounded in its velocities: -inf and inf come back as they were
+    assert loaded.observation_space == trained_agent.observation_space
+    assert np.isneginf(loaded.observation_space.low[1]) and np.isposinf(loaded.observation_space.high[1])
     for key, value in trained_agent.transition_model.state_dict().items():
         assert torch.equal(value, loaded.transition_model.state_dict()[key]), key
     np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
@@ -116,3 +119,11 @@ def test_integer_and_bool_observation_spaces_round_trip_exactly(tmp_path):
         agent.save(tmp_path / "agent")
         loaded = Survive.load(tmp_path / "agent")
         assert loaded.observation_space == space and loaded.action_space == gym.spaces.Discrete(3, start=-1)
+
+
+@pytest.mark.parametrize("meta", ["[1, 2]", '"agent"', '{"format": "sb3-zip", "format_version": 3}'])
+def test_json_that_is_not_a_survive_agent_is_refused_by_name(trained_agent, tmp_path, meta):
+    folder = trained_agent.save(tmp_path / "agent")
+    (folder / AGENT_JSON).write_text(meta)
+    with pytest.raises(AgentFileError, match='not a survive agent \\(expected "format"'):
+        Survive.load(folder)
