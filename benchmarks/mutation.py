@@ -43,7 +43,7 @@ MODULES: dict[str, list[str]] = {
     "buffers": ["tests/test_buffers.py", "tests/test_save_load.py"],
     "evaluation": ["tests/test_evaluation.py"],
     "planning": ["tests/test_planning.py", "tests/test_actions.py", "tests/test_config_fields.py"],
-    "callbacks": ["tests/test_agent.py", "tests/test_config_fields.py"],
+    "callbacks": ["tests/test_callbacks.py", "tests/test_agent.py", "tests/test_config_fields.py"],
     "serialization": ["tests/test_save_load.py", "tests/test_run_folders.py"],
     "agent": ["tests/test_agent.py", "tests/test_config_fields.py", "tests/test_save_load.py"],
     "compare.stats": ["tests/test_compare.py"],

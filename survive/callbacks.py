@@ -168,7 +168,7 @@ class EvalCallback(BaseCallback):
         self.evaluations.append((self.num_timesteps, float(returns.mean()), float(returns.std())))
         if self.verbose:
             print(f"step {self.num_timesteps}: eval return {returns.mean():.1f} +/- {returns.std():.1f}")
-        return self.stop_at_return is None or returns.mean() < self.stop_at_return
+        return bool(self.stop_at_return is None or returns.mean() < self.stop_at_return)  # SB3: a plain bool
 
 
 def as_callback(callback: BaseCallback | Callable[..., Any] | list[Any] | None) -> BaseCallback:
