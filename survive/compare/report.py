@@ -1,10 +1,8 @@
 """``survive report``: the figures and the table of a comparison's results folder.
 
-Writes, beside the results: ``learning_curves.png`` and ``.svg`` (IQM of the greedy evaluation return
-across seeds with 95% bootstrap bands, and the training-episode return), ``failures.png`` (cumulative
-training failures against environment steps), ``sample_efficiency.png`` (steps-to-solve per algorithm,
-unsolved runs shown at their budget) and ``report.md``, which leads with failures while learning: the
-measure of the safe-RL field (Safety Gym's cumulative cost) and the point of learning to survive.
+Writes, beside the results, the figures of :mod:`survive.compare.figures` and ``report.md``, which leads
+with failures while learning: the measure of the safe-RL field (Safety Gym's cumulative cost) and the
+point of learning to survive. This module computes every number the report gives.
 
 A failure is a training episode that ended by termination (not by a time limit), counted per env for
 vectorized learners. The same folder gives the same report, byte for byte.
@@ -24,8 +22,6 @@ from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
 from survive.compare.stats import (
     UNSOLVED,
     Estimate,
-    cumulative_failures,
-    curve_matrix,
     failures_before,
     interval_estimates,
     probability_fewer,
@@ -33,10 +29,8 @@ from survive.compare.stats import (
     steps_to_solve,
 )
 from survive.compare.versions import REPORT_PACKAGES, versions
-from survive.plots.figure import pyplot
 
 OURS = "survive"
-COLORS = {"survive": "#d62728", "ppo": "#1f77b4", "dqn": "#2ca02c", "a2c": "#9467bd", "trpo": "#ff7f0e"}
 
 
 @dataclass
@@ -148,145 +142,14 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
     summaries = summarize(results, solve_at)
     if not any(s.runs for s in summaries.values()):
         raise ValueError(f"{results.path}: no run has finished yet, so there is nothing to report")
-    _plot_curves(summaries, manifest["env"], solve_at, x_scale, reps, results.path)
-    _plot_sample_efficiency(summaries, manifest["env"], solve_at, reps, results.path)
-    _plot_failures(summaries, manifest["env"], x_scale, results.path)
+    from survive.compare.figures import plot_curves, plot_failures, plot_sample_efficiency
+
+    plot_curves(summaries, manifest["env"], solve_at, x_scale, reps, results.path)
+    plot_sample_efficiency(summaries, manifest["env"], solve_at, reps, results.path)
+    plot_failures(summaries, manifest["env"], x_scale, results.path)
     report = results.path / "report.md"
     report.write_text(_markdown(summaries, manifest, solve_at, reps))
     return report
-
-
-def _plain_steps(ax: Any) -> None:
-    """Step counts as 2,500 rather than 2.5x10^3, on linear and log axes alike."""
-    from matplotlib.ticker import FuncFormatter
-
-    plain = FuncFormatter(lambda value, _: f"{value:,.0f}")
-    ax.xaxis.set_major_formatter(plain)
-    ax.xaxis.set_minor_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}" if str(int(value))[0] in "25" else ""))
-
-
-def _color(algo: str, index: int) -> str:
-    return COLORS.get(algo, f"C{index % 10}")
-
-
-def _plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x_scale: str, reps: int, out: Path):
-    plt = pyplot()
-    fig, (ax_eval, ax_train) = plt.subplots(1, 2, figsize=(13, 4.8), sharex=True)
-    for index, (algo, summary) in enumerate(summaries.items()):
-        if not summary.runs:
-            continue
-        color, label = _color(algo, index), f"{algo} ({len(summary.runs)} runs)"
-        grid, values = curve_matrix(summary.runs)
-        estimates = interval_estimates(values, "iqm", reps)
-        ax_eval.plot(grid, [e.value for e in estimates], color=color, lw=2, label=label)
-        ax_eval.fill_between(grid, [e.low for e in estimates], [e.high for e in estimates], color=color, alpha=0.2)
-        grid, train = curve_matrix(summary.runs, "train_return_mean")
-        with np.errstate(all="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # intervals in which no episode ended
-                median = np.nanmedian(train, axis=0)
-        ax_train.plot(grid, median, color=color, lw=1.5, label=label)
-    for ax in (ax_eval, ax_train):
-        ax.axhline(solve_at, color="grey", ls=":", lw=1)
-        ax.set_xscale(x_scale)
-        _plain_steps(ax)
-        ax.set_xlabel("environment steps" + (" (log scale)" if x_scale == "log" else ""))
-        ax.grid(alpha=0.3, which="both" if x_scale == "linear" else "major")
-    ax_eval.set_ylabel("greedy evaluation return")
-    ax_eval.set_title("Evaluation: IQM across seeds, 95% bootstrap CI")
-    ax_train.set_ylabel("training-episode return")
-    ax_train.set_title("Training episodes: median across seeds")
-    ax_eval.legend(loc="upper left", fontsize=9)
-    fig.suptitle(f"{env}: learning curves (dotted: solved at {solve_at:g})")
-    fig.tight_layout()
-    for suffix in ("png", "svg"):
-        fig.savefig(out / f"learning_curves.{suffix}", dpi=130)
-    plt.close(fig)
-
-
-def _plot_failures(summaries: dict[str, AlgoSummary], env: str, x_scale: str, out: Path) -> None:
-    """Cumulative training failures against environment steps: median across runs, band 25th-75th."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    for index, (algo, summary) in enumerate(summaries.items()):
-        if not summary.runs:
-            continue
-        reached = min(int(run.get("num_timesteps") or run["points"][-1]["timesteps"]) for run in summary.runs)
-        steps = np.unique(np.geomspace(10, max(reached, 11), 200).astype(int))
-        counts = np.array(
-            [cumulative_failures(r["train_episodes"], steps, summary.max_episode_steps) for r in summary.runs]
-        )
-        low, median, high = np.percentile(counts, [25, 50, 75], axis=0)
-        color = _color(algo, index)
-        label = f"{algo} ({len(summary.runs)} runs; median {np.median(summary.failures_total):,.0f} in all)"
-        ax.plot(steps, median, color=color, lw=2, label=label)
-        ax.fill_between(steps, low, high, color=color, alpha=0.2)
-    ax.set_xscale(x_scale)
-    ax.set_yscale("symlog", linthresh=10)
-    _plain_steps(ax)
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-
-    ax.xaxis.set_minor_formatter(NullFormatter())  # decades only: the labels would overlap
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}"))
-    ax.set_ylim(bottom=0)
-    ax.set_xlabel("environment steps" + (" (log scale)" if x_scale == "log" else ""))
-    ax.set_ylabel("training failures so far (symlog scale)")
-    ax.set_title(f"{env}: failures while learning\nmedian across runs, band: 25th to 75th percentile", fontsize=10)
-    ax.grid(alpha=0.3, which="major")
-    ax.legend(loc="upper left", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "failures.png", dpi=130)
-    plt.close(fig)
-
-
-def _plot_sample_efficiency(summaries: dict[str, AlgoSummary], env: str, solve_at: float, reps: int, out: Path):
-    plt = pyplot()
-    algos = [algo for algo, s in summaries.items() if s.runs]
-    fig, ax = plt.subplots(figsize=(8, 0.8 + 0.7 * len(algos)))
-    rng = np.random.default_rng(0)  # vertical jitter of the dots only
-    for row, algo in enumerate(algos):
-        summary, y = summaries[algo], len(algos) - 1 - row
-        color = _color(algo, list(summaries).index(algo))
-        steps = summary.steps_at_budget()
-        estimate = interval_estimates(steps[:, None], "iqm", reps)[0]
-        ax.errorbar(
-            estimate.value,
-            y,
-            xerr=[[estimate.value - estimate.low], [estimate.high - estimate.value]],
-            fmt="D",
-            color=color,
-            ms=8,
-            capsize=5,
-            lw=2,
-        )
-        jitter = rng.uniform(-0.18, 0.18, len(steps))
-        solved = np.isfinite(summary.steps)
-        ax.scatter(steps[solved], y + jitter[solved], color=color, s=18, alpha=0.6)
-        if (~solved).any():
-            ax.scatter(steps[~solved], y + jitter[~solved], marker="x", color="black", s=30)
-        ax.annotate(
-            f"{summary.solved}/{len(steps)} solved",
-            (1.01, y),
-            xycoords=("axes fraction", "data"),
-            va="center",
-            fontsize=9,
-        )
-    ax.set_yticks(range(len(algos)), algos[::-1])
-    ax.set_xscale("log")
-    _plain_steps(ax)
-    ax.set_xlabel("environment steps to solve (log scale)")
-    ax.set_title(
-        f"{env}: steps until the greedy return first reaches {solve_at:g}\n"
-        "diamond: IQM with 95% CI; dots: runs; x: unsolved, counted at the budget",
-        fontsize=10,
-    )
-    ax.grid(alpha=0.3, axis="x", which="both")
-    ax.set_ylim(-0.6, len(algos) - 0.4)
-    fig.tight_layout()
-    fig.savefig(out / "sample_efficiency.png", dpi=130)
-    plt.close(fig)
 
 
 def _fmt(estimate: Estimate, lower_bound: bool = False, digits: int = 0) -> str:
