@@ -91,3 +91,11 @@ def test_the_progress_bar_shows_episodes_and_failures(capsys):
     agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(60, progress_bar=True)
     err = capsys.readouterr().err
     assert "60/60" in err and f"episodes={agent.episodes}" in err and f"failures={agent.failures}" in err
+
+
+def test_eval_callback_takes_one_env_per_episode_and_by_default_20_episodes_every_250_steps():
+    for envs in (2, 4):
+        with pytest.raises(ValueError, match=f"EvalCallback: {envs} envs for 3 episodes; give one per episode"):
+            EvalCallback(make_eval_envs(CORRIDOR, envs), n_eval_episodes=3)
+    default = EvalCallback("CartPole-v1")
+    assert (default.eval_freq, default.n_eval_episodes, len(default.eval_env)) == (250, 20, 20)

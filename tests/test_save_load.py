@@ -1,12 +1,14 @@
 import json
 import pickle
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
-from survive import Survive
+from survive import Survive, SurviveConfig
 from survive.serialization import AGENT_JSON, MEMORY, WEIGHTS, AgentFileError
+from tests.helpers import TINY
 
 
 def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path, states):
@@ -127,3 +129,30 @@ def test_json_that_is_not_a_survive_agent_is_refused_by_name(trained_agent, tmp_
     (folder / AGENT_JSON).write_text(meta)
     with pytest.raises(AgentFileError, match='not a survive agent \\(expected "format"'):
         Survive.load(folder)
+
+
+def test_a_box_action_agent_saves_into_a_new_nested_folder_and_loads_its_spaces(tmp_path):
+    agent = Survive("Pendulum-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
+    folder = agent.save(tmp_path / "not" / "yet" / "there")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    assert meta["format_version"] == 3 and meta["action_space"]["type"] == "Box"  # what this version writes
+    assert (folder / AGENT_JSON).read_text().startswith('{\n  "format": ')  # indented: readable, diffable
+    loaded = Survive.load(folder)
+    assert loaded.action_space == agent.action_space and loaded.observation_space == agent.observation_space
+
+
+def test_unknown_space_types_and_bad_configs_are_refused_naming_the_file(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    for change in ({"action_space": {"type": "MultiBinary", "n": 3}}, {"config": {"gamma": 7.0}}):
+        (folder / AGENT_JSON).write_text(json.dumps({**meta, **change}))
+        with pytest.raises(AgentFileError, match=rf"{folder / AGENT_JSON}: invalid config or spaces"):
+            Survive.load(folder)
+
+
+def test_a_discrete_space_saved_before_it_had_a_start_loads_with_start_0(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    del meta["action_space"]["start"]  # as version 2 wrote it
+    (folder / AGENT_JSON).write_text(json.dumps(meta))
+    assert Survive.load(folder).action_space == gym.spaces.Discrete(2)
