@@ -99,3 +99,9 @@ def test_eval_callback_takes_one_env_per_episode_and_by_default_20_episodes_ever
             EvalCallback(make_eval_envs(CORRIDOR, envs), n_eval_episodes=3)
     default = EvalCallback("CartPole-v1")
     assert (default.eval_freq, default.n_eval_episodes, len(default.eval_env)) == (250, 20, 20)
+
+
+def test_eval_callback_is_quiet_unless_verbose(capsys):
+    model = StateReader()
+    _driven(EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=1, n_eval_episodes=2, seed=0), model)
+    assert capsys.readouterr().out == ""

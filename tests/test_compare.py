@@ -853,3 +853,27 @@ def test_the_csv_is_rebuilt_from_the_run_files_when_a_comparison_opens(tmp_path)
     (tmp_path / "runs" / "ppo__seed0.json").unlink()  # a run file gone: its rows go too
     results.open({**settings, "algos": ["ppo"], "seeds": [0, 1]})
     assert [(r["seed"], r["timesteps"]) for r in rows(tmp_path)] == [("1", "100")]
+
+
+@pytest.mark.parametrize(
+    "every, words",
+    [
+        ("10% apart", "Evaluations lie at most 10% of the step count apart, from 250 steps on"),
+        ("auto", "Evaluations every 250 steps up to 5,000 and every 2,500 after"),
+        ("250", "Evaluations every 250 steps."),
+    ],
+)
+def test_the_report_names_the_evaluation_schedule_its_folder_used(tmp_path, every, words):
+    from survive.compare.report import make_report
+
+    results = ResultsDir(tmp_path)
+    results.open({"env": "CartPole-v1", "budget": 750, "eval_every": every, "eval_episodes": 20,
+                  "survive_config": {}, "algos": ["ppo"], "eval_protocol": EVAL_PROTOCOL})  # fmt: skip
+    run = _made_up_run("ppo", 0, (100, 100, 480), range(5, 505, 5))
+    del run["num_timesteps"]  # a run recorded before it: its steps are its last point's
+    results.save(run)
+    text = make_report(tmp_path, reps=50).read_text()
+    assert words in text
+    assert "| 133.33 |" in text  # 100 failures in 750 steps, not in the first point's 250
+    others = {w for _, w in [("10% apart", "at most 10%"), ("auto", "every 2,500 after"), ("250", "every 250 steps.")]}
+    assert sum(other in text for other in others) == 1
