@@ -65,8 +65,9 @@ def test_loading_rows_of_the_wrong_shape_or_a_missing_column_is_refused_and_says
     good = ReplayBuffer(5, 2)
     good.extend(states=np.ones((3, 2)), actions=np.arange(3), next_states=np.zeros((3, 2)))
     tensors = good.state_dict()
-    with pytest.raises(ValueError, match=r"column 'next_states' has rows of shape \(3,\), expected \(2,\)"):
-        buffer.load_state_dict({**tensors, "next_states": torch.zeros(3, 3)})
+    for width in (3, 1):  # wider or narrower
+        with pytest.raises(ValueError, match=rf"column 'next_states' has rows of shape \({width},\), expected \(2,\)"):
+            buffer.load_state_dict({**tensors, "next_states": torch.zeros(3, width)})
     with pytest.raises(ValueError, match=r"missing columns \['actions'\]"):
         buffer.load_state_dict({k: v for k, v in tensors.items() if k != "actions"})
     assert len(buffer) == 0  # nothing half-loaded

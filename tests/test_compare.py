@@ -793,8 +793,8 @@ def test_the_ray_backend_joins_the_given_cluster_or_starts_one_of_workers_cpus(t
 
 def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_its_training():
     ppo = parse_algos("ppo")
-    for budget, episodes in ((0, 1), (1, 0), (-5, 1)):
-        with pytest.raises(ValueError, match="must be >= 1"):
+    for budget, episodes, option in ((0, 1, "--budget"), (1, 0, "--eval-episodes"), (-5, 1, "--budget")):
+        with pytest.raises(ValueError, match=f"^{option} must be >= 1, got {min(budget, episodes)}$"):
             plan_tasks("CartPole-v1", ppo, [0], budget, None, episodes, EVAL_SEED_OFFSET)
     (task,) = plan_tasks("CartPole-v1", ppo, [0], 1, None, 1, EVAL_SEED_OFFSET)
     assert task.budget == 1 and task.eval_episodes == 1
