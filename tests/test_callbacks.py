@@ -105,3 +105,10 @@ def test_eval_callback_is_quiet_unless_verbose(capsys):
     model = StateReader()
     _driven(EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=1, n_eval_episodes=2, seed=0), model)
     assert capsys.readouterr().out == ""
+
+
+def test_the_progress_bar_counts_the_episode_that_ends_on_the_last_step(capsys):
+    agent = Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0)  # cut at 5 steps, never fails
+    agent.learn(15, progress_bar=True)
+    last = capsys.readouterr().err.rstrip().rsplit("\r", 1)[-1]  # the bar as it was left
+    assert agent.episodes == 3 and "15/15" in last and "episodes=3" in last
