@@ -126,3 +126,9 @@ def test_no_progress_bar_unless_asked_and_none_left_behind_when_asked(capsys, ba
 def test_an_unknown_env_id_for_evaluation_envs_is_a_clear_error():
     with pytest.raises(ValueError, match="cannot make env 'NoSuchEnv-v9'"):
         make_eval_envs("NoSuchEnv-v9", 2)
+
+
+def test_a_batched_evaluation_of_hundreds_of_episodes_checks_its_envs_by_value():
+    # 300 is past the small ints CPython keeps one object of: the count is compared by value
+    returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0)
+    assert returns.shape == (300,) and (returns == 4.0).all()
