@@ -112,3 +112,9 @@ def test_the_progress_bar_counts_the_episode_that_ends_on_the_last_step(capsys):
     agent.learn(15, progress_bar=True)
     last = capsys.readouterr().err.rstrip().rsplit("\r", 1)[-1]  # the bar as it was left
     assert agent.episodes == 3 and "15/15" in last and "episodes=3" in last
+
+
+def test_eval_callback_accepts_one_step_and_one_episode():
+    model = StateReader()
+    one = EvalCallback(make_eval_envs(CORRIDOR, 1), eval_freq=1, n_eval_episodes=1, seed=0)
+    assert _driven(one, model) and one.evaluations == [(0, 4.0, 0.0)]
