@@ -877,3 +877,31 @@ def test_the_report_names_the_evaluation_schedule_its_folder_used(tmp_path, ever
     assert "| 133.33 |" in text  # 100 failures in 750 steps, not in the first point's 250
     others = {w for _, w in [("10% apart", "at most 10%"), ("auto", "every 2,500 after"), ("250", "every 250 steps.")]}
     assert sum(other in text for other in others) == 1
+
+
+def test_the_report_follows_the_comparisons_order_and_shows_failed_and_missing_runs(tmp_path):
+    from survive.compare.report import make_report
+
+    results = ResultsDir(tmp_path)
+    settings = {"env": "CartPole-v1", "budget": 750, "eval_every": "250", "eval_episodes": 20, "survive_config": {}}
+    results.open({**settings, "algos": ["dqn", "survive", "ppo"], "eval_protocol": EVAL_PROTOCOL})
+    for run in (
+        _made_up_run("survive", 0, (100, 480, 490), (20, 100, 300, 600)),  # 3 failures before solving, 4 in all
+        _made_up_run("survive", 1, (480, 100, 490), (50,)),  # 1 before solving, 1 in all
+        _made_up_run("survive", 2, (100, 100, 100), (10, 20, 30, 40, 50, 60)),  # unsolved: 6 in all, a lower bound
+        _made_up_run("ppo", 0, (100, 100, 480), range(5, 505, 5)),
+        {**_made_up_run("ppo", 1, (100, 100, 100), ()), "status": "error", "error": "RuntimeError: made up"},
+    ):
+        results.save(run)
+    text = make_report(tmp_path, reps=50).read_text()
+    assert text.index("| survive | 3 |") < text.index("| ppo | 1 (+1 failed) |")  # --algos order, not sorted
+    assert "| dqn |" not in text  # asked for, but no run: no row
+    # failures before solving [3, 1, >= 6]: median 3, IQM (no trim with 3 runs) 10/3, both lower bounds
+    assert "| survive | 3 | 2/3 | ≥ 3.0 [" in text and "] | ≥ 3.3 [" in text
+    assert "- `ppo__seed1`: RuntimeError: made up" in text and "## Probability that Survive does better" in text
+
+    alone = tmp_path / "alone"
+    results = ResultsDir(alone)
+    results.open({**settings, "algos": ["survive"], "eval_protocol": EVAL_PROTOCOL})
+    results.save(_made_up_run("survive", 0, (100, 480, 490), (20,)))
+    assert "Probability that Survive" not in make_report(alone, reps=50).read_text()  # no baseline to compare

@@ -128,7 +128,26 @@ def test_an_unknown_env_id_for_evaluation_envs_is_a_clear_error():
         make_eval_envs("NoSuchEnv-v9", 2)
 
 
-def test_a_batched_evaluation_of_hundreds_of_episodes_checks_its_envs_by_value():
-    # 300 is past the small ints CPython keeps one object of: the count is compared by value
-    returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0)
+def test_a_batched_evaluation_of_hundreds_of_episodes_compares_its_counts_by_value(monkeypatch):
+    # 300 is past the small ints CPython keeps one object of: counts compared by identity would go wrong
+    from survive import evaluation
+
+    updates = []
+
+    class Bar:
+        def __init__(self, progress, total):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def update(self, n=1):
+            updates.append(n)
+
+    monkeypatch.setattr(evaluation, "_bar", Bar)
+    returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0, progress=True)
     assert returns.shape == (300,) and (returns == 4.0).all()
+    assert updates == [300]  # all end at the fifth step; nothing is counted before
