@@ -369,6 +369,7 @@ def test_a_folder_from_before_eval_stateless_resumes_without_it(tmp_path):
     # but runs evaluated under today's seeding (episode i from seed + i) are never mixed into it
     with pytest.raises(ValueError, match="evaluation protocol before this version"):
         results.open({**settings, "eval_stateless": False, "eval_protocol": EVAL_PROTOCOL})
+    results.open({**settings, "eval_stateless": False, "eval_protocol": 1})  # a folder without the key is protocol 1
 
 
 def test_the_committed_comparison_is_still_readable(tmp_path):
