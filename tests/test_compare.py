@@ -900,6 +900,7 @@ def test_the_report_follows_the_comparisons_order_and_shows_failed_and_missing_r
     # failures before solving [3, 1, >= 6]: median 3, IQM (no trim with 3 runs) 10/3, both lower bounds
     assert "| survive | 3 | 2/3 | ≥ 3.0 [" in text and "] | ≥ 3.3 [" in text
     assert "- `ppo__seed1`: RuntimeError: made up" in text and "## Probability that Survive does better" in text
+    assert "| 360.0 [" in text  # final return: the IQM (mean of 3) of the last points, 490, 490 and 100
 
     alone = tmp_path / "alone"
     results = ResultsDir(alone)
