@@ -385,6 +385,9 @@ def test_the_committed_comparison_is_still_readable(tmp_path):
     report = (out / "report.md").read_text()
     for algo in ("survive", "ppo", "dqn", "a2c", "trpo"):
         assert f"| {algo} | 10 |" in report, algo
+    # and today's code may add to it: it was made under today's evaluation protocol
+    manifest = json.loads((out / "compare.json").read_text())
+    ResultsDir(out).open({**manifest, "eval_protocol": EVAL_PROTOCOL, "commands": []})
     assert "survive compare --env CartPole-v1" in report
 
 
