@@ -865,6 +865,7 @@ def test_the_csv_is_rebuilt_from_the_run_files_when_a_comparison_opens(tmp_path)
         ("10% apart", "Evaluations lie at most 10% of the step count apart, from 250 steps on"),
         ("auto", "Evaluations every 250 steps up to 5,000 and every 2,500 after"),
         ("250", "Evaluations every 250 steps."),
+        ("10", "Evaluations every 10 steps."),  # a prefix of "10% apart", which sorts after it
     ],
 )
 def test_the_report_names_the_evaluation_schedule_its_folder_used(tmp_path, every, words):
@@ -879,7 +880,7 @@ def test_the_report_names_the_evaluation_schedule_its_folder_used(tmp_path, ever
     text = make_report(tmp_path, reps=50).read_text()
     assert words in text
     assert "| 133.33 |" in text  # 100 failures in 750 steps, not in the first point's 250
-    others = {w for _, w in [("10% apart", "at most 10%"), ("auto", "every 2,500 after"), ("250", "every 250 steps.")]}
+    others = ("at most 10%", "every 2,500 after", "every 250 steps.", "every 10 steps.")
     assert sum(other in text for other in others) == 1
 
 
