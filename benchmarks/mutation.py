@@ -11,6 +11,7 @@ score comes with a 95% Wilson interval for the whole module.
 
     python benchmarks/mutation.py [--modules labels,compare.stats] [--sample 80] [--timeout 120]
     python benchmarks/mutation.py --retry-survivors   # after new tests: rerun only the survivors
+    python benchmarks/mutation.py --held-out 30       # then 30 other mutants per module, no test aimed at
 
 Writes benchmarks/results/mutation.json: per module, killed / survived / incompetent (the mutant did
 not import or run) / equivalent / skipped (not in the sample) and the score killed / (killed +
@@ -56,17 +57,25 @@ test is left out: 100 s a mutant, and what it checks end to end the faster tests
 
 
 def run_module(
-    module: str, timeout: float, scratch: Path, run: bool = True, sample: int = 0, retry: bool = False
+    module: str,
+    timeout: float,
+    scratch: Path,
+    run: bool = True,
+    sample: int = 0,
+    retry: bool = False,
+    held_out: int = 0,
 ) -> dict:
     """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts.
 
     ``sample`` > 0 marks all but that many mutants (a seeded draw) as skipped when the session is made;
-    ``retry`` makes the survivors pending again, so only they run against the current tests."""
+    ``retry`` makes the survivors pending again, so only they run against the current tests;
+    ``held_out`` > 0 measures instead a second draw of that many, from the mutants outside the sample
+    (tests written against the sample's survivors flatter its score; these mutants no test was aimed at)."""
     copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
     config = scratch / f"{module}.toml"
-    session = scratch / f"{module}.sqlite"
+    session = scratch / (f"{module}.held_out.sqlite" if held_out else f"{module}.sqlite")
     config.write_text(
         "[cosmic-ray]\n"
         f'module-path = "{source}"\n'
@@ -78,7 +87,9 @@ def run_module(
     cosmic = [sys.executable, "-m", "cosmic_ray.cli"]
     if not session.exists():
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
-        if sample:
+        if held_out:
+            _keep_sample(session, held_out, seed=1, besides=sample)
+        elif sample:
             _keep_sample(session, sample, seed=0)
     if retry:
         _forget_survivors(session, module)
@@ -119,14 +130,17 @@ def _score(killed: int, judged: int) -> tuple[float | None, float | None, float 
     return round(p, 3), round(max(0.0, centre - half), 3), round(min(1.0, centre + half), 3)
 
 
-def _keep_sample(session: Path, size: int, seed: int) -> None:
-    """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the job ids."""
+def _keep_sample(session: Path, size: int, seed: int, besides: int = 0) -> None:
+    """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the job ids,
+    from the mutants outside the seed-0 draw of ``besides`` (0: from all of them)."""
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
     with use_db(str(session)) as db:
         jobs = sorted(item.job_id for item in db.work_items)
-        kept = set(random.Random(seed).sample(jobs, min(size, len(jobs))))
+        taken = set(random.Random(0).sample(jobs, min(besides, len(jobs)))) if besides else set()
+        rest = [job for job in jobs if job not in taken]
+        kept = set(random.Random(seed).sample(rest, min(size, len(rest))))
         skipped = [job for job in jobs if job not in kept]
         db.set_multiple_results(skipped, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
 
@@ -190,7 +204,8 @@ def annotation_only(diff: str) -> bool:
     return changed == "|" and bool(in_annotation) and between_types
 
 
-IGNORED = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info", "results")
+IGNORED = shutil.ignore_patterns(".venv", ".git", ".mutation*", "runs", "__pycache__", "*.egg-info")
+"""Left out of the scratch copy; the committed results stay in (some tests read them)."""
 
 
 def _refresh_copy(scratch: Path) -> None:
@@ -202,7 +217,7 @@ def _refresh_copy(scratch: Path) -> None:
 
 
 def _update_copy(scratch: Path) -> None:
-    """Bring today's code and tests into a kept copy, for a retry; refused if a mutated module changed.
+    """Bring today's code, tests and benchmarks into a kept copy, for a retry; refused if a mutated module changed.
 
     A session's mutants are positions in the module as it was when the session was made, so every
     module with a session here must be unchanged; everything else (tests, other modules) may move on."""
@@ -214,8 +229,8 @@ def _update_copy(scratch: Path) -> None:
     if not copy.exists():  # sessions brought from another scratch folder, to retry beside its running stream
         _refresh_copy(scratch)
         return
-    for folder in ("survive", "tests"):
-        shutil.rmtree(copy / folder)
+    for folder in ("survive", "tests", "benchmarks"):
+        shutil.rmtree(copy / folder, ignore_errors=True)
         shutil.copytree(ROOT / folder, copy / folder, ignore=IGNORED)
 
 
@@ -229,6 +244,12 @@ def main() -> int:
     )
     parser.add_argument(
         "--sample", type=int, default=80, help="mutants per module, a seeded draw (0: all), fixed with the session"
+    )
+    parser.add_argument(
+        "--held-out",
+        type=int,
+        default=0,
+        help="also measure this many other mutants per module, outside the sample (a check no test was aimed at)",
     )
     parser.add_argument(
         "--retry-survivors", action="store_true", help="rerun the kept sessions' survivors against today's tests"
@@ -258,10 +279,16 @@ def main() -> int:
     elif args.retry_survivors:
         _update_copy(scratch)
     for module in modules:
-        measured = run_module(module, args.timeout, scratch, not args.record_only, args.sample, args.retry_survivors)
-        measured = {"tests": MODULES[module], **measured}
+        measured = run_module(
+            module, args.timeout, scratch, not args.record_only, args.sample, args.retry_survivors, args.held_out
+        )
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
-        results["modules"][module] = measured
+        if args.held_out:
+            entry = results["modules"].setdefault(module, {"tests": MODULES[module]})
+            entry["held_out"] = measured
+        else:
+            held = results["modules"].get(module, {}).get("held_out")
+            results["modules"][module] = {"tests": MODULES[module], **measured, **({"held_out": held} if held else {})}
         summary = {k: v for k, v in measured.items() if k not in ("survivors", "judged_equivalent")}
         print(module, summary, file=sys.stderr, flush=True)
         RESULTS.write_text(json.dumps(results, indent=1) + "\n")
