@@ -172,23 +172,37 @@ def screens() -> str:
 
 
 def mutation() -> str:
-    """Mutation score per core module (benchmarks/mutation.py): killed / non-equivalent mutants."""
+    """Mutation score per core module (benchmarks/mutation.py): killed / non-equivalent mutants, on the
+    sample the tests were written against and on held-out mutants outside it."""
     modules = json.loads((RESULTS / "mutation.json").read_text())["modules"]
-    lines = [
-        "| module | mutants run (of all) | killed | survived | equivalent | score [95% CI] |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, m in modules.items():
-        run = m["killed"] + m["survived"] + m["incompetent"]
-        total = run + m["pending"] + m.get("skipped", 0)
+
+    def score(m: dict) -> str:
         low, high = m.get("score_95ci") or (None, None)
         interval = f" [{low:.0%}, {high:.0%}]" if low is not None else ""
-        score = "–" if m["score"] is None else f"{m['score']:.1%}{interval}"
-        pending = f", {m['pending']} pending" if m["pending"] else ""
-        lines.append(
-            f"| {name} | {run} ({total}){pending} | {m['killed']} | {m['survived'] - m['equivalent']} "
-            f"| {m['equivalent']} | {score} |"
+        return "–" if m["score"] is None else f"{m['score']:.1%}{interval}"
+
+    def run(m: dict) -> str:
+        done = m["killed"] + m["survived"] + m["incompetent"]
+        total = done + m["pending"] + m.get("skipped", 0)
+        return f"{done} of {total}" + (f", {m['pending']} pending" if m["pending"] else "")
+
+    lines = [
+        "| module | mutants run | killed | survived | equivalent (by hand) | score [95% CI] "
+        "| held out: run | killed | survived | score [95% CI] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, m in modules.items():
+        by_hand = len(m.get("judged_equivalent", []))
+        row = (
+            f"| {name} | {run(m)} | {m['killed']} | {m['survived'] - m['equivalent']} "
+            f"| {m['equivalent']} ({by_hand}) | {score(m)} |"
         )
+        held = m.get("held_out")
+        if held:
+            row += f" {run(held)} | {held['killed']} | {held['survived'] - held['equivalent']} | {score(held)} |"
+        else:
+            row += " – (whole module) | | | |" if not m.get("skipped") else " not run | | | |"
+        lines.append(row)
     return "\n".join(lines)
 
 

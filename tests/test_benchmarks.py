@@ -136,11 +136,20 @@ def test_tables_render_the_committed_results(capsys):
 def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_mutants(tmp_path, monkeypatch, capsys):
     tables = load("tables")
     module = {"killed": 45, "survived": 15, "incompetent": 0, "pending": 20, "skipped": 920, "equivalent": 10}
-    module.update(score=0.9, score_95ci=[0.786, 0.957])
-    (tmp_path / "mutation.json").write_text(json.dumps({"modules": {"agent": module}}))
+    module.update(score=0.9, score_95ci=[0.786, 0.957], judged_equivalent=[{"change": "a -> b", "why": "c"}] * 3)
+    held = {"killed": 27, "survived": 4, "incompetent": 0, "pending": 0, "skipped": 969, "equivalent": 1}
+    held.update(score=0.9, score_95ci=[0.744, 0.965])
+    whole = {"killed": 72, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0, "score": 1.0}
+    modules = {"agent": {**module, "held_out": held}, "labels": whole}
+    (tmp_path / "mutation.json").write_text(json.dumps({"modules": modules}))
     monkeypatch.setattr(tables, "RESULTS", tmp_path)
     assert tables.main(["mutation"]) == 0
-    assert "| agent | 60 (1000), 20 pending | 45 | 5 | 10 | 90.0% [79%, 96%] |" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert (
+        "| agent | 60 of 1000, 20 pending | 45 | 5 | 10 (3) | 90.0% [79%, 96%] "
+        "| 31 of 1000 | 27 | 3 | 90.0% [74%, 96%] |" in printed
+    )
+    assert "| labels | 72 of 72 | 72 | 0 | 0 (0) | 100.0% | – (whole module) | | | |" in printed
 
 
 def _diff(before, after):
