@@ -179,7 +179,7 @@ def _judged_equivalent(module: str) -> dict[tuple[str, str], str]:
     return {(entry["before"], entry["after"]): entry["why"] for entry in entries}
 
 
-ANNOTATED = re.compile(r"\s*(def |\w+\s*:|[\w\[\], |.]*\) ->|(\w+, )*\w+: )")
+ANNOTATED = re.compile(r"\s*(def |[\w.]+\s*:|[\w\[\], |.]*\) ->|(\w+, )*\w+: )")
 """A line that holds annotations: a def, an annotated name, a signature's tail or a parameter."""
 
 

@@ -517,3 +517,18 @@ def test_a_stochastic_decision_replaces_the_planned_action_with_probability_epsi
     actions, _ = agent.predict(np.repeat(states, 64, axis=0))  # 2,048 decisions
     # a random action is one of the two, so it differs from the plan half the time it is taken
     assert abs(actions.mean() - epsilon / 2) < 0.03
+
+
+def test_only_the_very_first_episode_is_seeded_with_the_agents_seed(tiny_config):
+    import copy
+
+    agent = Survive(gym.make("CartPole-v1", max_episode_steps=5), config=tiny_config, seed=7).learn(20)
+    assert agent.episodes > 0
+    env = gym.make("CartPole-v1")
+    given = []
+    original = env.reset
+    env.reset = lambda seed=None, options=None: given.append(seed) or original(seed=seed, options=options)
+    agent.set_env(env)
+    expected = int(copy.deepcopy(agent.rng).integers(2**31))
+    agent.learn(10)  # the step count starts again, the agent's history does not
+    assert given[0] == expected != 7

@@ -165,6 +165,7 @@ def _diff(before, after):
         ("    self, states: np.ndarray, rng: Random | None", "    self, states: np.ndarray, rng: Random - None", True),
         ("    def save(self, path: str | Path) -> Path:", "    def save(self, path: str << Path) -> Path:", True),
         ("    value: float | None = None", "    value: float & None = None", True),
+        ("    self.x: dict[str, float | None] = {}", "    self.x: dict[str, float % None] = {}", True),
         ("    x = a | b", "    x = a & b", False),  # code, not an annotation
         ("    flags: int = A | B,", "    flags: int = A & B,", False),  # a default value is evaluated
         ("    return mask | other", "    return mask ^ other", False),
