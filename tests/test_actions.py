@@ -216,7 +216,7 @@ def _cem_rounds(seed, smoothing=0.5, iterations=6):
 
     def spy(*args):
         drawn = sample(*args)
-        rounds.append(drawn[:, 3:])  # past the forced candidate rows
+        rounds.append(drawn[:, 3:].copy())  # past the forced candidate rows; the planner writes into drawn later
         return drawn
 
     planner._sample = spy
@@ -224,9 +224,9 @@ def _cem_rounds(seed, smoothing=0.5, iterations=6):
     return rounds
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(seed):
-    rounds = _cem_rounds(seed)
+@pytest.mark.parametrize("seed, smoothing", [(0, 0.5), (1, 0.5), (2, 1.0), (3, 1.0)])
+def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(seed, smoothing):
+    rounds = _cem_rounds(seed, smoothing)
     best = 0.6 - TARGET_STATES[:, 0]
     off = [float(np.abs(drawn.mean(axis=1)[:, 0, 0] - best).mean()) for drawn in rounds]
     spreads = [float(drawn.std(axis=1).mean()) for drawn in rounds]

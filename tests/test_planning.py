@@ -203,9 +203,9 @@ def test_a_draw_past_the_last_cumulative_probability_still_picks_the_last_action
         def random(self, shape):
             return np.full(shape, np.nextafter(1.0, 0.0))
 
-    probs = np.tile([0.3, 0.3, 0.4 - 1e-9], (1, 5, 1))  # what smoothed frequencies can sum to
-    sequences = sample_sequences(Late(), probs, 4, 0.0)
-    assert sequences[:, 3:].tolist() == [[[2] * 5]]  # the last action, not an index past it
+    probs = np.tile([0.2, 0.2, 0.3, 0.3 - 1e-9], (1, 5, 1))  # what smoothed frequencies can sum to
+    sequences = sample_sequences(Late(), probs, 5, 0.0)
+    assert sequences[:, 4:].tolist() == [[[3] * 5]]  # the last action, not an index past it
 
 
 def test_cem_joins_the_greedy_continuations_in_its_first_round():
@@ -228,3 +228,12 @@ def test_cems_best_so_far_takes_a_random_samples_place_never_a_first_actions():
     states, previous = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int64)
     chosen = [int(cem.plan(RightIsSafe(), states, np.random.default_rng(s), previous)[0][0]) for s in range(20)]
     assert chosen == [1] * 20
+
+
+def test_the_discrete_planners_defaults_are_the_configs():
+    config, shooting = SurviveConfig(), ShootingPlanner(horizon=5, sequences=64)
+    assert (shooting.score, shooting.discount, shooting.warm_start) == (
+        config.plan_score,
+        config.plan_discount,
+        config.plan_warm_start,
+    )
