@@ -156,3 +156,28 @@ def test_a_discrete_space_saved_before_it_had_a_start_loads_with_start_0(trained
     del meta["action_space"]["start"]  # as version 2 wrote it
     (folder / AGENT_JSON).write_text(json.dumps(meta))
     assert Survive.load(folder).action_space == gym.spaces.Discrete(2)
+
+
+def test_damaged_metadata_and_unknown_types_are_refused_with_what_was_wrong(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    for change, message in (
+        ({"num_timesteps": [120]}, "damaged or inconsistent memory or metadata: TypeError"),
+        ({"numpy_rng": "lost"}, "damaged or inconsistent memory or metadata"),
+        ({"action_space": {"type": "MultiBinary", "n": 3}}, "unknown space type 'MultiBinary'"),
+        ({"action_space": {"type": "Tuple"}}, "unknown space type 'Tuple'"),
+    ):
+        (folder / AGENT_JSON).write_text(json.dumps({**meta, **change}))
+        with pytest.raises(AgentFileError, match=message):
+            Survive.load(folder)
+
+
+def test_an_agent_of_an_env_not_registered_here_still_loads_and_predicts(trained_agent, tmp_path, states):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    (folder / AGENT_JSON).write_text(json.dumps({**meta, "env_id": "SomeoneElses-v3"}))
+    loaded = Survive.load(folder)
+    assert loaded.env is None and loaded.env_id == "SomeoneElses-v3"
+    np.testing.assert_array_equal(
+        loaded.predict(states, deterministic=True)[0], trained_agent.predict(states, deterministic=True)[0]
+    )
