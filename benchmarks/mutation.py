@@ -64,18 +64,21 @@ def run_module(
     sample: int = 0,
     retry: bool = False,
     held_out: int = 0,
+    held_out_seed: int = 1,
 ) -> dict:
     """Mutate ``survive/<module>.py`` in the scratch copy, run its tests per mutant; returns its counts.
 
     ``sample`` > 0 marks all but that many mutants (a seeded draw) as skipped when the session is made;
     ``retry`` makes the survivors pending again, so only they run against the current tests;
-    ``held_out`` > 0 measures instead a second draw of that many, from the mutants outside the sample
-    (tests written against the sample's survivors flatter its score; these mutants no test was aimed at)."""
+    ``held_out`` > 0 measures instead another draw of that many (seed ``held_out_seed``), from the mutants
+    outside the sample and outside the held-out draws of lower seeds (tests written against a draw's
+    survivors flatter its score; a new draw's mutants no test was aimed at)."""
     copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
     config = scratch / f"{module}.toml"
-    session = scratch / (f"{module}.held_out.sqlite" if held_out else f"{module}.sqlite")
+    suffix = "" if not held_out else ".held_out" if held_out_seed == 1 else f".held_out{held_out_seed}"
+    session = scratch / f"{module}{suffix}.sqlite"
     config.write_text(
         "[cosmic-ray]\n"
         f'module-path = "{source}"\n'
@@ -88,7 +91,7 @@ def run_module(
     if not session.exists():
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
         if held_out:
-            _keep_sample(session, held_out, seed=1, besides=sample)
+            _keep_sample(session, held_out, seed=held_out_seed, besides=sample)
         elif sample:
             _keep_sample(session, sample, seed=0)
     if retry:
@@ -132,7 +135,8 @@ def _score(killed: int, judged: int) -> tuple[float | None, float | None, float 
 
 def _keep_sample(session: Path, size: int, seed: int, besides: int = 0) -> None:
     """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the job ids,
-    from the mutants outside the seed-0 draw of ``besides`` (0: from all of them)."""
+    from the mutants outside the seed-0 draw of ``besides`` (0: from all of them) and outside the draws
+    of ``size`` by seeds 1 to ``seed`` - 1 (the earlier held-out draws)."""
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
@@ -140,6 +144,9 @@ def _keep_sample(session: Path, size: int, seed: int, besides: int = 0) -> None:
         jobs = sorted(item.job_id for item in db.work_items)
         taken = set(random.Random(0).sample(jobs, min(besides, len(jobs)))) if besides else set()
         rest = [job for job in jobs if job not in taken]
+        for earlier in range(1, seed if besides else 0):
+            drawn = set(random.Random(earlier).sample(rest, min(size, len(rest))))
+            rest = [job for job in rest if job not in drawn]
         kept = set(random.Random(seed).sample(rest, min(size, len(rest))))
         skipped = [job for job in jobs if job not in kept]
         db.set_multiple_results(skipped, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
@@ -252,6 +259,9 @@ def main() -> int:
         help="also measure this many other mutants per module, outside the sample (a check no test was aimed at)",
     )
     parser.add_argument(
+        "--held-out-seed", type=int, default=1, help="which held-out draw (2: a new one, outside draw 1)"
+    )
+    parser.add_argument(
         "--retry-survivors", action="store_true", help="rerun the kept sessions' survivors against today's tests"
     )
     parser.add_argument(
@@ -262,6 +272,8 @@ def main() -> int:
     unknown = [m for m in modules if m not in MODULES]
     if unknown:
         parser.error(f"unknown modules {unknown}; choose from {', '.join(MODULES)}")
+    if args.held_out_seed < 1:
+        parser.error(f"--held-out-seed must be >= 1, got {args.held_out_seed}")
     if args.sample < 0:
         parser.error(f"--sample must be >= 0 (0: every mutant), got {args.sample}")
     if args.retry_survivors and (args.fresh or args.record_only):
@@ -280,12 +292,19 @@ def main() -> int:
         _update_copy(scratch)
     for module in modules:
         measured = run_module(
-            module, args.timeout, scratch, not args.record_only, args.sample, args.retry_survivors, args.held_out
+            module,
+            args.timeout,
+            scratch,
+            not args.record_only,
+            args.sample,
+            args.retry_survivors,
+            args.held_out,
+            args.held_out_seed,
         )
         results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"modules": {}}  # another run may add
-        if args.held_out:
+        if args.held_out:  # per draw: {"1": ..., "2": ...}
             entry = results["modules"].setdefault(module, {"tests": MODULES[module]})
-            entry["held_out"] = measured
+            entry.setdefault("held_out", {})[str(args.held_out_seed)] = measured
         else:
             held = results["modules"].get(module, {}).get("held_out")
             results["modules"][module] = {"tests": MODULES[module], **measured, **({"held_out": held} if held else {})}
