@@ -71,8 +71,8 @@ def run_module(
     ``sample`` > 0 marks all but that many mutants (a seeded draw) as skipped when the session is made;
     ``retry`` makes the survivors pending again, so only they run against the current tests;
     ``held_out`` > 0 measures instead another draw of that many (seed ``held_out_seed``), from the mutants
-    outside the sample and outside the held-out draws of lower seeds (tests written against a draw's
-    survivors flatter its score; a new draw's mutants no test was aimed at)."""
+    that no kept session of the module (in any ``.mutation*/`` folder) has run: tests written against a
+    draw's survivors flatter its score, and no test was aimed at these."""
     copy = scratch / "repo"
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
@@ -90,8 +90,8 @@ def run_module(
     cosmic = [sys.executable, "-m", "cosmic_ray.cli"]
     if not session.exists():
         subprocess.run([*cosmic, "init", str(config), str(session)], cwd=copy, check=True)
-        if held_out:
-            _keep_sample(session, held_out, seed=held_out_seed, besides=sample)
+        if held_out:  # none of the mutants any kept session of this module ran: no test was aimed at them
+            _keep_sample(session, held_out, seed=held_out_seed, exclude=_seen(module, session))
         elif sample:
             _keep_sample(session, sample, seed=0)
     if retry:
@@ -133,22 +133,40 @@ def _score(killed: int, judged: int) -> tuple[float | None, float | None, float 
     return round(p, 3), round(max(0.0, centre - half), 3), round(min(1.0, centre + half), 3)
 
 
-def _keep_sample(session: Path, size: int, seed: int, besides: int = 0) -> None:
-    """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the job ids,
-    from the mutants outside the seed-0 draw of ``besides`` (0: from all of them) and outside the draws
-    of ``size`` by seeds 1 to ``seed`` - 1 (the earlier held-out draws)."""
+SPEC_COLUMNS = "module_path, operator_name, operator_args, occurrence, start_pos_row, start_pos_col"
+"""What names one mutant in every session of a module (cosmic-ray's job ids are new at each init)."""
+
+
+def _specs(session: Path, where: str = "") -> dict[tuple, str]:
+    """A session's mutants: spec -> job id (``where`` filters on work_results, e.g. the ones not skipped)."""
+    with sqlite3.connect(session) as db:
+        query = f"SELECT {SPEC_COLUMNS}, job_id FROM mutation_specs"
+        if where:
+            query += f" WHERE job_id NOT IN (SELECT job_id FROM work_results WHERE {where})"
+        return {tuple(row[:-1]): row[-1] for row in db.execute(query)}
+
+
+def _seen(module: str, besides: Path) -> set[tuple]:
+    """The mutants of ``module`` that any kept session under the repository ran or will run."""
+    sessions = [*ROOT.glob(f".mutation*/{module}.sqlite"), *ROOT.glob(f".mutation*/{module}.held_out*.sqlite")]
+    seen: set[tuple] = set()
+    for session in sessions:
+        if session.resolve() != besides.resolve():
+            seen |= set(_specs(session, "worker_outcome = 'SKIPPED'"))
+    return seen
+
+
+def _keep_sample(session: Path, size: int, seed: int, exclude: set[tuple] | None = None) -> None:
+    """Mark all but ``size`` mutants of a new session as skipped: a draw fixed by ``seed`` and the mutants'
+    specs (stable from one init to the next), from those not in ``exclude``."""
     from cosmic_ray.work_db import use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
+    specs = _specs(session)
+    candidates = sorted(spec for spec in specs if spec not in (exclude or set()))
+    kept = {specs[spec] for spec in random.Random(seed).sample(candidates, min(size, len(candidates)))}
     with use_db(str(session)) as db:
-        jobs = sorted(item.job_id for item in db.work_items)
-        taken = set(random.Random(0).sample(jobs, min(besides, len(jobs)))) if besides else set()
-        rest = [job for job in jobs if job not in taken]
-        for earlier in range(1, seed if besides else 0):
-            drawn = set(random.Random(earlier).sample(rest, min(size, len(rest))))
-            rest = [job for job in rest if job not in drawn]
-        kept = set(random.Random(seed).sample(rest, min(size, len(rest))))
-        skipped = [job for job in jobs if job not in kept]
+        skipped = [job for job in specs.values() if job not in kept]
         db.set_multiple_results(skipped, WorkResult(output="not in the sample", worker_outcome=WorkerOutcome.SKIPPED))
 
 
@@ -259,7 +277,7 @@ def main() -> int:
         help="also measure this many other mutants per module, outside the sample (a check no test was aimed at)",
     )
     parser.add_argument(
-        "--held-out-seed", type=int, default=1, help="which held-out draw (2: a new one, outside draw 1)"
+        "--held-out-seed", type=int, default=1, help="the held-out draw's seed (every draw leaves out what was run)"
     )
     parser.add_argument(
         "--retry-survivors", action="store_true", help="rerun the kept sessions' survivors against today's tests"
