@@ -197,7 +197,8 @@ def mutation() -> str:
             f"| {name} | {run(m)} | {m['killed']} | {m['survived'] - m['equivalent']} "
             f"| {m['equivalent']} ({by_hand}) | {score(m)} |"
         )
-        held = m.get("held_out")
+        draws = m.get("held_out") or {}
+        held = draws[max(draws, key=int)] if draws else None  # the latest draw: none of its mutants aimed at
         if held:
             row += f" {run(held)} | {held['killed']} | {held['survived'] - held['equivalent']} | {score(held)} |"
         else:

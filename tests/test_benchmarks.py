@@ -140,7 +140,8 @@ def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_m
     held = {"killed": 27, "survived": 4, "incompetent": 0, "pending": 0, "skipped": 969, "equivalent": 1}
     held.update(score=0.9, score_95ci=[0.744, 0.965])
     whole = {"killed": 72, "survived": 0, "incompetent": 0, "pending": 0, "equivalent": 0, "score": 1.0}
-    modules = {"agent": {**module, "held_out": held}, "labels": whole}
+    old = {**held, "killed": 1, "survived": 0, "equivalent": 0, "score": 1.0, "score_95ci": [0.2, 1.0]}
+    modules = {"agent": {**module, "held_out": {"1": old, "2": held}}, "labels": whole}  # the latest draw shown
     (tmp_path / "mutation.json").write_text(json.dumps({"modules": modules}))
     monkeypatch.setattr(tables, "RESULTS", tmp_path)
     assert tables.main(["mutation"]) == 0
