@@ -46,7 +46,7 @@ MODULES: dict[str, list[str]] = {
     "planning": ["tests/test_planning.py", "tests/test_actions.py", "tests/test_config_fields.py"],
     "callbacks": ["tests/test_callbacks.py", "tests/test_agent.py", "tests/test_config_fields.py"],
     "serialization": ["tests/test_save_load.py", "tests/test_run_folders.py"],
-    "agent": ["tests/test_agent.py", "tests/test_config_fields.py", "tests/test_save_load.py"],
+    "agent": ["tests/test_agent.py", "tests/test_config_fields.py", "tests/test_save_load.py", "tests/test_actions.py"],
     "compare.stats": ["tests/test_compare.py"],
     "compare.report": ["tests/test_compare.py"],
     "compare.results": ["tests/test_compare.py"],

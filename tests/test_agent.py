@@ -532,3 +532,13 @@ def test_only_the_very_first_episode_is_seeded_with_the_agents_seed(tiny_config)
     expected = int(copy.deepcopy(agent.rng).integers(2**31))
     agent.learn(10)  # the step count starts again, the agent's history does not
     assert given[0] == expected != 7
+
+
+def test_learn_is_quiet_by_default_and_warns_only_when_no_episode_can_fail(tiny_config, capsys):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the default failure ('terminated') on CartPole: nothing to warn about
+        Survive("CartPole-v1", config=tiny_config, seed=0).learn(30)
+    captured = capsys.readouterr()
+    assert captured.err == "" and captured.out == ""  # no progress bar unless asked
