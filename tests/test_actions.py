@@ -275,3 +275,19 @@ def test_the_continuous_planners_defaults_are_the_configs():
         config.plan_smoothing,
         config.plan_warm_start,
     )
+
+
+def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(monkeypatch):
+    from survive import planning
+
+    scored = []
+    score = planning.sequence_scores
+
+    def spy(models, states, sequences, *args):
+        scored.append(sequences.shape[1])
+        return score(models, states, sequences, *args)
+
+    monkeypatch.setattr(planning, "sequence_scores", spy)
+    cem = ContinuousPlanner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
+    cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
+    assert scored == [3 + 8, 8, 8]  # the 3 candidates' greedy continuations, then the rounds' own samples
