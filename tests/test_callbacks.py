@@ -118,3 +118,8 @@ def test_eval_callback_accepts_one_step_and_one_episode():
     model = StateReader()
     one = EvalCallback(make_eval_envs(CORRIDOR, 1), eval_freq=1, n_eval_episodes=1, seed=0)
     assert _driven(one, model) and one.evaluations == [(0, 4.0, 0.0)]
+
+
+def test_a_callback_is_quiet_unless_made_verbose_as_in_sb3():
+    assert BaseCallback().verbose == 0 and BaseCallback(verbose=2).verbose == 2
+    assert EvalCallback(gym.make("CartPole-v1")).verbose == 0
