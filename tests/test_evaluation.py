@@ -74,8 +74,8 @@ def test_a_batched_evaluation_needs_one_env_per_episode():
         EvalCallback(make_eval_envs(CORRIDOR, 2), n_eval_episodes=3)
 
 
-@pytest.mark.parametrize("batched", [False, True])
-def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batched):
+def counted_updates(monkeypatch):
+    """Replace evaluation's progress bar by one that notes each update's count; returns the list of counts."""
     from survive import evaluation
 
     updates = []
@@ -94,6 +94,12 @@ def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batche
             updates.append(n)
 
     monkeypatch.setattr(evaluation, "_bar", Bar)
+    return updates
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batched):
+    updates = counted_updates(monkeypatch)
     envs = make_eval_envs("CartPole-v1", 6) if batched else gym.make("CartPole-v1")
     returns = evaluate(StateReader(), envs, 6, seed=0, progress=True)
     assert len(set(returns.tolist())) > 1  # the episodes end at different steps, some while others go on
@@ -130,24 +136,7 @@ def test_an_unknown_env_id_for_evaluation_envs_is_a_clear_error():
 
 def test_a_batched_evaluation_of_hundreds_of_episodes_compares_its_counts_by_value(monkeypatch):
     # 300 is past the small ints CPython keeps one object of: counts compared by identity would go wrong
-    from survive import evaluation
-
-    updates = []
-
-    class Bar:
-        def __init__(self, progress, total):
-            pass
-
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            return False
-
-        def update(self, n=1):
-            updates.append(n)
-
-    monkeypatch.setattr(evaluation, "_bar", Bar)
+    updates = counted_updates(monkeypatch)
     returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0, progress=True)
     assert returns.shape == (300,) and (returns == 4.0).all()
     assert updates == [300]  # all end at the fifth step; nothing is counted before
