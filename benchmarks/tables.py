@@ -200,7 +200,11 @@ def mutation() -> str:
         draws = m.get("held_out") or {}
         held = draws[max(draws, key=int)] if draws else None  # the latest draw: none of its mutants aimed at
         if held:
-            row += f" {run(held)} | {held['killed']} | {held['survived'] - held['equivalent']} | {score(held)} |"
+            earlier = "".join(f"; draw {d}: {score(draws[d]).split(' ')[0]}" for d in sorted(draws, key=int)[:-1])
+            row += (
+                f" {run(held)} | {held['killed']} | {held['survived'] - held['equivalent']} "
+                f"| {score(held)}{f' (latest draw{earlier})' if earlier else ''} |"
+            )
         else:
             row += " – (whole module) | | | |" if not m.get("skipped") else " not run | | | |"
         lines.append(row)

@@ -148,7 +148,7 @@ def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_m
     printed = capsys.readouterr().out
     assert (
         "| agent | 60 of 1000, 20 pending | 45 | 5 | 10 (3) | 90.0% [79%, 96%] "
-        "| 31 of 1000 | 27 | 3 | 90.0% [74%, 96%] |" in printed
+        "| 31 of 1000 | 27 | 3 | 90.0% [74%, 96%] (latest draw; draw 1: 100.0%) |" in printed
     )
     assert "| labels | 72 of 72 | 72 | 0 | 0 (0) | 100.0% | – (whole module) | | | |" in printed
 
