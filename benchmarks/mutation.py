@@ -11,7 +11,7 @@ score comes with a 95% Wilson interval for the whole module.
 
     python benchmarks/mutation.py [--modules labels,compare.stats] [--sample 80] [--timeout 120]
     python benchmarks/mutation.py --retry-survivors   # after new tests: rerun only the survivors
-    python benchmarks/mutation.py --held-out 30       # then 30 other mutants per module, no test aimed at
+    python benchmarks/mutation.py --held-out 25 --held-out-seed 2   # then 25 mutants no test was aimed at
 
 Writes benchmarks/results/mutation.json: per module, killed / survived / incompetent (the mutant did
 not import or run) / equivalent / skipped (not in the sample) and the score killed / (killed +
@@ -77,8 +77,7 @@ def run_module(
     source = Path("survive", *module.split(".")).with_suffix(".py")
     tests = " ".join(MODULES[module])
     config = scratch / f"{module}.toml"
-    suffix = "" if not held_out else ".held_out" if held_out_seed == 1 else f".held_out{held_out_seed}"
-    session = scratch / f"{module}{suffix}.sqlite"
+    session = scratch / (f"{module}.held_out{held_out_seed}.sqlite" if held_out else f"{module}.sqlite")
     config.write_text(
         "[cosmic-ray]\n"
         f'module-path = "{source}"\n'
@@ -111,25 +110,24 @@ def run_module(
         counts[outcome] += 1
         if outcome == "survived":
             diff = result.get("diff") or ""
-            reason = judged_by_hand.get(changed_lines(diff))
-            if annotation_only(diff) or reason:
-                counts["equivalent"] += 1
-            if reason:
-                judged.append({"change": " -> ".join(changed_lines(diff)), "why": reason})
-            elif not annotation_only(diff):
+            reason = _why_equivalent(diff, judged_by_hand)
+            counts["equivalent"] += reason is not None
+            if reason is None:
                 survivors.append(diff)
+            elif reason != ANNOTATION:
+                judged.append({"change": " -> ".join(changed_lines(diff)), "why": reason})
     not_equivalent = counts["killed"] + counts["survived"] - counts["equivalent"]
     score, low, high = _score(counts["killed"], not_equivalent)
     return {**counts, "score": score, "score_95ci": [low, high], "survivors": survivors, "judged_equivalent": judged}
 
 
-def _score(killed: int, judged: int) -> tuple[float | None, float | None, float | None]:
-    """killed / judged with its 95% Wilson interval (the module's score, estimated from its sample)."""
-    if not judged:
+def _score(killed: int, n: int) -> tuple[float | None, float | None, float | None]:
+    """killed / n (the non-equivalent mutants) with its 95% Wilson interval, for the whole module."""
+    if not n:
         return None, None, None
-    z, p = 1.96, killed / judged
-    centre = (p + z * z / (2 * judged)) / (1 + z * z / judged)
-    half = z * math.sqrt(p * (1 - p) / judged + z * z / (4 * judged * judged)) / (1 + z * z / judged)
+    z, p = 1.96, killed / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return round(p, 3), round(max(0.0, centre - half), 3), round(min(1.0, centre + half), 3)
 
 
@@ -180,8 +178,7 @@ def _forget_survivors(session: Path, module: str) -> None:
         again = [
             item.job_id
             for item, result in db.completed_work_items
-            if result.test_outcome == "survived"
-            and not (annotation_only(result.diff or "") or changed_lines(result.diff or "") in judged_by_hand)
+            if result.test_outcome == "survived" and _why_equivalent(result.diff or "", judged_by_hand) is None
         ]
     with sqlite3.connect(session) as connection:
         connection.executemany("DELETE FROM work_results WHERE job_id = ?", [(job,) for job in again])
@@ -194,6 +191,14 @@ def changed_lines(diff: str) -> tuple[str, str]:
     if len(removed) != 1 or len(added) != 1:
         return "", ""
     return removed[0].strip(), added[0].strip()
+
+
+ANNOTATION = "a type annotation"
+
+
+def _why_equivalent(diff: str, judged_by_hand: dict[tuple[str, str], str]) -> str | None:
+    """Why no test can kill this surviving mutant (:data:`ANNOTATION` or a reason read by hand), or None."""
+    return ANNOTATION if annotation_only(diff) else judged_by_hand.get(changed_lines(diff))
 
 
 def _judged_equivalent(module: str) -> dict[tuple[str, str], str]:
@@ -247,7 +252,9 @@ def _update_copy(scratch: Path) -> None:
     A session's mutants are positions in the module as it was when the session was made, so every
     module with a session here must be unchanged; everything else (tests, other modules) may move on."""
     copy = scratch / "repo"
-    for module in sorted(session.stem for session in scratch.glob("*.sqlite")):
+    for module in sorted(
+        {session.name.split(".held_out")[0].removesuffix(".sqlite") for session in scratch.glob("*.sqlite")}
+    ):
         source = Path("survive", *module.split(".")).with_suffix(".py")
         if (copy / source).exists() and (copy / source).read_bytes() != (ROOT / source).read_bytes():
             raise SystemExit(f"{source} changed since its session was made: rerun it with --fresh, not --retry")
