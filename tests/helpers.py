@@ -1,5 +1,7 @@
 """What several test files share: tiny settings, a fake env and a fake agent (fixtures live in conftest.py)."""
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import torch
@@ -140,3 +142,10 @@ def fit_transitions(model, states, actions, next_states, steps: int = 300, lr: f
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+
+
+def progress_rows(folder):
+    """A run folder's progress.csv as one dict (column -> text) per finished episode."""
+    lines = (Path(folder) / "progress.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    return [dict(zip(header, line.split(","))) for line in lines[1:]]

@@ -5,7 +5,7 @@ import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
 from survive.failure import EpisodeEnd
-from tests.helpers import TINY
+from tests.helpers import TINY, progress_rows
 
 
 def weights(agent):
@@ -440,9 +440,7 @@ def test_the_log_and_verbose_lines_give_each_episodes_length_and_whether_it_fail
     env = gym.make("CartPole-v1", max_episode_steps=12)  # some episodes fail, some reach the limit
     agent = Survive(env, config=tiny_config, seed=0, log_dir=tmp_path, verbose=1).learn(150)
     agent.logger.flush()
-    lines = (tmp_path / "progress.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    rows = [dict(zip(header, line.split(","))) for line in lines[1:]]
+    rows = progress_rows(tmp_path)
     ends = [int(r["timesteps"]) for r in rows]
     assert [int(r["length"]) for r in rows] == [b - a for a, b in zip([0, *ends], ends)]  # steps since the last end
     failed = [r["failed"] == "1" for r in rows]
@@ -455,16 +453,22 @@ def test_the_log_and_verbose_lines_give_each_episodes_length_and_whether_it_fail
     assert printed == expected
 
 
-def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_config):
+def _given_a_new_env(agent):
+    """Give ``agent`` a new CartPole env that notes the seed of each reset; returns those seeds (filled as
+    the agent learns) and the seed the agent's generator will draw for it next."""
     import copy
 
-    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(20)
     env = gym.make("CartPole-v1")
     given = []
     original = env.reset
     env.reset = lambda seed=None, options=None: given.append(seed) or original(seed=seed, options=options)
     agent.set_env(env)
-    expected = int(copy.deepcopy(agent.rng).integers(2**31))  # its next draw, over every seed an env takes
+    return given, int(copy.deepcopy(agent.rng).integers(2**31))
+
+
+def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(20)
+    given, expected = _given_a_new_env(agent)  # expected: its next draw, over every seed an env takes
     agent.learn(40, reset_num_timesteps=False)
     assert given[0] == expected and expected > 1 and all(s is None for s in given[1:])  # once, then it runs on
 
@@ -479,8 +483,7 @@ def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_pa
     config = SurviveConfig(**{**TINY, "transition_gradient_steps": 10_000}, gradient_steps_per_env_step=0.5)
     agent = Survive(gym.make("CartPole-v1", max_episode_steps=15), config=config, seed=0, log_dir=tmp_path).learn(80)
     agent.logger.flush()
-    lines = (tmp_path / "progress.csv").read_text().splitlines()
-    lengths = [int(line.split(",")[2]) for line in lines[1:]]
+    lengths = [int(row["length"]) for row in progress_rows(tmp_path)]
     steps = agent.transition_optimizer.state_dict()["state"][0]["step"].item()
     assert len(lengths) >= 3 and steps == sum(-(-length // 2) for length in lengths)  # ceil(0.5 * length) each
 
@@ -520,16 +523,9 @@ def test_a_stochastic_decision_replaces_the_planned_action_with_probability_epsi
 
 
 def test_only_the_very_first_episode_is_seeded_with_the_agents_seed(tiny_config):
-    import copy
-
     agent = Survive(gym.make("CartPole-v1", max_episode_steps=5), config=tiny_config, seed=7).learn(20)
     assert agent.episodes > 0
-    env = gym.make("CartPole-v1")
-    given = []
-    original = env.reset
-    env.reset = lambda seed=None, options=None: given.append(seed) or original(seed=seed, options=options)
-    agent.set_env(env)
-    expected = int(copy.deepcopy(agent.rng).integers(2**31))
+    given, expected = _given_a_new_env(agent)
     agent.learn(10)  # the step count starts again, the agent's history does not
     assert given[0] == expected != 7
 

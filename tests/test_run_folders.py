@@ -12,7 +12,7 @@ import pytest
 
 from survive import Survive, SurviveConfig
 from survive.cli import main
-from tests.helpers import GLITCH, TINY, TINY_FLAGS, Glitch
+from tests.helpers import GLITCH, TINY, TINY_FLAGS, Glitch, progress_rows
 
 TRAIN = ["train", "--steps", "120", "--eval-episodes", "2", "--no-progress", *TINY_FLAGS]
 
@@ -20,12 +20,6 @@ TRAIN = ["train", "--steps", "120", "--eval-episodes", "2", "--no-progress", *TI
 def contents(folder):
     """Every file under ``folder`` with its bytes: what a command must leave as it was."""
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def progress_rows(folder):
-    lines = (folder / "progress.csv").read_text().splitlines()
-    header = lines[0].split(",")
-    return [dict(zip(header, line.split(","))) for line in lines[1:]]
 
 
 def test_a_failed_train_into_an_existing_run_leaves_it_as_it_was(tmp_path, capsys):
