@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from survive.compare.figures import plot_curves, plot_failures, plot_sample_efficiency
 from survive.compare.results import ResultsDir
 from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
 from survive.compare.stats import (
@@ -142,8 +143,6 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
     summaries = summarize(results, solve_at)
     if not any(s.runs for s in summaries.values()):
         raise ValueError(f"{results.path}: no run has finished yet, so there is nothing to report")
-    from survive.compare.figures import plot_curves, plot_failures, plot_sample_efficiency
-
     plot_curves(summaries, manifest["env"], solve_at, x_scale, reps, results.path)
     plot_sample_efficiency(summaries, manifest["env"], solve_at, reps, results.path)
     plot_failures(summaries, manifest["env"], x_scale, results.path)
