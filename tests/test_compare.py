@@ -489,7 +489,7 @@ def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive,
         )
     out = tmp_path / "compare"
     assert main(compare_args(out, tiny_survive, "survive,ppo", "1", "--env", CORRIDOR, "--stop-when-solved")) == 2
-    assert "tests/Corridor-v0 has no reward threshold" in capsys.readouterr().err
+    assert "--stop-when-solved: tests/Corridor-v0 has no reward_threshold; pass --threshold" in capsys.readouterr().err
     args = compare_args(out, tiny_survive, "survive,ppo", "1", "--env", "tests/SolvedCorridor-v0", "--stop-when-solved")
     assert main(args) == 0
     runs = [json.loads(f.read_text()) for f in sorted((out / "runs").glob("*.json"))]
@@ -498,6 +498,20 @@ def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive,
     manifest = json.loads((out / "compare.json").read_text())
     assert manifest["stop_at_return"] == 0.0 and "--stop-when-solved" in manifest["commands"][-1]
     assert "Every run stopped at its first evaluation reaching 0" in (out / "report.md").read_text()
+
+
+def test_stop_when_solved_stops_at_the_given_threshold_and_the_report_judges_by_it(tmp_path, tiny_survive):
+    # an env without a reward threshold (Hopper's own is hopping; standing is what a survival run stops at)
+    out = tmp_path / "compare"
+    args = compare_args(out, tiny_survive, "survive", "1", "--env", CORRIDOR, "--stop-when-solved", "--threshold=-1e9")
+    assert main(args) == 0
+    (run,) = [json.loads(f.read_text()) for f in (out / "runs").glob("*.json")]
+    assert run["stopped_early"] and len(run["points"]) == 1
+    manifest = json.loads((out / "compare.json").read_text())
+    assert manifest["stop_at_return"] == -1e9 and "--threshold=-1000000000.0" in manifest["commands"][-1]
+    assert main(["report", str(out), "--reps", "50"]) == 0  # no --threshold: the one the runs stopped at
+    text = (out / "report.md").read_text()
+    assert "mean greedy return over 2 episodes reaches -1e+09" in text and "| survive | 1 | 1/1 |" in text
 
 
 def _made_up_run(algo, seed, returns, failure_steps, budget=750):

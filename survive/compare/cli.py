@@ -61,7 +61,7 @@ def add_compare_commands(commands: Any) -> None:
     compare.add_argument(
         "--stop-when-solved",
         action="store_true",
-        help="end each run at the first evaluation that reaches the env's reward threshold (with "
+        help="end each run at the first evaluation that reaches --threshold (default: the env's reward threshold; with "
         "--eval-stateless, once both calling patterns have): steps-to-solve and failures before it at a "
         "fraction of the compute, but nothing about how runs go on after solving",
     )
@@ -105,13 +105,18 @@ def _add_report_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--x-scale", choices=("log", "linear"), default="log", help="x axis of the learning curves")
     parser.add_argument("--reps", type=int, default=2_000, help="bootstrap resamples of every confidence interval")
     parser.add_argument(
-        "--threshold", type=float, default=None, help="return that counts as solved (default: the env's threshold)"
+        "--threshold",
+        type=float,
+        default=None,
+        help="return that counts as solved (default: the one the runs stopped at with --stop-when-solved, else "
+        "the env's reward threshold)",
     )
 
 
 def _compare(args: argparse.Namespace) -> int:
     from survive.compare.algos import DEFAULT_ALGOS, action_kind, check_supported, parse_algos
     from survive.compare.plan import parse_seeds
+    from survive.compare.report import threshold_for
     from survive.compare.results import ResultsDir
     from survive.compare.runner import run_comparison
     from survive.config import SurviveConfig
@@ -146,7 +151,7 @@ def _compare(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
             progress=args.progress,
             command=_command(args),
-            stop_at_return=_threshold(args.env) if args.stop_when_solved else None,
+            stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
         )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
@@ -206,7 +211,10 @@ def _check_before_running(args: argparse.Namespace) -> None:
     if args.report and args.reps < 1:
         raise ValueError(f"--reps must be >= 1, got {args.reps}")
     if args.stop_when_solved:
-        _threshold(args.env)
+        try:
+            threshold_for(args.env, args.threshold)
+        except ValueError as error:
+            raise ValueError(f"--stop-when-solved: {error}") from None
     if args.report:
         try:
             threshold_for(args.env, args.threshold)
@@ -247,15 +255,6 @@ def _check_env(env_id: str) -> None:
         raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 
-def _threshold(env_id: str) -> float:
-    import gymnasium as gym
-
-    threshold = gym.spec(env_id).reward_threshold
-    if threshold is None:
-        raise ValueError(f"--stop-when-solved: {env_id} has no reward threshold to stop at")
-    return float(threshold)
-
-
 def _command(args: argparse.Namespace) -> str:
     """The command with every option that shapes the results spelled out, to rerun it exactly."""
     words = ["survive", "compare", "--env", args.env, "--algos", args.algos, "--seeds", args.seeds]
@@ -266,6 +265,8 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--eval-stateless"]
     if args.stop_when_solved:
         words += ["--stop-when-solved"]
+        if args.threshold is not None:  # it is where the runs stop
+            words += [f"--threshold={args.threshold}"]  # one word: a negative value would read as an option
     if args.keep_agents:
         words += ["--keep-agents"]
     words += ["--survive-preset", args.survive_preset]

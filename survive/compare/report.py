@@ -139,7 +139,8 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
         raise FileNotFoundError(f"{results.path}: no comparison there (no compare.json); run survive compare first")
     if x_scale not in ("log", "linear"):
         raise ValueError(f"--x-scale must be 'log' or 'linear', got {x_scale!r}")
-    solve_at = threshold_for(manifest["env"], threshold)
+    # a comparison that stopped its runs at a return is judged by it unless told otherwise
+    solve_at = threshold_for(manifest["env"], manifest.get("stop_at_return") if threshold is None else threshold)
     summaries = summarize(results, solve_at)
     if not any(s.runs for s in summaries.values()):
         raise ValueError(f"{results.path}: no run has finished yet, so there is nothing to report")
