@@ -1,6 +1,7 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
-    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|screens|mutation ...]
+    python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|comparisons|screens
+                                 |mutation ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -147,6 +148,31 @@ def suite() -> str:
     return "\n".join(lines)
 
 
+COMPARISON_SECTIONS = ("Failures while learning", "Steps and time to solve")
+"""The sections of a comparison's report.md that the README shows per env."""
+
+
+def comparisons() -> str:
+    """The headline tables of every committed comparison (compare_*/report.md, written by survive report)."""
+    parts = []
+    for report in sorted(RESULTS.glob("compare_*/report.md")):
+        lines = report.read_text().splitlines()
+        part = [f"`{report.parent.name}`: {lines[0].lstrip('# ')}", ""]
+        for section in COMPARISON_SECTIONS:
+            start = lines.index(f"## {section}") + 1
+            table = [line for line in _first_block(lines[start:]) if line.startswith("|")]
+            part += [f"**{section}**:", "", *table, ""]
+        parts.append("\n".join(part).rstrip())
+    return "\n\n".join(parts)
+
+
+def _first_block(lines: list[str]) -> list[str]:
+    """The lines from the first table row to the blank line after it."""
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = next((i for i in range(start, len(lines)) if not lines[i].strip()), len(lines))
+    return lines[start:end]
+
+
 def screens() -> str:
     """Every screen (benchmarks/screen.py): variants trained for a fixed budget, one stateless evaluation."""
     parts = []
@@ -218,6 +244,7 @@ TABLES = {
     "sample_efficiency": sample_efficiency,
     "after_3000": after_3000,
     "suite": suite,
+    "comparisons": comparisons,
     "screens": screens,
     "mutation": mutation,
 }

@@ -130,6 +130,11 @@ def test_tables_render_the_committed_results(capsys):
     assert "| `shooting_64x30` |" in printed and "predict ms" in printed
     assert tables.main(["suite"]) == 0
     assert "| CartPole-v1 (475) | 20 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
+    assert tables.main(["comparisons"]) == 0
+    printed = capsys.readouterr().out
+    failures, steps = printed.split("`compare_cartpole`")[1].split("**Steps and time to solve**")[:2]
+    assert "| survive | 10 | 10/10 | 6.0 [4.0, 8.0] |" in failures and "| ppo | 10 | 10/10 | 136.5" in failures
+    assert "| survive | 1,455 [540, 2,440] |" in steps and "P(" not in steps  # the next section is left out
     assert tables.main(["nonsense"]) == 2
 
 
