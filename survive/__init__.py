@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from survive.callbacks import BaseCallback, CallbackList, EvalCallback
     from survive.config import SurviveConfig
     from survive.evaluation import evaluate
+    from survive.shield import DangerShield, ShieldedPolicy, SurviveShield
 
 __version__ = "0.1.0"
 
@@ -24,9 +25,23 @@ _WHERE = {
     "EvalCallback": "survive.callbacks",
     "SurviveConfig": "survive.config",
     "evaluate": "survive.evaluation",
+    "DangerShield": "survive.shield",
+    "ShieldedPolicy": "survive.shield",
+    "SurviveShield": "survive.shield",
 }
 
-__all__ = ["BaseCallback", "CallbackList", "EvalCallback", "Survive", "SurviveConfig", "__version__", "evaluate"]
+__all__ = [
+    "BaseCallback",
+    "CallbackList",
+    "DangerShield",
+    "EvalCallback",
+    "ShieldedPolicy",
+    "Survive",
+    "SurviveConfig",
+    "SurviveShield",
+    "__version__",
+    "evaluate",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -62,6 +62,14 @@ class DiscreteActions:
         """Internal actions (batch,) -> the env's actions (batch,), as ``predict`` returns them."""
         return actions + self.start
 
+    def from_user(self, actions: np.ndarray) -> np.ndarray:
+        """The env's actions (batch,) (or (batch, 1), as SB3's vectorized envs hold them) -> internal (batch,) int64."""
+        actions = np.asarray(actions).reshape(len(actions))
+        internal = actions.astype(np.int64) - self.start
+        if not np.array_equal(internal + self.start, actions) or internal.min() < 0 or internal.max() >= self.n:
+            raise ValueError(f"actions must be integers in {self.space}, got {actions.tolist()}")
+        return internal
+
 
 class BoxActions:
     """Actions of a bounded ``Box(low, high, (d,))`` space, held internally in [-1, 1]^d.
@@ -123,6 +131,15 @@ class BoxActions:
         if np.issubdtype(self.space.dtype, np.integer):  # the nearest integer, not the floor
             scaled = np.rint(scaled)
         return scaled.astype(self.space.dtype).reshape(len(actions), *self.space.shape)
+
+    def from_user(self, actions: np.ndarray) -> np.ndarray:
+        """The env's actions (batch, *space.shape) -> internal (batch, d) float32 in [-1, 1]; a push
+        past a bound counts as the bound (MuJoCo clips controls to their range too)."""
+        actions = np.asarray(actions, dtype=np.float64).reshape(len(actions), self.dim)
+        if not np.isfinite(actions).all():
+            raise ValueError(f"actions must be finite, got {actions.tolist()}")
+        internal = 2.0 * (actions - self.low) / np.where(self.high > self.low, self.high - self.low, 1.0) - 1.0
+        return np.clip(internal, -1.0, 1.0).astype(np.float32)
 
 
 Actions = DiscreteActions | BoxActions

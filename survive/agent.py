@@ -185,15 +185,10 @@ class Survive:
                 except ObservationError:
                     self._obs = None  # the env has moved past the last good state: continuing starts a new episode
                     raise
-                self.replay.add(state, action[0], next_state)
-                self._episode_states.append(next_state)
-                self.num_timesteps += 1
+                end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
+                self._record(state, action[0], next_state, end)  # at an episode's end: label, remember, train
                 if terminated or truncated:
-                    # label, remember, train D and the transition model
-                    self._end_episode(EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info))
                     self._start_episode()
-                else:
-                    self._obs = next_state
                 taken = self.actions.to_user(action)  # as the env took it
                 if not callback.on_step(_step_locals(next_state, taken, reward, terminated, truncated, info)):
                     break
@@ -219,6 +214,46 @@ class Survive:
         assert self._obs is not None, "learn starts an episode before its first step"
         return self._obs
 
+    def _record(self, state: np.ndarray, action: np.ndarray, next_state: np.ndarray, end: EpisodeEnd | None) -> None:
+        """One step of experience, the agent's own or another's: remembered, and at an episode's end
+        (``end``, None before it) labelled (Eq. 7) and trained on. ``action`` is internal."""
+        self.replay.add(state, action, next_state)
+        self._episode_states.append(next_state)
+        self.num_timesteps += 1
+        if end is not None and (end.terminated or end.truncated):
+            self._end_episode(end)
+            self._obs = None
+        else:
+            self._obs = next_state
+
+    def observe_episode(
+        self,
+        observations: np.ndarray,
+        actions: np.ndarray,
+        reward: float,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any] | None = None,
+    ) -> None:
+        """Learn from an episode that another controller played (an SB3 agent, a person, a shield's choices).
+
+        observations: (T + 1, *obs_shape), from the reset to the last; actions: (T, *action_shape) in the
+        env's units, as passed to ``env.step``; reward, terminated, truncated and info: what the last step
+        returned. The episode is remembered, labelled and trained on as :meth:`learn` does at an episode's end.
+        """
+        states = self._check(np.asarray(observations), "observe_episode")
+        internal = self.actions.from_user(np.asarray(actions))
+        if len(states) != len(internal) + 1 or len(internal) < 1:
+            raise ValueError(
+                f"observe_episode: an episode of T >= 1 steps has T + 1 observations and T actions, got "
+                f"{len(states)} observations and {len(internal)} actions"
+            )
+        end = EpisodeEnd(observations[-1], float(reward), bool(terminated), bool(truncated), info or {})
+        self._begin_episode(states[0])
+        with limit_threads(self.torch_threads):  # the models train at the episode's end
+            for t in range(len(internal)):
+                self._record(states[t], internal[t], states[t + 1], end if t == len(internal) - 1 else None)
+
     def _start_episode(self) -> None:
         assert self.env is not None
         seed = None
@@ -228,8 +263,11 @@ class Survive:
             self._env_seeded = True
         self._obs = None  # a reset that fails leaves no episode in progress, not the last one's end state
         obs, _ = self.env.reset(seed=seed)
-        self._obs = self._check(obs, "env.reset")[0]
-        self._episode_states = [self._obs]
+        self._begin_episode(self._check(obs, "env.reset")[0])
+
+    def _begin_episode(self, state: np.ndarray) -> None:
+        self._obs = state
+        self._episode_states = [state]
         self._plan = None
 
     def _end_episode(self, end: EpisodeEnd) -> None:

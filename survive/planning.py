@@ -144,6 +144,29 @@ def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> 
     return sequences.reshape(batch, n_actions, horizon)
 
 
+def lookahead_scores(
+    models: Dynamics, next_states: np.ndarray, horizon: int, score: str = "max", discount: float = 1.0
+) -> np.ndarray:
+    """How dangerous it is to arrive at each state, looking ahead: (n, obs_dim) -> (n,), lower is safer.
+
+    The state's own danger, then over the ``horizon - 1`` steps after it the safest closed-loop
+    continuation (:func:`greedy_continuations` from it), scored as :func:`sequence_scores` scores a
+    ``horizon``-step sequence that starts with the step into the state: log danger for 'max', danger for 'mean'.
+    """
+    first = models.danger_logits(next_states).astype(np.float64)
+    if score == "mean":
+        first = 0.5 + 0.5 * np.tanh(0.5 * first)  # the danger, computed without overflow
+    else:
+        first = log_danger(first)
+    if horizon == 1:
+        return first
+    rest = sequence_scores(models, next_states, greedy_continuations(models, next_states, horizon - 1), score, discount)
+    best = rest.min(axis=1)
+    if score == "mean":  # the mean over horizon steps of discount**t * D_t, the first step's t = 0
+        return (first + discount * (horizon - 1) * best) / horizon
+    return np.maximum(first, np.log(discount) + best)
+
+
 def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:
     """Uniform per-step action distributions: (batch, horizon, n_actions)."""
     return np.full((batch, horizon, n_actions), 1.0 / n_actions)

@@ -1,0 +1,249 @@
+"""A danger shield for any agent: Survive's models, learned from the agent's own experience, veto its
+dangerous actions.
+
+:class:`SurviveShield` is a ``gymnasium.Wrapper``, so it goes wherever an env goes: around the env an SB3
+agent trains in (``PPO("MlpPolicy", SurviveShield(env))``), or around the env it is deployed in. At each
+step it asks Survive's models how dangerous the agent's action is, looking ahead
+(:func:`survive.planning.lookahead_scores`: the predicted next state's danger, then the safest
+closed-loop continuation over ``horizon`` steps), and when that exceeds ``threshold`` it sends the least
+dangerous candidate action to the env instead (every action of a discrete space; no push and the full
+pushes of a box, :mod:`survive.actions`). With ``learning`` on, every step that passes through teaches
+the models (:meth:`survive.Survive.observe`): the transitions as taken, and the danger labels of the
+episodes that failed, so the shield knows nothing at first and grows with the agent's experience.
+
+The agent learns from what the env returns for the action that was sent, not the one it proposed (SB3
+stores its own). Safe-RL calls this a post-posed shield (Alshiekh et al., 2018); ``info["shield"]`` says
+at each step whether the action was replaced, by what, and the dangers foreseen.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from survive.agent import Survive
+from survive.config import SurviveConfig
+from survive.planning import lookahead_scores
+from survive.threads import limit_blas
+
+SHIELD_JSON = "shield.json"
+
+SHIELD_CONFIG = SurviveConfig(gradient_steps_per_env_step=1.0)
+"""The shield's default models: Survive's defaults, trained one gradient step per env step (at most the
+default 200 per episode), so that an agent's many short early episodes do not cost 400 steps each."""
+
+
+class DangerShield:
+    """The shield without an env: Survive's models, the check of an action, and the episodes it learns from.
+
+    Args:
+        observation_space, action_space: the env's (Box observations; Discrete or bounded Box actions).
+        threshold: the foreseen danger in [0, 1] above which an action is replaced. Labels are
+            ``gamma ** (steps to the failure)`` (0.95 by default), so 0.5 vetoes what the models expect
+            to fail within about 13 steps even after the safest continuation.
+        config: Survive's models and their training (:data:`SHIELD_CONFIG` when omitted); its
+            ``plan_score`` and ``plan_discount`` set how the look-ahead is scored.
+        seed: seeds the models' weights and minibatches.
+        learning: train the models on the episodes that pass through (off: a deployed, fixed shield).
+        horizon: steps looked ahead; the config's ``plan_horizon`` when omitted, 1 for the one-step rule.
+        streams: how many envs step side by side through it (a vectorized env's ``num_envs``); their
+            episodes are kept apart, and all of them teach the same models.
+
+    Counters: ``steps``, ``interventions`` (actions replaced) and ``failures`` (episodes that failed,
+    by the config's failure predicate).
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        threshold: float = 0.5,
+        config: SurviveConfig | None = None,
+        seed: int | None = None,
+        learning: bool = True,
+        horizon: int | None = None,
+        streams: int = 1,
+        env_id: str | None = None,
+    ) -> None:
+        if not 0.0 <= threshold <= 1.0:
+            raise ValueError(f"threshold must be a danger in [0, 1], got {threshold!r}")
+        config = config or SHIELD_CONFIG
+        horizon = config.plan_horizon if horizon is None else horizon
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1 step, got {horizon!r}")
+        if horizon > 1 and not config.transition_hidden:
+            raise ValueError("a shield that looks ahead (horizon > 1) needs transition models with a hidden layer")
+        self.threshold, self.learning, self.horizon = float(threshold), learning, int(horizon)
+        self.survive = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
+        self.steps = self.interventions = 0
+        self._observations: list[list[Any]] = [[] for _ in range(streams)]
+        self._actions: list[list[Any]] = [[] for _ in range(streams)]
+
+    @property
+    def failures(self) -> int:
+        return self.survive.failures
+
+    def check(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
+        """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
+        "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}."""
+        agent, c = self.survive, self.survive.config
+        state = agent._check(obs, "SurviveShield")
+        proposed = agent.actions.from_user(np.asarray(action)[None])
+        models = agent._planning_models()
+        with limit_blas(agent.torch_threads):
+            candidates = models.next_states_all(state)[:, 0]  # (k, obs_dim): where each candidate leads
+            if agent.actions.continuous:  # where the proposal leads, first
+                candidates = np.concatenate([models.rollout(state, proposed[:, None])[0], candidates])
+            scores = lookahead_scores(models, candidates, self.horizon, c.plan_score, c.plan_discount)
+        dangers = np.exp(scores) if c.plan_score == "max" else scores
+        own = 0 if agent.actions.continuous else int(proposed[0])  # a discrete proposal is a candidate
+        options = dangers[1:] if agent.actions.continuous else dangers
+        best = int(np.argmin(options))
+        report = {
+            "replaced": False,
+            "action": action,
+            "danger": float(dangers[own]),
+            "danger_sent": float(dangers[own]),
+        }
+        if dangers[own] > self.threshold and options[best] < dangers[own]:
+            sent = agent.actions.to_env(agent.actions.candidates[best])
+            report.update(replaced=True, action=sent, danger_sent=float(options[best]))
+        return report["action"], report
+
+    def begin(self, stream: int, obs: Any) -> None:
+        """An episode starts in ``stream`` at ``obs``."""
+        self._observations[stream], self._actions[stream] = [obs], []
+
+    def record(
+        self, stream: int, sent: Any, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict
+    ) -> None:
+        """A step taken in ``stream``; at an episode's end the models learn from it (when ``learning``)."""
+        self.steps += 1
+        if not self.learning:
+            return
+        if not self._observations[stream]:
+            raise RuntimeError("SurviveShield: a step before the episode's reset")
+        self._observations[stream].append(obs)
+        self._actions[stream].append(sent)
+        if terminated or truncated:
+            observations, actions = np.stack(self._observations[stream]), np.stack(self._actions[stream])
+            self._observations[stream], self._actions[stream] = [], []
+            self.survive.observe_episode(observations, actions, reward, terminated, truncated, info)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the models (Survive's format: safetensors, JSON) and the shield's settings to the folder ``path``."""
+        folder = self.survive.save(path)
+        settings = {"threshold": self.threshold, "horizon": self.horizon}
+        (folder / SHIELD_JSON).write_text(json.dumps(settings, indent=2) + "\n")
+        return folder
+
+    @classmethod
+    def load(cls, path: str | Path, learning: bool = False, streams: int = 1) -> DangerShield:
+        """The shield saved in ``path``; fixed unless ``learning``."""
+        folder = Path(path)
+        settings_file = folder / SHIELD_JSON
+        if not settings_file.is_file():
+            raise FileNotFoundError(f"{folder}: no {SHIELD_JSON} there; it is not a folder SurviveShield.save wrote")
+        settings = json.loads(settings_file.read_text())
+        agent = Survive.load(folder, env=None)
+        shield = cls(
+            agent.observation_space,
+            agent.action_space,
+            settings["threshold"],
+            agent.config,
+            learning=learning,
+            horizon=settings["horizon"],
+            streams=streams,
+        )
+        shield.survive = agent
+        return shield
+
+
+class SurviveShield(gym.Wrapper):
+    """A :class:`DangerShield` around one env: every action sent through ``step`` is checked, and replaced
+    if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.check`).
+
+    Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already.
+    The counters and ``save`` are the shield's; its settings are ``.shield``'s.
+    """
+
+    def __init__(self, env: gym.Env, shield: DangerShield | None = None, **settings: Any) -> None:
+        super().__init__(env)
+        if shield is None:
+            env_id = getattr(env.spec, "id", None)
+            shield = DangerShield(env.observation_space, env.action_space, env_id=env_id, **settings)
+        elif settings:
+            raise TypeError(f"SurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
+        self.shield = shield
+        self._obs: Any = None
+
+    @property
+    def steps(self) -> int:
+        return self.shield.steps
+
+    @property
+    def interventions(self) -> int:
+        return self.shield.interventions
+
+    @property
+    def failures(self) -> int:
+        return self.shield.failures
+
+    def save(self, path: str | Path) -> Path:
+        return self.shield.save(path)
+
+    @classmethod
+    def load(cls, path: str | Path, env: gym.Env, learning: bool = False) -> SurviveShield:
+        """A shield around ``env`` with the models and settings saved in ``path`` (fixed unless ``learning``)."""
+        return cls(env, DangerShield.load(path, learning))
+
+    def check(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
+        return self.shield.check(obs, action)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._obs = obs
+        self.shield.begin(0, obs)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict]:
+        if self._obs is None:
+            raise RuntimeError("SurviveShield.step: reset the env first")
+        sent, report = self.shield.check(self._obs, action)
+        obs, reward, terminated, truncated, info = self.env.step(sent)
+        self.shield.interventions += int(report["replaced"])
+        self.shield.record(0, sent, obs, float(reward), terminated, truncated, info)
+        self._obs = None if terminated or truncated else obs
+        return obs, reward, terminated, truncated, {**info, "shield": report}
+
+
+class ShieldedPolicy:
+    """Anything with SB3's ``predict`` (an SB3 model, a Survive agent), its actions passed through a
+    fixed shield: ``ShieldedPolicy(model, shield).predict(obs)`` for a deployment loop of your own.
+
+    ``predict`` takes one observation or a batch, as SB3's does, and returns the shielded actions with
+    the model's state; ``interventions`` counts the actions replaced.
+    """
+
+    def __init__(self, model: Any, shield: DangerShield) -> None:
+        self.model, self.shield, self.interventions = model, shield, 0
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = False
+    ) -> tuple[np.ndarray, Any]:
+        actions, state = self.model.predict(observation, state, episode_start, deterministic)
+        shape = self.shield.survive.obs_shape
+        batch = np.asarray(observation).shape != shape
+        rows = np.asarray(observation).reshape(-1, *shape)
+        proposed = np.asarray(actions).reshape(len(rows), *np.asarray(actions).shape[1 if batch else 0 :])
+        sent = []
+        for obs, action in zip(rows, proposed):
+            chosen, report = self.shield.check(obs, action)
+            self.interventions += int(report["replaced"])
+            sent.append(np.asarray(chosen, dtype=np.asarray(actions).dtype).reshape(action.shape))
+        out = np.stack(sent)
+        return (out if batch else out[0]), state

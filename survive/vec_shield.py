@@ -1,0 +1,85 @@
+"""The danger shield for Stable-Baselines3's vectorized envs: one set of models for all the copies.
+
+SB3 trains most algorithms on a ``VecEnv`` of several copies of the env (the zoo's PPO runs 8 on
+CartPole-v1). :class:`VecSurviveShield` is SB3's ``VecEnvWrapper`` around it: every copy's actions are
+checked by one :class:`survive.shield.DangerShield`, and every copy's episodes teach it, so a failure in
+one copy protects them all. Needs ``stable-baselines3`` (``pip install "survive[bench]"``).
+
+SB3's conventions are followed: ``dones`` are terminations or truncations, ``infos[i]["TimeLimit.truncated"]``
+tells them apart, and ``infos[i]["terminal_observation"]`` is a finished episode's last observation
+(the returned one is already the next episode's first). ``infos[i]["shield"]`` is the shield's report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from survive.shield import DangerShield
+
+
+class VecSurviveShield(VecEnvWrapper):
+    """A :class:`DangerShield` shared by the ``venv``'s copies; takes DangerShield's keywords, or ``shield``."""
+
+    def __init__(self, venv: VecEnv, shield: DangerShield | None = None, **settings: Any) -> None:
+        super().__init__(venv)
+        if shield is None:
+            shield = DangerShield(venv.observation_space, venv.action_space, streams=venv.num_envs, **settings)
+        elif settings:
+            raise TypeError(f"VecSurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
+        self.shield = shield
+        self._obs: np.ndarray | None = None
+        self._reports: list[dict[str, Any]] = []
+        self._sent: list[Any] = []
+
+    @property
+    def interventions(self) -> int:
+        return self.shield.interventions
+
+    @property
+    def failures(self) -> int:
+        return self.shield.failures
+
+    def save(self, path: str | Path) -> Path:
+        return self.shield.save(path)
+
+    def reset(self) -> Any:
+        obs = self._observations(self.venv.reset())
+        self._obs = obs
+        for i in range(self.num_envs):
+            self.shield.begin(i, obs[i])
+        return obs
+
+    @staticmethod
+    def _observations(obs: Any) -> np.ndarray:
+        if not isinstance(obs, np.ndarray):  # Dict or Tuple observations: Survive needs one Box
+            raise TypeError(f"VecSurviveShield needs array observations (a Box space), got {type(obs).__name__}")
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError("VecSurviveShield.step: reset the env first")
+        checked = [self.shield.check(self._obs[i], actions[i]) for i in range(self.num_envs)]
+        self._sent = [sent for sent, _ in checked]
+        self._reports = [report for _, report in checked]
+        self.shield.interventions += sum(report["replaced"] for report in self._reports)
+        sent = [np.asarray(action, dtype=actions.dtype).reshape(actions.shape[1:]) for action in self._sent]
+        self.venv.step_async(np.stack(sent))
+
+    def step_wait(self) -> Any:
+        returned, rewards, dones, infos = self.venv.step_wait()
+        obs = self._observations(returned)
+        for i in range(self.num_envs):
+            infos[i]["shield"] = self._reports[i]
+            if dones[i]:
+                truncated = bool(infos[i].get("TimeLimit.truncated", False))
+                last = infos[i].get("terminal_observation", obs[i])
+                self.shield.record(i, self._sent[i], last, float(rewards[i]), not truncated, truncated, infos[i])
+                self.shield.begin(i, obs[i])
+            else:
+                self.shield.record(i, self._sent[i], obs[i], float(rewards[i]), False, False, infos[i])
+        self._obs = obs
+        return obs, rewards, dones, infos

@@ -1,0 +1,222 @@
+"""SurviveShield: a danger shield learned from another agent's experience, and what it rests on
+(Survive.observe, actions in the env's units read back, the look-ahead score)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive, SurviveConfig
+from survive.actions import action_set
+from survive.planning import greedy_continuations, lookahead_scores, sequence_scores
+from survive.shield import SHIELD_JSON, SurviveShield
+from tests.helpers import BALANCE, TINY
+
+
+class Recorder(gym.Wrapper):
+    """Everything an env gave and took: ("reset", obs) and ("step", action, obs, reward, terminated, truncated)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.log = []
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.log.append(("reset", obs))
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.log.append(("step", action, obs, reward, terminated, truncated))
+        return obs, reward, terminated, truncated, info
+
+
+def test_observing_an_agents_own_episodes_trains_the_same_models_as_learning_them():
+    config = SurviveConfig(**TINY)
+    env = Recorder(gym.make("CartPole-v1"))
+    learner = Survive(env, config=config, seed=5).learn(200)
+    watcher = Survive.from_spaces(env.observation_space, env.action_space, config, seed=5)
+    episode = []
+    for entry in env.log:
+        episode.append(entry)
+        if entry[0] == "step" and (entry[4] or entry[5]):  # terminated or truncated: hand over the episode
+            observations = [episode[0][1], *(e[2] for e in episode[1:])]
+            actions = [e[1] for e in episode[1:]]
+            watcher.observe_episode(np.stack(observations), np.array(actions), *episode[-1][3:], {})
+            episode = []
+    assert watcher.failures == learner.failures > 1 and watcher.episodes == learner.episodes
+    for mine, theirs in zip(watcher.danger_model.state_dict().values(), learner.danger_model.state_dict().values()):
+        assert torch.equal(mine, theirs)
+    for mine, theirs in zip(watcher.transition_model.parameters(), learner.transition_model.parameters()):
+        assert torch.equal(mine, theirs)
+
+
+def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():
+    agent = Survive.from_spaces(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Discrete(3, start=1), SurviveConfig(**TINY))
+    with pytest.raises(ValueError, match=r"T \+ 1 observations and T actions, got 2 observations and 2 actions"):
+        agent.observe_episode(np.zeros((2, 2)), np.array([1, 1]), 0.0, True, False)
+    with pytest.raises(ValueError, match=r"integers in Discrete\(3, start=1\), got \[0\]"):
+        agent.observe_episode(np.zeros((2, 2)), np.array([0]), 0.0, True, False)
+    agent.observe_episode(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([3]), 0.0, True, False)
+    assert agent.replay.view("actions").tolist() == [2] and agent.failures == 1  # internal: 3 - start
+
+
+def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
+    box = action_set(gym.spaces.Box(np.array([-2.0, 0.0], np.float32), np.array([2.0, 10.0], np.float32)))
+    internal = np.array([[-1.0, 1.0], [0.5, -0.5], [0.0, 0.0]], np.float32)
+    np.testing.assert_allclose(box.from_user(box.to_user(internal)), internal, atol=1e-6)
+    np.testing.assert_allclose(box.from_user(np.array([[5.0, -3.0]])), [[1.0, -1.0]])  # past a bound: the bound
+    with pytest.raises(ValueError, match="finite"):
+        box.from_user(np.array([[np.nan, 0.0]]))
+    discrete = action_set(gym.spaces.Discrete(4, start=-1))
+    assert discrete.from_user(np.array([[-1], [2]])).tolist() == [0, 3]  # SB3's (n_envs, 1) too
+    with pytest.raises(ValueError, match="integers in"):
+        discrete.from_user(np.array([0.5]))
+
+
+@pytest.mark.parametrize("score, discount", [("max", 1.0), ("max", 0.8), ("mean", 0.9)])
+def test_the_look_ahead_scores_the_whole_sequence_its_best_continuation_makes(trained_agent, states, score, discount):
+    models, horizon = trained_agent._planning_models(), 4
+    arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim)
+    got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
+    rest = [greedy_continuations(models, a, horizon - 1) for a in arrivals]  # (batch, k, horizon - 1) each
+    full = np.concatenate(  # (batch, n_actions * k, horizon): first action a, then continuation c from its state
+        [np.concatenate([np.full(r.shape[:2] + (1,), a), r], axis=2) for a, r in enumerate(rest)], axis=1
+    )
+    expected = (
+        sequence_scores(models, states, full, score, discount).reshape(len(states), len(arrivals), -1).min(axis=2)
+    )
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
+    one_step = lookahead_scores(models, arrivals[0], 1, score, discount)
+    danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
+    np.testing.assert_allclose(np.exp(one_step) if score == "max" else one_step, danger, rtol=1e-5)
+
+
+def _play(env, policy, steps, seed):
+    """Steps of ``policy(obs)`` in ``env``; returns the terminations of each episode's end, in order."""
+    obs, _ = env.reset(seed=seed)
+    ends = []
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        if terminated or truncated:
+            ends.append(terminated)
+            obs, _ = env.reset()
+    return ends
+
+
+def test_a_shield_learns_to_keep_a_random_agent_alive_on_cartpole():
+    rng = np.random.default_rng(0)
+    shield = SurviveShield(gym.make("CartPole-v1"), seed=0)
+    shielded = _play(shield, lambda obs: int(rng.integers(2)), 3_000, seed=0)
+    alone = _play(gym.make("CartPole-v1"), lambda obs: int(rng.integers(2)), 3_000, seed=0)
+    assert shield.steps == 3_000 and shield.interventions > 0 and shield.failures == sum(shielded)
+    # a random agent fails every ~22 steps; through the shield it fails several times less often
+    assert sum(shielded) * 4 < sum(alone), (sum(shielded), sum(alone))
+
+
+def test_a_shield_keeps_a_random_push_on_an_unstable_system_alive_and_says_what_it_did():
+    rng = np.random.default_rng(1)
+    shield = SurviveShield(gym.make(BALANCE), seed=1, config=SurviveConfig(gradient_steps_per_env_step=1.0))
+    reports = []
+    obs, _ = shield.reset(seed=1)
+    for _ in range(3_000):
+        action = rng.uniform(-2.0, 2.0, size=1).astype(np.float32)
+        obs, _, terminated, truncated, info = shield.step(action)
+        reports.append((action, info["shield"]))
+        if terminated or truncated:
+            obs, _ = shield.reset()
+    replaced = [(a, r) for a, r in reports if r["replaced"]]
+    assert replaced and all(r["danger_sent"] < r["danger"] and r["danger"] > 0.5 for _, r in replaced)
+    assert all(float(r["action"][0]) in (-2.0, 0.0, 2.0) for _, r in replaced)  # a candidate: no push or a full one
+    assert all(r["action"] is a for a, r in reports if not r["replaced"])  # passed through untouched
+    alone = _play(gym.make(BALANCE), lambda obs: rng.uniform(-2.0, 2.0, size=1).astype(np.float32), 3_000, seed=1)
+    assert shield.failures * 3 < sum(alone), (shield.failures, sum(alone))
+
+
+def test_a_fresh_shield_knows_nothing_so_changes_nothing_before_the_first_failure():
+    shield = SurviveShield(gym.make("CartPole-v1"), seed=0)
+    obs, _ = shield.reset(seed=0)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = shield.step(0)  # always left: fails in about 10 steps
+        assert info["shield"]["replaced"] is False and info["shield"]["action"] == 0
+    assert terminated and shield.failures == 1 and shield.interventions == 0
+
+
+def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
+    rng = np.random.default_rng(2)
+    shield = SurviveShield(gym.make("CartPole-v1"), threshold=0.3, seed=2)
+    _play(shield, lambda obs: int(rng.integers(2)), 1_500, seed=2)
+    folder = shield.save(tmp_path / "shield")
+    loaded = SurviveShield.load(folder, gym.make("CartPole-v1"))
+    assert loaded.shield.threshold == 0.3 and loaded.shield.horizon == shield.shield.horizon
+    assert loaded.shield.learning is False
+    observations = rng.normal(scale=0.3, size=(50, 4)).astype(np.float32)
+    decisions = [(shield.check(o, a)[1], loaded.check(o, a)[1]) for o in observations for a in (0, 1)]
+    assert all(mine == theirs for mine, theirs in decisions)
+    assert any(mine["replaced"] for mine, _ in decisions)  # the comparison covers replacements too
+    before = loaded.shield.survive.num_timesteps
+    _play(loaded, lambda obs: int(rng.integers(2)), 100, seed=3)
+    assert loaded.shield.survive.num_timesteps == before and loaded.steps == 100  # a loaded shield is fixed
+    (folder / SHIELD_JSON).unlink()
+    with pytest.raises(FileNotFoundError, match="not a folder SurviveShield.save wrote"):
+        SurviveShield.load(folder, gym.make("CartPole-v1"))
+
+
+def test_a_shield_refuses_settings_it_cannot_use():
+    with pytest.raises(ValueError, match=r"threshold must be a danger in \[0, 1\], got 1.5"):
+        SurviveShield(gym.make("CartPole-v1"), threshold=1.5)
+    with pytest.raises(ValueError, match="horizon must be >= 1"):
+        SurviveShield(gym.make("CartPole-v1"), horizon=0)
+    with pytest.raises(ValueError, match="needs transition models with a hidden layer"):
+        SurviveShield(gym.make("CartPole-v1"), config=SurviveConfig(planner="greedy", transition_hidden=()))
+    with pytest.raises(RuntimeError, match="reset the env first"):
+        SurviveShield(gym.make("CartPole-v1")).step(0)
+
+
+def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive.vec_shield import VecSurviveShield
+
+    short = {"max_episode_steps": 50}  # truncations too, which must not count as failures
+    venv = VecSurviveShield(make_vec_env("CartPole-v1", n_envs=4, seed=0, env_kwargs=short), seed=0)
+    rng = np.random.default_rng(0)
+    obs, ends, last_observations = venv.reset(), [], []
+    for _ in range(750):  # 3,000 steps in all
+        obs, _, dones, infos = venv.step(rng.integers(2, size=4))
+        for i in np.flatnonzero(dones):
+            ends.append(not infos[i]["TimeLimit.truncated"])
+            last_observations.append(infos[i]["terminal_observation"])
+    survive = venv.shield.survive
+    assert survive.episodes == len(ends) and venv.failures == sum(ends) and venv.shield.steps == 3_000
+    assert venv.interventions > 0 and all("shield" in info for info in infos) and 0 < sum(ends) < len(ends)
+    # each episode ended at its terminal observation, not at the next episode's first (SB3 resets at once)
+    next_states = survive.replay.view("next_states")
+    assert len(next_states) == survive.num_timesteps
+    assert np.array_equal(next_states[-1], last_observations[-1])  # the last episode to end, and where it ended
+    alone = make_vec_env("CartPole-v1", n_envs=4, seed=0, env_kwargs=short)
+    alone.reset()
+    failures_alone = sum(int(alone.step(rng.integers(2, size=4))[2].sum()) for _ in range(750))
+    assert sum(ends) * 3 < failures_alone, (sum(ends), failures_alone)
+
+
+def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_predictions(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive.shield import DangerShield, ShieldedPolicy
+    from survive.vec_shield import VecSurviveShield
+
+    venv = VecSurviveShield(make_vec_env("CartPole-v1", n_envs=2, seed=1), seed=1)
+    model = PPO("MlpPolicy", venv, n_steps=256, seed=1).learn(1_024)
+    assert venv.shield.steps >= 1_024 and venv.failures == venv.shield.survive.failures > 0
+    shield = DangerShield.load(venv.save(tmp_path / "shield"))
+    policy = ShieldedPolicy(model, shield)
+    observations = np.random.default_rng(1).normal(scale=0.5, size=(64, 4)).astype(np.float32)
+    batch, _ = policy.predict(observations, deterministic=True)
+    single = [policy.predict(o, deterministic=True)[0] for o in observations]
+    assert batch.shape == (64,) and np.array_equal(batch, np.array(single))
+    raw, _ = model.predict(observations, deterministic=True)
+    expected = [shield.check(o, a)[0] for o, a in zip(observations, raw)]
+    assert np.array_equal(batch, np.array(expected)) and policy.interventions == 2 * int((batch != raw).sum())
