@@ -220,3 +220,31 @@ def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_pr
     raw, _ = model.predict(observations, deterministic=True)
     expected = [shield.check(o, a)[0] for o, a in zip(observations, raw)]
     assert np.array_equal(batch, np.array(expected)) and policy.interventions == 2 * int((batch != raw).sum())
+
+
+def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_its_shield(monkeypatch):
+    from survive.compare.algos import ALGOS
+    from survive.compare.recorder import CurveRecorder, policy_fingerprint
+    from survive.evaluation import make_eval_envs
+    from survive.shield import DangerShield, ShieldedPolicy
+    from survive.vec_shield import VecSurviveShield
+
+    spec = ALGOS["ppo+shield"]
+    hyperparams = spec.hyperparams("CartPole-v1")
+    assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": {"threshold": 0.5}}
+    agent, env = spec.build("CartPole-v1", 0, hyperparams)
+    assert isinstance(env, VecSurviveShield) and agent.get_env() is env and env.num_envs == hyperparams["n_envs"]
+    evaluated = []
+    check = DangerShield.check
+    monkeypatch.setattr(DangerShield, "check", lambda self, obs, a: evaluated.append(1) or check(self, obs, a))
+    recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [256], n_eval_episodes=2, eval_seed=0)
+    spec.train(agent, env, recorder, 256, int(hyperparams["n_timesteps"]))
+    assert recorder.done and env.shield.steps >= 256
+    playing = len(evaluated) - env.shield.steps  # the checks the evaluation made, beyond training's
+    assert playing >= 2 * 8  # two episodes of CartPole last at least 8 steps each
+    # the fingerprint that decides whether an evaluation is reused sees the shield's models too
+    policy = ShieldedPolicy(agent, env.shield)
+    before = policy_fingerprint(policy)
+    with torch.no_grad():
+        next(env.shield.survive.danger_model.parameters()).add_(1.0)
+    assert policy_fingerprint(policy) != before and before.startswith(policy_fingerprint(agent))

@@ -84,7 +84,7 @@ SURVIVE_BUDGETS: dict[str, int] = {"CartPole-v1": 20_000}
 """Survive's default training budget per env: four times the 5,000 steps its tuning solves CartPole in
 (benchmarks/tuning.py), so that slow seeds still show their steps-to-solve."""
 
-_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize")  # zoo keys that are not constructor arguments
+_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "shield")  # not constructor arguments
 
 Builder = Callable[[str, int, dict[str, Any]], tuple[Any, Any]]
 """``build(env_id, seed, hyperparams) -> (agent, training env)``."""
@@ -182,6 +182,33 @@ def _sb3(name: str, library: str, algo_class_path: str, action_spaces: tuple[str
     return AlgoSpec(name, library, _build_sb3(algo_class_path), _train_sb3, tuned, untuned, action_spaces)
 
 
+def _shielded(base: AlgoSpec) -> AlgoSpec:
+    """``base`` trained and evaluated through a :class:`survive.vec_shield.VecSurviveShield` (its default
+    settings, seeded by the run's seed): the same hyperparameters, a danger shield learning beside it."""
+
+    def build(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
+        from survive.vec_shield import VecSurviveShield
+
+        agent, env = base.build(env_id, seed, hyperparams)
+        shielded = VecSurviveShield(env, seed=seed, **hyperparams.get("shield", {}))
+        agent.set_env(shielded)
+        return agent, shielded
+
+    def train(agent: Any, env: Any, recorder: CurveRecorder, budget: int, horizon: int) -> None:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        from survive.compare.recorder import recording_callback
+        from survive.shield import ShieldedPolicy
+
+        evaluated = ShieldedPolicy(agent, env.shield)  # deployed as trained: through the shield
+        agent.learn(horizon, callback=recording_callback(BaseCallback, recorder, evaluated))
+
+    shield = {"shield": {"threshold": 0.5}}
+    tuned = {env_id: {**settings, **shield} for env_id, settings in base.tuned.items()}
+    untuned = {**base.untuned, **shield}
+    return AlgoSpec(f"{base.name}+shield", base.library, build, train, tuned, untuned, base.action_spaces)
+
+
 def _build_survive(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
     import gymnasium as gym
     from gymnasium.wrappers import RecordEpisodeStatistics
@@ -226,6 +253,8 @@ ALGOS: dict[str, AlgoSpec] = {
         _sb3("td3", "stable-baselines3", "stable_baselines3.TD3", ("box",)),
     )
 }
+ALGOS.update({f"{name}+shield": _shielded(ALGOS[name]) for name in ("ppo", "dqn", "a2c", "trpo", "sac", "td3")})
+"""Each baseline also with Survive's danger shield (``<name>+shield``, survive.vec_shield)."""
 
 DEFAULT_ALGOS = {"discrete": "survive,ppo,dqn,a2c,trpo", "box": "survive,ppo,sac,td3"}
 """``survive compare --algos auto``: the paper's baselines for discrete actions, SB3's continuous-control

@@ -155,7 +155,11 @@ def policy_fingerprint(agent: Any) -> str | None:
     import torch
 
     from survive.agent import Survive
+    from survive.shield import ShieldedPolicy
 
+    if isinstance(agent, ShieldedPolicy):  # the agent's policy, then the shield's models
+        parts = (policy_fingerprint(agent.model), policy_fingerprint(agent.shield.survive))
+        return None if None in parts else "+".join(str(part) for part in parts)
     if isinstance(agent, Survive):
         modules = [agent.transition_model, agent.danger_model]
     elif isinstance(getattr(agent, "policy", None), torch.nn.Module):
@@ -170,16 +174,17 @@ def policy_fingerprint(agent: Any) -> str | None:
     return digest.hexdigest()
 
 
-def recording_callback(base: Any, recorder: CurveRecorder) -> Any:
+def recording_callback(base: Any, recorder: CurveRecorder, evaluated: Any = None) -> Any:
     """A callback of ``base``'s library (SB3's or survive's ``BaseCallback``) that calls ``recorder.on_step``.
 
     Both libraries give a callback ``model``, ``num_timesteps`` and the step's ``locals``, and stop
-    ``learn`` when ``_on_step`` returns False.
+    ``learn`` when ``_on_step`` returns False. ``evaluated``: what the evaluations play, if not the
+    model itself (a shielded policy: the model's actions through the shield).
     """
 
     class Record(base):
         def _on_step(self) -> bool:
-            return recorder.on_step(self.model, self.num_timesteps, self.locals)
+            return recorder.on_step(self.model if evaluated is None else evaluated, self.num_timesteps, self.locals)
 
     return Record()
 
