@@ -149,22 +149,22 @@ def lookahead_scores(
 ) -> np.ndarray:
     """How dangerous it is to arrive at each state, looking ahead: (n, obs_dim) -> (n,), lower is safer.
 
-    The state's own danger, then over the ``horizon - 1`` steps after it the safest closed-loop
-    continuation (:func:`greedy_continuations` from it), scored as :func:`sequence_scores` scores a
-    ``horizon``-step sequence that starts with the step into the state: log danger for 'max', danger for 'mean'.
+    The state's own danger, then the paper's one-step rule followed from it through the models for the
+    ``horizon - 1`` steps after, scored as :func:`sequence_scores` scores a ``horizon``-step sequence
+    whose first step leads into the state: log danger for 'max', danger for 'mean'. For the state a
+    candidate action leads to, this is that candidate's :func:`greedy_continuations` score.
     """
-    first = models.danger_logits(next_states).astype(np.float64)
+    logits = np.empty((horizon, len(next_states)))
+    logits[0] = models.danger_logits(next_states)
+    x, rows = next_states, np.arange(len(next_states))
+    for step in range(1, horizon):
+        following, step_logits = one_step(models, x)
+        chosen = step_logits.argmin(axis=0)
+        logits[step], x = step_logits[chosen, rows], following[chosen, rows]
+    steps = np.arange(horizon, dtype=np.float64)[:, None]
     if score == "mean":
-        first = 0.5 + 0.5 * np.tanh(0.5 * first)  # the danger, computed without overflow
-    else:
-        first = log_danger(first)
-    if horizon == 1:
-        return first
-    rest = sequence_scores(models, next_states, greedy_continuations(models, next_states, horizon - 1), score, discount)
-    best = rest.min(axis=1)
-    if score == "mean":  # the mean over horizon steps of discount**t * D_t, the first step's t = 0
-        return (first + discount * (horizon - 1) * best) / horizon
-    return np.maximum(first, np.log(discount) + best)
+        return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
+    return (log_danger(logits) + steps * np.log(discount)).max(axis=0)
 
 
 def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:

@@ -75,17 +75,13 @@ def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
 
 
 @pytest.mark.parametrize("score, discount", [("max", 1.0), ("max", 0.8), ("mean", 0.9)])
-def test_the_look_ahead_scores_the_whole_sequence_its_best_continuation_makes(trained_agent, states, score, discount):
+def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_closed_loop_rollout(
+    trained_agent, states, score, discount
+):
     models, horizon = trained_agent._planning_models(), 4
-    arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim)
+    arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim): where each candidate leads
     got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
-    rest = [greedy_continuations(models, a, horizon - 1) for a in arrivals]  # (batch, k, horizon - 1) each
-    full = np.concatenate(  # (batch, n_actions * k, horizon): first action a, then continuation c from its state
-        [np.concatenate([np.full(r.shape[:2] + (1,), a), r], axis=2) for a, r in enumerate(rest)], axis=1
-    )
-    expected = (
-        sequence_scores(models, states, full, score, discount).reshape(len(states), len(arrivals), -1).min(axis=2)
-    )
+    expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
     one_step = lookahead_scores(models, arrivals[0], 1, score, discount)
     danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
