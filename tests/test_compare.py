@@ -556,6 +556,25 @@ def test_the_report_counts_failures_and_solves_of_a_folder_whose_answers_are_kno
     assert report.read_text() == first  # the same folder, the same report, byte for byte
 
 
+def test_the_report_sets_each_shielded_baseline_against_the_same_baseline_alone(tmp_path):
+    from survive.compare.report import make_report
+
+    results = ResultsDir(tmp_path)
+    results.open({"env": "CartPole-v1", "budget": 750, "eval_every": "250", "eval_episodes": 20,
+                  "survive_config": {}, "algos": ["ppo", "ppo+shield", "dqn+shield"],
+                  "commands": ["made up"]})  # fmt: skip
+    for seed in range(3):
+        results.save(_made_up_run("ppo", seed, (100, 100, 480), range(5, 505, 5)))  # 100 failures, solves at 750
+        results.save(_made_up_run("ppo+shield", seed, (480, 490, 490), (10,)))  # solves at 250 after one failure
+        results.save(_made_up_run("dqn+shield", seed, (480, 490, 490), (20,)))  # no plain dqn: no row
+    text = make_report(tmp_path, reps=200).read_text()
+    section = text.split("## What the shield changes")[1].split("##")[0]
+    assert "| ppo+shield | 100.0× | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in section
+    assert "dqn+shield" not in section and "Probability that Survive" not in text  # no survive here
+    results.save(_made_up_run("ppo", 0, (100, 100, 100), range(5, 505, 5)))  # one plain run never solves
+    assert "| ppo+shield | ≥ 100.0× |" in make_report(tmp_path, reps=200).read_text()
+
+
 def test_a_capped_baseline_run_is_the_start_of_the_zoos_run_not_a_compressed_copy(monkeypatch):
     import dataclasses
 

@@ -84,6 +84,9 @@ SURVIVE_BUDGETS: dict[str, int] = {"CartPole-v1": 20_000}
 """Survive's default training budget per env: four times the 5,000 steps its tuning solves CartPole in
 (benchmarks/tuning.py), so that slow seeds still show their steps-to-solve."""
 
+SHIELDED = "+shield"
+"""The suffix of a baseline trained and evaluated through Survive's danger shield (``ppo+shield``)."""
+
 _RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "shield")  # not constructor arguments
 
 Builder = Callable[[str, int, dict[str, Any]], tuple[Any, Any]]
@@ -206,7 +209,7 @@ def _shielded(base: AlgoSpec) -> AlgoSpec:
     shield = {"shield": {"threshold": 0.5}}
     tuned = {env_id: {**settings, **shield} for env_id, settings in base.tuned.items()}
     untuned = {**base.untuned, **shield}
-    return AlgoSpec(f"{base.name}+shield", base.library, build, train, tuned, untuned, base.action_spaces)
+    return AlgoSpec(f"{base.name}{SHIELDED}", base.library, build, train, tuned, untuned, base.action_spaces)
 
 
 def _build_survive(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple[Any, Any]:
@@ -253,7 +256,7 @@ ALGOS: dict[str, AlgoSpec] = {
         _sb3("td3", "stable-baselines3", "stable_baselines3.TD3", ("box",)),
     )
 }
-ALGOS.update({f"{name}+shield": _shielded(ALGOS[name]) for name in ("ppo", "dqn", "a2c", "trpo", "sac", "td3")})
+ALGOS.update({f"{name}{SHIELDED}": _shielded(ALGOS[name]) for name in ("ppo", "dqn", "a2c", "trpo", "sac", "td3")})
 """Each baseline also with Survive's danger shield (``<name>+shield``, survive.vec_shield)."""
 
 DEFAULT_ALGOS = {"discrete": "survive,ppo,dqn,a2c,trpo", "box": "survive,ppo,sac,td3"}

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from survive.compare.algos import SHIELDED
 from survive.compare.figures import plot_curves, plot_failures, plot_sample_efficiency
 from survive.compare.results import ResultsDir
 from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
@@ -242,6 +243,7 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
                 fewer_failures = probability_fewer(ours.failures_to_solve, s.failures_to_solve, reps)
                 fewer_steps = probability_fewer(ours.steps, s.steps, reps)
                 lines.append(f"| {algo} | {_fmt_p(fewer_failures)} | {_fmt_p(fewer_steps)} |")
+    lines += _shield_section(ready, reps)
     failed = [run for s in summaries.values() for run in s.failed]
     if failed:
         lines += ["", "## Failed runs (rerun the same command to retry them)", ""]
@@ -262,6 +264,35 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
     report_versions = versions(REPORT_PACKAGES, python=False)
     lines += [f"- report: {', '.join(f'{k} {v}' for k, v in report_versions.items())}", ""]
     return "\n".join(lines)
+
+
+def _shield_section(ready: dict[str, AlgoSummary], reps: int) -> list[str]:
+    """Each ``<algo>+shield`` against ``<algo>`` alone, where the comparison has both."""
+    pairs = [(algo, algo.removesuffix(SHIELDED)) for algo in ready if algo.endswith(SHIELDED)]
+    pairs = [(shielded, alone) for shielded, alone in pairs if alone in ready]
+    if not pairs:
+        return []
+    lines = [
+        "",
+        "## What the shield changes",
+        "",
+        "Each algorithm trained through Survive's danger shield against the same algorithm alone: the ratio of "
+        "their median failures before solving (≥ when some plain runs did not solve, ≤ when some shielded ones "
+        "did not, ? when both), and P(a shielded run needs fewer than a plain one), ties counting half.",
+        "",
+        "| shielded | failures before solving, median: plain / shielded | P(fewer failures before solving) [95% CI]"
+        " | P(fewer steps to solve) [95% CI] |",
+        "|---|---|---|---|",
+    ]
+    for shielded, alone in pairs:
+        mine, theirs = ready[shielded], ready[alone]
+        ratio = np.median(theirs.failures_at_budget()) / max(np.median(mine.failures_at_budget()), 1.0)
+        plain_open, shielded_open = theirs.solved < len(theirs.runs), mine.solved < len(mine.runs)
+        bound = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "? "}.get((plain_open, shielded_open), "")
+        fewer_failures = probability_fewer(mine.failures_to_solve, theirs.failures_to_solve, reps)
+        fewer_steps = probability_fewer(mine.steps, theirs.steps, reps)
+        lines.append(f"| {shielded} | {bound}{ratio:.1f}× | {_fmt_p(fewer_failures)} | {_fmt_p(fewer_steps)} |")
+    return lines
 
 
 def _fmt_p(estimate: Estimate) -> str:
