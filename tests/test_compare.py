@@ -89,6 +89,7 @@ def test_parse_seeds_and_algos():
     assert parse_seeds("3") == [0, 1, 2]
     assert parse_seeds("3,7,11") == [3, 7, 11]
     assert parse_seeds("0,3") == [0, 3] and parse_seeds("1") == [0] and parse_seeds("5,5,2") == [5, 2]
+    assert parse_seeds("42,") == [42]  # one seed, as the help says
     for bad in ("0", "x", "-1,2", ",", "2,x"):
         with pytest.raises(ValueError, match="--seeds"):
             parse_seeds(bad)

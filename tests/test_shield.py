@@ -252,7 +252,7 @@ def test_the_readmes_shield_example_runs_as_written(capsys):
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     section = readme.split("## Survival as a safety layer for any agent")[1]
     code = section.split("```python\n")[1].split("```")[0]
-    assert "SurviveShield(gym.make(\"CartPole-v1\")" in code and code.count("20_000") == 2
+    assert 'SurviveShield(gym.make("CartPole-v1")' in code and code.count("20_000") == 2
     exec(compile(code.replace("20_000", "1_000"), "README.md", "exec"), {})  # shorter, the same code
     failures, interventions = map(int, capsys.readouterr().out.split())
     assert failures > 0 and interventions >= 0

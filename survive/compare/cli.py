@@ -34,7 +34,11 @@ def add_compare_commands(commands: Any) -> None:
         help=f"comma-separated, of {','.join(ALGOS)}; 'auto': survive,ppo,dqn,a2c,trpo for discrete actions, "
         "survive,ppo,sac,td3 for box actions",
     )
-    compare.add_argument("--seeds", default="10", help="a count (10: seeds 0-9) or a comma-separated list (3,7,11)")
+    compare.add_argument(
+        "--seeds",
+        default="10",
+        help="a count (10: seeds 0-9) or a comma-separated list (3,7,11; a single seed as a list: 42,)",
+    )
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="results folder (created or resumed)")
     compare.add_argument(
         "--budget",

@@ -11,7 +11,7 @@ from survive.compare.task import RunTask
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"10"`` -> seeds 0..9; ``"3,7,11"`` -> those seeds."""
+    """``"10"`` -> seeds 0..9; ``"3,7,11"`` -> those seeds; ``"42,"`` -> seed 42 alone."""
     try:
         if "," not in text:
             count = int(text)
@@ -20,7 +20,9 @@ def parse_seeds(text: str) -> list[int]:
             return list(range(count))
         seeds = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise ValueError(f"--seeds must be a count >= 1 (10: seeds 0-9) or a list (3,7,11), got {text!r}") from None
+        raise ValueError(
+            f"--seeds must be a count >= 1 (10: seeds 0-9) or a list (3,7,11; one seed: 42,), got {text!r}"
+        ) from None
     if not seeds or min(seeds) < 0:
         raise ValueError(f"--seeds must list seeds >= 0, got {text!r}")
     return list(dict.fromkeys(seeds))
