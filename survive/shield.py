@@ -4,12 +4,14 @@ dangerous actions.
 :class:`SurviveShield` is a ``gymnasium.Wrapper``, so it goes wherever an env goes: around the env an SB3
 agent trains in (``PPO("MlpPolicy", SurviveShield(env))``), or around the env it is deployed in. At each
 step it asks Survive's models how dangerous the agent's action is, looking ahead
-(:func:`survive.planning.lookahead_scores`: the predicted next state's danger, then the safest
-closed-loop continuation over ``horizon`` steps), and when that exceeds ``threshold`` it sends the least
-dangerous candidate action to the env instead (every action of a discrete space; no push and the full
-pushes of a box, :mod:`survive.actions`). With ``learning`` on, every step that passes through teaches
-the models (:meth:`survive.Survive.observe`): the transitions as taken, and the danger labels of the
-episodes that failed, so the shield knows nothing at first and grows with the agent's experience.
+(:func:`survive.planning.lookahead_scores`: the predicted next state's danger, then the paper's
+one-step rule followed from it through the models for ``horizon`` steps), and when that exceeds
+``threshold`` it sends the least dangerous candidate action to the env instead (every action of a
+discrete space; no push and the full pushes of a box, :mod:`survive.actions`). With ``learning`` on,
+every episode that passes through teaches the models (:meth:`survive.Survive.observe_episode`): the
+transitions as taken, and the danger labels of the episodes that failed, so the shield knows nothing at
+first and grows with the agent's experience. :class:`DangerShield` is the shield itself, without an env;
+:class:`ShieldedPolicy` puts one between any ``predict`` and its caller.
 
 The agent learns from what the env returns for the action that was sent, not the one it proposed (SB3
 stores its own). Safe-RL calls this a post-posed shield (Alshiekh et al., 2018); ``info["shield"]`` says
@@ -44,7 +46,7 @@ class DangerShield:
         observation_space, action_space: the env's (Box observations; Discrete or bounded Box actions).
         threshold: the foreseen danger in [0, 1] above which an action is replaced. Labels are
             ``gamma ** (steps to the failure)`` (0.95 by default), so 0.5 vetoes what the models expect
-            to fail within about 13 steps even after the safest continuation.
+            to fail within about 13 steps even when the one-step rule steers from there on.
         config: Survive's models and their training (:data:`SHIELD_CONFIG` when omitted); its
             ``plan_score`` and ``plan_discount`` set how the look-ahead is scored.
         seed: seeds the models' weights and minibatches.
@@ -116,7 +118,7 @@ class DangerShield:
 
     def begin(self, stream: int, obs: Any) -> None:
         """An episode starts in ``stream`` at ``obs``."""
-        self._observations[stream], self._actions[stream] = [obs], []
+        self._observations[stream], self._actions[stream] = [np.array(obs)], []  # copies: envs may reuse buffers
 
     def record(
         self, stream: int, sent: Any, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict
@@ -127,8 +129,8 @@ class DangerShield:
             return
         if not self._observations[stream]:
             raise RuntimeError("SurviveShield: a step before the episode's reset")
-        self._observations[stream].append(obs)
-        self._actions[stream].append(sent)
+        self._observations[stream].append(np.array(obs))
+        self._actions[stream].append(np.array(sent))
         if terminated or truncated:
             observations, actions = np.stack(self._observations[stream]), np.stack(self._actions[stream])
             self._observations[stream], self._actions[stream] = [], []
