@@ -52,6 +52,13 @@ class DangerShield:
         seed: seeds the models' weights and minibatches.
         learning: train the models on the episodes that pass through (off: a deployed, fixed shield).
         horizon: steps looked ahead; the config's ``plan_horizon`` when omitted, 1 for the one-step rule.
+        penalty: subtracted from the reward the agent is given for a step whose action was replaced, so
+            that it learns not to propose what the shield vetoes: without it, a learner whose dangerous
+            proposals never fail learns nothing about them (PPO on CartPole-v1, 20,000 steps through a
+            shield with none: a policy that scores 18 without the shield; with 1: 457;
+            benchmarks/README.md). In the env's reward units: 1 is a step of CartPole's or the MuJoCo
+            tasks' alive bonus. The env's own reward is what the shield learns from and what SB3's
+            episode statistics (its Monitor, inside the shield) record.
         streams: how many envs step side by side through it (a vectorized env's ``num_envs``); their
             episodes are kept apart, and all of them teach the same models.
 
@@ -68,11 +75,14 @@ class DangerShield:
         seed: int | None = None,
         learning: bool = True,
         horizon: int | None = None,
+        penalty: float = 1.0,
         streams: int = 1,
         env_id: str | None = None,
     ) -> None:
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"threshold must be a danger in [0, 1], got {threshold!r}")
+        if not np.isfinite(penalty) or penalty < 0:
+            raise ValueError(f"penalty must be a finite reward >= 0 to subtract, got {penalty!r}")
         config = config or SHIELD_CONFIG
         horizon = config.plan_horizon if horizon is None else horizon
         if horizon < 1:
@@ -80,6 +90,7 @@ class DangerShield:
         if horizon > 1 and not config.transition_hidden:
             raise ValueError("a shield that looks ahead (horizon > 1) needs transition models with a hidden layer")
         self.threshold, self.learning, self.horizon = float(threshold), learning, int(horizon)
+        self.penalty = float(penalty)
         self.survive = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
         self.steps = self.interventions = 0
         self._observations: list[list[Any]] = [[] for _ in range(streams)]
@@ -139,7 +150,7 @@ class DangerShield:
     def save(self, path: str | Path) -> Path:
         """Write the models (Survive's format: safetensors, JSON) and the shield's settings to the folder ``path``."""
         folder = self.survive.save(path)
-        settings = {"threshold": self.threshold, "horizon": self.horizon}
+        settings = {"threshold": self.threshold, "horizon": self.horizon, "penalty": self.penalty}
         (folder / SHIELD_JSON).write_text(json.dumps(settings, indent=2) + "\n")
         return folder
 
@@ -159,6 +170,7 @@ class DangerShield:
             agent.config,
             learning=learning,
             horizon=settings["horizon"],
+            penalty=settings.get("penalty", 0.0),
             streams=streams,
         )
         shield.survive = agent
@@ -220,7 +232,8 @@ class SurviveShield(gym.Wrapper):
         self.shield.interventions += int(report["replaced"])
         self.shield.record(0, sent, obs, float(reward), terminated, truncated, info)
         self._obs = None if terminated or truncated else obs
-        return obs, reward, terminated, truncated, {**info, "shield": report}
+        given = float(reward) - self.shield.penalty if report["replaced"] else reward
+        return obs, given, terminated, truncated, {**info, "shield": report}
 
 
 class ShieldedPolicy:
@@ -228,11 +241,12 @@ class ShieldedPolicy:
     fixed shield: ``ShieldedPolicy(model, shield).predict(obs)`` for a deployment loop of your own.
 
     ``predict`` takes one observation or a batch, as SB3's does, and returns the shielded actions with
-    the model's state; ``interventions`` counts the actions replaced.
+    the model's state; ``decisions`` counts the actions checked, ``interventions`` those replaced.
     """
 
     def __init__(self, model: Any, shield: DangerShield) -> None:
-        self.model, self.shield, self.interventions = model, shield, 0
+        self.model, self.shield = model, shield
+        self.decisions = self.interventions = 0
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = False
@@ -245,6 +259,7 @@ class ShieldedPolicy:
         sent = []
         for obs, action in zip(rows, proposed):
             chosen, report = self.shield.check(obs, action)
+            self.decisions += 1
             self.interventions += int(report["replaced"])
             sent.append(np.asarray(chosen, dtype=np.asarray(actions).dtype).reshape(action.shape))
         out = np.stack(sent)

@@ -82,4 +82,5 @@ class VecSurviveShield(VecEnvWrapper):
             else:
                 self.shield.record(i, self._sent[i], obs[i], float(rewards[i]), False, False, infos[i])
         self._obs = obs
-        return obs, rewards, dones, infos
+        replaced = np.array([report["replaced"] for report in self._reports])
+        return obs, rewards - self.shield.penalty * replaced, dones, infos

@@ -117,8 +117,9 @@ def test_a_shield_keeps_a_random_push_on_an_unstable_system_alive_and_says_what_
     obs, _ = shield.reset(seed=1)
     for _ in range(3_000):
         action = rng.uniform(-2.0, 2.0, size=1).astype(np.float32)
-        obs, _, terminated, truncated, info = shield.step(action)
+        obs, reward, terminated, truncated, info = shield.step(action)
         reports.append((action, info["shield"]))
+        assert reward == (0.0 if info["shield"]["replaced"] else 1.0)  # Balance pays 1 a step; the penalty is 1
         if terminated or truncated:
             obs, _ = shield.reset()
     replaced = [(a, r) for a, r in reports if r["replaced"]]
@@ -162,6 +163,8 @@ def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
 def test_a_shield_refuses_settings_it_cannot_use():
     with pytest.raises(ValueError, match=r"threshold must be a danger in \[0, 1\], got 1.5"):
         SurviveShield(gym.make("CartPole-v1"), threshold=1.5)
+    with pytest.raises(ValueError, match="penalty must be a finite reward >= 0"):
+        SurviveShield(gym.make("CartPole-v1"), penalty=-1.0)
     with pytest.raises(ValueError, match="horizon must be >= 1"):
         SurviveShield(gym.make("CartPole-v1"), horizon=0)
     with pytest.raises(ValueError, match="needs transition models with a hidden layer"):
@@ -180,7 +183,9 @@ def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it()
     rng = np.random.default_rng(0)
     obs, ends, last_observations = venv.reset(), [], []
     for _ in range(750):  # 3,000 steps in all
-        obs, _, dones, infos = venv.step(rng.integers(2, size=4))
+        obs, rewards, dones, infos = venv.step(rng.integers(2, size=4))
+        replaced = np.array([info["shield"]["replaced"] for info in infos])
+        assert np.array_equal(rewards, 1.0 - replaced)  # CartPole's 1 a step, less the penalty of 1 where vetoed
         for i in np.flatnonzero(dones):
             ends.append(not infos[i]["TimeLimit.truncated"])
             last_observations.append(infos[i]["terminal_observation"])
@@ -216,6 +221,7 @@ def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_pr
     raw, _ = model.predict(observations, deterministic=True)
     expected = [shield.check(o, a)[0] for o, a in zip(observations, raw)]
     assert np.array_equal(batch, np.array(expected)) and policy.interventions == 2 * int((batch != raw).sum())
+    assert policy.decisions == 2 * 64
 
 
 def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_its_shield(monkeypatch):
@@ -227,7 +233,7 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
 
     spec = ALGOS["ppo+shield"]
     hyperparams = spec.hyperparams("CartPole-v1")
-    assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": {"threshold": 0.5}}
+    assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": {"threshold": 0.5, "penalty": 1.0}}
     agent, env = spec.build("CartPole-v1", 0, hyperparams)
     assert isinstance(env, VecSurviveShield) and agent.get_env() is env and env.num_envs == hyperparams["n_envs"]
     evaluated = []

@@ -206,7 +206,7 @@ def _shielded(base: AlgoSpec) -> AlgoSpec:
         evaluated = ShieldedPolicy(agent, env.shield)  # deployed as trained: through the shield
         agent.learn(horizon, callback=recording_callback(BaseCallback, recorder, evaluated))
 
-    shield = {"shield": {"threshold": 0.5}}
+    shield = {"shield": {"threshold": 0.5, "penalty": 1.0}}  # DangerShield's defaults, written out
     tuned = {env_id: {**settings, **shield} for env_id, settings in base.tuned.items()}
     untuned = {**base.untuned, **shield}
     return AlgoSpec(f"{base.name}{SHIELDED}", base.library, build, train, tuned, untuned, base.action_spaces)
