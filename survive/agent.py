@@ -240,14 +240,17 @@ class Survive:
         observations: (T + 1, *obs_shape), from the reset to the last; actions: (T, *action_shape) in the
         env's units, as passed to ``env.step``; reward, terminated, truncated and info: what the last step
         returned. The episode is remembered, labelled and trained on as :meth:`learn` does at an episode's end.
+        An episode of :meth:`learn`'s own in progress is dropped (its next call starts a new one).
         """
-        states = self._check(np.asarray(observations), "observe_episode")
-        internal = self.actions.from_user(np.asarray(actions))
-        if len(states) != len(internal) + 1 or len(internal) < 1:
+        states, actions = self._check(np.asarray(observations), "observe_episode"), np.asarray(actions)
+        if len(states) != len(actions) + 1 or len(actions) < 1:
             raise ValueError(
                 f"observe_episode: an episode of T >= 1 steps has T + 1 observations and T actions, got "
-                f"{len(states)} observations and {len(internal)} actions"
+                f"{len(states)} observations and {len(actions)} actions"
             )
+        if not (terminated or truncated):
+            raise ValueError("observe_episode: a finished episode ends terminated or truncated; got neither")
+        internal = self.actions.from_user(actions)
         end = EpisodeEnd(observations[-1], float(reward), bool(terminated), bool(truncated), info or {})
         self._begin_episode(states[0])
         with limit_threads(self.torch_threads):  # the models train at the episode's end
@@ -568,11 +571,12 @@ class Survive:
         return save_agent(self, Path(path))
 
     @classmethod
-    def load(cls, path: str | Path, env: str | gym.Env | None = None) -> Survive:
-        """Read an agent written by :meth:`save`; ``env`` defaults to a new env of the saved id."""
+    def load(cls, path: str | Path, env: str | gym.Env | None = None, open_env: bool = True) -> Survive:
+        """Read an agent written by :meth:`save`; ``env`` defaults to a new env of the saved id (none with
+        ``open_env=False``: an agent that only predicts, or learns from others' episodes)."""
         from survive.serialization import load_agent
 
-        return load_agent(cls, Path(path), env)
+        return load_agent(cls, Path(path), env, open_env)
 
 
 def _step_locals(

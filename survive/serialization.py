@@ -61,8 +61,9 @@ def save_agent(agent: Any, folder: Path) -> Path:
     return folder
 
 
-def load_agent(cls: Any, path: Path, env: str | gym.Env | None) -> Any:
-    """Read an agent folder written by :func:`save_agent` (``path`` may also be its agent.json)."""
+def load_agent(cls: Any, path: Path, env: str | gym.Env | None, open_env: bool = True) -> Any:
+    """Read an agent folder written by :func:`save_agent` (``path`` may also be its agent.json); without
+    ``env``, one of the saved id is made unless ``open_env`` is False."""
     from survive.config import SurviveConfig
     from survive.envs import make_env
 
@@ -75,7 +76,7 @@ def load_agent(cls: Any, path: Path, env: str | gym.Env | None) -> Any:
         spaces = _box_from_json(meta["observation_space"]), _space_from_json(meta["action_space"])
     except (ValueError, TypeError, KeyError) as error:
         raise AgentFileError(f"{folder / AGENT_JSON}: invalid config or spaces: {error!r}") from error
-    if env is None and meta.get("env_id"):
+    if env is None and open_env and meta.get("env_id"):
         try:
             env = make_env(meta["env_id"])
         except ValueError:  # an env that is not registered here: the agent can still predict

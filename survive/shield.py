@@ -33,6 +33,8 @@ from survive.planning import lookahead_scores
 from survive.threads import limit_blas
 
 SHIELD_JSON = "shield.json"
+DEFAULT_THRESHOLD, DEFAULT_PENALTY = 0.5, 1.0
+"""The shield's defaults (untuned): a foreseen danger above 0.5 is vetoed, and the veto costs the agent 1."""
 
 SHIELD_CONFIG = SurviveConfig(gradient_steps_per_env_step=1.0)
 """The shield's default models: Survive's defaults, trained one gradient step per env step (at most the
@@ -57,25 +59,27 @@ class DangerShield:
             proposals never fail learns nothing about them (PPO on CartPole-v1, 20,000 steps through a
             shield with none: a policy that scores 18 without the shield; with 1: 457;
             benchmarks/README.md). In the env's reward units: 1 is a step of CartPole's or the MuJoCo
-            tasks' alive bonus. The env's own reward is what the shield learns from and what SB3's
-            episode statistics (its Monitor, inside the shield) record.
+            tasks' alive bonus. The env's own reward is what the shield learns from, and
+            ``info["shield"]["reward"]``; a Monitor outside the shield (SB3 adds one around a plain
+            env) records the penalized one, one inside it (``make_vec_env``'s) the env's.
         streams: how many envs step side by side through it (a vectorized env's ``num_envs``); their
             episodes are kept apart, and all of them teach the same models.
 
-    Counters: ``steps``, ``interventions`` (actions replaced) and ``failures`` (episodes that failed,
-    by the config's failure predicate).
+    Counters: ``steps`` (through the shield), ``interventions`` (actions replaced there) and
+    ``failures`` (the failed episodes it learned from, by the config's failure predicate; a shield that
+    does not learn counts none). All three are saved with it.
     """
 
     def __init__(
         self,
         observation_space: gym.Space,
         action_space: gym.Space,
-        threshold: float = 0.5,
+        threshold: float = DEFAULT_THRESHOLD,
         config: SurviveConfig | None = None,
         seed: int | None = None,
         learning: bool = True,
         horizon: int | None = None,
-        penalty: float = 1.0,
+        penalty: float = DEFAULT_PENALTY,
         streams: int = 1,
         env_id: str | None = None,
     ) -> None:
@@ -93,8 +97,27 @@ class DangerShield:
         self.penalty = float(penalty)
         self.survive = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
         self.steps = self.interventions = 0
+        self.open_streams(streams)
+
+    def open_streams(self, streams: int) -> None:
+        """Make room for ``streams`` envs stepping side by side; episodes in progress are dropped."""
+        if streams < 1:
+            raise ValueError(f"streams must be >= 1 env, got {streams!r}")
         self._observations: list[list[Any]] = [[] for _ in range(streams)]
         self._actions: list[list[Any]] = [[] for _ in range(streams)]
+
+    @property
+    def streams(self) -> int:
+        return len(self._observations)
+
+    def check_spaces(self, observation_space: gym.Space, action_space: gym.Space, where: str) -> None:
+        """Raise a ValueError unless these are the spaces the shield's models were built for."""
+        mine = self.survive.observation_space, self.survive.action_space
+        if observation_space.shape != mine[0].shape or action_space != mine[1]:
+            raise ValueError(
+                f"{where}: the shield was built for {mine[0]} and {mine[1]}, the env has {observation_space} "
+                f"and {action_space}"
+            )
 
     @property
     def failures(self) -> int:
@@ -104,7 +127,7 @@ class DangerShield:
         """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
         "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}."""
         agent, c = self.survive, self.survive.config
-        state = agent._check(obs, "SurviveShield")
+        state = agent._check(obs, "DangerShield.check")
         proposed = agent.actions.from_user(np.asarray(action)[None])
         models = agent._planning_models()
         with limit_blas(agent.torch_threads):
@@ -118,7 +141,7 @@ class DangerShield:
         best = int(np.argmin(options))
         report = {
             "replaced": False,
-            "action": action,
+            "action": np.array(action) if isinstance(action, np.ndarray) else action,  # not the caller's buffer
             "danger": float(dangers[own]),
             "danger_sent": float(dangers[own]),
         }
@@ -151,6 +174,7 @@ class DangerShield:
         """Write the models (Survive's format: safetensors, JSON) and the shield's settings to the folder ``path``."""
         folder = self.survive.save(path)
         settings = {"threshold": self.threshold, "horizon": self.horizon, "penalty": self.penalty}
+        settings.update(steps=self.steps, interventions=self.interventions)
         (folder / SHIELD_JSON).write_text(json.dumps(settings, indent=2) + "\n")
         return folder
 
@@ -162,7 +186,7 @@ class DangerShield:
         if not settings_file.is_file():
             raise FileNotFoundError(f"{folder}: no {SHIELD_JSON} there; it is not a folder SurviveShield.save wrote")
         settings = json.loads(settings_file.read_text())
-        agent = Survive.load(folder, env=None)
+        agent = Survive.load(folder, open_env=False)
         shield = cls(
             agent.observation_space,
             agent.action_space,
@@ -170,10 +194,11 @@ class DangerShield:
             agent.config,
             learning=learning,
             horizon=settings["horizon"],
-            penalty=settings.get("penalty", 0.0),
+            penalty=settings["penalty"],
             streams=streams,
         )
         shield.survive = agent
+        shield.steps, shield.interventions = int(settings["steps"]), int(settings["interventions"])
         return shield
 
 
@@ -192,6 +217,9 @@ class SurviveShield(gym.Wrapper):
             shield = DangerShield(env.observation_space, env.action_space, env_id=env_id, **settings)
         elif settings:
             raise TypeError(f"SurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
+        else:
+            shield.check_spaces(env.observation_space, env.action_space, "SurviveShield")
+            shield.open_streams(1)
         self.shield = shield
         self._obs: Any = None
 
@@ -233,7 +261,7 @@ class SurviveShield(gym.Wrapper):
         self.shield.record(0, sent, obs, float(reward), terminated, truncated, info)
         self._obs = None if terminated or truncated else obs
         given = float(reward) - self.shield.penalty if report["replaced"] else reward
-        return obs, given, terminated, truncated, {**info, "shield": report}
+        return obs, given, terminated, truncated, {**info, "shield": {**report, "reward": reward}}
 
 
 class ShieldedPolicy:
@@ -263,4 +291,4 @@ class ShieldedPolicy:
             self.interventions += int(report["replaced"])
             sent.append(np.asarray(chosen, dtype=np.asarray(actions).dtype).reshape(action.shape))
         out = np.stack(sent)
-        return (out if batch else out[0]), state
+        return (out if batch else np.asarray(out[0])), state

@@ -30,10 +30,17 @@ class VecSurviveShield(VecEnvWrapper):
             shield = DangerShield(venv.observation_space, venv.action_space, streams=venv.num_envs, **settings)
         elif settings:
             raise TypeError(f"VecSurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
+        else:  # one loaded or built for another env: check it fits, and give every copy its episode
+            shield.check_spaces(venv.observation_space, venv.action_space, "VecSurviveShield")
+            shield.open_streams(venv.num_envs)
         self.shield = shield
         self._obs: np.ndarray | None = None
         self._reports: list[dict[str, Any]] = []
         self._sent: list[Any] = []
+
+    @property
+    def steps(self) -> int:
+        return self.shield.steps
 
     @property
     def interventions(self) -> int:
@@ -73,7 +80,7 @@ class VecSurviveShield(VecEnvWrapper):
         returned, rewards, dones, infos = self.venv.step_wait()
         obs = self._observations(returned)
         for i in range(self.num_envs):
-            infos[i]["shield"] = self._reports[i]
+            infos[i]["shield"] = {**self._reports[i], "reward": float(rewards[i])}
             if dones[i]:
                 truncated = bool(infos[i].get("TimeLimit.truncated", False))
                 last = infos[i].get("terminal_observation", obs[i])
@@ -83,4 +90,4 @@ class VecSurviveShield(VecEnvWrapper):
                 self.shield.record(i, self._sent[i], obs[i], float(rewards[i]), False, False, infos[i])
         self._obs = obs
         replaced = np.array([report["replaced"] for report in self._reports])
-        return obs, rewards - self.shield.penalty * replaced, dones, infos
+        return obs, (rewards - self.shield.penalty * replaced).astype(rewards.dtype), dones, infos

@@ -570,10 +570,13 @@ def test_the_report_sets_each_shielded_baseline_against_the_same_baseline_alone(
         results.save(_made_up_run("dqn+shield", seed, (480, 490, 490), (20,)))  # no plain dqn: no row
     text = make_report(tmp_path, reps=200).read_text()
     section = text.split("## What the shield changes")[1].split("##")[0]
-    assert "| ppo+shield | 100.0× | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in section
+    assert "| ppo+shield | 100.0 / 1.0 = 100.0× | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in section
     assert "dqn+shield" not in section and "Probability that Survive" not in text  # no survive here
     results.save(_made_up_run("ppo", 0, (100, 100, 100), range(5, 505, 5)))  # one plain run never solves
-    assert "| ppo+shield | ≥ 100.0× |" in make_report(tmp_path, reps=200).read_text()
+    assert "| ppo+shield | 100.0 / 1.0 = ≥ 100.0× |" in make_report(tmp_path, reps=200).read_text()
+    for seed in range(3):  # no shielded run fails: no finite ratio
+        results.save(_made_up_run("ppo+shield", seed, (480, 490, 490), ()))
+    assert "| ppo+shield | 100.0 / 0.0 = ∞ |" in make_report(tmp_path, reps=200).read_text()
 
 
 def test_a_capped_baseline_run_is_the_start_of_the_zoos_run_not_a_compressed_copy(monkeypatch):

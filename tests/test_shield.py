@@ -57,6 +57,10 @@ def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():
         agent.observe_episode(np.zeros((2, 2)), np.array([1, 1]), 0.0, True, False)
     with pytest.raises(ValueError, match=r"integers in Discrete\(3, start=1\), got \[0\]"):
         agent.observe_episode(np.zeros((2, 2)), np.array([0]), 0.0, True, False)
+    with pytest.raises(ValueError, match="T \\+ 1 observations and T actions, got 1 observations and 0 actions"):
+        agent.observe_episode(np.zeros((1, 2)), np.zeros(0, np.int64), 0.0, True, False)
+    with pytest.raises(ValueError, match="ends terminated or truncated; got neither"):
+        agent.observe_episode(np.zeros((2, 2)), np.array([1]), 0.0, False, False)
     agent.observe_episode(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([3]), 0.0, True, False)
     assert agent.replay.view("actions").tolist() == [2] and agent.failures == 1  # internal: 3 - start
 
@@ -125,7 +129,7 @@ def test_a_shield_keeps_a_random_push_on_an_unstable_system_alive_and_says_what_
     replaced = [(a, r) for a, r in reports if r["replaced"]]
     assert replaced and all(r["danger_sent"] < r["danger"] and r["danger"] > 0.5 for _, r in replaced)
     assert all(float(r["action"][0]) in (-2.0, 0.0, 2.0) for _, r in replaced)  # a candidate: no push or a full one
-    assert all(r["action"] is a for a, r in reports if not r["replaced"])  # passed through untouched
+    assert all(np.array_equal(r["action"], a) for a, r in reports if not r["replaced"])  # passed through as is
     alone = _play(gym.make(BALANCE), lambda obs: rng.uniform(-2.0, 2.0, size=1).astype(np.float32), 3_000, seed=1)
     assert shield.failures * 3 < sum(alone), (shield.failures, sum(alone))
 
@@ -142,19 +146,24 @@ def test_a_fresh_shield_knows_nothing_so_changes_nothing_before_the_first_failur
 
 def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
     rng = np.random.default_rng(2)
-    shield = SurviveShield(gym.make("CartPole-v1"), threshold=0.3, seed=2)
+    shield = SurviveShield(gym.make("CartPole-v1"), threshold=0.3, penalty=2.5, seed=2)
     _play(shield, lambda obs: int(rng.integers(2)), 1_500, seed=2)
     folder = shield.save(tmp_path / "shield")
     loaded = SurviveShield.load(folder, gym.make("CartPole-v1"))
     assert loaded.shield.threshold == 0.3 and loaded.shield.horizon == shield.shield.horizon
-    assert loaded.shield.learning is False
+    assert loaded.shield.learning is False and loaded.shield.penalty == 2.5
+    assert (loaded.steps, loaded.interventions, loaded.failures) == (
+        shield.steps,
+        shield.interventions,
+        shield.failures,
+    )
     observations = rng.normal(scale=0.3, size=(50, 4)).astype(np.float32)
     decisions = [(shield.check(o, a)[1], loaded.check(o, a)[1]) for o in observations for a in (0, 1)]
     assert all(mine == theirs for mine, theirs in decisions)
     assert any(mine["replaced"] for mine, _ in decisions)  # the comparison covers replacements too
     before = loaded.shield.survive.num_timesteps
     _play(loaded, lambda obs: int(rng.integers(2)), 100, seed=3)
-    assert loaded.shield.survive.num_timesteps == before and loaded.steps == 100  # a loaded shield is fixed
+    assert loaded.shield.survive.num_timesteps == before and loaded.steps == shield.steps + 100  # fixed
     (folder / SHIELD_JSON).unlink()
     with pytest.raises(FileNotFoundError, match="not a folder SurviveShield.save wrote"):
         SurviveShield.load(folder, gym.make("CartPole-v1"))
@@ -233,7 +242,10 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
 
     spec = ALGOS["ppo+shield"]
     hyperparams = spec.hyperparams("CartPole-v1")
-    assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": {"threshold": 0.5, "penalty": 1.0}}
+    from survive.shield import DEFAULT_PENALTY, DEFAULT_THRESHOLD
+
+    shield_settings = {"threshold": DEFAULT_THRESHOLD, "penalty": DEFAULT_PENALTY}
+    assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": shield_settings}
     agent, env = spec.build("CartPole-v1", 0, hyperparams)
     assert isinstance(env, VecSurviveShield) and agent.get_env() is env and env.num_envs == hyperparams["n_envs"]
     evaluated = []
@@ -261,4 +273,45 @@ def test_the_readmes_shield_example_runs_as_written(capsys):
     assert 'SurviveShield(gym.make("CartPole-v1")' in code and code.count("20_000") == 2
     exec(compile(code.replace("20_000", "1_000"), "README.md", "exec"), {})  # shorter, the same code
     failures, interventions = map(int, capsys.readouterr().out.split())
-    assert failures > 0 and interventions >= 0
+    assert failures > 0 and interventions > 0
+
+
+def test_a_loaded_shield_guards_every_copy_of_a_vectorized_env_with_box_actions_and_fits_only_its_spaces(tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive.shield import DangerShield, ShieldedPolicy
+    from survive.vec_shield import VecSurviveShield
+
+    rng = np.random.default_rng(4)
+    trained = SurviveShield(gym.make(BALANCE), seed=4)
+    _play(trained, lambda obs: rng.uniform(-2, 2, size=1).astype(np.float32), 2_000, seed=4)
+    folder = trained.save(tmp_path / "shield")
+    venv = VecSurviveShield(make_vec_env(BALANCE, n_envs=3, seed=4), DangerShield.load(folder))
+    obs = venv.reset()
+    for _ in range(200):
+        proposals = rng.uniform(-2, 2, size=(3, 1)).astype(np.float32)
+        obs, rewards, _, infos = venv.step(proposals)
+        assert rewards.dtype == np.float32 and all(info["shield"]["reward"] == 1.0 for info in infos)
+        for proposal, info in zip(proposals, infos):
+            sent = info["shield"]["action"]
+            assert sent.shape == (1,) and sent.dtype == np.float32
+            assert info["shield"]["replaced"] or np.array_equal(sent, proposal)
+    assert venv.steps == trained.steps + 600 and venv.interventions > trained.interventions
+    policy = ShieldedPolicy(_Proposer(rng), DangerShield.load(folder))
+    batch, _ = policy.predict(rng.normal(scale=0.5, size=(20, 1)).astype(np.float32))
+    single, _ = policy.predict(np.array([0.9], np.float32))  # about to fall right: pushed back left
+    assert batch.shape == (20, 1) and batch.dtype == np.float32 and single.shape == (1,) and single[0] < 0
+    with pytest.raises(ValueError, match="the shield was built for Box"):
+        VecSurviveShield(make_vec_env("CartPole-v1", n_envs=2), DangerShield.load(folder))
+
+
+class _Proposer:
+    """Always the same full push right, whatever the state: (n, 1) or (1,) actions."""
+
+    def __init__(self, rng):
+        self.rng = rng
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        batch = np.asarray(observation).ndim == 2
+        actions = np.full((len(observation) if batch else 1, 1), 2.0, np.float32)
+        return (actions if batch else actions[0]), state

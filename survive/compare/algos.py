@@ -206,7 +206,9 @@ def _shielded(base: AlgoSpec) -> AlgoSpec:
         evaluated = ShieldedPolicy(agent, env.shield)  # deployed as trained: through the shield
         agent.learn(horizon, callback=recording_callback(BaseCallback, recorder, evaluated))
 
-    shield = {"shield": {"threshold": 0.5, "penalty": 1.0}}  # DangerShield's defaults, written out
+    # DangerShield's defaults (a test holds them equal), written out so that importing the harness does
+    # not import PyTorch, and recorded with every run
+    shield = {"shield": {"threshold": 0.5, "penalty": 1.0}}
     tuned = {env_id: {**settings, **shield} for env_id, settings in base.tuned.items()}
     untuned = {**base.untuned, **shield}
     return AlgoSpec(f"{base.name}{SHIELDED}", base.library, build, train, tuned, untuned, base.action_spaces)

@@ -286,12 +286,20 @@ def _shield_section(ready: dict[str, AlgoSummary], reps: int) -> list[str]:
     ]
     for shielded, alone in pairs:
         mine, theirs = ready[shielded], ready[alone]
-        ratio = np.median(theirs.failures_at_budget()) / max(np.median(mine.failures_at_budget()), 1.0)
+        plain, shielded_median = np.median(theirs.failures_at_budget()), np.median(mine.failures_at_budget())
+        if shielded_median > 0:
+            ratio = f"{plain / shielded_median:.1f}×"
+        else:
+            ratio = "–" if plain == 0 else "∞"  # none failed with the shield: no finite ratio
         plain_open, shielded_open = theirs.solved < len(theirs.runs), mine.solved < len(mine.runs)
         bound = {(True, False): "≥ ", (False, True): "≤ ", (True, True): "? "}.get((plain_open, shielded_open), "")
         fewer_failures = probability_fewer(mine.failures_to_solve, theirs.failures_to_solve, reps)
         fewer_steps = probability_fewer(mine.steps, theirs.steps, reps)
-        lines.append(f"| {shielded} | {bound}{ratio:.1f}× | {_fmt_p(fewer_failures)} | {_fmt_p(fewer_steps)} |")
+        bound = "" if shielded_median == 0 else bound
+        lines.append(
+            f"| {shielded} | {plain:.1f} / {shielded_median:.1f} = {bound}{ratio} | {_fmt_p(fewer_failures)} "
+            f"| {_fmt_p(fewer_steps)} |"
+        )
     return lines
 
 
