@@ -1,7 +1,7 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
     python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|comparisons|screens
-                                 |mutation ...]
+                                 |shield|mutation ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -148,6 +148,37 @@ def suite() -> str:
     return "\n".join(lines)
 
 
+def shield() -> str:
+    """The shield's deployment check (shield_deployment_*.json) and its cost per decision (shield_latency.json)."""
+    lines = [
+        "| env, algorithm | shield penalty | seeds | steps | training failures: alone / through the shield "
+        "| final policy's return: trained alone | trained shielded, played alone | trained shielded, played "
+        "through it | actions replaced in that play |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for file in sorted(RESULTS.glob("shield_deployment_*.json")):
+        data = json.loads(file.read_text())
+        p, m, runs = data["protocol"], data["median"], data["runs"]
+        replaced = sorted(r["interventions_share_in_deployment"] for r in runs)[len(runs) // 2]
+        lines.append(
+            f"| {p['env']}, {p['algo']} | {p['penalty']:g} | {len(runs)} | {p['steps']:,} "
+            f"| {m['plain_failures']:.0f} / {m['shielded_failures']:.0f} | {m['plain_return_alone']:.1f} "
+            f"| {m['shielded_return_alone']:.1f} | {m['shielded_return_through_shield']:.1f} | {replaced:.1%} |"
+        )
+    lines += ["", "Medians over the seeds.", ""]
+    latency = json.loads((RESULTS / "shield_latency.json").read_text())
+    lines += [
+        "| env | candidate actions | steps looked ahead | check, median ms | p90 ms | load (1 min) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in latency["rows"]:
+        lines.append(
+            f"| {row['env']} | {row['candidates']} | {row['horizon']} | {row['median_ms']:.2f} | {row['p90_ms']:.2f} "
+            f"| {row['load_average_1min']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 COMPARISON_SECTIONS = ("Failures while learning", "Steps and time to solve")
 """The sections of a comparison's report.md that the README shows per env."""
 
@@ -245,6 +276,7 @@ TABLES = {
     "after_3000": after_3000,
     "suite": suite,
     "comparisons": comparisons,
+    "shield": shield,
     "screens": screens,
     "mutation": mutation,
 }
