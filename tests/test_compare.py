@@ -734,17 +734,21 @@ STOPS = [(signal.SIGINT, 130, "interrupted"), (signal.SIGTERM, 143, "terminated"
 
 @pytest.mark.parametrize("signum, code, word", STOPS)
 def test_a_stopped_comparison_keeps_each_run_saved_as_it_finished_and_resumes(
-    tmp_path, monkeypatch, capsys, signum, code, word
+    tmp_path, monkeypatch, capsys, request, signum, code, word
 ):
     spec = AlgoSpec("fake", "tests", _build_cartpole, _stopped_on_seed_1(signum), untuned={"n_timesteps": 20})
     monkeypatch.setitem(algos_module.ALGOS, "fake", spec)
     monkeypatch.setattr(_stopped_on_seed_1, "armed", True, raising=False)
     handler_before = signal.getsignal(signal.SIGTERM)
+    # as a library or the test runner may have left it: the CLI must still stop on Ctrl-C, and put it back
+    previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous_int))
     out = tmp_path / "compare"
     command = ["compare", "--algos", "fake", "--seeds", "0,1", "--eval-every", "10", "--eval-episodes", "1"]
     command += ["--workers", "1", "--no-progress", "--no-report", "--out", str(out)]
     assert main(command) == code
-    assert signal.getsignal(signal.SIGTERM) is handler_before  # the CLI puts the test process's handler back
+    assert signal.getsignal(signal.SIGTERM) is handler_before  # the CLI puts the test process's handlers back
+    assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     err = capsys.readouterr().err
     assert f"{word}: 1 finished runs are saved" in err and "rerun the same command to resume" in err
     first = out / "runs" / "fake__seed0.json"

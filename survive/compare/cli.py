@@ -138,6 +138,8 @@ def _compare(args: argparse.Namespace) -> int:
     _check_before_running(args)
     start = time.perf_counter()
     previous_handler = signal.signal(signal.SIGTERM, _terminate)
+    # Ctrl-C raises KeyboardInterrupt even where a library loaded before (or a test runner) replaced the handler
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         results, new = run_comparison(
             args.out,
@@ -167,6 +169,7 @@ def _compare(args: argparse.Namespace) -> int:
         return 143 if isinstance(stop, Terminated) else 130
     finally:
         signal.signal(signal.SIGTERM, previous_handler)
+        signal.signal(signal.SIGINT, previous_int)
     failed = [r for r in new if r["status"] != "ok"]
     print(
         f"{len(new)} runs in {time.perf_counter() - start:.0f} s ({len(failed)} failed); "
