@@ -81,7 +81,13 @@ def sequence_scores(
     flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:])
     visited = models.rollout(np.repeat(states, n_sequences, axis=0), flat)
     logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
-    steps = np.arange(horizon, dtype=np.float64)[:, None, None]
+    return _scored(logits, score, discount)
+
+
+def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
+    """The danger logits along sequences, (horizon, ...) -> their scores (...): the worst discounted log
+    danger for 'max', the mean discounted danger for 'mean' (see :func:`sequence_scores`)."""
+    steps = np.arange(len(logits), dtype=np.float64).reshape(-1, *([1] * (logits.ndim - 1)))
     if score == "mean":
         return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
@@ -137,11 +143,23 @@ def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> 
     sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
     sequences[:, 0] = np.tile(np.arange(n_actions), batch)
     x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
-    for step in range(1, horizon):
-        following, logits = one_step(models, x)
-        sequences[:, step] = logits.argmin(axis=0)
-        x = following[sequences[:, step], rows]
+    sequences[:, 1:] = follow_rule(models, x, horizon - 1)[0].T
     return sequences.reshape(batch, n_actions, horizon)
+
+
+def follow_rule(models: Dynamics, states: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's one-step rule followed from each state through the models for ``steps`` steps:
+    (n, obs_dim) -> the candidate taken at each step (steps, n) int64, and the danger logit of the
+    state it led to (steps, n) float64."""
+    rows = np.arange(len(states))
+    actions = np.empty((steps, len(states)), dtype=np.int64)
+    logits = np.empty((steps, len(states)))
+    x = states
+    for step in range(steps):
+        following, step_logits = one_step(models, x)
+        actions[step] = step_logits.argmin(axis=0)
+        logits[step], x = step_logits[actions[step], rows], following[actions[step], rows]
+    return actions, logits
 
 
 def lookahead_scores(
@@ -154,17 +172,9 @@ def lookahead_scores(
     whose first step leads into the state: log danger for 'max', danger for 'mean'. For the state a
     candidate action leads to, this is that candidate's :func:`greedy_continuations` score.
     """
-    logits = np.empty((horizon, len(next_states)))
-    logits[0] = models.danger_logits(next_states)
-    x, rows = next_states, np.arange(len(next_states))
-    for step in range(1, horizon):
-        following, step_logits = one_step(models, x)
-        chosen = step_logits.argmin(axis=0)
-        logits[step], x = step_logits[chosen, rows], following[chosen, rows]
-    steps = np.arange(horizon, dtype=np.float64)[:, None]
-    if score == "mean":
-        return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
-    return (log_danger(logits) + steps * np.log(discount)).max(axis=0)
+    first = models.danger_logits(next_states)[None].astype(np.float64)
+    logits = np.concatenate([first, follow_rule(models, next_states, horizon - 1)[1]])  # (horizon, n)
+    return _scored(logits, score, discount)
 
 
 def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:

@@ -202,26 +202,28 @@ class DangerShield:
         return shield
 
 
-class SurviveShield(gym.Wrapper):
-    """A :class:`DangerShield` around one env: every action sent through ``step`` is checked, and replaced
-    if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.check`).
+class ShieldedEnv:
+    """What the env wrappers of a shield share: adopting or building the shield, and its counters."""
 
-    Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already.
-    The counters and ``save`` are the shield's; its settings are ``.shield``'s.
-    """
+    shield: DangerShield
 
-    def __init__(self, env: gym.Env, shield: DangerShield | None = None, **settings: Any) -> None:
-        super().__init__(env)
+    def _adopt(
+        self,
+        shield: DangerShield | None,
+        settings: dict[str, Any],
+        spaces: tuple[gym.Space, gym.Space],
+        streams: int,
+        where: str,
+        env_id: str | None = None,
+    ) -> DangerShield:
+        """``shield`` checked against the env's spaces and given ``streams``, or one built from ``settings``."""
         if shield is None:
-            env_id = getattr(env.spec, "id", None)
-            shield = DangerShield(env.observation_space, env.action_space, env_id=env_id, **settings)
-        elif settings:
-            raise TypeError(f"SurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
-        else:
-            shield.check_spaces(env.observation_space, env.action_space, "SurviveShield")
-            shield.open_streams(1)
-        self.shield = shield
-        self._obs: Any = None
+            return DangerShield(*spaces, streams=streams, env_id=env_id, **settings)
+        if settings:
+            raise TypeError(f"{where}: give a shield or its settings, not both (got {sorted(settings)})")
+        shield.check_spaces(*spaces, where)  # one loaded or built for another env must fit this one
+        shield.open_streams(streams)
+        return shield
 
     @property
     def steps(self) -> int:
@@ -237,6 +239,22 @@ class SurviveShield(gym.Wrapper):
 
     def save(self, path: str | Path) -> Path:
         return self.shield.save(path)
+
+
+class SurviveShield(ShieldedEnv, gym.Wrapper):
+    """A :class:`DangerShield` around one env: every action sent through ``step`` is checked, and replaced
+    if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.check`).
+
+    Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already.
+    The counters and ``save`` are the shield's; its settings are ``.shield``'s.
+    """
+
+    def __init__(self, env: gym.Env, shield: DangerShield | None = None, **settings: Any) -> None:
+        super().__init__(env)
+        spaces = (env.observation_space, env.action_space)
+        env_id = getattr(env.spec, "id", None)
+        self.shield = self._adopt(shield, settings, spaces, 1, "SurviveShield", env_id)
+        self._obs: Any = None
 
     @classmethod
     def load(cls, path: str | Path, env: gym.Env, learning: bool = False) -> SurviveShield:

@@ -12,46 +12,24 @@ tells them apart, and ``infos[i]["terminal_observation"]`` is a finished episode
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from survive.shield import DangerShield
+from survive.shield import DangerShield, ShieldedEnv
 
 
-class VecSurviveShield(VecEnvWrapper):
+class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
     """A :class:`DangerShield` shared by the ``venv``'s copies; takes DangerShield's keywords, or ``shield``."""
 
     def __init__(self, venv: VecEnv, shield: DangerShield | None = None, **settings: Any) -> None:
         super().__init__(venv)
-        if shield is None:
-            shield = DangerShield(venv.observation_space, venv.action_space, streams=venv.num_envs, **settings)
-        elif settings:
-            raise TypeError(f"VecSurviveShield: give a shield or its settings, not both (got {sorted(settings)})")
-        else:  # one loaded or built for another env: check it fits, and give every copy its episode
-            shield.check_spaces(venv.observation_space, venv.action_space, "VecSurviveShield")
-            shield.open_streams(venv.num_envs)
-        self.shield = shield
+        spaces = (venv.observation_space, venv.action_space)
+        self.shield = self._adopt(shield, settings, spaces, venv.num_envs, "VecSurviveShield")  # a stream per copy
         self._obs: np.ndarray | None = None
         self._reports: list[dict[str, Any]] = []
         self._sent: list[Any] = []
-
-    @property
-    def steps(self) -> int:
-        return self.shield.steps
-
-    @property
-    def interventions(self) -> int:
-        return self.shield.interventions
-
-    @property
-    def failures(self) -> int:
-        return self.shield.failures
-
-    def save(self, path: str | Path) -> Path:
-        return self.shield.save(path)
 
     def reset(self) -> Any:
         obs = self._observations(self.venv.reset())
