@@ -23,7 +23,7 @@ from survive.envs import ObservationError, check_spaces, flatten_observations, m
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
-from survive.models import ConditionedTransitionModel, DangerModel, TransitionModel
+from survive.models import ConditionedTransitionModel, DangerModel, RewardModel, TransitionModel
 from survive.models.snapshot import Snapshot, snapshot
 from survive.planning import greedy_continuations, make_planner, one_step, sequence_scores
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
@@ -130,7 +130,15 @@ class Survive:
         self.danger_model = DangerModel(self.obs_dim, c.danger_hidden, c.danger_prior, self.torch_rng)
         self.transition_optimizer = torch.optim.Adam(self.transition_model.parameters(), lr=c.transition_lr)
         self.danger_optimizer = torch.optim.Adam(self.danger_model.parameters(), lr=c.danger_lr)
-        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype)
+        # the reward-aware objective's reward model (none for the paper's: nothing of it is drawn or kept)
+        rewarded = c.objective == "reward"
+        self.reward_model = (
+            RewardModel(self.obs_dim, self.actions, c.reward_hidden, self.torch_rng) if rewarded else None
+        )
+        self.reward_optimizer = (
+            None if self.reward_model is None else torch.optim.Adam(self.reward_model.parameters(), lr=c.reward_lr)
+        )
+        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype, rewarded)
         self.danger_memory = DangerMemory(c.danger_memory_size, self.obs_dim)
         self.planner = make_planner(c, continuous=self.actions.continuous)
         self._obs: np.ndarray | None = None  # the observation the next training step acts on
@@ -139,6 +147,8 @@ class Survive:
         self._env_seeded = False
         self._learn_start = time.perf_counter()  # wall_s in the log counts from the start of each learn call
         self._losses: dict[str, float | None] = {"transition_loss": None, "danger_loss": None}
+        if rewarded:
+            self._losses["reward_loss"] = None
         self._snapshot: Snapshot | None = None  # NumPy copy for planning, rebuilt after training
 
     @property
@@ -186,7 +196,7 @@ class Survive:
                     self._obs = None  # the env has moved past the last good state: continuing starts a new episode
                     raise
                 end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
-                self._record(state, action[0], next_state, end)  # at an episode's end: label, remember, train
+                self._record(state, action[0], next_state, end, float(reward))  # at an end: label, remember, train
                 if terminated or truncated:
                     self._start_episode()
                 taken = self.actions.to_user(action)  # as the env took it
@@ -214,10 +224,12 @@ class Survive:
         assert self._obs is not None, "learn starts an episode before its first step"
         return self._obs
 
-    def _record(self, state: np.ndarray, action: np.ndarray, next_state: np.ndarray, end: EpisodeEnd | None) -> None:
+    def _record(
+        self, state: np.ndarray, action: np.ndarray, next_state: np.ndarray, end: EpisodeEnd | None, reward: float
+    ) -> None:
         """One step of experience, the agent's own or another's: remembered, and at an episode's end
         (``end``, None before it) labelled (Eq. 7) and trained on. ``action`` is internal."""
-        self.replay.add(state, action, next_state)
+        self.replay.add(state, action, next_state, reward)
         self._episode_states.append(next_state)
         self.num_timesteps += 1
         if end is not None and (end.terminated or end.truncated):
@@ -234,12 +246,14 @@ class Survive:
         terminated: bool,
         truncated: bool,
         info: dict[str, Any] | None = None,
+        rewards: np.ndarray | None = None,
     ) -> None:
         """Learn from an episode that another controller played (an SB3 agent, a person, a shield's choices).
 
         observations: (T + 1, *obs_shape), from the reset to the last; actions: (T, *action_shape) in the
         env's units, as passed to ``env.step``; reward, terminated, truncated and info: what the last step
-        returned. The episode is remembered, labelled and trained on as :meth:`learn` does at an episode's end.
+        returned; rewards: (T,) every step's reward, needed only by the reward-aware objective. The
+        episode is remembered, labelled and trained on as :meth:`learn` does at an episode's end.
         An episode of :meth:`learn`'s own in progress is dropped (its next call starts a new one).
         """
         states, actions = self._check(np.asarray(observations), "observe_episode"), np.asarray(actions)
@@ -250,12 +264,20 @@ class Survive:
             )
         if not (terminated or truncated):
             raise ValueError("observe_episode: a finished episode ends terminated or truncated; got neither")
+        if rewards is None and self.reward_model is not None:
+            raise ValueError("observe_episode: objective='reward' learns from every step's reward; pass rewards=(T,)")
+        step_rewards = np.zeros(len(actions)) if rewards is None else np.asarray(rewards, dtype=np.float64)
+        if step_rewards.shape != (len(actions),) or not np.isfinite(step_rewards).all():
+            raise ValueError(
+                f"observe_episode: rewards must be {len(actions)} finite numbers, one per step, got {step_rewards!r}"
+            )
         internal = self.actions.from_user(actions)
         end = EpisodeEnd(observations[-1], float(reward), bool(terminated), bool(truncated), info or {})
         self._begin_episode(states[0])
         with limit_threads(self.torch_threads):  # the models train at the episode's end
             for t in range(len(internal)):
-                self._record(states[t], internal[t], states[t + 1], end if t == len(internal) - 1 else None)
+                last = t == len(internal) - 1
+                self._record(states[t], internal[t], states[t + 1], end if last else None, float(step_rewards[t]))
 
     def _start_episode(self) -> None:
         assert self.env is not None
@@ -330,6 +352,15 @@ class Survive:
                 self.danger_optimizer,
                 self._gradient_steps(c.danger_gradient_steps, episode_steps),
                 lambda: self._danger_loss(*self.danger_memory.sample(c.danger_batch_size, self.torch_rng)),
+            )
+        if self.reward_model is not None and self.reward_optimizer is not None and c.transition_gradient_steps:
+            reward_model = self.reward_model  # trained beside the transition models, with their sizes
+            if c.normalize:
+                reward_model.fit_normalizers(*(torch.from_numpy(self.replay.view(k)) for k in ("states", "rewards")))
+            self._losses["reward_loss"] = _fit(
+                self.reward_optimizer,
+                self._gradient_steps(c.transition_gradient_steps, episode_steps),
+                lambda: reward_model.loss(*self.replay.sample_rewarded(c.transition_batch_size, self.torch_rng)),
             )
 
     def _danger_loss(self, states: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -429,7 +460,9 @@ class Survive:
         """The NumPy snapshot planners roll out, made once per training of the models."""
         if self._snapshot is None:
             # predicted states are clipped to the data's range only where it is measured (normalize)
-            self._snapshot = snapshot(self.transition_model, self.danger_model, clip=self.config.normalize)
+            self._snapshot = snapshot(
+                self.transition_model, self.danger_model, clip=self.config.normalize, reward=self.reward_model
+            )
         return self._snapshot
 
     def _check(self, observations: np.ndarray, where: str) -> np.ndarray:
@@ -478,6 +511,22 @@ class Survive:
             sequences = greedy_continuations(models, batch, self.planner.plan_length)
             scores = sequence_scores(models, batch, sequences, c.plan_score, c.plan_discount)
         return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
+
+    def predict_rewards(self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+        """The reward model's r(s, a, s') (objective='reward' only): states and next_states (n, *obs_shape),
+        actions (n, *action_shape) in the env's units -> (n,) float32 predicted rewards."""
+        if self.reward_model is None:
+            raise ValueError("predict_rewards: this agent has no reward model (it needs objective='reward')")
+        before, after = self._check(states, "predict_rewards"), self._check(next_states, "predict_rewards")
+        internal = self.actions.from_user(np.asarray(actions))
+        if not len(before) == len(after) == len(internal):
+            raise ValueError(
+                f"predict_rewards: one action and next state per state, got {len(before)} states, "
+                f"{len(internal)} actions and {len(after)} next states"
+            )
+        with torch.inference_mode(), limit_blas(self.torch_threads):
+            inputs = torch.from_numpy(np.ascontiguousarray(internal))
+            return self.reward_model(torch.from_numpy(before), inputs, torch.from_numpy(after)).numpy()
 
     def predict_next_states(self, states: np.ndarray) -> np.ndarray:
         """The transition model's prediction for every candidate action (every action of a discrete
@@ -528,7 +577,10 @@ class Survive:
                 "torch_rng": self.torch_rng.get_state(),
             },
         }
-        meta = {
+        if self.reward_model is not None and self.reward_optimizer is not None:
+            tensors["weights"].update(_prefixed("reward", self.reward_model.state_dict()))
+            tensors["memory"].update(_prefixed("reward_optimizer", _optimizer_tensors(self.reward_optimizer)))
+        meta: dict[str, Any] = {
             "seed": self.seed,
             "num_timesteps": self.num_timesteps,
             "episodes": self.episodes,
@@ -540,6 +592,8 @@ class Survive:
                 "danger": _optimizer_steps(self.danger_optimizer),
             },
         }
+        if self.reward_optimizer is not None:
+            meta["optimizer_steps"]["reward"] = _optimizer_steps(self.reward_optimizer)
         return tensors, meta
 
     def load_state_dict(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict[str, Any]) -> None:
@@ -550,12 +604,18 @@ class Survive:
         weights, memory = tensors["weights"], tensors["memory"]
         self.transition_model.load_state_dict(_unprefixed(weights, "transition"), strict=True)
         self.danger_model.load_state_dict(_unprefixed(weights, "danger"), strict=True)
+        if self.reward_model is not None and self.reward_optimizer is not None:
+            self.reward_model.load_state_dict(_unprefixed(weights, "reward"), strict=True)
+        elif _unprefixed(weights, "reward"):
+            raise ValueError("the weights hold a reward model but the config's objective is 'survival'")
         self.replay.load_state_dict(_unprefixed(memory, "replay"))
         self.danger_memory.dangerous.load_state_dict(_unprefixed(memory, "danger_dangerous"))
         self.danger_memory.safe.load_state_dict(_unprefixed(memory, "danger_safe"))
         steps = meta["optimizer_steps"]
         _load_optimizer(self.transition_optimizer, _unprefixed(memory, "transition_optimizer"), steps["transition"])
         _load_optimizer(self.danger_optimizer, _unprefixed(memory, "danger_optimizer"), steps["danger"])
+        if self.reward_optimizer is not None:
+            _load_optimizer(self.reward_optimizer, _unprefixed(memory, "reward_optimizer"), steps.get("reward", {}))
         self.torch_rng.set_state(memory["torch_rng"])
         self.rng.bit_generator.state = meta["numpy_rng"]
         self.predict_rng.bit_generator.state = meta["predict_rng"]

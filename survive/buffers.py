@@ -88,28 +88,57 @@ class RingBuffer:
             self.extend(**{name: tensors[name].numpy() for name in self.columns})
 
 
+class RewardBatch(NamedTuple):
+    """A minibatch of transitions with the reward each paid: TransitionBatch's fields, rewards (batch,) float32."""
+
+    states: torch.Tensor
+    actions: torch.Tensor
+    next_states: torch.Tensor
+    rewards: torch.Tensor
+
+
 class ReplayBuffer(RingBuffer):
-    """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M)."""
+    """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M), and with ``rewards``
+    the reward r_t+1 each paid (for the reward-aware objective; the paper's agent needs none)."""
 
     def __init__(
-        self, capacity: int, obs_dim: int, action_shape: tuple[int, ...] = (), action_dtype: Any = np.int64
+        self,
+        capacity: int,
+        obs_dim: int,
+        action_shape: tuple[int, ...] = (),
+        action_dtype: Any = np.int64,
+        rewards: bool = False,
     ) -> None:
-        super().__init__(
-            capacity,
-            {
-                "states": ((obs_dim,), np.float32),
-                "actions": (action_shape, action_dtype),
-                "next_states": ((obs_dim,), np.float32),
-            },
-        )
+        columns: dict[str, tuple[tuple[int, ...], Any]] = {
+            "states": ((obs_dim,), np.float32),
+            "actions": (action_shape, action_dtype),
+            "next_states": ((obs_dim,), np.float32),
+        }
+        if rewards:
+            columns["rewards"] = ((), np.float32)
+        super().__init__(capacity, columns)
 
-    def add(self, state: np.ndarray, action: Any, next_state: np.ndarray) -> None:
-        """Store one transition: state, next_state (obs_dim,); action internal (an int, or (d,) floats)."""
-        self.extend(states=state[None], actions=np.array([action]), next_states=next_state[None])
+    @property
+    def has_rewards(self) -> bool:
+        return "rewards" in self.columns
+
+    def add(self, state: np.ndarray, action: Any, next_state: np.ndarray, reward: float = 0.0) -> None:
+        """Store one transition: state, next_state (obs_dim,); action internal (an int, or (d,) floats);
+        reward kept only by a buffer made with ``rewards``."""
+        rows: dict[str, np.ndarray] = dict(states=state[None], actions=np.array([action]), next_states=next_state[None])
+        if self.has_rewards:
+            rows["rewards"] = np.array([reward], dtype=np.float32)
+        self.extend(**rows)
 
     def sample(self, batch_size: int, generator: torch.Generator) -> TransitionBatch:
         """A uniform minibatch of transitions, with replacement."""
-        return TransitionBatch(*self.sample_rows(batch_size, generator))
+        return TransitionBatch(*self.sample_rows(batch_size, generator)[:3])
+
+    def sample_rewarded(self, batch_size: int, generator: torch.Generator) -> RewardBatch:
+        """A uniform minibatch of transitions and their rewards, with replacement (a buffer with ``rewards``)."""
+        if not self.has_rewards:
+            raise ValueError("this replay buffer keeps no rewards (make it with rewards=True)")
+        return RewardBatch(*self.sample_rows(batch_size, generator))
 
 
 class DangerMemory:

@@ -21,6 +21,8 @@ BoxSampling = Literal["grid", "uniform"]
 BOX_SAMPLINGS: tuple[str, ...] = get_args(BoxSampling)
 PlanScore = Literal["max", "mean"]
 PLAN_SCORES: tuple[str, ...] = get_args(PlanScore)
+Objective = Literal["survival", "reward"]
+OBJECTIVES: tuple[str, ...] = get_args(Objective)
 TransitionKind = Literal["auto", "per_action", "conditioned"]
 TRANSITION_KINDS: tuple[str, ...] = get_args(TransitionKind)
 PRESETS: tuple[str, ...] = ("default", "paper")
@@ -89,6 +91,27 @@ class SurviveConfig:
     plan_warm_start: bool = True
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
     is passed back, and always in training)."""
+
+    objective: Objective = "survival"
+    """What the planner ('shooting' or 'cem') maximizes. 'survival': the paper's objective, the least
+    dangerous predicted future. 'reward': the most predicted return over the plan (a reward model
+    r(s, a, s') learns what the env pays) among the sequences whose predicted danger, scored as
+    plan_score scores it, stays at or below danger_threshold; where none does, the least dangerous."""
+
+    danger_threshold: float = 0.5
+    """objective='reward': the most danger a plan may be predicted to reach and still be chosen for
+    its return (danger labels are gamma**(steps to the failure), so 0.5 rules out a failure foreseen
+    within about 13 steps at gamma = 0.95)."""
+
+    reward_discount: float = 0.99
+    """objective='reward': the predicted reward t steps ahead counts reward_discount**t in a plan's return."""
+
+    reward_hidden: tuple[int, ...] = (64,)
+    """objective='reward': hidden layer widths of the reward model (trained beside the transition
+    models, with their batch size and gradient steps)."""
+
+    reward_lr: float = 1e-3
+    """objective='reward': Adam learning rate of the reward model."""
 
     epsilon_start: float = 0.1
     """Probability of a uniformly random action at the first training step."""
@@ -168,6 +191,13 @@ class SurviveConfig:
             _fail("plan_box_sampling", self.plan_box_sampling, f"one of {', '.join(map(repr, BOX_SAMPLINGS))}")
         if self.plan_score not in PLAN_SCORES:
             _fail("plan_score", self.plan_score, f"one of {', '.join(map(repr, PLAN_SCORES))}")
+        if self.objective not in OBJECTIVES:
+            _fail("objective", self.objective, f"one of {', '.join(map(repr, OBJECTIVES))}")
+        if self.objective == "reward" and self.planner == "greedy":
+            _fail("planner", self.planner, "'shooting' or 'cem' with objective='reward' (it plans a return)")
+        _check_real(self, "danger_threshold", 0.0, 1.0, open_low=True)
+        _check_real(self, "reward_discount", 0.0, 1.0, open_low=True)
+        _check_real(self, "reward_lr", 0.0, 1.0, open_low=True)
         _check_int(self, "plan_horizon", 1)
         _check_int(self, "plan_sequences", 1)
         _check_int(self, "plan_iterations", 1)
@@ -178,7 +208,7 @@ class SurviveConfig:
         _check_real(self, "epsilon_start", 0.0, 1.0)
         _check_real(self, "epsilon_end", 0.0, 1.0)
         _check_int(self, "epsilon_decay_steps", 0)
-        for name in ("transition_hidden", "danger_hidden"):
+        for name in ("transition_hidden", "danger_hidden", "reward_hidden"):
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")

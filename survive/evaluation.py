@@ -21,7 +21,7 @@ EVAL_SEED_OFFSET = 10_000
 
 def evaluate(
     agent: Any,
-    env: gym.Env | Sequence[gym.Env],
+    env: str | gym.Env | Sequence[gym.Env],
     n_episodes: int,
     seed: int | None = None,
     pass_state: bool = True,
@@ -32,8 +32,9 @@ def evaluate(
     agent: anything with SB3's ``predict(obs, state=None, deterministic=True) -> (action, state)``.
     env: one env, played one episode after another; or a list of n_episodes envs (:func:`make_eval_envs`),
         one episode each, all stepped together with one ``predict`` call on the batch of their
-        observations. Either way used for nothing else, and episode i starts from
-        ``reset(seed=seed + i)`` (unseeded when seed is None).
+        observations; or an env id, for n_episodes envs of it made, played batched and closed here.
+        Either way used for nothing else, and episode i starts from ``reset(seed=seed + i)``
+        (unseeded when seed is None).
     pass_state: True passes the state ``predict`` returned back in with the next observation, from
         None at each episode's start, as SB3's ``evaluate_policy`` does (Survive's state is its plan;
         batched, the rows of the episodes still running); False is the plain loop of SB3's README,
@@ -49,6 +50,13 @@ def evaluate(
                 returns[episode] = _evaluate_one(agent, env, _seed(seed, episode), pass_state)
                 bar.update()
             return returns
+    if isinstance(env, str):
+        made = make_eval_envs(env, n_episodes)
+        try:
+            return evaluate(agent, made, n_episodes, seed, pass_state, progress)
+        finally:
+            for copy in made:
+                copy.close()
     envs = list(env)
     if len(envs) != n_episodes:
         raise ValueError(f"a batched evaluation plays one episode per env: got {len(envs)} envs for {n_episodes}")

@@ -76,12 +76,72 @@ def sequence_scores(
     states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int, or (batch, n_sequences,
     horizon, d) float for continuous actions -> (batch, n_sequences).
     """
+    return _scored(_rolled_out(models, states, sequences)[1], score, discount)
+
+
+def _rolled_out(models: Dynamics, states: np.ndarray, sequences: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each sequence rolled out from its state: (batch, n_sequences, horizon[, d]) -> the states visited
+    (horizon, batch * n_sequences, obs_dim), row b * n_sequences + k following sequence k from state b,
+    and their danger logits (horizon, batch, n_sequences)."""
     batch, n_sequences, horizon = sequences.shape[:3]
-    # row b * n_sequences + k follows sequence k from state b
     flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:])
     visited = models.rollout(np.repeat(states, n_sequences, axis=0), flat)
     logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
-    return _scored(logits, score, discount)
+    return visited, logits
+
+
+class LeastDanger:
+    """The paper's objective: a sequence scores its predicted danger (:func:`sequence_scores`)."""
+
+    def __init__(self, score: str = "max", discount: float = 1.0) -> None:
+        self.score, self.discount = score, discount
+
+    def __call__(self, models: Dynamics, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
+        """(batch, obs_dim), (batch, n, horizon[, d]) -> (batch, n) scores, lower is better."""
+        return sequence_scores(models, states, sequences, self.score, self.discount)
+
+
+class SafeReturn(LeastDanger):
+    """Survival and reward together: the most predicted return among the sequences that stay safe.
+
+    A sequence is safe when its danger, scored as :class:`LeastDanger` scores it, is at most
+    ``threshold`` (the worst discounted danger for 'max', the mean for 'mean'). Safe sequences score
+    minus their predicted return, sum over t of ``reward_discount**t * r(s_t, a_t, s_t+1)`` through the
+    models; every unsafe one scores worse than every safe one, by its danger, so where none is safe
+    the least dangerous wins, as under the survival objective. The models need a ``reward``
+    (:class:`survive.models.snapshot.RewardSnapshot`).
+    """
+
+    def __init__(self, threshold: float, reward_discount: float, score: str = "max", discount: float = 1.0) -> None:
+        super().__init__(score, discount)
+        self.threshold, self.reward_discount = threshold, reward_discount
+
+    def returns(self, models: Any, states: np.ndarray, sequences: np.ndarray, visited: np.ndarray) -> np.ndarray:
+        """The predicted discounted return of each sequence: -> (batch, n_sequences)."""
+        batch, n_sequences, horizon = sequences.shape[:3]
+        flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:]).swapaxes(0, 1)
+        before = np.concatenate([np.repeat(states, n_sequences, axis=0)[None], visited[:-1]])
+        inputs = models.reward.action_inputs(flat)  # (horizon, batch * n_sequences, input_dim)
+        obs_dim, rows = states.shape[1], horizon * batch * n_sequences
+        rewards = models.reward.rewards(
+            before.reshape(rows, obs_dim), inputs.reshape(rows, -1), visited.reshape(rows, obs_dim)
+        ).reshape(horizon, batch, n_sequences)
+        weights = self.reward_discount ** np.arange(horizon, dtype=np.float64)
+        return np.tensordot(weights, rewards.astype(np.float64), axes=1)
+
+    def __call__(self, models: Any, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
+        if models.reward is None:
+            raise ValueError("the reward-aware objective needs models with a reward model (objective='reward')")
+        visited, logits = _rolled_out(models, states, sequences)
+        danger = _scored(logits, self.score, self.discount)
+        limit = np.log(self.threshold) if self.score == "max" else self.threshold
+        safe = danger <= limit
+        value = -self.returns(models, states, sequences, visited)
+        # every unsafe sequence ranks after every safe one of its row, by its danger
+        worst_safe = np.where(safe, value, -np.inf).max(axis=1, keepdims=True)
+        worst_safe = np.where(np.isfinite(worst_safe), worst_safe, 0.0)
+        unsafe = worst_safe + 1.0 + (danger - danger.min(axis=1, keepdims=True))
+        return np.where(safe, value, unsafe)
 
 
 def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
@@ -211,10 +271,12 @@ class ShootingPlanner:
         discount: float = 1.0,
         warm_start: bool = True,
         greedy_rollouts: bool = False,
+        objective: LeastDanger | None = None,
     ) -> None:
         self.plan_length, self.sequences, self.persistence = horizon, sequences, persistence
         self.score, self.discount, self.warm_start = score, discount, warm_start
         self.greedy_rollouts = greedy_rollouts
+        self.objective = objective or LeastDanger(score, discount)
 
     def candidates(
         self, models: Dynamics, states: np.ndarray, probs: np.ndarray, rng: Random, greedy: bool
@@ -233,7 +295,7 @@ class ShootingPlanner:
         candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts)
         if previous is not None and self.warm_start and self.sequences > n_actions:
             candidates[:, -1, :-1] = previous[:, 1:]
-        scores = sequence_scores(models, states, candidates, self.score, self.discount)
+        scores = self.objective(models, states, candidates)
         plans = candidates[np.arange(batch), pick_least(scores, rng)]
         return plans[:, 0], plans
 
@@ -268,7 +330,7 @@ class CEMPlanner(ShootingPlanner):
             candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts and iteration == 0)
             if best is not None:
                 candidates[:, -1] = best  # elitism: the best so far competes in every round
-            scores = sequence_scores(models, states, candidates, self.score, self.discount)
+            scores = self.objective(models, states, candidates)
             best = candidates[rows, pick_least(scores, rng)]
             elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]  # (batch, elites)
             chosen = np.take_along_axis(candidates, elite[..., None], axis=1)  # (batch, elites, horizon)
@@ -306,10 +368,12 @@ class ContinuousPlanner:
         warm_start: bool = True,
         greedy_rollouts: bool = False,
         grid: bool = False,
+        objective: LeastDanger | None = None,
     ) -> None:
         self.plan_length, self.sequences, self.iterations, self.grid = horizon, sequences, iterations, grid
         self.elites, self.smoothing, self.persistence = min(elites, sequences), smoothing, persistence
         self.score, self.discount, self.warm_start, self.greedy_rollouts = score, discount, warm_start, greedy_rollouts
+        self.objective = objective or LeastDanger(score, discount)
 
     def _sample(
         self,
@@ -351,7 +415,7 @@ class ContinuousPlanner:
                     sampled[:, -1] = best
                 else:
                     sampled = np.concatenate([sampled, best[:, None]], axis=1)
-            scores = sequence_scores(models, states, sampled, self.score, self.discount)
+            scores = self.objective(models, states, sampled)
             best = sampled[rows, pick_least(scores, rng)]
             elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]
             chosen = np.take_along_axis(sampled, elite[:, :, None, None], axis=1)  # (batch, elites, horizon, d)
@@ -391,6 +455,8 @@ def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
         warm_start=c.plan_warm_start,
         greedy_rollouts=c.plan_greedy_rollouts,
     )
+    if c.objective == "reward":
+        shooting["objective"] = SafeReturn(c.danger_threshold, c.reward_discount, c.plan_score, c.plan_discount)
     if continuous:
         if c.planner == "greedy":
             return ContinuousGreedyPlanner()

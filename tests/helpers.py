@@ -81,6 +81,32 @@ if BALANCE not in gym.registry:
     gym.register(BALANCE, entry_point=Balance, max_episode_steps=100)
 
 
+class Ledge(gym.Env):
+    """Survival against reward: x' = x + 0.1 (a - 1) for a in {0, 1, 2}, a wall at x = -1, a fall past
+    x = 1 (terminated), and a reward of x per step, so the view pays most at the edge; cut at 50 steps
+    (``tests/Ledge-v0``). Staying alive anywhere survives; earning needs to stand near the edge."""
+
+    observation_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
+    action_space = gym.spaces.Discrete(3)
+
+    def __init__(self, render_mode=None):
+        self.render_mode = render_mode
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 0.0
+        return np.array([self.x], np.float32), {}
+
+    def step(self, action):
+        self.x = max(-1.0, self.x + 0.1 * (int(action) - 1))
+        return np.array([self.x], np.float32), self.x, self.x > 1.0, False, {}
+
+
+LEDGE = "tests/Ledge-v0"
+if LEDGE not in gym.registry:
+    gym.register(LEDGE, entry_point=Ledge, max_episode_steps=50)
+
+
 class GridWorld(gym.Env):
     """Observations a user has: a (2, 3) grid of bools; every action moves the agent's cell right (action
     1 by two cells), and leaving the grid's row terminates. ``land`` makes reaching the end a success (reward +1) rather

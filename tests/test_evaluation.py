@@ -140,3 +140,25 @@ def test_a_batched_evaluation_of_hundreds_of_episodes_compares_its_counts_by_val
     returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0, progress=True)
     assert returns.shape == (300,) and (returns == 4.0).all()
     assert updates == [300]  # all end at the fifth step; nothing is counted before
+
+
+def test_an_env_id_is_evaluated_batched_on_envs_made_and_closed_for_it(trained_agent, monkeypatch):
+    import survive.evaluation
+
+    made = []
+
+    class Closing(gym.Wrapper):
+        closed = False
+
+        def close(self):
+            self.closed = True
+            super().close()
+
+    def make(env_id, n):
+        made.extend(Closing(env) for env in make_eval_envs(env_id, n))
+        return made[-n:]
+
+    monkeypatch.setattr(survive.evaluation, "make_eval_envs", make)
+    by_id = evaluate(trained_agent, "CartPole-v1", 4, seed=3)
+    np.testing.assert_array_equal(by_id, evaluate(trained_agent, make_eval_envs("CartPole-v1", 4), 4, seed=3))
+    assert len(made) == 4 and all(env.closed for env in made)

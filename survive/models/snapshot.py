@@ -18,6 +18,7 @@ import torch
 
 from survive.models.danger import DangerModel
 from survive.models.normalizer import Normalizer
+from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, TransitionModel
 
@@ -68,8 +69,42 @@ def _block_diagonal(weights: np.ndarray) -> np.ndarray:
     return out
 
 
+class RewardSnapshot:
+    """An inference-only copy of a :class:`RewardModel` (float32 NumPy), the normalizers folded in."""
+
+    def __init__(self, reward: RewardModel) -> None:
+        obs_dim = reward.state_normalizer.mean.shape[0]
+        self.candidates = reward.candidates.numpy().astype(np.float32)  # (k, input_dim) model inputs
+        action_dim = self.candidates.shape[1]
+        inputs = Normalizer(2 * obs_dim + action_dim)  # [s, a, s']: the state's statistics twice, a as it is
+        with torch.no_grad():
+            for start in (0, obs_dim + action_dim):
+                inputs.mean[start : start + obs_dim] = reward.state_normalizer.mean
+                inputs.std[start : start + obs_dim] = reward.state_normalizer.std
+        layers = [(w[0], b[0]) for w, b in _folded_layers(reward.network, inputs, reward.reward_normalizer)]
+        first_w, self._first_b = layers[0]
+        self._w_state = first_w[:obs_dim]
+        self._w_action = first_w[obs_dim : obs_dim + action_dim]
+        self._w_next = first_w[obs_dim + action_dim :]
+        self._rest = layers[1:]
+
+    def action_inputs(self, actions: np.ndarray) -> np.ndarray:
+        """Candidate indices (...) int, or internal box actions (..., d) float -> model inputs (..., input_dim)."""
+        return self.candidates[actions] if np.issubdtype(actions.dtype, np.integer) else actions.astype(np.float32)
+
+    def rewards(self, states: np.ndarray, inputs: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+        """(n, obs_dim), (n, input_dim) model inputs, (n, obs_dim) -> (n,) predicted rewards."""
+        x = states @ self._w_state + inputs @ self._w_action + next_states @ self._w_next + self._first_b
+        for w, b in self._rest:
+            x = np.maximum(x, 0.0) @ w + b
+        return x[:, 0]
+
+
 class _DangerSnapshot:
-    """The danger map's part of a snapshot, and the bounds predicted states are clipped to."""
+    """The danger map's part of a snapshot, and the bounds predicted states are clipped to; ``reward``
+    is the reward model's snapshot for the reward-aware objective (None without one)."""
+
+    reward: RewardSnapshot | None = None
 
     def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
         mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
@@ -206,10 +241,18 @@ Snapshot = PerActionSnapshot | ConditionedSnapshot
 
 
 def snapshot(
-    transition: TransitionModel | ConditionedTransitionModel, danger: DangerModel, clip: bool = True
+    transition: TransitionModel | ConditionedTransitionModel,
+    danger: DangerModel,
+    clip: bool = True,
+    reward: RewardModel | None = None,
 ) -> Snapshot:
-    """The NumPy snapshot of either kind of transition model, with the danger map. ``clip``: clip predicted
-    states to the fitted state normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted)."""
+    """The NumPy snapshot of either kind of transition model, with the danger map (and the reward model,
+    when given). ``clip``: clip predicted states to the fitted state normalizer's mean ± STATE_CLIP_STDS
+    std (only meaningful once it is fitted)."""
+    models: Snapshot
     if isinstance(transition, ConditionedTransitionModel):
-        return ConditionedSnapshot(transition, danger, clip)
-    return PerActionSnapshot(transition, danger, clip)
+        models = ConditionedSnapshot(transition, danger, clip)
+    else:
+        models = PerActionSnapshot(transition, danger, clip)
+    models.reward = None if reward is None else RewardSnapshot(reward)
+    return models

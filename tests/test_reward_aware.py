@@ -1,0 +1,148 @@
+"""Reward-aware Survive: a reward model beside the danger map, and a planner that maximizes the predicted
+return among the plans predicted to stay safe (SurviveConfig(objective="reward"))."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive, SurviveConfig
+from survive.actions import action_set
+from survive.evaluation import evaluate
+from survive.models import RewardModel
+from survive.models.snapshot import RewardSnapshot
+from survive.planning import SafeReturn, sequence_scores
+from tests.helpers import BALANCE, LEDGE, TINY
+
+
+class Steps:
+    """Fake models on a line: action 1 moves x one step right, 0 stays; danger is high past x = 2; action
+    1 pays 1 (model inputs are one-hot)."""
+
+    n_candidates = 2
+
+    def __init__(self):
+        self.reward = self
+
+    def rollout(self, states, actions):
+        return (states[:, 0][None] + np.cumsum(actions.T, axis=0))[..., None].astype(np.float32)
+
+    def danger_logits(self, states):
+        return np.where(states[:, 0] > 2.0, 10.0, -10.0)
+
+    def action_inputs(self, actions):
+        return np.eye(2, dtype=np.float32)[actions]
+
+    def rewards(self, states, inputs, next_states):
+        return inputs[:, 1]
+
+
+def test_the_safe_return_objective_takes_the_best_paid_safe_plan_and_else_the_safest():
+    sequences = np.array([[[1, 1, 1], [1, 1, 0], [0, 0, 0], [1, 0, 0]]])
+    objective = SafeReturn(threshold=0.5, reward_discount=1.0)
+    scores = objective(Steps(), np.zeros((1, 1), np.float32), sequences)[0]
+    # [1, 1, 1] pays 3 but reaches x = 3: ruled out; of the safe ones, paid 2, 1, 0 in that order
+    assert list(np.argsort(scores)) == [1, 3, 2, 0]
+    assert scores[1] == pytest.approx(-2.0)
+    # from x = 2 every move right is unsafe: only staying put is safe, whatever it pays
+    scores = objective(Steps(), np.full((1, 1), 2.0, np.float32), sequences)[0]
+    assert np.argmin(scores) == 2 and np.all(scores[[0, 1, 3]] > scores[2])
+    # from x = 5 nothing is safe: the order is the survival objective's (the later failure first)
+    start = np.full((1, 1), 5.0, np.float32)
+    survival = sequence_scores(Steps(), start, sequences, "max", 0.9)
+    both = SafeReturn(0.5, 1.0, "max", 0.9)(Steps(), start, sequences)
+    assert list(np.argsort(both[0], kind="stable")) == list(np.argsort(survival[0], kind="stable"))
+
+
+def test_the_reward_discount_weighs_later_rewards_less():
+    sequences = np.array([[[1, 0, 0], [0, 0, 1]]])
+    scores = SafeReturn(threshold=1.0, reward_discount=0.5)(Steps(), np.zeros((1, 1), np.float32), sequences)[0]
+    assert scores == pytest.approx([-1.0, -0.25])
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Discrete(3), gym.spaces.Box(-2.0, 2.0, (2,), np.float32)])
+def test_the_reward_snapshot_predicts_what_the_reward_model_does(space):
+    actions = action_set(space)
+    model = RewardModel(3, actions, (8, 8), torch.Generator().manual_seed(0))
+    rng = np.random.default_rng(0)
+    states, next_states = (torch.from_numpy(rng.normal(size=(20, 3)).astype(np.float32)) for _ in range(2))
+    model.fit_normalizers(states * 3 + 1, torch.from_numpy(rng.normal(5.0, 2.0, size=200).astype(np.float32)))
+    internal = actions.random(rng, 20)
+    with torch.no_grad():
+        expected = model(states, torch.from_numpy(np.asarray(internal)), next_states).numpy()
+    snap = RewardSnapshot(model)
+    inputs = snap.action_inputs(np.asarray(internal))
+    assert inputs.shape == (20, actions.input_dim)
+    got = snap.rewards(states.numpy(), inputs, next_states.numpy())
+    np.testing.assert_allclose(got, expected, rtol=1e-4, atol=1e-4)
+
+
+def test_config_checks_the_objective_and_its_fields():
+    with pytest.raises(ValueError, match=r"objective='money' is invalid: expected one of 'survival', 'reward'"):
+        SurviveConfig(objective="money")
+    with pytest.raises(ValueError, match="planner='greedy' is invalid: expected 'shooting' or 'cem' with objective"):
+        SurviveConfig(objective="reward", planner="greedy")
+    with pytest.raises(ValueError, match=r"danger_threshold=0.0 is invalid: expected a number in \(0.0, 1.0\]"):
+        SurviveConfig(objective="reward", danger_threshold=0.0)
+    with pytest.raises(ValueError, match="reward_hidden"):
+        SurviveConfig(reward_hidden=(0,))
+
+
+def test_only_the_reward_objective_keeps_rewards_and_a_reward_model():
+    survival = Survive(BALANCE, seed=0, **TINY)
+    assert survival.reward_model is None and not survival.replay.has_rewards
+    with pytest.raises(ValueError, match="no reward model"):
+        survival.predict_rewards(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+    rewarded = Survive(BALANCE, seed=0, objective="reward", **TINY).learn(60)
+    assert rewarded.replay.has_rewards and set(rewarded.replay.view("rewards")) == {1.0}  # Balance pays 1 a step
+    assert rewarded._losses["reward_loss"] is not None
+
+
+def test_the_reward_model_learns_what_the_env_pays():
+    agent = Survive(LEDGE, seed=0, objective="reward", plan_horizon=8, plan_sequences=16).learn(600)
+    replay = agent.replay
+    states, next_states = replay.view("states"), replay.view("next_states")
+    actions = replay.view("actions") + 0  # Discrete(3) starts at 0: internal actions are the env's
+    predicted = agent.predict_rewards(states, actions, next_states)
+    # Ledge pays the next state's x; the x seen span [-1, 1]
+    assert np.abs(predicted - next_states[:, 0]).mean() < 0.05
+    assert np.abs(replay.view("rewards") - next_states[:, 0]).max() < 1e-6  # what was stored is what was paid
+    with pytest.raises(ValueError, match="one action and next state per state, got 2 states, 1 actions"):
+        agent.predict_rewards(states[:2], actions[:1], next_states[:2])
+
+
+def test_reward_aware_survive_earns_where_pure_survival_only_stays_alive():
+    # Ledge pays x and drops the agent past x = 1: pure survival backs off to the wall (-1 a step);
+    # the reward-aware agent stands close to the edge, and does not fall in evaluation
+    settings = dict(plan_sequences=16, plan_horizon=8, transition_gradient_steps=20, danger_gradient_steps=20)
+    survival = Survive(LEDGE, seed=0, **settings).learn(1500)
+    rewarded = Survive(LEDGE, seed=0, objective="reward", **settings).learn(1500)
+    survival_return, rewarded_return = evaluate(survival, LEDGE, 2)[0], evaluate(rewarded, LEDGE, 2)[0]
+    assert survival_return < 0 < 10 < rewarded_return
+    assert rewarded.failures <= 10
+
+
+def test_a_reward_aware_agent_saves_and_loads_its_reward_model(tmp_path):
+    agent = Survive(BALANCE, seed=3, objective="reward", **TINY).learn(80)
+    agent.save(tmp_path / "agent")
+    loaded = Survive.load(tmp_path / "agent")
+    assert loaded.config.objective == "reward"
+    for mine, theirs in zip(agent.reward_model.state_dict().values(), loaded.reward_model.state_dict().values()):
+        assert torch.equal(mine, theirs)
+    np.testing.assert_array_equal(loaded.replay.view("rewards"), agent.replay.view("rewards"))
+    obs = np.array([[0.2], [-0.4]], np.float32)
+    np.testing.assert_array_equal(agent.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    # learning on after the load: the reward optimizer's moments came back too
+    assert loaded.reward_optimizer.state_dict()["state"]
+    loaded.learn(20, reset_num_timesteps=False)
+
+
+def test_observe_episode_needs_every_steps_reward_for_the_reward_objective():
+    agent = Survive.from_spaces(gym.spaces.Box(-2, 2, (1,)), gym.spaces.Discrete(2), SurviveConfig(objective="reward"))
+    observations, actions = np.zeros((3, 1)), np.array([0, 1])
+    with pytest.raises(ValueError, match=r"pass rewards=\(T,\)"):
+        agent.observe_episode(observations, actions, 1.0, True, False)
+    with pytest.raises(ValueError, match="rewards must be 2 finite numbers"):
+        agent.observe_episode(observations, actions, 1.0, True, False, rewards=np.array([1.0, np.nan]))
+    agent.observe_episode(observations, actions, 1.0, True, False, rewards=np.array([0.5, 1.0]))
+    np.testing.assert_array_equal(agent.replay.view("rewards"), [0.5, 1.0])
