@@ -29,7 +29,7 @@ import numpy as np
 
 from survive.agent import Survive
 from survive.config import SurviveConfig
-from survive.planning import lookahead_scores
+from survive.planning import TIE_TOLERANCE, lookahead_scores
 from survive.threads import limit_blas
 
 SHIELD_JSON = "shield.json"
@@ -125,30 +125,42 @@ class DangerShield:
 
     def check(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
         """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
-        "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}."""
-        agent, c = self.survive, self.survive.config
+        "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}.
+
+        The proposal is looked at first, alone: most proposals are safe, and for those the other
+        candidates' look-aheads (27 of them for a 3-D box) need not be computed at all."""
+        agent = self.survive
         state = agent._check(obs, "DangerShield.check")
         proposed = agent.actions.from_user(np.asarray(action)[None])
         models = agent._planning_models()
-        with limit_blas(agent.torch_threads):
-            candidates = models.next_states_all(state)[:, 0]  # (k, obs_dim): where each candidate leads
-            if agent.actions.continuous:  # where the proposal leads, first
-                candidates = np.concatenate([models.rollout(state, proposed[:, None])[0], candidates])
-            scores = lookahead_scores(models, candidates, self.horizon, c.plan_score, c.plan_discount)
-        dangers = np.exp(scores) if c.plan_score == "max" else scores
-        own = 0 if agent.actions.continuous else int(proposed[0])  # a discrete proposal is a candidate
-        options = dangers[1:] if agent.actions.continuous else dangers
-        best = int(np.argmin(options))
         report = {
             "replaced": False,
             "action": np.array(action) if isinstance(action, np.ndarray) else action,  # not the caller's buffer
-            "danger": float(dangers[own]),
-            "danger_sent": float(dangers[own]),
         }
-        if dangers[own] > self.threshold and options[best] < dangers[own]:
+        with limit_blas(agent.torch_threads):
+            if agent.actions.continuous:  # where the proposal leads
+                arrival = models.rollout(state, proposed[:, None])[0]
+            else:
+                arrival = models.next_states_all(state)[int(proposed[0]), :1]
+            own = float(self._foreseen(arrival)[0])
+            report.update(danger=own, danger_sent=own)
+            if own <= self.threshold:
+                return report["action"], report
+            options = self._foreseen(models.next_states_all(state)[:, 0])  # (k,): where each candidate leads
+        if not agent.actions.continuous:  # the proposal is a candidate: judged in the same batch as the others
+            own = float(options[int(proposed[0])])
+            report.update(danger=own, danger_sent=own)
+        best = int(np.argmin(options))
+        if own > self.threshold and options[best] < own - TIE_TOLERANCE:  # float noise is no better action
             sent = agent.actions.to_env(agent.actions.candidates[best])
             report.update(replaced=True, action=sent, danger_sent=float(options[best]))
         return report["action"], report
+
+    def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
+        """The foreseen danger in [0, 1] of arriving at each state: (n, obs_dim) -> (n,)."""
+        c = self.survive.config
+        scores = lookahead_scores(self.survive._planning_models(), arrivals, self.horizon, c.plan_score, c.plan_discount)
+        return np.exp(scores) if c.plan_score == "max" else scores
 
     def begin(self, stream: int, obs: Any) -> None:
         """An episode starts in ``stream`` at ``obs``."""

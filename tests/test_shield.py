@@ -8,7 +8,7 @@ import torch
 
 from survive import Survive, SurviveConfig
 from survive.actions import action_set
-from survive.planning import greedy_continuations, lookahead_scores, sequence_scores
+from survive.planning import TIE_TOLERANCE, greedy_continuations, lookahead_scores, sequence_scores
 from survive.shield import SHIELD_JSON, SurviveShield
 from tests.helpers import BALANCE, TINY
 
@@ -132,6 +132,42 @@ def test_a_shield_keeps_a_random_push_on_an_unstable_system_alive_and_says_what_
     assert all(np.array_equal(r["action"], a) for a, r in reports if not r["replaced"])  # passed through as is
     alone = _play(gym.make(BALANCE), lambda obs: rng.uniform(-2.0, 2.0, size=1).astype(np.float32), 3_000, seed=1)
     assert shield.failures * 3 < sum(alone), (shield.failures, sum(alone))
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", BALANCE])
+def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env_id, monkeypatch):
+    rng = np.random.default_rng(4)
+    env = SurviveShield(gym.make(env_id), seed=4, config=SurviveConfig(gradient_steps_per_env_step=1.0))
+    env.action_space.seed(4)
+    _play(env, lambda obs: env.action_space.sample(), 1_500, seed=4)
+    shield, agent = env.shield, env.shield.survive
+    models, c = agent._planning_models(), agent.config
+    looked_at = []
+    foreseen = type(shield)._foreseen
+    monkeypatch.setattr(type(shield), "_foreseen", lambda self, s: looked_at.append(len(s)) or foreseen(self, s))
+    vetoed = 0
+    visited = agent.replay.view("states")[rng.choice(len(agent.replay), size=100)]
+    # a threshold that half the proposals pass, so that both paths are taken
+    shield.threshold = float(np.median([shield.check(o, env.action_space.sample())[1]["danger"] for o in visited]))
+    for obs in visited:
+        action = env.action_space.sample()
+        looked_at.clear()
+        sent, report = shield.check(obs, action)
+        # the decision a check of every candidate at once would make
+        state = agent._check(obs, "test")
+        internal = agent.actions.from_user(np.asarray(action)[None])
+        arrivals = models.next_states_all(state)[:, 0]
+        if agent.actions.continuous:
+            arrivals = np.concatenate([models.rollout(state, internal[:, None])[0], arrivals])
+        dangers = np.exp(lookahead_scores(models, arrivals, shield.horizon, c.plan_score, c.plan_discount))
+        own = dangers[0] if agent.actions.continuous else dangers[int(internal[0])]
+        options = dangers[1:] if agent.actions.continuous else dangers
+        assert report["danger"] == pytest.approx(own, rel=1e-4, abs=1e-6)
+        if abs(own - shield.threshold) > 1e-4 and abs(own - options.min() - TIE_TOLERANCE) > 1e-5:  # not float noise
+            assert report["replaced"] == (own > shield.threshold and options.min() < own - TIE_TOLERANCE)
+        assert looked_at == ([1] if report["danger"] <= shield.threshold else [1, len(options)])
+        vetoed += report["danger"] > shield.threshold
+    assert 0 < vetoed < 100  # both paths were taken
 
 
 def test_a_fresh_shield_knows_nothing_so_changes_nothing_before_the_first_failure():
