@@ -159,7 +159,9 @@ class DangerShield:
     def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
         """The foreseen danger in [0, 1] of arriving at each state: (n, obs_dim) -> (n,)."""
         c = self.survive.config
-        scores = lookahead_scores(self.survive._planning_models(), arrivals, self.horizon, c.plan_score, c.plan_discount)
+        scores = lookahead_scores(
+            self.survive._planning_models(), arrivals, self.horizon, c.plan_score, c.plan_discount
+        )
         return np.exp(scores) if c.plan_score == "max" else scores
 
     def begin(self, stream: int, obs: Any) -> None:

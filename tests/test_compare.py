@@ -320,7 +320,8 @@ def test_compare_writes_results_report_and_resumes(tmp_path, tiny_survive, capsy
         run = json.loads((out / "runs" / f"{name}.json").read_text())
         assert run["status"] == "ok" and run["versions"]["stable-baselines3"] and run["hyperparams"]
         assert run["num_timesteps"] >= 300 and run["train_episodes"]
-    for figure in ("learning_curves.png", "learning_curves.svg", "failures.png", "sample_efficiency.png", "report.md"):
+    figures = ("learning_curves.png", "learning_curves.svg", "failures.png", "failures_vs_return.png")
+    for figure in (*figures, "sample_efficiency.png", "report.md"):
         assert (out / figure).stat().st_size > 0, figure
     report = (out / "report.md").read_text()
     assert "| survive | 2 |" in report and "| ppo | 2 |" in report and "P(fewer steps to solve)" in report

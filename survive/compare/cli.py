@@ -240,7 +240,8 @@ def _write_report(path: Path, args: argparse.Namespace) -> None:
     if args.reps < 1:
         raise ValueError(f"--reps must be >= 1, got {args.reps}")
     report = make_report(path, args.x_scale, args.reps, args.threshold)
-    print(f"wrote {report}, learning_curves.png/.svg, failures.png and sample_efficiency.png in {report.parent}")
+    figures = "learning_curves.png/.svg, failures.png, failures_vs_return.png and sample_efficiency.png"
+    print(f"wrote {report}, {figures} in {report.parent}")
 
 
 def _positive_int(text: str, option: str) -> int:

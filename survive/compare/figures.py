@@ -2,8 +2,10 @@
 
 ``learning_curves.png`` and ``.svg`` (IQM of the greedy evaluation return across seeds with 95% bootstrap
 bands, and the training-episode return), ``failures.png`` (cumulative training failures against
-environment steps) and ``sample_efficiency.png`` (steps-to-solve per algorithm, unsolved runs shown at
-their budget). The numbers come from :mod:`survive.compare.stats`; this module only draws them.
+environment steps), ``failures_vs_return.png`` (the greedy return reached against the training failures
+paid for it, as Recovery RL plots successes against constraint violations) and ``sample_efficiency.png``
+(steps-to-solve per algorithm, unsolved runs shown at their budget). The numbers come from
+:mod:`survive.compare.stats`; this module only draws them.
 """
 
 from __future__ import annotations
@@ -104,6 +106,47 @@ def plot_failures(summaries: dict[str, AlgoSummary], env: str, x_scale: str, out
     ax.legend(loc="upper left", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "failures.png", dpi=130)
+    plt.close(fig)
+
+
+def plot_failures_vs_return(summaries: dict[str, AlgoSummary], env: str, solve_at: float, out: Path) -> None:
+    """The greedy evaluation return against the training failures so far, at each evaluation: one thin line
+    per run, and the median over runs at each scheduled evaluation (a run that stopped early keeps its
+    last point) in bold. Up and to the left is better: more return for fewer failures."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for index, (algo, summary) in enumerate(summaries.items()):
+        if not summary.runs:
+            continue
+        color = _color(algo, index)
+        failures, returns = [], []
+        for run in summary.runs:
+            steps = np.array([p["timesteps"] for p in run["points"]], float)
+            failures.append(cumulative_failures(run["train_episodes"], steps, summary.max_episode_steps))
+            returns.append(np.array([p["eval_return_mean"] for p in run["points"]], float))
+            ax.plot(failures[-1], returns[-1], color=color, lw=0.6, alpha=0.35)
+        longest = max(len(f) for f in failures)
+        carried = [np.pad(x, (0, longest - len(x)), mode="edge") for x in (*failures, *returns)]
+        median_failures = np.median(carried[: len(failures)], axis=0)
+        median_returns = np.median(carried[len(failures) :], axis=0)
+        ax.plot(median_failures, median_returns, color=color, lw=2.2, label=f"{algo} ({len(summary.runs)} runs)")
+    ax.axhline(solve_at, color="grey", ls=":", lw=1)
+    ax.set_xscale("symlog", linthresh=10)
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:,.0f}"))
+    ax.set_xlim(left=0)
+    ax.set_xlabel("training failures so far (symlog scale)")
+    ax.set_ylabel("greedy evaluation return")
+    ax.set_title(
+        f"{env}: return against failures paid (dotted: solved at {solve_at:g})\n"
+        "thin: each run at each evaluation; bold: median over runs",
+        fontsize=10,
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "failures_vs_return.png", dpi=130)
     plt.close(fig)
 
 

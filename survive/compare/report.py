@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from survive.compare.algos import SHIELDED
-from survive.compare.figures import plot_curves, plot_failures, plot_sample_efficiency
+from survive.compare.figures import plot_curves, plot_failures, plot_failures_vs_return, plot_sample_efficiency
 from survive.compare.results import ResultsDir
 from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
 from survive.compare.stats import (
@@ -148,6 +148,7 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
     plot_curves(summaries, manifest["env"], solve_at, x_scale, reps, results.path)
     plot_sample_efficiency(summaries, manifest["env"], solve_at, reps, results.path)
     plot_failures(summaries, manifest["env"], x_scale, results.path)
+    plot_failures_vs_return(summaries, manifest["env"], solve_at, results.path)
     report = results.path / "report.md"
     report.write_text(_markdown(summaries, manifest, solve_at, reps))
     return report
@@ -171,12 +172,15 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
         "not by the time limit (per env for vectorized learners). Unsolved runs count at their budget (steps, "
         "seconds) or over their whole run (failures), so with any unsolved run the median and IQM are lower "
         f"bounds (≥). Intervals: 95% stratified-bootstrap CIs over runs (rliable, {reps} resamples, seeded: "
-        "the same folder gives the same report).",
+        "the same folder gives the same report). Failures in the whole run are Safety Gym's cumulative cost "
+        "(a failure costs 1), and the cost rate is its rate per environment step, the median over runs; "
+        "`failures_vs_return.png` plots the return reached against the failures paid, as Recovery RL plots "
+        "successes against constraint violations.",
         "",
         "## Failures while learning",
         "",
         "| algorithm | runs | solved | failures before solving: median | IQM | failures in the whole run: median"
-        " | failures per 1,000 steps |",
+        " | cost rate: failures per 1,000 steps |",
         "|---|---|---|---|---|---|---|",
     ]
     for algo, s in summaries.items():
