@@ -953,3 +953,17 @@ def test_the_report_follows_the_comparisons_order_and_shows_failed_and_missing_r
     results.open({**settings, "algos": ["survive"], "eval_protocol": EVAL_PROTOCOL})
     results.save(_made_up_run("survive", 0, (100, 480, 490), (20,)))
     assert "Probability that Survive" not in make_report(alone, reps=50).read_text()  # no baseline to compare
+
+
+def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_reward_objective(tmp_path):
+    from survive.compare.runner import run_comparison
+
+    config = SurviveConfig(**TINY).to_dict()
+    algos = parse_algos("survive,survive+reward")
+    _, runs = run_comparison(tmp_path, "CartPole-v1", algos, [0], 300, 150, 2, config, progress=False)
+    settings = {run["algo"]: run["hyperparams"]["config"] for run in runs}
+    assert settings == {"survive": config, "survive+reward": {**config, "objective": "reward"}}
+    assert all(run["status"] == "ok" and run["num_timesteps"] >= 300 for run in runs)
+    rewarded = next(run for run in runs if run["algo"] == "survive+reward")
+    agent = ALGOS["survive+reward"].build("CartPole-v1", 0, rewarded["hyperparams"])[0]
+    assert agent.config.objective == "reward" and agent.reward_model is not None

@@ -244,10 +244,25 @@ SURVIVE = AlgoSpec(
 )
 """Survive; its ``config`` (SurviveConfig fields as a dict, {} for the defaults) comes as an override."""
 
+REWARD_AWARE = "survive+reward"
+"""Survive with the reward-aware objective: the comparison's Survive config with ``objective="reward"``."""
+
+SURVIVE_REWARD = AlgoSpec(
+    REWARD_AWARE,
+    "survive",
+    _build_survive,
+    _train_survive,
+    tuned={
+        env_id: {"config": {"objective": "reward"}, "n_timesteps": steps} for env_id, steps in SURVIVE_BUDGETS.items()
+    },
+    untuned={"config": {"objective": "reward"}, "n_timesteps": None},
+)
+
 ALGOS: dict[str, AlgoSpec] = {
     spec.name: spec
     for spec in (
         SURVIVE,
+        SURVIVE_REWARD,
         _sb3("ppo", "stable-baselines3", "stable_baselines3.PPO", ("discrete", "box")),
         _sb3("dqn", "stable-baselines3", "stable_baselines3.DQN", ("discrete",)),
         _sb3("a2c", "stable-baselines3", "stable_baselines3.A2C", ("discrete", "box")),

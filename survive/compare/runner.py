@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from survive.compare.algos import AlgoSpec
+from survive.compare.algos import REWARD_AWARE, AlgoSpec
 from survive.compare.plan import plan_tasks
 from survive.compare.results import EVAL_PROTOCOL, ResultsDir
 from survive.compare.schedule import AUTO
@@ -51,7 +51,11 @@ def run_comparison(
     """
     results = ResultsDir(out)
     agent_dir = str(results.agents_path) if keep_agents else None
-    overrides = {"survive": {"config": survive_config}}
+    # Survive's config for both objectives: the reward-aware one is the same config, objective changed
+    overrides = {
+        "survive": {"config": survive_config},
+        REWARD_AWARE: {"config": {**survive_config, "objective": "reward"}},
+    }
     tasks = plan_tasks(
         env_id,
         algos,
