@@ -214,7 +214,9 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
     for field in dataclasses.fields(SurviveConfig):
         flag, hint = "--" + field.name.replace("_", "-"), hints[field.name]
         default = getattr(defaults, field.name)
-        kwargs: dict[str, Any] = {"default": None, "help": f"{docs.get(field.name, '')} (default: {default})"}
+        # unset options are absent from the namespace (SUPPRESS), so the help shows the config's default, not None
+        help_text = f"{docs.get(field.name, '')} (default: {default})"
+        kwargs: dict[str, Any] = {"default": argparse.SUPPRESS, "help": help_text}
         if hint is bool:
             kwargs["action"] = argparse.BooleanOptionalAction
         elif typing.get_origin(hint) is tuple:
@@ -231,7 +233,7 @@ def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
     base = SurviveConfig.preset(args.preset)
     changes = {}
     for field in dataclasses.fields(SurviveConfig):
-        value = getattr(args, f"config_{field.name}")
+        value = getattr(args, f"config_{field.name}", None)
         if value is not None:
             changes[field.name] = tuple(value) if isinstance(value, list) else value
     return base.replace(**changes)
@@ -352,7 +354,7 @@ def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path]:
     given = [
         f"--{f.name.replace('_', '-')}"
         for f in dataclasses.fields(SurviveConfig)
-        if getattr(args, f"config_{f.name}") is not None
+        if getattr(args, f"config_{f.name}", None) is not None
     ]
     if given or args.preset != "default":
         raise ValueError(

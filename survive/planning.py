@@ -18,6 +18,10 @@ state) play as well as one warm-started with the last plan: benchmarks/README.md
 
 Dangers are compared in log space (log D, discounted): the ordering is that of D, and it stays
 distinguishable where the sigmoid saturates.
+
+What a sampling planner ranks its sequences by is its objective: :class:`LeastDanger` (the paper's, the
+default) or :class:`SafeReturn` (``objective="reward"``: the best predicted return among the sequences
+predicted to stay under a danger threshold, the least dangerous where none does).
 """
 
 from __future__ import annotations

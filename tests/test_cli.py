@@ -64,6 +64,9 @@ def test_help_documents_every_option_with_default(capsys):
     for flag in ("--reverse-horizon", "--gamma", "--planner", "--epsilon-decay-steps", "--steps", "--seed"):
         assert flag in text
     assert "H_r: how many states" in text and "(default: 10)" in text
+    flat = " ".join(text.split())
+    assert "(default: 0.95) (default: None)" not in flat and "(default: 0.95)" in flat  # the config's, only
+    assert "--objective {survival,reward}" in flat
 
 
 def test_entry_point_runs_for_real(tmp_path):

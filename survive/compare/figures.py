@@ -21,7 +21,14 @@ from survive.plots.figure import pyplot
 if TYPE_CHECKING:
     from survive.compare.report import AlgoSummary
 
-COLORS = {"survive": "#d62728", "survive+reward": "#8c564b", "ppo": "#1f77b4", "dqn": "#2ca02c", "a2c": "#9467bd", "trpo": "#ff7f0e"}
+COLORS = {
+    "survive": "#d62728",
+    "survive+reward": "#8c564b",
+    "ppo": "#1f77b4",
+    "dqn": "#2ca02c",
+    "a2c": "#9467bd",
+    "trpo": "#ff7f0e",
+}
 
 
 def _plain_steps(ax: Any) -> None:
