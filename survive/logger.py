@@ -19,8 +19,10 @@ EPISODE_FIELDS = (
     "transition_loss",
     "danger_loss",
     "wall_s",
+    "reward_loss",
 )
-"""Columns of ``progress.csv``: one row per finished training episode."""
+"""Columns of ``progress.csv``: one row per finished training episode (``reward_loss`` only for the
+reward-aware objective, empty otherwise; last, so that logs written before it was added still append)."""
 
 
 class EpisodeLogger:

@@ -98,6 +98,16 @@ def test_only_the_reward_objective_keeps_rewards_and_a_reward_model():
     assert rewarded._losses["reward_loss"] is not None
 
 
+def test_the_training_log_has_the_reward_models_loss(tmp_path):
+    from survive.plots.curves import read_progress
+
+    Survive(BALANCE, seed=0, objective="reward", log_dir=tmp_path, **TINY).learn(60)
+    log = read_progress(tmp_path)
+    assert np.isfinite(log["reward_loss"]).all() and len(log["reward_loss"]) >= 1
+    Survive(BALANCE, seed=0, log_dir=tmp_path / "plain", **TINY).learn(60)
+    assert np.isnan(read_progress(tmp_path / "plain")["reward_loss"]).all()
+
+
 def test_the_reward_model_learns_what_the_env_pays():
     agent = Survive(LEDGE, seed=0, objective="reward", plan_horizon=8, plan_sequences=16).learn(600)
     replay = agent.replay
