@@ -618,6 +618,16 @@ def test_a_folder_refuses_a_command_with_other_settings(tmp_path, setting, value
         ResultsDir(tmp_path).open({**settings, setting: value})
 
 
+def test_a_folder_made_before_a_config_field_existed_resumes_with_that_field_at_its_default(tmp_path):
+    config = SurviveConfig().to_dict()
+    older = {k: v for k, v in config.items() if k not in ("objective", "danger_threshold")}  # fields added later
+    settings = {"env": "CartPole-v1", "budget": 300, "eval_every": "100", "eval_episodes": 2}
+    ResultsDir(tmp_path).open({**settings, "survive_config": older})
+    ResultsDir(tmp_path).open({**settings, "survive_config": config})  # today's full config: the same settings
+    with pytest.raises(ValueError, match="survive_config: "):  # but not another value of a new field
+        ResultsDir(tmp_path).open({**settings, "survive_config": {**config, "danger_threshold": 0.2}})
+
+
 @pytest.mark.compare
 def test_the_survive_preset_reaches_the_runs(tmp_path):
     out = tmp_path / "paper"

@@ -55,6 +55,17 @@ SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": N
 """The value of a setting newer than a folder, so that folders written before it can still be resumed."""
 
 
+def _with_new_fields(config: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A folder's Survive config with the SurviveConfig fields added since it was written, at their
+    defaults (a new field defaults to the behaviour before it), so that adding a field does not orphan
+    every results folder made before."""
+    if config is None:
+        return None
+    from survive.config import SurviveConfig
+
+    return {**SurviveConfig().to_dict(), **config}
+
+
 class ResultsDir:
     """Read and write one comparison's results folder (see the module docstring)."""
 
@@ -83,6 +94,9 @@ class ResultsDir:
         if existing is not None:
             there = {key: existing.get(key, SETTING_DEFAULTS.get(key)) for key in SHARED_SETTINGS}
             asked = {key: settings.get(key, SETTING_DEFAULTS.get(key)) for key in SHARED_SETTINGS}
+            there["survive_config"], asked["survive_config"] = (
+                _with_new_fields(d["survive_config"]) for d in (there, asked)
+            )
             conflicts = [
                 f"{key}: {there[key]!r} there, {asked[key]!r} asked"
                 for key in SHARED_SETTINGS
