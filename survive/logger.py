@@ -22,7 +22,7 @@ EPISODE_FIELDS = (
     "reward_loss",
 )
 """Columns of ``progress.csv``: one row per finished training episode (``reward_loss`` only for the
-reward-aware objective, empty otherwise; last, so that logs written before it was added still append)."""
+reward-aware objective, empty otherwise). A log that exists already is appended to in its own columns."""
 
 
 class EpisodeLogger:
@@ -39,9 +39,13 @@ class EpisodeLogger:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             self.csv_path = self.log_dir / "progress.csv"
+            self.columns: tuple[str, ...] = EPISODE_FIELDS
             if not self.csv_path.exists():
                 with self.csv_path.open("w", newline="") as f:
                     csv.writer(f).writerow(EPISODE_FIELDS)
+            else:  # appending: the file's own columns, so that a log written before a column was added stays whole
+                with self.csv_path.open(newline="") as f:
+                    self.columns = tuple(next(csv.reader(f), EPISODE_FIELDS))
 
     def _tensorboard(self) -> Any:
         """The TensorBoard writer, opened on first use (None when TensorBoard is not installed)."""
@@ -58,14 +62,14 @@ class EpisodeLogger:
         if self.log_dir is None:
             return
         with self.csv_path.open("a", newline="") as f:
-            csv.writer(f).writerow([csv_cell(row.get(k)) for k in EPISODE_FIELDS])
+            csv.writer(f).writerow([csv_cell(row.get(k)) for k in self.columns])
         writer = self._tensorboard()
         if writer is not None:
             step = row["timesteps"]
             writer.add_scalar("charts/episode_length", row["length"], step)
             writer.add_scalar("charts/failures", row["failures"], step)
             writer.add_scalar("charts/epsilon", row["epsilon"], step)
-            for loss in ("transition_loss", "danger_loss"):
+            for loss in ("transition_loss", "danger_loss", "reward_loss"):
                 if row.get(loss) is not None:
                     writer.add_scalar(f"losses/{loss}", row[loss], step)
 

@@ -21,7 +21,8 @@ distinguishable where the sigmoid saturates.
 
 What a sampling planner ranks its sequences by is its objective: :class:`LeastDanger` (the paper's, the
 default) or :class:`SafeReturn` (``objective="reward"``: the best predicted return among the sequences
-predicted to stay under a danger threshold, the least dangerous where none does).
+predicted to stay under a danger threshold, the least dangerous where none does). Where the planners'
+docstrings say "safest", read "best by the objective": the same under the survival objective.
 """
 
 from __future__ import annotations
@@ -139,8 +140,8 @@ class SafeReturn(LeastDanger):
         visited, logits = _rolled_out(models, states, sequences)
         danger = _scored(logits, self.score, self.discount)
         limit = np.log(self.threshold) if self.score == "max" else self.threshold
-        safe = danger <= limit
         value = -self.returns(models, states, sequences, visited)
+        safe = (danger <= limit) & np.isfinite(value)  # a return the models cannot predict is no reason to go
         # every unsafe sequence ranks after every safe one of its row, by its danger
         worst_safe = np.where(safe, value, -np.inf).max(axis=1, keepdims=True)
         worst_safe = np.where(np.isfinite(worst_safe), worst_safe, 0.0)

@@ -88,6 +88,10 @@ class DangerShield:
         if not np.isfinite(penalty) or penalty < 0:
             raise ValueError(f"penalty must be a finite reward >= 0 to subtract, got {penalty!r}")
         config = config or SHIELD_CONFIG
+        if config.objective != "survival":
+            raise ValueError(
+                f"a shield checks danger only, so its config's objective must be 'survival', got {config.objective!r}"
+            )
         horizon = config.plan_horizon if horizon is None else horizon
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1 step, got {horizon!r}")

@@ -977,3 +977,12 @@ def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_rew
     rewarded = next(run for run in runs if run["algo"] == "survive+reward")
     agent = ALGOS["survive+reward"].build("CartPole-v1", 0, rewarded["hyperparams"])[0]
     assert agent.config.objective == "reward" and agent.reward_model is not None
+
+
+def test_the_reward_aware_survive_refuses_a_config_that_cannot_plan_a_return_before_any_run(tmp_path, capsys):
+    out = tmp_path / "paper"
+    args = ["compare", "--algos", "survive,survive+reward", "--seeds", "1", "--budget", "30", "--eval-every", "30"]
+    args += ["--survive-preset", "paper", "--no-report", "--workers", "1", "--no-progress", "--out", str(out)]
+    assert main(args) == 2
+    assert "survive+reward needs a Survive config that plans a return" in capsys.readouterr().err
+    assert not (out / "runs").exists()

@@ -16,8 +16,8 @@ from tests.helpers import BALANCE, LEDGE, TINY
 
 
 class Steps:
-    """Fake models on a line: action 1 moves x one step right, 0 stays; danger is high past x = 2; action
-    1 pays 1 (model inputs are one-hot)."""
+    """Fake models on a line: action 1 moves x one step right, 0 stays; danger passes 0.5 past x = 2;
+    action 1 pays 1 (model inputs are one-hot)."""
 
     n_candidates = 2
 
@@ -28,7 +28,7 @@ class Steps:
         return (states[:, 0][None] + np.cumsum(actions.T, axis=0))[..., None].astype(np.float32)
 
     def danger_logits(self, states):
-        return np.where(states[:, 0] > 2.0, 10.0, -10.0)
+        return 4.0 * (states[:, 0] - 2.0)  # the danger passes 0.5 at x = 2 and rises the further right
 
     def action_inputs(self, actions):
         return np.eye(2, dtype=np.float32)[actions]
@@ -38,20 +38,28 @@ class Steps:
 
 
 def test_the_safe_return_objective_takes_the_best_paid_safe_plan_and_else_the_safest():
-    sequences = np.array([[[1, 1, 1], [1, 1, 0], [0, 0, 0], [1, 0, 0]]])
-    objective = SafeReturn(threshold=0.5, reward_discount=1.0)
-    scores = objective(Steps(), np.zeros((1, 1), np.float32), sequences)[0]
-    # [1, 1, 1] pays 3 but reaches x = 3: ruled out; of the safe ones, paid 2, 1, 0 in that order
-    assert list(np.argsort(scores)) == [1, 3, 2, 0]
-    assert scores[1] == pytest.approx(-2.0)
-    # from x = 2 every move right is unsafe: only staying put is safe, whatever it pays
-    scores = objective(Steps(), np.full((1, 1), 2.0, np.float32), sequences)[0]
-    assert np.argmin(scores) == 2 and np.all(scores[[0, 1, 3]] > scores[2])
-    # from x = 5 nothing is safe: the order is the survival objective's (the later failure first)
-    start = np.full((1, 1), 5.0, np.float32)
-    survival = sequence_scores(Steps(), start, sequences, "max", 0.9)
-    both = SafeReturn(0.5, 1.0, "max", 0.9)(Steps(), start, sequences)
-    assert list(np.argsort(both[0], kind="stable")) == list(np.argsort(survival[0], kind="stable"))
+    sequences = np.array([[[1, 1, 1], [1, 1, 0], [0, 0, 0], [1, 0, 0]]] * 3)  # the same four from three starts
+    starts = np.array([[0.0], [1.5], [5.0]], np.float32)
+    scores = SafeReturn(threshold=0.5, reward_discount=1.0)(Steps(), starts, sequences)
+    # from x = 0: [1, 1, 1] pays 3 but reaches x = 3, ruled out; the safe ones by what they pay, 2, 1, 0
+    assert list(np.argsort(scores[0])) == [1, 3, 2, 0] and scores[0, 1] == pytest.approx(-2.0)
+    # from x = 1.5 only staying put is safe, whatever it pays; the unsafe ones follow by how far right they
+    # go (how dangerous), not by what they pay
+    assert list(np.argsort(scores[1])) == [2, 3, 1, 0] and np.all(scores[1, [0, 1, 3]] > scores[1, 2])
+    # from x = 5 nothing is safe: the order is the survival objective's
+    survival = sequence_scores(Steps(), starts[2:], sequences[2:], "max")[0]
+    both = SafeReturn(0.5, 1.0, "max")(Steps(), starts[2:], sequences[2:])[0]
+    assert list(np.argsort(both)) == list(np.argsort(survival)) == [2, 3, 1, 0]
+
+
+def test_a_plan_whose_return_cannot_be_predicted_is_not_taken_for_it():
+    class Unknown(Steps):
+        def rewards(self, states, inputs, next_states):
+            return np.where(inputs[:, 1] > 0, np.nan, 0.0)  # moving right: the model knows nothing
+
+    sequences = np.array([[[1, 0, 0], [0, 0, 0]]])
+    scores = SafeReturn(threshold=0.5, reward_discount=1.0)(Unknown(), np.zeros((1, 1), np.float32), sequences)[0]
+    assert np.isfinite(scores).all() and np.argmin(scores) == 1
 
 
 def test_the_reward_discount_weighs_later_rewards_less():
@@ -156,3 +164,26 @@ def test_observe_episode_needs_every_steps_reward_for_the_reward_objective():
         agent.observe_episode(observations, actions, 1.0, True, False, rewards=np.array([1.0, np.nan]))
     agent.observe_episode(observations, actions, 1.0, True, False, rewards=np.array([0.5, 1.0]))
     np.testing.assert_array_equal(agent.replay.view("rewards"), [0.5, 1.0])
+
+
+def test_a_log_written_before_the_reward_column_is_appended_to_in_its_own_columns(tmp_path):
+    import csv
+
+    from survive.logger import EPISODE_FIELDS, EpisodeLogger
+
+    old = [name for name in EPISODE_FIELDS if name != "reward_loss"]
+    (tmp_path / "progress.csv").write_text(",".join(old) + "\n")
+    EpisodeLogger(tmp_path).record(timesteps=5, episode=1, length=5, failures=1, epsilon=0.1, reward_loss=0.3)
+    with (tmp_path / "progress.csv").open(newline="") as f:
+        header, row = list(csv.reader(f))
+    assert header == old and len(row) == len(old) and row[0] == "5"
+
+
+def test_a_reward_aware_agents_fingerprint_follows_its_reward_model():
+    from survive.compare.recorder import policy_fingerprint
+
+    agent = Survive(BALANCE, seed=0, objective="reward", **TINY)
+    before = policy_fingerprint(agent)
+    with torch.no_grad():
+        agent.reward_model.network.biases[-1].add_(1.0)
+    assert policy_fingerprint(agent) != before

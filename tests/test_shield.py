@@ -165,8 +165,14 @@ def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env
         assert report["danger"] == pytest.approx(own, rel=1e-4, abs=1e-6)
         if abs(own - shield.threshold) > 1e-4 and abs(own - options.min() - TIE_TOLERANCE) > 1e-5:  # not float noise
             assert report["replaced"] == (own > shield.threshold and options.min() < own - TIE_TOLERANCE)
-        assert looked_at == ([1] if report["danger"] <= shield.threshold else [1, len(options)])
-        vetoed += report["danger"] > shield.threshold
+        # the proposal alone first; every candidate only past the threshold (a discrete proposal is then
+        # judged again in their batch, so float noise can put it back under: counted by what was looked at)
+        assert looked_at in ([1], [1, len(options)])
+        if looked_at == [1]:
+            assert report["danger"] <= shield.threshold and not report["replaced"]
+        elif report["danger"] > shield.threshold + 1e-6:
+            assert looked_at == [1, len(options)]
+        vetoed += len(looked_at) == 2
     assert 0 < vetoed < 100  # both paths were taken
 
 
@@ -216,6 +222,8 @@ def test_a_shield_refuses_settings_it_cannot_use():
         SurviveShield(gym.make("CartPole-v1"), config=SurviveConfig(planner="greedy", transition_hidden=()))
     with pytest.raises(RuntimeError, match="reset the env first"):
         SurviveShield(gym.make("CartPole-v1")).step(0)
+    with pytest.raises(ValueError, match="objective must be 'survival', got 'reward'"):
+        SurviveShield(gym.make("CartPole-v1"), config=SurviveConfig(objective="reward"))
 
 
 def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it():

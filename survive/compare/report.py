@@ -173,7 +173,8 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
         "seconds) or over their whole run (failures), so with any unsolved run the median and IQM are lower "
         f"bounds (≥). Intervals: 95% stratified-bootstrap CIs over runs (rliable, {reps} resamples, seeded: "
         "the same folder gives the same report). Failures in the whole run are Safety Gym's cumulative cost "
-        "(a failure costs 1), and the cost rate is its rate per environment step, the median over runs; "
+        "(a failure costs 1), and the cost rate is its rate per environment step (given per 1,000 steps), "
+        "the median over runs; "
         "`failures_vs_return.png` plots the return reached against the failures paid, as Recovery RL plots "
         "successes against constraint violations.",
         "",

@@ -56,6 +56,13 @@ def run_comparison(
         "survive": {"config": survive_config},
         REWARD_AWARE: {"config": {**survive_config, "objective": "reward"}},
     }
+    if any(spec.name == REWARD_AWARE for spec in algos):  # before any run starts, not in each of them
+        from survive.config import SurviveConfig
+
+        try:
+            SurviveConfig.from_dict(overrides[REWARD_AWARE]["config"])
+        except ValueError as error:
+            raise ValueError(f"{REWARD_AWARE} needs a Survive config that plans a return: {error}") from None
     tasks = plan_tasks(
         env_id,
         algos,
