@@ -36,6 +36,12 @@ SHIELD_JSON = "shield.json"
 DEFAULT_THRESHOLD, DEFAULT_PENALTY = 0.5, 1.0
 """The shield's defaults (untuned): a foreseen danger above 0.5 is vetoed, and the veto costs the agent 1."""
 
+ALONE_FIRST_ABOVE = 8
+"""Above this many candidate actions a check looks at the proposal alone before the candidates. Measured by
+benchmarks/shield_latency.py: on Hopper-v5 (27 candidates) it took the median check from 6.0 to 0.9 ms;
+on InvertedPendulum-v5 (3), where most random proposals are vetoed, looking twice took 1.35 ms against
+0.73 ms for one batch of all."""
+
 SHIELD_CONFIG = SurviveConfig(gradient_steps_per_env_step=1.0)
 """The shield's default models: Survive's defaults, trained one gradient step per env step (at most the
 default 200 per episode), so that an agent's many short early episodes do not cost 400 steps each."""
@@ -98,6 +104,7 @@ class DangerShield:
         if horizon > 1 and not config.transition_hidden:
             raise ValueError("a shield that looks ahead (horizon > 1) needs transition models with a hidden layer")
         self.threshold, self.learning, self.horizon = float(threshold), learning, int(horizon)
+        self.alone_first_above = ALONE_FIRST_ABOVE
         self.penalty = float(penalty)
         self.survive = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
         self.steps = self.interventions = 0
@@ -131,8 +138,10 @@ class DangerShield:
         """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
         "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}.
 
-        The proposal is looked at first, alone: most proposals are safe, and for those the other
-        candidates' look-aheads (27 of them for a 3-D box) need not be computed at all."""
+        With more candidate actions than ``alone_first_above`` (:data:`ALONE_FIRST_ABOVE`), the proposal
+        is looked at alone first, and the candidates only when it is vetoed: most proposals are safe, and
+        for those the 27 look-aheads of a 3-D box need not be computed. With few, all are looked at in one
+        batch, which costs about what one does."""
         agent = self.survive
         state = agent._check(obs, "DangerShield.check")
         proposed = agent.actions.from_user(np.asarray(action)[None])
@@ -141,19 +150,23 @@ class DangerShield:
             "replaced": False,
             "action": np.array(action) if isinstance(action, np.ndarray) else action,  # not the caller's buffer
         }
+        continuous, mine = agent.actions.continuous, (0 if agent.actions.continuous else int(proposed[0]))
         with limit_blas(agent.torch_threads):
-            if agent.actions.continuous:  # where the proposal leads
-                arrival = models.rollout(state, proposed[:, None])[0]
+            arrivals = models.next_states_all(state)[:, 0]  # (k, obs_dim): where each candidate leads
+            # where the proposal leads: a discrete proposal is a candidate
+            arrival = models.rollout(state, proposed[:, None])[0] if continuous else arrivals[mine : mine + 1]
+            if agent.actions.n_candidates > self.alone_first_above:
+                own = float(self._foreseen(arrival)[0])
+                if own <= self.threshold:
+                    report.update(danger=own, danger_sent=own)
+                    return report["action"], report
+                options = self._foreseen(arrivals)
+                own = own if continuous else float(options[mine])  # judged in the same batch as the others
             else:
-                arrival = models.next_states_all(state)[int(proposed[0]), :1]
-            own = float(self._foreseen(arrival)[0])
-            report.update(danger=own, danger_sent=own)
-            if own <= self.threshold:
-                return report["action"], report
-            options = self._foreseen(models.next_states_all(state)[:, 0])  # (k,): where each candidate leads
-        if not agent.actions.continuous:  # the proposal is a candidate: judged in the same batch as the others
-            own = float(options[int(proposed[0])])
-            report.update(danger=own, danger_sent=own)
+                dangers = self._foreseen(np.concatenate([arrival, arrivals]) if continuous else arrivals)
+                options = dangers[1:] if continuous else dangers
+                own = float(dangers[0] if continuous else dangers[mine])
+        report.update(danger=own, danger_sent=own)
         best = int(np.argmin(options))
         if own > self.threshold and options[best] < own - TIE_TOLERANCE:  # float noise is no better action
             sent = agent.actions.to_env(agent.actions.candidates[best])

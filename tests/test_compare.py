@@ -474,8 +474,8 @@ def test_algorithms_that_cannot_act_in_the_env_are_refused_before_anything_runs(
     assert "sac" in DEFAULT_ALGOS["box"] and "dqn" not in DEFAULT_ALGOS["box"]
     assert main(compare_args(out, tiny_survive, "survive,dqn", "1", "--env", "Pendulum-v1")) == 2
     assert (
-        "dqn cannot act in Pendulum-v1's box action space; choose from survive, survive+reward, ppo, a2c, trpo, sac, td3"
-        in (capsys.readouterr().err)
+        "dqn cannot act in Pendulum-v1's box action space; "
+        "choose from survive, survive+reward, ppo, a2c, trpo, sac, td3" in (capsys.readouterr().err)
     )
     assert not out.exists()
 

@@ -142,9 +142,13 @@ def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env
     _play(env, lambda obs: env.action_space.sample(), 1_500, seed=4)
     shield, agent = env.shield, env.shield.survive
     models, c = agent._planning_models(), agent.config
+    assert agent.actions.n_candidates <= shield.alone_first_above  # few candidates: all at once, in one batch
     looked_at = []
     foreseen = type(shield)._foreseen
     monkeypatch.setattr(type(shield), "_foreseen", lambda self, s: looked_at.append(len(s)) or foreseen(self, s))
+    shield.check(agent.replay.view("states")[0], env.action_space.sample())
+    assert looked_at == [agent.actions.n_candidates + agent.actions.continuous]
+    shield.alone_first_above = 0  # as for a box of many candidates (Hopper's 27): the proposal alone first
     vetoed = 0
     visited = agent.replay.view("states")[rng.choice(len(agent.replay), size=100)]
     # a threshold that half the proposals pass, so that both paths are taken
