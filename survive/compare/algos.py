@@ -234,29 +234,20 @@ def _train_survive(agent: Any, env: Any, recorder: CurveRecorder, budget: int, h
     agent.learn(budget, callback=recording_callback(BaseCallback, recorder))
 
 
-SURVIVE = AlgoSpec(
-    "survive",
-    "survive",
-    _build_survive,
-    _train_survive,
-    tuned={env_id: {"config": {}, "n_timesteps": steps} for env_id, steps in SURVIVE_BUDGETS.items()},
-    untuned={"config": {}, "n_timesteps": None},
-)
+def _survive(name: str, config: dict[str, Any]) -> AlgoSpec:
+    """Survive with these SurviveConfig fields (a comparison's own config replaces them, as an override)."""
+    tuned = {env_id: {"config": dict(config), "n_timesteps": steps} for env_id, steps in SURVIVE_BUDGETS.items()}
+    untuned = {"config": dict(config), "n_timesteps": None}
+    return AlgoSpec(name, "survive", _build_survive, _train_survive, tuned, untuned)
+
+
+SURVIVE = _survive("survive", {})
 """Survive; its ``config`` (SurviveConfig fields as a dict, {} for the defaults) comes as an override."""
 
 REWARD_AWARE = "survive+reward"
 """Survive with the reward-aware objective: the comparison's Survive config with ``objective="reward"``."""
 
-SURVIVE_REWARD = AlgoSpec(
-    REWARD_AWARE,
-    "survive",
-    _build_survive,
-    _train_survive,
-    tuned={
-        env_id: {"config": {"objective": "reward"}, "n_timesteps": steps} for env_id, steps in SURVIVE_BUDGETS.items()
-    },
-    untuned={"config": {"objective": "reward"}, "n_timesteps": None},
-)
+SURVIVE_REWARD = _survive(REWARD_AWARE, {"objective": "reward"})
 
 ALGOS: dict[str, AlgoSpec] = {
     spec.name: spec
