@@ -168,13 +168,13 @@ def shield() -> str:
     lines += ["", "Medians over the seeds.", ""]
     latency = json.loads((RESULTS / "shield_latency.json").read_text())
     lines += [
-        "| env | candidate actions | steps looked ahead | check, median ms | p90 ms | load (1 min) |",
-        "|---|---|---|---|---|---|",
+        "| env | candidate actions | steps looked ahead | check, median ms | p90 ms | share replaced | load (1 min) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in latency["rows"]:
         lines.append(
             f"| {row['env']} | {row['candidates']} | {row['horizon']} | {row['median_ms']:.2f} | {row['p90_ms']:.2f} "
-            f"| {row['load_average_1min']:.1f} |"
+            f"| {row['replaced_share']:.0%} | {row['load_average_1min']:.1f} |"
         )
     return "\n".join(lines)
 
@@ -184,9 +184,10 @@ COMPARISON_SECTIONS = ("Failures while learning", "Steps and time to solve")
 
 
 def comparisons() -> str:
-    """The headline tables of every committed comparison (compare_*/report.md, written by survive report)."""
+    """The headline tables of every committed comparison (its folder's report.md, written by survive report:
+    compare_* and the shield's shield_*)."""
     parts = []
-    for report in sorted(RESULTS.glob("compare_*/report.md")):
+    for report in sorted(RESULTS.glob("*/report.md")):
         lines = report.read_text().splitlines()
         part = [f"`{report.parent.name}`: {lines[0].lstrip('# ')}", ""]
         for section in COMPARISON_SECTIONS:

@@ -135,6 +135,8 @@ def test_tables_render_the_committed_results(capsys):
     failures, steps = printed.split("`compare_cartpole`")[1].split("**Steps and time to solve**")[:2]
     assert "| survive | 10 | 10/10 | 6.0 [4.0, 8.0] |" in failures and "| ppo | 10 | 10/10 | 136.5" in failures
     assert "| survive | 1,455 [540, 2,440] |" in steps and "P(" not in steps  # the next section is left out
+    assert "| dqn+shield | 10 | 10/10 | 7.5 [6.0, 10.0] |" in printed.split("`shield_cartpole`")[1]
+    assert "| sac+shield | 2 | 0/2 |" in printed.split("`shield_hopper`")[1]
     assert tables.main(["shield"]) == 0
     printed = capsys.readouterr().out
     assert "| CartPole-v1, ppo | 1 | 3 | 20,000 | 188 / 27 | 349.1 | 478.7 | 500.0 | 1.7% |" in printed
