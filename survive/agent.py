@@ -23,7 +23,7 @@ from survive.envs import ObservationError, check_spaces, flatten_observations, m
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import bootstrap_labels, danger_labels
 from survive.logger import EpisodeLogger
-from survive.models import ConditionedTransitionModel, DangerModel, RewardModel, TransitionModel
+from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel, RewardModel
 from survive.models.snapshot import Snapshot, snapshot
 from survive.planning import greedy_continuations, make_planner, one_step, sequence_scores
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
@@ -122,8 +122,8 @@ class Survive:
         self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
         self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
         self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
-        self.transition_model: TransitionModel | ConditionedTransitionModel = (
-            TransitionModel(self.obs_dim, self.actions.n_candidates, c.transition_hidden, self.torch_rng)
+        self.transition_model: PerActionTransitionModel | ConditionedTransitionModel = (
+            PerActionTransitionModel(self.obs_dim, self.actions.n_candidates, c.transition_hidden, self.torch_rng)
             if kind == "per_action"
             else ConditionedTransitionModel(self.obs_dim, self.actions, c.transition_hidden, self.torch_rng)
         )

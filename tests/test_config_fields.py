@@ -221,9 +221,9 @@ def test_the_log_holds_both_losses_after_a_failure(tmp_path):
 
 
 def test_auto_picks_per_action_networks_for_discrete_and_conditioned_works_there_too(tmp_path):
-    from survive.models import ConditionedTransitionModel, TransitionModel
+    from survive.models import ConditionedTransitionModel, PerActionTransitionModel
 
-    assert isinstance(Survive("CartPole-v1", config=SurviveConfig(**TINY)).transition_model, TransitionModel)
+    assert isinstance(Survive("CartPole-v1", config=SurviveConfig(**TINY)).transition_model, PerActionTransitionModel)
     config = SurviveConfig(**TINY, transition_model="conditioned")
     agent = Survive("CartPole-v1", config=config, seed=0).learn(120)
     assert isinstance(agent.transition_model, ConditionedTransitionModel)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from survive.models import DangerModel, Normalizer, StackedMLP, TransitionModel
+from survive.models import DangerModel, Normalizer, PerActionTransitionModel, StackedMLP
 from survive.models.snapshot import PerActionSnapshot
 from tests.helpers import fit_transitions
 
@@ -40,7 +40,7 @@ def test_stacked_members_are_independent():
 
 def test_transition_model_learns_per_action_deltas():
     # s' = s + 0.1 for action 0, s - 0.2 for action 1: each action's network must learn its own delta
-    model = TransitionModel(2, 2, (32,), gen())
+    model = PerActionTransitionModel(2, 2, (32,), gen())
     states = torch.randn(512, 2, generator=gen(2))
     actions = torch.randint(2, (512,), generator=gen(3))
     next_states = states + torch.where(actions[:, None] == 0, 0.1, -0.2)
@@ -68,7 +68,7 @@ def test_danger_model_starts_at_prior_and_is_in_unit_interval():
 
 @pytest.mark.parametrize("hidden", [(16,), (16, 8)])
 def test_snapshot_matches_torch_models(hidden):
-    transition = TransitionModel(4, 3, hidden, gen())
+    transition = PerActionTransitionModel(4, 3, hidden, gen())
     danger = DangerModel(4, hidden, 0.1, gen(1))
     with torch.no_grad():
         danger.network.weights[-1].normal_(generator=gen(5))
@@ -93,7 +93,7 @@ def test_snapshot_matches_torch_models(hidden):
 
 def test_rollouts_of_a_diverging_model_stay_finite():
     # a model that doubles the state every step would overflow float32 within ~130 steps of a rollout
-    transition = TransitionModel(2, 2, (8,), torch.Generator().manual_seed(0))
+    transition = PerActionTransitionModel(2, 2, (8,), torch.Generator().manual_seed(0))
     transition.fit_normalizers(torch.randn(100, 2), torch.randn(100, 2))
     with torch.no_grad():
         for w in transition.networks.weights:

@@ -20,7 +20,7 @@ from survive.models.danger import DangerModel
 from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
-from survive.models.transition import ConditionedTransitionModel, TransitionModel
+from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
 
 STATE_CLIP_STDS = 100.0
 """Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
@@ -126,9 +126,9 @@ class _DangerSnapshot:
 
 
 class PerActionSnapshot(_DangerSnapshot):
-    """Inference-only copies of a per-action TransitionModel and a DangerModel (float32 NumPy)."""
+    """Inference-only copies of a PerActionTransitionModel and a DangerModel (float32 NumPy)."""
 
-    def __init__(self, transition: TransitionModel, danger: DangerModel, clip: bool = True) -> None:
+    def __init__(self, transition: PerActionTransitionModel, danger: DangerModel, clip: bool = True) -> None:
         super().__init__(danger, transition.state_normalizer, clip)
         self.n_candidates = transition.n_candidates  # one network per action
         layers = _folded_layers(transition.networks, transition.state_normalizer, transition.delta_normalizer)
@@ -241,7 +241,7 @@ Snapshot = PerActionSnapshot | ConditionedSnapshot
 
 
 def snapshot(
-    transition: TransitionModel | ConditionedTransitionModel,
+    transition: TransitionModel,
     danger: DangerModel,
     clip: bool = True,
     reward: RewardModel | None = None,

@@ -2,7 +2,7 @@
 
 Two kinds share one contract (``fit_normalizers``, ``predict_all``, ``forward``, ``loss``):
 
-- :class:`TransitionModel`: the paper's P^1..N, one network per discrete action (stacked).
+- :class:`PerActionTransitionModel`: the paper's P^1..N, one network per discrete action (stacked).
 - :class:`ConditionedTransitionModel`: one network f(s, a) with the action as an input, for continuous
   and multi-dimensional actions (and, as an option, discrete ones, one-hot), so that its cost does not
   grow with the number of actions and every transition teaches it about every action.
@@ -38,7 +38,7 @@ class _DeltaModel(nn.Module):
         return torch.mean((predicted - self.delta_normalizer.normalize(next_states - states)) ** 2)
 
 
-class TransitionModel(_DeltaModel):
+class PerActionTransitionModel(_DeltaModel):
     """One MLP per discrete action, stacked; each predicts the normalized change of state.
 
     Args:
@@ -117,3 +117,7 @@ class ConditionedTransitionModel(_DeltaModel):
         """Mean squared error on normalized deltas."""
         predicted = self._normalized_deltas(states, self.actions.encode(actions))
         return self._squared_error(predicted, states, next_states)
+
+
+TransitionModel = PerActionTransitionModel | ConditionedTransitionModel
+"""Either kind: what the agent trains and :func:`survive.models.snapshot.snapshot` copies for planning."""
