@@ -57,10 +57,8 @@ def measure(agent, changes: dict, seed: int, episodes: int) -> dict:
     import numpy as np
 
     from survive.evaluation import EVAL_SEED_OFFSET, evaluate, make_eval_envs
-    from survive.planning import make_planner
 
-    agent.config = agent.config.replace(**changes)
-    agent.planner = make_planner(agent.config)
+    agent.set_planning(**changes)
     result: dict = {}
     for name, pass_state in (("state", True), ("stateless", False)):
         envs = make_eval_envs("CartPole-v1", episodes)  # all episodes at once: one predict call per step

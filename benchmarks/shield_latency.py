@@ -44,7 +44,7 @@ def measure(env_id: str, steps: int, checks: int, seed: int = 0) -> dict:
     for i in picks:
         proposal = env.action_space.sample()
         start = time.perf_counter()
-        _, report = env.check(visited[i], proposal)
+        _, report = env.screen(visited[i], proposal)
         times.append(time.perf_counter() - start)
         replaced += int(report["replaced"])
     ms = np.array(times) * 1e3

@@ -16,7 +16,9 @@ if TYPE_CHECKING:
     from survive.evaluation import evaluate
     from survive.shield import DangerShield, ShieldedPolicy, SurviveShield
 
-__version__ = "0.1.0"
+from survive.version import installed_version
+
+__version__ = installed_version()
 
 _WHERE = {
     "Survive": "survive.agent",

@@ -2,7 +2,8 @@
 
 The agent stores, models and plans actions in one *internal* form: an int64 index for a ``Discrete``
 space, a float32 vector in [-1, 1]^d for a ``Box`` space (scaled to the box's bounds only when it is
-sent to the env), so networks and planners never see an env's units.
+sent to the env), so networks and planners never see an env's units. ``to_env`` and ``from_env``
+convert batches of actions between the two.
 
 Both kinds also give a small set of *candidate* actions, the set the paper's one-step rule chooses from
 (and the danger backup minimizes over): every action of a discrete space; for a box of up to
@@ -54,15 +55,11 @@ class DiscreteActions:
         """Uniform random actions: (size,) int64."""
         return rng.integers(self.n, size=size)
 
-    def to_env(self, action: np.ndarray) -> int:
-        """One internal action -> what ``env.step`` takes."""
-        return int(action) + self.start
-
-    def to_user(self, actions: np.ndarray) -> np.ndarray:
-        """Internal actions (batch,) -> the env's actions (batch,), as ``predict`` returns them."""
+    def to_env(self, actions: np.ndarray) -> np.ndarray:
+        """Internal actions (batch,) -> the env's actions (batch,) int64, as ``env.step`` and ``predict`` take them."""
         return actions + self.start
 
-    def from_user(self, actions: np.ndarray) -> np.ndarray:
+    def from_env(self, actions: np.ndarray) -> np.ndarray:
         """The env's actions (batch,) (or (batch, 1), as SB3's vectorized envs hold them) -> internal (batch,) int64."""
         actions = np.asarray(actions).reshape(len(actions))
         internal = actions.astype(np.int64) - self.start
@@ -121,18 +118,14 @@ class BoxActions:
             return rng.integers(-1, 2, size=(size, self.dim)).astype(np.float32)
         return rng.uniform(-1.0, 1.0, size=(size, self.dim)).astype(np.float32)
 
-    def to_env(self, action: np.ndarray) -> np.ndarray:
-        """One internal action (d,) in [-1, 1] -> the env's units, in the space's shape and dtype."""
-        return self.to_user(np.asarray(action)[None])[0]
-
-    def to_user(self, actions: np.ndarray) -> np.ndarray:
+    def to_env(self, actions: np.ndarray) -> np.ndarray:
         """Internal actions (batch, d) in [-1, 1] -> the env's units (batch, *space.shape)."""
         scaled = self.low + (np.clip(actions, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
         if np.issubdtype(self.space.dtype, np.integer):  # the nearest integer, not the floor
             scaled = np.rint(scaled)
         return scaled.astype(self.space.dtype).reshape(len(actions), *self.space.shape)
 
-    def from_user(self, actions: np.ndarray) -> np.ndarray:
+    def from_env(self, actions: np.ndarray) -> np.ndarray:
         """The env's actions (batch, *space.shape) -> internal (batch, d) float32 in [-1, 1]; a push
         past a bound counts as the bound (MuJoCo clips controls to their range too)."""
         actions = np.asarray(actions, dtype=np.float64).reshape(len(actions), self.dim)

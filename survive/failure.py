@@ -80,7 +80,10 @@ def register_failure(name: str, predicate: FailurePredicate) -> None:
 
 
 def failure_warning(env_id: str | None, failure: str) -> str | None:
-    """A warning when an env is known to terminate on success and every termination counts as failure."""
+    """A warning when nothing can fail (``"never"``), or when an env is known to terminate on success
+    and every termination counts as failure; None when there is nothing to say."""
+    if failure == "never":
+        return "failure='never': no episode can fail, so the danger map has nothing to learn from"
     if env_id is None or failure != "terminated":
         return None
     for prefix, advice in TERMINATION_IS_NOT_ALWAYS_FAILURE.items():

@@ -23,6 +23,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from survive.config import SurviveConfig
+from survive.envs import make_env
+from survive.version import installed_version
+
 FORMAT = "survive-agent"
 FORMAT_VERSION = 3  # 2: danger memory groups named dangerous/safe, predict generator saved; 3: Box actions, dtypes
 READABLE_VERSIONS = (2, 3)  # version 2 differs only in what it cannot hold (Discrete actions, float32 observations)
@@ -39,8 +43,6 @@ def save_agent(agent: Any, folder: Path) -> Path:
     """Write ``agent`` (its :meth:`~survive.Survive.state_dict`) into ``folder``, created if needed."""
     from safetensors.torch import save_file
 
-    import survive
-
     folder.mkdir(parents=True, exist_ok=True)
     tensors, state = agent.state_dict()
     for group, file in FILES.items():
@@ -48,7 +50,7 @@ def save_agent(agent: Any, folder: Path) -> Path:
     meta = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "survive_version": survive.__version__,
+        "survive_version": installed_version(),
         "torch_version": torch.__version__,
         "gymnasium_version": gym.__version__,
         "env_id": agent.env_id,
@@ -64,9 +66,6 @@ def save_agent(agent: Any, folder: Path) -> Path:
 def load_agent(cls: Any, path: Path, env: str | gym.Env | None, open_env: bool = True) -> Any:
     """Read an agent folder written by :func:`save_agent` (``path`` may also be its agent.json); without
     ``env``, one of the saved id is made unless ``open_env`` is False."""
-    from survive.config import SurviveConfig
-    from survive.envs import make_env
-
     folder = path.parent if path.name == AGENT_JSON else path
     if not folder.is_dir():
         raise AgentFileError(f"{folder}: no saved agent here (expected a folder with {AGENT_JSON})")

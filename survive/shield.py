@@ -29,6 +29,7 @@ import numpy as np
 
 from survive.agent import Survive
 from survive.config import SurviveConfig
+from survive.envs import flatten_observations
 from survive.planning import TIE_TOLERANCE, lookahead_scores
 from survive.threads import limit_blas
 
@@ -37,10 +38,9 @@ DEFAULT_THRESHOLD, DEFAULT_PENALTY = 0.5, 1.0
 """The shield's defaults (untuned): a foreseen danger above 0.5 is vetoed, and the veto costs the agent 1."""
 
 ALONE_FIRST_ABOVE = 8
-"""Above this many candidate actions a check looks at the proposal alone before the candidates. Measured by
-benchmarks/shield_latency.py: on Hopper-v5 (27 candidates) it took the median check from 6.0 to 0.9 ms;
-on InvertedPendulum-v5 (3), where most random proposals are vetoed, looking twice took 1.35 ms against
-0.73 ms for one batch of all."""
+"""Above this many candidate actions a screen looks at the proposal alone before the candidates: most proposals
+are safe, and the look-aheads of many candidates cost more than one of the proposal; with few candidates one
+batch of all costs about what one does (benchmarks/README.md, "The danger shield", has the latencies)."""
 
 SHIELD_CONFIG = SurviveConfig(gradient_steps_per_env_step=1.0)
 """The shield's default models: Survive's defaults, trained one gradient step per env step (at most the
@@ -48,7 +48,7 @@ default 200 per episode), so that an agent's many short early episodes do not co
 
 
 class DangerShield:
-    """The shield without an env: Survive's models, the check of an action, and the episodes it learns from.
+    """The shield without an env: Survive's models, the screening of an action, and the episodes it learns from.
 
     Args:
         observation_space, action_space: the env's (Box observations; Discrete or bounded Box actions).
@@ -62,14 +62,15 @@ class DangerShield:
         horizon: steps looked ahead; the config's ``plan_horizon`` when omitted, 1 for the one-step rule.
         penalty: subtracted from the reward the agent is given for a step whose action was replaced, so
             that it learns not to propose what the shield vetoes: without it, a learner whose dangerous
-            proposals never fail learns nothing about them (PPO on CartPole-v1, 20,000 steps through a
-            shield with none: a policy that scores 18 without the shield; with 1: 457;
-            benchmarks/README.md). In the env's reward units: 1 is a step of CartPole's or the MuJoCo
+            proposals never fail learns nothing about them (benchmarks/README.md has PPO through a shield
+            with and without it). In the env's reward units: 1 is a step of CartPole's or the MuJoCo
             tasks' alive bonus. The env's own reward is what the shield learns from, and
             ``info["shield"]["reward"]``; a Monitor outside the shield (SB3 adds one around a plain
             env) records the penalized one, one inside it (``make_vec_env``'s) the env's.
         streams: how many envs step side by side through it (a vectorized env's ``num_envs``); their
             episodes are kept apart, and all of them teach the same models.
+
+    A trained or loaded Survive agent can be the shield's models: :meth:`from_agent`.
 
     Counters: ``steps`` (through the shield), ``interventions`` (actions replaced there) and
     ``failures`` (the failed episodes it learned from, by the config's failure predicate; a shield that
@@ -89,11 +90,34 @@ class DangerShield:
         streams: int = 1,
         env_id: str | None = None,
     ) -> None:
+        config = config or SHIELD_CONFIG
+        agent = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
+        self._configure(agent, threshold, learning, horizon, penalty, streams)
+
+    @classmethod
+    def from_agent(
+        cls,
+        agent: Survive,
+        threshold: float = DEFAULT_THRESHOLD,
+        learning: bool = True,
+        horizon: int | None = None,
+        penalty: float = DEFAULT_PENALTY,
+        streams: int = 1,
+    ) -> DangerShield:
+        """A shield that screens with ``agent``'s models (a trained or loaded Survive agent; with ``learning``
+        it goes on learning from the episodes that pass through); the other arguments are as for the class."""
+        shield = cls.__new__(cls)
+        shield._configure(agent, threshold, learning, horizon, penalty, streams)
+        return shield
+
+    def _configure(
+        self, agent: Survive, threshold: float, learning: bool, horizon: int | None, penalty: float, streams: int
+    ) -> None:
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"threshold must be a danger in [0, 1], got {threshold!r}")
         if not np.isfinite(penalty) or penalty < 0:
             raise ValueError(f"penalty must be a finite reward >= 0 to subtract, got {penalty!r}")
-        config = config or SHIELD_CONFIG
+        config = agent.config
         if config.objective != "survival":
             raise ValueError(
                 f"a shield checks danger only, so its config's objective must be 'survival', got {config.objective!r}"
@@ -106,7 +130,7 @@ class DangerShield:
         self.threshold, self.learning, self.horizon = float(threshold), learning, int(horizon)
         self.alone_first_above = ALONE_FIRST_ABOVE
         self.penalty = float(penalty)
-        self.survive = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
+        self.survive = agent
         self.steps = self.interventions = 0
         self.open_streams(streams)
 
@@ -134,7 +158,13 @@ class DangerShield:
     def failures(self) -> int:
         return self.survive.failures
 
-    def check(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
+    def intervene(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
+        """:meth:`screen`, and the replaced actions counted in ``interventions`` (what the env wrappers call)."""
+        sent, report = self.screen(obs, action)
+        self.interventions += int(report["replaced"])
+        return sent, report
+
+    def screen(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
         """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
         "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}.
 
@@ -143,9 +173,9 @@ class DangerShield:
         for those the 27 look-aheads of a 3-D box need not be computed. With few, all are looked at in one
         batch, which costs about what one does."""
         agent = self.survive
-        state = agent._check(obs, "DangerShield.check")
-        proposed = agent.actions.from_user(np.asarray(action)[None])
-        models = agent._planning_models()
+        state = flatten_observations(obs, agent.obs_shape, "DangerShield.screen")[0]
+        proposed = agent.actions.from_env(np.asarray(action)[None])
+        models = agent.models.snapshot()
         report = {
             "replaced": False,
             "action": np.array(action) if isinstance(action, np.ndarray) else action,  # not the caller's buffer
@@ -169,16 +199,14 @@ class DangerShield:
         report.update(danger=own, danger_sent=own)
         best = int(np.argmin(options))
         if own > self.threshold and options[best] < own - TIE_TOLERANCE:  # float noise is no better action
-            sent = agent.actions.to_env(agent.actions.candidates[best])
+            sent = agent.actions.to_env(agent.actions.candidates[best : best + 1])[0]
             report.update(replaced=True, action=sent, danger_sent=float(options[best]))
         return report["action"], report
 
     def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
         """The foreseen danger in [0, 1] of arriving at each state: (n, obs_dim) -> (n,)."""
         c = self.survive.config
-        scores = lookahead_scores(
-            self.survive._planning_models(), arrivals, self.horizon, c.plan_score, c.plan_discount
-        )
+        scores = lookahead_scores(self.survive.models.snapshot(), arrivals, self.horizon, c.plan_score, c.plan_discount)
         return np.exp(scores) if c.plan_score == "max" else scores
 
     def begin(self, stream: int, obs: Any) -> None:
@@ -218,17 +246,9 @@ class DangerShield:
             raise FileNotFoundError(f"{folder}: no {SHIELD_JSON} there; it is not a folder SurviveShield.save wrote")
         settings = json.loads(settings_file.read_text())
         agent = Survive.load(folder, open_env=False)
-        shield = cls(
-            agent.observation_space,
-            agent.action_space,
-            settings["threshold"],
-            agent.config,
-            learning=learning,
-            horizon=settings["horizon"],
-            penalty=settings["penalty"],
-            streams=streams,
+        shield = cls.from_agent(
+            agent, settings["threshold"], learning, settings["horizon"], settings["penalty"], streams=streams
         )
-        shield.survive = agent
         shield.steps, shield.interventions = int(settings["steps"]), int(settings["interventions"])
         return shield
 
@@ -273,8 +293,8 @@ class ShieldedEnv:
 
 
 class SurviveShield(ShieldedEnv, gym.Wrapper):
-    """A :class:`DangerShield` around one env: every action sent through ``step`` is checked, and replaced
-    if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.check`).
+    """A :class:`DangerShield` around one env: every action sent through ``step`` is screened, and replaced
+    if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.screen`).
 
     Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already.
     The counters and ``save`` are the shield's; its settings are ``.shield``'s.
@@ -292,8 +312,8 @@ class SurviveShield(ShieldedEnv, gym.Wrapper):
         """A shield around ``env`` with the models and settings saved in ``path`` (fixed unless ``learning``)."""
         return cls(env, DangerShield.load(path, learning))
 
-    def check(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
-        return self.shield.check(obs, action)
+    def screen(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
+        return self.shield.screen(obs, action)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
@@ -304,9 +324,8 @@ class SurviveShield(ShieldedEnv, gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict]:
         if self._obs is None:
             raise RuntimeError("SurviveShield.step: reset the env first")
-        sent, report = self.shield.check(self._obs, action)
+        sent, report = self.shield.intervene(self._obs, action)
         obs, reward, terminated, truncated, info = self.env.step(sent)
-        self.shield.interventions += int(report["replaced"])
         self.shield.record(0, sent, obs, float(reward), terminated, truncated, info)
         self._obs = None if terminated or truncated else obs
         given = float(reward) - self.shield.penalty if report["replaced"] else reward
@@ -318,7 +337,8 @@ class ShieldedPolicy:
     fixed shield: ``ShieldedPolicy(model, shield).predict(obs)`` for a deployment loop of your own.
 
     ``predict`` takes one observation or a batch, as SB3's does, and returns the shielded actions with
-    the model's state; ``decisions`` counts the actions checked, ``interventions`` those replaced.
+    the model's state; ``decisions`` counts the actions screened, ``interventions`` those replaced (the
+    policy's own counters: the shield's count what passed through its env wrappers).
     """
 
     def __init__(self, model: Any, shield: DangerShield) -> None:
@@ -335,7 +355,7 @@ class ShieldedPolicy:
         proposed = np.asarray(actions).reshape(len(rows), *np.asarray(actions).shape[1 if batch else 0 :])
         sent = []
         for obs, action in zip(rows, proposed):
-            chosen, report = self.shield.check(obs, action)
+            chosen, report = self.shield.screen(obs, action)
             self.decisions += 1
             self.interventions += int(report["replaced"])
             sent.append(np.asarray(chosen, dtype=np.asarray(actions).dtype).reshape(action.shape))

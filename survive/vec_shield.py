@@ -2,7 +2,7 @@
 
 SB3 trains most algorithms on a ``VecEnv`` of several copies of the env (the zoo's PPO runs 8 on
 CartPole-v1). :class:`VecSurviveShield` is SB3's ``VecEnvWrapper`` around it: every copy's actions are
-checked by one :class:`survive.shield.DangerShield`, and every copy's episodes teach it, so a failure in
+screened by one :class:`survive.shield.DangerShield`, and every copy's episodes teach it, so a failure in
 one copy protects them all. Needs ``stable-baselines3`` (``pip install "survive[bench]"``).
 
 SB3's conventions are followed: ``dones`` are terminations or truncations, ``infos[i]["TimeLimit.truncated"]``
@@ -47,10 +47,9 @@ class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError("VecSurviveShield.step: reset the env first")
-        checked = [self.shield.check(self._obs[i], actions[i]) for i in range(self.num_envs)]
-        self._sent = [sent for sent, _ in checked]
-        self._reports = [report for _, report in checked]
-        self.shield.interventions += sum(report["replaced"] for report in self._reports)
+        screened = [self.shield.intervene(self._obs[i], actions[i]) for i in range(self.num_envs)]
+        self._sent = [sent for sent, _ in screened]
+        self._reports = [report for _, report in screened]
         sent = [np.asarray(action, dtype=actions.dtype).reshape(actions.shape[1:]) for action in self._sent]
         self.venv.step_async(np.stack(sent))
 

@@ -17,9 +17,9 @@ from tests.helpers import BALANCE, TINY, fit_transitions
 def test_box_actions_scale_to_the_bounds_and_offer_grid_or_axis_candidates():
     actions = BoxActions(gym.spaces.Box(np.array([0, -4], np.float32), np.array([2, 4], np.float32)))
     np.testing.assert_allclose(
-        actions.to_user(np.array([[-1.0, -1.0], [0.0, 0.5], [1.0, 3.0]])), [[0, -4], [1, 2], [2, 4]]
+        actions.to_env(np.array([[-1.0, -1.0], [0.0, 0.5], [1.0, 3.0]])), [[0, -4], [1, 2], [2, 4]]
     )
-    assert actions.to_env(np.array([1.0, 0.0])).dtype == np.float32
+    assert actions.to_env(np.array([[1.0, 0.0]])).dtype == np.float32
     # up to 3 dimensions the candidates are the grid {-1, 0, 1}^d, no push first
     assert actions.n_candidates == 9 and (actions.candidates[0] == 0).all()
     assert {tuple(c) for c in actions.candidates.tolist()} == {(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)}
@@ -32,7 +32,7 @@ def test_box_actions_scale_to_the_bounds_and_offer_grid_or_axis_candidates():
 
 def test_discrete_actions_keep_the_space_start():
     actions = action_set(gym.spaces.Discrete(3, start=-1))
-    assert isinstance(actions, DiscreteActions) and actions.to_env(np.int64(0)) == -1
+    assert isinstance(actions, DiscreteActions) and actions.to_env(np.array([0]))[0] == -1
     np.testing.assert_array_equal(actions.encode(torch.tensor([2, 0])), [[0, 0, 1], [1, 0, 0]])
 
 
@@ -136,7 +136,7 @@ def balancer():
 
 
 def test_box_agent_predicts_actions_in_the_env_units(balancer):
-    assert isinstance(balancer.transition_model, ConditionedTransitionModel)  # 'auto' for a Box
+    assert isinstance(balancer.models.transition, ConditionedTransitionModel)  # 'auto' for a Box
     action, plans = balancer.predict(np.array([0.5], np.float32), deterministic=True)
     assert action.shape == (1,) and action.dtype == np.float32 and balancer.action_space.contains(action)
     assert plans.shape == (1, balancer.config.plan_horizon, 1)

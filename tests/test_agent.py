@@ -9,7 +9,9 @@ from tests.helpers import TINY, progress_rows
 
 
 def weights(agent):
-    return {k: v.clone() for k, v in {**agent.transition_model.state_dict(), **agent.danger_model.state_dict()}.items()}
+    return {
+        k: v.clone() for k, v in {**agent.models.transition.state_dict(), **agent.models.danger.state_dict()}.items()
+    }
 
 
 def test_learn_returns_self_and_counts_steps(tiny_config):
@@ -371,9 +373,11 @@ def test_gradient_steps_follow_the_episode_length(ratio, expected):
     agent.replay.add(np.zeros(4, np.float32), 0, np.ones(4, np.float32))
     steps = []
     for length in (3, 5):
-        before = agent.transition_optimizer.state_dict()["state"].get(0, {}).get("step", torch.tensor(0.0)).item()
-        agent._train(length)
-        steps.append(int(agent.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
+        before = (
+            agent.models.transition_optimizer.state_dict()["state"].get(0, {}).get("step", torch.tensor(0.0)).item()
+        )
+        agent.models.update(agent.replay, agent.danger_memory, length)
+        steps.append(int(agent.models.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
     assert steps == expected
 
 
@@ -386,9 +390,8 @@ def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, danger
         reverse_horizon=10, reverse_horizon_share=share, transition_gradient_steps=0, danger_gradient_steps=0
     )
     agent = Survive(GridWorld(), config=config, seed=0)
-    agent._start_episode()
-    agent._episode_states += [agent._obs] * 3  # an episode of 3 steps: 4 states
-    agent._end_episode(EpisodeEnd(agent._obs, -1.0, True, False, {}))
+    start = np.zeros(agent.obs_dim, np.float32)
+    agent._learn_from_episode([start] * 4, EpisodeEnd(start, -1.0, True, False, {}))  # an episode of 3 steps
     # the head is min(H_r, ceil(share * 3)) + 1 states; the rest of the episode is safe
     assert len(agent.danger_memory.dangerous) == dangerous
     assert len(agent.danger_memory.dangerous) + len(agent.danger_memory.safe) == 4
@@ -484,7 +487,7 @@ def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_pa
     agent = Survive(gym.make("CartPole-v1", max_episode_steps=15), config=config, seed=0, log_dir=tmp_path).learn(80)
     agent.logger.flush()
     lengths = [int(row["length"]) for row in progress_rows(tmp_path)]
-    steps = agent.transition_optimizer.state_dict()["state"][0]["step"].item()
+    steps = agent.models.transition_optimizer.state_dict()["state"][0]["step"].item()
     assert len(lengths) >= 3 and steps == sum(-(-length // 2) for length in lengths)  # ceil(0.5 * length) each
 
 

@@ -977,7 +977,7 @@ def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_rew
     assert all(run["status"] == "ok" and run["num_timesteps"] >= 300 for run in runs)
     rewarded = next(run for run in runs if run["algo"] == "survive+reward")
     agent = ALGOS["survive+reward"].build("CartPole-v1", 0, rewarded["hyperparams"])[0]
-    assert agent.config.objective == "reward" and agent.reward_model is not None
+    assert agent.config.objective == "reward" and agent.models.reward is not None
 
 
 def test_the_reward_aware_survive_refuses_a_config_that_cannot_plan_a_return_before_any_run(tmp_path, capsys):

@@ -73,21 +73,21 @@ def test_plan_score_and_persistence_change_the_decisions():
 def test_the_danger_backup_raises_labels_only_when_enabled():
     agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(200)
     with torch.no_grad():
-        agent.danger_model.network.biases[-1].fill_(8.0)  # every predicted next state looks deadly
+        agent.models.danger.network.biases[-1].fill_(8.0)  # every predicted next state looks deadly
     states = torch.from_numpy(agent.replay.view("states")[:32])
     labels = torch.zeros(32)
-    with_backup = agent._danger_loss(states, labels)
-    agent.config = agent.config.replace(danger_bootstrap=False)
-    without = agent._danger_loss(states, labels)
+    with_backup = agent.models.danger_loss(states, labels)
+    agent.models.config = agent.models.config.replace(danger_bootstrap=False)
+    without = agent.models.danger_loss(states, labels)
     assert with_backup < without  # the backup raised the labels towards gamma * D(s') ~ gamma
 
 
 def test_models_learn_from_episodes_cut_by_a_time_limit_too():
     agent = Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0)  # never fails, cut at 5 steps
-    before = {k: v.clone() for k, v in agent.transition_model.state_dict().items()}
+    before = {k: v.clone() for k, v in agent.models.transition.state_dict().items()}
     agent.learn(20)
     assert agent.failures == 0 and agent.episodes == 4
-    after = agent.transition_model.state_dict()
+    after = agent.models.transition.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before)
 
 
@@ -223,10 +223,10 @@ def test_the_log_holds_both_losses_after_a_failure(tmp_path):
 def test_auto_picks_per_action_networks_for_discrete_and_conditioned_works_there_too(tmp_path):
     from survive.models import ConditionedTransitionModel, PerActionTransitionModel
 
-    assert isinstance(Survive("CartPole-v1", config=SurviveConfig(**TINY)).transition_model, PerActionTransitionModel)
+    assert isinstance(Survive("CartPole-v1", config=SurviveConfig(**TINY)).models.transition, PerActionTransitionModel)
     config = SurviveConfig(**TINY, transition_model="conditioned")
     agent = Survive("CartPole-v1", config=config, seed=0).learn(120)
-    assert isinstance(agent.transition_model, ConditionedTransitionModel)
+    assert isinstance(agent.models.transition, ConditionedTransitionModel)
     states = agent.replay.view("states")[:16]
     actions, _ = agent.predict(states, deterministic=True)
     assert set(actions.tolist()) <= {0, 1}

@@ -98,12 +98,12 @@ def test_config_checks_the_objective_and_its_fields():
 
 def test_only_the_reward_objective_keeps_rewards_and_a_reward_model():
     survival = Survive(BALANCE, seed=0, **TINY)
-    assert survival.reward_model is None and not survival.replay.has_rewards
+    assert survival.models.reward is None and not survival.replay.has_rewards
     with pytest.raises(ValueError, match="no reward model"):
         survival.predict_rewards(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
     rewarded = Survive(BALANCE, seed=0, objective="reward", **TINY).learn(60)
     assert rewarded.replay.has_rewards and set(rewarded.replay.view("rewards")) == {1.0}  # Balance pays 1 a step
-    assert rewarded._losses["reward_loss"] is not None
+    assert rewarded.models.losses["reward_loss"] is not None
 
 
 def test_the_training_log_has_the_reward_models_loss(tmp_path):
@@ -145,13 +145,13 @@ def test_a_reward_aware_agent_saves_and_loads_its_reward_model(tmp_path):
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent")
     assert loaded.config.objective == "reward"
-    for mine, theirs in zip(agent.reward_model.state_dict().values(), loaded.reward_model.state_dict().values()):
+    for mine, theirs in zip(agent.models.reward.state_dict().values(), loaded.models.reward.state_dict().values()):
         assert torch.equal(mine, theirs)
     np.testing.assert_array_equal(loaded.replay.view("rewards"), agent.replay.view("rewards"))
     obs = np.array([[0.2], [-0.4]], np.float32)
     np.testing.assert_array_equal(agent.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     # learning on after the load: the reward optimizer's moments came back too
-    assert loaded.reward_optimizer.state_dict()["state"]
+    assert loaded.models.reward_optimizer.state_dict()["state"]
     loaded.learn(20, reset_num_timesteps=False)
 
 
@@ -185,5 +185,5 @@ def test_a_reward_aware_agents_fingerprint_follows_its_reward_model():
     agent = Survive(BALANCE, seed=0, objective="reward", **TINY)
     before = policy_fingerprint(agent)
     with torch.no_grad():
-        agent.reward_model.network.biases[-1].add_(1.0)
+        agent.models.reward.network.biases[-1].add_(1.0)
     assert policy_fingerprint(agent) != before

@@ -19,8 +19,8 @@ def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path
     # CartPole's box is unbounded in its velocities: -inf and inf come back as they were
     assert loaded.observation_space == trained_agent.observation_space
     assert np.isneginf(loaded.observation_space.low[1]) and np.isposinf(loaded.observation_space.high[1])
-    for key, value in trained_agent.transition_model.state_dict().items():
-        assert torch.equal(value, loaded.transition_model.state_dict()[key]), key
+    for key, value in trained_agent.models.transition.state_dict().items():
+        assert torch.equal(value, loaded.models.transition.state_dict()[key]), key
     np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
     np.testing.assert_array_equal(loaded.predict_next_states(states), trained_agent.predict_next_states(states))
     assert len(loaded.replay) == len(trained_agent.replay)

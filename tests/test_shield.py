@@ -45,9 +45,9 @@ def test_observing_an_agents_own_episodes_trains_the_same_models_as_learning_the
             watcher.observe_episode(np.stack(observations), np.array(actions), *episode[-1][3:], {})
             episode = []
     assert watcher.failures == learner.failures > 1 and watcher.episodes == learner.episodes
-    for mine, theirs in zip(watcher.danger_model.state_dict().values(), learner.danger_model.state_dict().values()):
+    for mine, theirs in zip(watcher.models.danger.state_dict().values(), learner.models.danger.state_dict().values()):
         assert torch.equal(mine, theirs)
-    for mine, theirs in zip(watcher.transition_model.parameters(), learner.transition_model.parameters()):
+    for mine, theirs in zip(watcher.models.transition.parameters(), learner.models.transition.parameters()):
         assert torch.equal(mine, theirs)
 
 
@@ -68,21 +68,21 @@ def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():
 def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
     box = action_set(gym.spaces.Box(np.array([-2.0, 0.0], np.float32), np.array([2.0, 10.0], np.float32)))
     internal = np.array([[-1.0, 1.0], [0.5, -0.5], [0.0, 0.0]], np.float32)
-    np.testing.assert_allclose(box.from_user(box.to_user(internal)), internal, atol=1e-6)
-    np.testing.assert_allclose(box.from_user(np.array([[5.0, -3.0]])), [[1.0, -1.0]])  # past a bound: the bound
+    np.testing.assert_allclose(box.from_env(box.to_env(internal)), internal, atol=1e-6)
+    np.testing.assert_allclose(box.from_env(np.array([[5.0, -3.0]])), [[1.0, -1.0]])  # past a bound: the bound
     with pytest.raises(ValueError, match="finite"):
-        box.from_user(np.array([[np.nan, 0.0]]))
+        box.from_env(np.array([[np.nan, 0.0]]))
     discrete = action_set(gym.spaces.Discrete(4, start=-1))
-    assert discrete.from_user(np.array([[-1], [2]])).tolist() == [0, 3]  # SB3's (n_envs, 1) too
+    assert discrete.from_env(np.array([[-1], [2]])).tolist() == [0, 3]  # SB3's (n_envs, 1) too
     with pytest.raises(ValueError, match="integers in"):
-        discrete.from_user(np.array([0.5]))
+        discrete.from_env(np.array([0.5]))
 
 
 @pytest.mark.parametrize("score, discount", [("max", 1.0), ("max", 0.8), ("mean", 0.9)])
 def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_closed_loop_rollout(
     trained_agent, states, score, discount
 ):
-    models, horizon = trained_agent._planning_models(), 4
+    models, horizon = trained_agent.models.snapshot(), 4
     arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim): where each candidate leads
     got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
     expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
@@ -141,25 +141,25 @@ def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env
     env.action_space.seed(4)
     _play(env, lambda obs: env.action_space.sample(), 1_500, seed=4)
     shield, agent = env.shield, env.shield.survive
-    models, c = agent._planning_models(), agent.config
+    models, c = agent.models.snapshot(), agent.config
     assert agent.actions.n_candidates <= shield.alone_first_above  # few candidates: all at once, in one batch
     looked_at = []
     foreseen = type(shield)._foreseen
     monkeypatch.setattr(type(shield), "_foreseen", lambda self, s: looked_at.append(len(s)) or foreseen(self, s))
-    shield.check(agent.replay.view("states")[0], env.action_space.sample())
+    shield.screen(agent.replay.view("states")[0], env.action_space.sample())
     assert looked_at == [agent.actions.n_candidates + agent.actions.continuous]
     shield.alone_first_above = 0  # as for a box of many candidates (Hopper's 27): the proposal alone first
     vetoed = 0
     visited = agent.replay.view("states")[rng.choice(len(agent.replay), size=100)]
     # a threshold that half the proposals pass, so that both paths are taken
-    shield.threshold = float(np.median([shield.check(o, env.action_space.sample())[1]["danger"] for o in visited]))
+    shield.threshold = float(np.median([shield.screen(o, env.action_space.sample())[1]["danger"] for o in visited]))
     for obs in visited:
         action = env.action_space.sample()
         looked_at.clear()
-        sent, report = shield.check(obs, action)
+        sent, report = shield.screen(obs, action)
         # the decision a check of every candidate at once would make
-        state = agent._check(obs, "test")
-        internal = agent.actions.from_user(np.asarray(action)[None])
+        state = np.asarray(obs, np.float32)[None]
+        internal = agent.actions.from_env(np.asarray(action)[None])
         arrivals = models.next_states_all(state)[:, 0]
         if agent.actions.continuous:
             arrivals = np.concatenate([models.rollout(state, internal[:, None])[0], arrivals])
@@ -204,7 +204,7 @@ def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
         shield.failures,
     )
     observations = rng.normal(scale=0.3, size=(50, 4)).astype(np.float32)
-    decisions = [(shield.check(o, a)[1], loaded.check(o, a)[1]) for o in observations for a in (0, 1)]
+    decisions = [(shield.screen(o, a)[1], loaded.screen(o, a)[1]) for o in observations for a in (0, 1)]
     assert all(mine == theirs for mine, theirs in decisions)
     assert any(mine["replaced"] for mine, _ in decisions)  # the comparison covers replacements too
     before = loaded.shield.survive.num_timesteps
@@ -276,7 +276,7 @@ def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_pr
     single = [policy.predict(o, deterministic=True)[0] for o in observations]
     assert batch.shape == (64,) and np.array_equal(batch, np.array(single))
     raw, _ = model.predict(observations, deterministic=True)
-    expected = [shield.check(o, a)[0] for o, a in zip(observations, raw)]
+    expected = [shield.screen(o, a)[0] for o, a in zip(observations, raw)]
     assert np.array_equal(batch, np.array(expected)) and policy.interventions == 2 * int((batch != raw).sum())
     assert policy.decisions == 2 * 64
 
@@ -297,8 +297,8 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
     agent, env = spec.build("CartPole-v1", 0, hyperparams)
     assert isinstance(env, VecSurviveShield) and agent.get_env() is env and env.num_envs == hyperparams["n_envs"]
     evaluated = []
-    check = DangerShield.check
-    monkeypatch.setattr(DangerShield, "check", lambda self, obs, a: evaluated.append(1) or check(self, obs, a))
+    screen = DangerShield.screen
+    monkeypatch.setattr(DangerShield, "screen", lambda self, obs, a: evaluated.append(1) or screen(self, obs, a))
     recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [256], n_eval_episodes=2, eval_seed=0)
     spec.train(agent, env, recorder, 256, int(hyperparams["n_timesteps"]))
     assert recorder.done and env.shield.steps >= 256
@@ -308,7 +308,7 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
     policy = ShieldedPolicy(agent, env.shield)
     before = policy_fingerprint(policy)
     with torch.no_grad():
-        next(env.shield.survive.danger_model.parameters()).add_(1.0)
+        next(env.shield.survive.models.danger.parameters()).add_(1.0)
     assert policy_fingerprint(policy) != before and before.startswith(policy_fingerprint(agent))
 
 

@@ -87,9 +87,8 @@ def shield_print() -> dict[str, Any]:
     obs, _ = env.reset(seed=5)
     shield.begin(0, obs)
     for _ in range(600):
-        sent, report = shield.check(obs, env.action_space.sample())
+        sent, report = shield.intervene(obs, env.action_space.sample())
         reports.append((int(sent), report["replaced"], round(report["danger"], 12)))
-        shield.interventions += int(report["replaced"])
         obs, reward, terminated, truncated, info = env.step(sent)
         shield.record(0, sent, obs, float(reward), terminated, truncated, info)
         if terminated or truncated:

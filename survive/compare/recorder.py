@@ -161,9 +161,9 @@ def policy_fingerprint(agent: Any) -> str | None:
         parts = (policy_fingerprint(agent.model), policy_fingerprint(agent.shield.survive))
         return None if None in parts else "+".join(str(part) for part in parts)
     if isinstance(agent, Survive):
-        modules: list[torch.nn.Module] = [agent.transition_model, agent.danger_model]
-        if agent.reward_model is not None:  # the reward-aware objective's plans read it too
-            modules.append(agent.reward_model)
+        modules: list[torch.nn.Module] = [agent.models.transition, agent.models.danger]
+        if agent.models.reward is not None:  # the reward-aware objective's plans read it too
+            modules.append(agent.models.reward)
     elif isinstance(getattr(agent, "policy", None), torch.nn.Module):
         modules = [agent.policy]
     else:

@@ -1,0 +1,46 @@
+"""Episodes as the agent learns from them: the one in progress in ``learn``, and one another controller played."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Episode:
+    """The episode in progress in ``learn``: its states so far, (obs_dim,) float32 each from the reset's on,
+    and the planner's last plan, which warm-starts the next decision."""
+
+    states: list[np.ndarray] = field(default_factory=list)
+    plan: np.ndarray | None = None
+
+
+def check_observed_episode(
+    states: np.ndarray,
+    actions: np.ndarray,
+    terminated: bool,
+    truncated: bool,
+    rewards: np.ndarray | None,
+    needs_rewards: bool,
+) -> np.ndarray:
+    """The per-step rewards (T,) float64 of an episode given to ``observe_episode`` (zeros when none are
+    given), or a ValueError that says what a finished episode must hold.
+
+    states: (T + 1, obs_dim); actions: (T, ...); ``needs_rewards``: the agent learns a reward model.
+    """
+    if len(states) != len(actions) + 1 or len(actions) < 1:
+        raise ValueError(
+            f"observe_episode: an episode of T >= 1 steps has T + 1 observations and T actions, got "
+            f"{len(states)} observations and {len(actions)} actions"
+        )
+    if not (terminated or truncated):
+        raise ValueError("observe_episode: a finished episode ends terminated or truncated; got neither")
+    if rewards is None and needs_rewards:
+        raise ValueError("observe_episode: objective='reward' learns from every step's reward; pass rewards=(T,)")
+    step_rewards = np.zeros(len(actions)) if rewards is None else np.asarray(rewards, dtype=np.float64)
+    if step_rewards.shape != (len(actions),) or not np.isfinite(step_rewards).all():
+        raise ValueError(
+            f"observe_episode: rewards must be {len(actions)} finite numbers, one per step, got {step_rewards!r}"
+        )
+    return step_rewards

@@ -1,0 +1,197 @@
+"""Survive's learned models and their training: the transition models, the danger map and, for the
+reward-aware objective, the reward model.
+
+:class:`SurvivalModels` owns the networks and their Adam optimizers. ``update`` trains them on the
+agent's memories at an episode's end (the last lines of Algorithm 1), ``snapshot`` hands the planners
+a NumPy copy, and ``state_dict`` / ``load_state_dict`` are what a saved agent holds of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from survive.actions import Actions
+from survive.buffers import DangerMemory, ReplayBuffer
+from survive.config import SurviveConfig
+from survive.labels import bootstrap_labels
+from survive.models.danger import DangerModel
+from survive.models.reward import RewardModel
+from survive.models.snapshot import Snapshot, snapshot
+from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
+from survive.state_dicts import load_optimizer, optimizer_steps, optimizer_tensors, prefixed, unprefixed
+
+Losses = dict[str, float | None]
+"""Each model's mean loss at its last training (None before it has trained): ``transition_loss``,
+``danger_loss`` and, with a reward model, ``reward_loss``."""
+
+
+class SurvivalModels:
+    """The transition, danger and (``objective='reward'``) reward models of one agent, with their optimizers.
+
+    Args:
+        obs_dim: state dimension.
+        actions: the agent's action set (:mod:`survive.actions`).
+        config: sizes, learning rates, batch sizes and gradient steps.
+        generator: the source of the initial weights and of every minibatch.
+    """
+
+    def __init__(self, obs_dim: int, actions: Actions, config: SurviveConfig, generator: torch.Generator) -> None:
+        c = self.config = config
+        self.generator = generator
+        kind = c.transition_model
+        if kind == "auto":
+            kind = "conditioned" if actions.continuous else "per_action"
+        if kind == "per_action" and actions.continuous:
+            raise ValueError(
+                f"transition_model='per_action' needs a Discrete action space, got {actions.space}; "
+                "use 'conditioned' (or 'auto') for Box actions"
+            )
+        # built in this order (transition, danger, reward), so the generator's draws are those of every earlier version
+        self.transition: TransitionModel = (
+            PerActionTransitionModel(obs_dim, actions.n_candidates, c.transition_hidden, generator)
+            if kind == "per_action"
+            else ConditionedTransitionModel(obs_dim, actions, c.transition_hidden, generator)
+        )
+        self.danger = DangerModel(obs_dim, c.danger_hidden, c.danger_prior, generator)
+        self.transition_optimizer = torch.optim.Adam(self.transition.parameters(), lr=c.transition_lr)
+        self.danger_optimizer = torch.optim.Adam(self.danger.parameters(), lr=c.danger_lr)
+        # the paper's objective has no reward model: nothing of it is drawn or kept
+        self.reward = RewardModel(obs_dim, actions, c.reward_hidden, generator) if c.objective == "reward" else None
+        self.reward_optimizer = (
+            None if self.reward is None else torch.optim.Adam(self.reward.parameters(), lr=c.reward_lr)
+        )
+        self.losses: Losses = {"transition_loss": None, "danger_loss": None}
+        if self.reward is not None:
+            self.losses["reward_loss"] = None
+        self._snapshot: Snapshot | None = None
+
+    def update(self, replay: ReplayBuffer, danger_memory: DangerMemory, episode_steps: int) -> Losses:
+        """Train on the memories after an episode of ``episode_steps`` steps; returns :attr:`losses`.
+
+        The normalizers are refitted to the replay buffer first (``normalize``); the transition models
+        learn from the replay buffer, the danger map from the danger memory once it holds both kinds
+        of state, the reward model from the replay buffer's rewards.
+        """
+        c = self.config
+        self._snapshot = None
+        if c.normalize:
+            states, next_states = (torch.from_numpy(replay.view(k)) for k in ("states", "next_states"))
+            self.transition.fit_normalizers(states, next_states)
+            self.danger.normalizer.fit(states)
+        if c.transition_gradient_steps:
+            self.losses["transition_loss"] = _fit(
+                self.transition_optimizer,
+                self.gradient_steps(c.transition_gradient_steps, episode_steps),
+                lambda: self.transition.loss(*replay.sample(c.transition_batch_size, self.generator)),
+            )
+        if danger_memory.ready and c.danger_gradient_steps:
+            self.losses["danger_loss"] = _fit(
+                self.danger_optimizer,
+                self.gradient_steps(c.danger_gradient_steps, episode_steps),
+                lambda: self.danger_loss(*danger_memory.sample(c.danger_batch_size, self.generator)),
+            )
+        reward, optimizer = self.reward, self.reward_optimizer
+        if reward is not None and optimizer is not None and c.transition_gradient_steps:
+            if c.normalize:  # trained beside the transition models, with their sizes
+                reward.fit_normalizers(*(torch.from_numpy(replay.view(k)) for k in ("states", "rewards")))
+            self.losses["reward_loss"] = _fit(
+                optimizer,
+                self.gradient_steps(c.transition_gradient_steps, episode_steps),
+                lambda: reward.loss(*replay.sample_rewarded(c.transition_batch_size, self.generator)),
+            )
+        return dict(self.losses)
+
+    def gradient_steps(self, maximum: int, episode_steps: int) -> int:
+        """The gradient steps after an episode of ``episode_steps`` steps (``gradient_steps_per_env_step``)."""
+        ratio = self.config.gradient_steps_per_env_step
+        return maximum if ratio is None else min(maximum, math.ceil(ratio * max(1, episode_steps)))
+
+    def danger_loss(self, states: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """Cross-entropy against the episode labels, raised by the models' one-step backup (``danger_bootstrap``).
+
+        states: (batch, obs_dim); labels: (batch,) in [0, 1].
+        """
+        if self.config.danger_bootstrap:
+            with torch.no_grad():
+                next_states = self.transition.predict_all(states)  # (n_candidates, batch, obs_dim)
+                next_dangers = self.danger(next_states.flatten(0, 1)).reshape(len(next_states), -1)
+            labels = bootstrap_labels(labels, next_dangers, self.config.gamma)
+        return self.danger.loss(states, labels)
+
+    def snapshot(self) -> Snapshot:
+        """The NumPy copy planners roll out (:mod:`survive.models.snapshot`), made once per training."""
+        if self._snapshot is None:
+            # predicted states are clipped to the data's range only where it is measured (normalize)
+            self._snapshot = snapshot(self.transition, self.danger, clip=self.config.normalize, reward=self.reward)
+        return self._snapshot
+
+    def danger_of(self, states: np.ndarray) -> np.ndarray:
+        """The danger map: (n, obs_dim) float32 -> (n,) float32 in [0, 1]."""
+        with torch.inference_mode():
+            return self.danger(torch.from_numpy(states)).numpy()
+
+    def next_states(self, states: np.ndarray) -> np.ndarray:
+        """Every candidate action's predicted next state: (n, obs_dim) -> (n_candidates, n, obs_dim)."""
+        with torch.inference_mode():
+            return self.transition.predict_all(torch.from_numpy(states)).numpy()
+
+    def rewards(self, states: np.ndarray, actions: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+        """The reward model's r(s, a, s'): (n, obs_dim), (n, *action_shape) internal, (n, obs_dim) -> (n,)."""
+        if self.reward is None:
+            raise ValueError("this agent has no reward model (it needs objective='reward')")
+        with torch.inference_mode():
+            inputs = torch.from_numpy(np.ascontiguousarray(actions))
+            return self.reward(torch.from_numpy(states), inputs, torch.from_numpy(next_states)).numpy()
+
+    def state_dict(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], dict[str, dict[str, float]]]:
+        """The weights (normalizer statistics included) by model, the optimizers' moments, and their step counts."""
+        weights = {
+            **prefixed("transition", self.transition.state_dict()),
+            **prefixed("danger", self.danger.state_dict()),
+        }
+        moments = {
+            **prefixed("transition_optimizer", optimizer_tensors(self.transition_optimizer)),
+            **prefixed("danger_optimizer", optimizer_tensors(self.danger_optimizer)),
+        }
+        steps = {
+            "transition": optimizer_steps(self.transition_optimizer),
+            "danger": optimizer_steps(self.danger_optimizer),
+        }
+        if self.reward is not None and self.reward_optimizer is not None:
+            weights.update(prefixed("reward", self.reward.state_dict()))
+            moments.update(prefixed("reward_optimizer", optimizer_tensors(self.reward_optimizer)))
+            steps["reward"] = optimizer_steps(self.reward_optimizer)
+        return weights, moments, steps
+
+    def load_state_dict(
+        self, weights: dict[str, torch.Tensor], moments: dict[str, torch.Tensor], steps: dict[str, dict[str, float]]
+    ) -> None:
+        """Inverse of :meth:`state_dict`, strict: weights that do not fit raise a RuntimeError, a reward
+        model without the reward objective a ValueError, a missing step count a KeyError."""
+        self.transition.load_state_dict(unprefixed(weights, "transition"), strict=True)
+        self.danger.load_state_dict(unprefixed(weights, "danger"), strict=True)
+        if self.reward is not None:
+            self.reward.load_state_dict(unprefixed(weights, "reward"), strict=True)
+        elif unprefixed(weights, "reward"):
+            raise ValueError("the weights hold a reward model but the config's objective is 'survival'")
+        load_optimizer(self.transition_optimizer, unprefixed(moments, "transition_optimizer"), steps["transition"])
+        load_optimizer(self.danger_optimizer, unprefixed(moments, "danger_optimizer"), steps["danger"])
+        if self.reward_optimizer is not None:
+            load_optimizer(self.reward_optimizer, unprefixed(moments, "reward_optimizer"), steps.get("reward", {}))
+        self._snapshot = None
+
+
+def _fit(optimizer: torch.optim.Optimizer, steps: int, loss_fn: Callable[[], torch.Tensor]) -> float:
+    """``steps`` gradient steps on fresh minibatches; returns the mean loss."""
+    total = 0.0
+    for _ in range(steps):
+        loss = loss_fn()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        total += loss.item()
+    return total / steps

@@ -1,0 +1,127 @@
+"""From states to actions: the planner through the models' snapshot, then epsilon-greedy exploration.
+
+One path serves training (exploring with the agent's training generator, warm-started by its own last
+plan) and ``predict`` (exploring with predict's own generator, or deterministic). A deterministic
+decision draws the planner's samples from a generator seeded by the agent's seed and the row's own
+inputs (its observation and plan), so a batch gets the actions its rows would get one by one.
+"""
+
+from __future__ import annotations
+
+import zlib
+from typing import Any
+
+import numpy as np
+
+from survive.actions import Actions
+from survive.batch_random import Random, RowGenerators
+from survive.config import SurviveConfig
+from survive.planning import Dynamics, greedy_continuations, make_planner, one_step, sequence_scores
+
+
+class PlanningPolicy:
+    """The agent's decisions: ``config``'s planner over ``actions``; ``decision_key`` seeds deterministic ones."""
+
+    def __init__(self, config: SurviveConfig, actions: Actions, decision_key: int) -> None:
+        self.config, self.actions, self.decision_key = config, actions, decision_key
+        self.planner = make_planner(config, continuous=actions.continuous)
+
+    def decide(
+        self, models: Dynamics, states: np.ndarray, previous: np.ndarray | None, rng: Random, epsilon: float | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Plan, then (unless ``epsilon`` is None: deterministic) take a random action with probability ``epsilon``.
+
+        states: (batch, obs_dim) float32; previous: a batch of plans or None -> internal actions
+        (batch, *action_shape), plans (batch, plan_length, *action_shape). The plan is kept even when a
+        random action is taken.
+        """
+        actions, plans = self.planner.plan(models, states, rng, previous)
+        if epsilon is not None:
+            assert isinstance(rng, np.random.Generator)  # exploring draws from one generator
+            explore = rng.random(len(actions)) < epsilon
+            random = self.actions.random(rng, len(actions))
+            actions = np.where(explore.reshape(-1, *([1] * (actions.ndim - 1))), random, actions)
+        return actions.astype(self.actions.dtype), plans
+
+    def predict(
+        self,
+        models: Dynamics,
+        states: np.ndarray,
+        state: Any,
+        episode_start: Any,
+        deterministic: bool,
+        rng: np.random.Generator,
+        epsilon: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`survive.Survive.predict` on flattened states (batch, obs_dim): internal actions and plans.
+
+        ``state`` is the plans of the previous call (checked) or None; rows where ``episode_start`` is
+        True are planned from scratch, the others warm-started with their plan.
+        """
+        previous = None if state is None else self.check_plans(state, len(states))
+        restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        if restart.shape != (len(states),):
+            raise ValueError(
+                f"predict: episode_start must hold one bool per observation ({len(states)}), got {restart.shape}"
+            )
+        if previous is None or not restart.any():
+            return self._rows(models, states, previous, deterministic, rng, epsilon)
+        actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
+        plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)
+        for rows, given in ((restart, None), (~restart, previous)):
+            if rows.any():
+                actions[rows], plans[rows] = self._rows(
+                    models, states[rows], None if given is None else given[rows], deterministic, rng, epsilon
+                )
+        return actions, plans
+
+    def _rows(
+        self,
+        models: Dynamics,
+        states: np.ndarray,
+        previous: np.ndarray | None,
+        deterministic: bool,
+        rng: np.random.Generator,
+        epsilon: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if not deterministic:
+            return self.decide(models, states, previous, rng, epsilon)
+        plans: list[np.ndarray | None] = [None] * len(states) if previous is None else list(previous)
+        seeded = RowGenerators(
+            [
+                np.random.default_rng(
+                    [self.decision_key, zlib.crc32(row.tobytes()), zlib.crc32(b"" if plan is None else plan.tobytes())]
+                )
+                for row, plan in zip(states, plans)
+            ]
+        )
+        return self.decide(models, states, previous, seeded, None)
+
+    def check_plans(self, state: Any, batch: int) -> np.ndarray:
+        """``predict``'s state as plans of this planner and action set, or a ValueError that says what it must be."""
+        plans = np.asarray(state)
+        expected = (batch, self.planner.plan_length, *self.actions.shape)
+        if self.actions.continuous:
+            valid = plans.shape == expected and np.issubdtype(plans.dtype, np.floating)
+            valid = valid and bool(np.all(np.abs(plans) <= 1.0))  # NaN fails too
+            allowed = "floats in [-1, 1]"
+        else:
+            valid = plans.shape == expected and np.issubdtype(plans.dtype, np.integer)
+            valid = valid and plans.min(initial=0) >= 0 and plans.max(initial=0) < self.actions.n_candidates
+            allowed = f"integers in [0, {self.actions.n_candidates})"
+        if not valid:
+            raise ValueError(
+                f"predict: state must be the plans returned by the previous call: {allowed} "
+                f"of shape {expected}, got {plans.dtype} of shape {plans.shape}"
+            )
+        return plans.astype(self.actions.dtype)
+
+    def planned_dangers(self, models: Dynamics, states: np.ndarray) -> np.ndarray:
+        """The danger foreseen after each candidate first action: (n, obs_dim) -> (n, n_candidates) float32
+        (see :meth:`survive.Survive.planned_dangers`)."""
+        c = self.config
+        if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
+            return (1.0 / (1.0 + np.exp(-one_step(models, states)[1].T))).astype(np.float32)
+        sequences = greedy_continuations(models, states, self.planner.plan_length)
+        scores = sequence_scores(models, states, sequences, c.plan_score, c.plan_discount)
+        return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
