@@ -16,7 +16,7 @@ import torch
 
 from survive.actions import action_set
 from survive.buffers import DangerMemory, ReplayBuffer
-from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback
+from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback, step_locals
 from survive.config import SurviveConfig
 from survive.envs import ObservationError, check_spaces, flatten_observations, make_env
 from survive.episodes import Episode, check_observed_episode
@@ -26,8 +26,7 @@ from survive.logger import EpisodeLogger
 from survive.models.world import SurvivalModels
 from survive.planning import Planner
 from survive.policy import PlanningPolicy
-from survive.serialization import load_agent, save_agent
-from survive.state_dicts import prefixed, unprefixed
+from survive.serialization import agent_state, load_agent, load_agent_state, save_agent
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
 
 PLANNING_FIELDS = frozenset(f.name for f in dataclasses.fields(SurviveConfig) if f.name.startswith("plan"))
@@ -198,7 +197,7 @@ class Survive:
                 end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
                 self._learn_from_episode(episode.states, end)
                 self._start_episode(env)
-            if not callback.on_step(_step_locals(next_state, taken, reward, terminated, truncated, info)):
+            if not callback.on_step(step_locals(next_state, taken, reward, terminated, truncated, info)):
                 break
 
     def _start_episode(self, env: gym.Env) -> None:
@@ -340,11 +339,6 @@ class Survive:
         before = flatten_observations(states, self.obs_shape, "predict_rewards")[0]
         after = flatten_observations(next_states, self.obs_shape, "predict_rewards")[0]
         internal = self.actions.from_env(np.asarray(actions))
-        if not len(before) == len(after) == len(internal):
-            raise ValueError(
-                f"predict_rewards: one action and next state per state, got {len(before)} states, "
-                f"{len(internal)} actions and {len(after)} next states"
-            )
         with limit_blas(self.torch_threads):
             return self.models.rewards(before, internal, after)
 
@@ -391,41 +385,14 @@ class Survive:
         and optimizer step counts. An episode in progress is not included: learning after a load starts
         a new one.
         """
-        weights, moments, steps = self.models.state_dict()
-        memory = {
-            **prefixed("replay", self.replay.state_dict()),
-            **prefixed("danger_dangerous", self.danger_memory.dangerous.state_dict()),
-            **prefixed("danger_safe", self.danger_memory.safe.state_dict()),
-            **moments,
-            "torch_rng": self.torch_rng.get_state(),
-        }
-        meta: dict[str, Any] = {
-            "seed": self.seed,
-            "num_timesteps": self.num_timesteps,
-            "episodes": self.episodes,
-            "failures": self.failures,
-            "numpy_rng": self.rng.bit_generator.state,
-            "predict_rng": self.predict_rng.bit_generator.state,
-            "optimizer_steps": steps,
-        }
-        return {"weights": weights, "memory": memory}, meta
+        return agent_state(self)
 
     def load_state_dict(self, tensors: dict[str, dict[str, torch.Tensor]], meta: dict[str, Any]) -> None:
         """Inverse of :meth:`state_dict`, strict: a missing, extra or misshapen entry raises.
 
         Weights that do not fit raise a RuntimeError; anything else wrong a KeyError or ValueError.
         """
-        memory = tensors["memory"]
-        self.models.load_state_dict(tensors["weights"], memory, meta["optimizer_steps"])
-        self.replay.load_state_dict(unprefixed(memory, "replay"))
-        self.danger_memory.dangerous.load_state_dict(unprefixed(memory, "danger_dangerous"))
-        self.danger_memory.safe.load_state_dict(unprefixed(memory, "danger_safe"))
-        self.torch_rng.set_state(memory["torch_rng"])
-        self.rng.bit_generator.state = meta["numpy_rng"]
-        self.predict_rng.bit_generator.state = meta["predict_rng"]
-        self.num_timesteps, self.episodes, self.failures = (
-            int(meta[k]) for k in ("num_timesteps", "episodes", "failures")
-        )
+        load_agent_state(self, tensors, meta)
 
     def save(self, path: str | Path) -> Path:
         """Write the agent to the folder ``path``: weights and memories as safetensors, the rest as JSON."""
@@ -436,18 +403,3 @@ class Survive:
         """Read an agent written by :meth:`save`; ``env`` defaults to a new env of the saved id (none with
         ``open_env=False``: an agent that only predicts, or learns from others' episodes)."""
         return load_agent(cls, Path(path), env, open_env)
-
-
-def _step_locals(
-    next_state: np.ndarray, action: np.ndarray, reward: Any, terminated: bool, truncated: bool, info: dict
-) -> dict[str, Any]:
-    """What a callback sees after a step (documented in :mod:`survive.callbacks`)."""
-    return {
-        "new_obs": next_state[None],
-        "actions": action,
-        "rewards": np.array([float(reward)]),
-        "dones": np.array([terminated or truncated]),
-        "terminated": np.array([terminated]),
-        "truncated": np.array([truncated]),
-        "infos": [info],
-    }

@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from survive.evaluation import evaluate, make_eval_envs
 
@@ -182,3 +183,19 @@ def as_callback(callback: BaseCallback | Callable[..., Any] | list[Any] | None) 
     if callable(callback):
         return FunctionCallback(callback)
     raise ValueError(f"callback must be a BaseCallback, a function, a list of them or None, got {callback!r}")
+
+
+def step_locals(
+    next_state: np.ndarray, action: np.ndarray, reward: Any, terminated: bool, truncated: bool, info: dict
+) -> dict[str, Any]:
+    """What a callback sees after a step (the module docstring lists the keys): next_state (obs_dim,),
+    action (1, ...) as the env took it."""
+    return {
+        "new_obs": next_state[None],
+        "actions": action,
+        "rewards": np.array([float(reward)]),
+        "dones": np.array([terminated or truncated]),
+        "terminated": np.array([terminated]),
+        "truncated": np.array([truncated]),
+        "infos": [info],
+    }

@@ -69,8 +69,8 @@ class SurviveConfig:
     plan_box_sampling: BoxSampling = "grid"
     """Box actions only: how random actions are drawn, for exploration and for the planner's first round of
     sequences. 'grid': each dimension full push either way or none ({-1, 0, 1} in the box's scaled
-    units; CEM's later rounds refine continuously); 'uniform': anywhere in the box. 'grid' solved
-    InvertedPendulum-v5 more often (benchmarks/README.md)."""
+    units; CEM's later rounds refine continuously), the pushes that stop a falling body; 'uniform':
+    anywhere in the box (benchmarks/README.md compares the two)."""
 
     plan_score: PlanScore = "max"
     """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger."""

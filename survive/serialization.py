@@ -25,6 +25,7 @@ import torch
 
 from survive.config import SurviveConfig
 from survive.envs import make_env
+from survive.state_dicts import prefixed, unprefixed
 from survive.version import installed_version
 
 FORMAT = "survive-agent"
@@ -61,6 +62,43 @@ def save_agent(agent: Any, folder: Path) -> Path:
     }
     (folder / AGENT_JSON).write_text(json.dumps(meta, indent=2) + "\n")
     return folder
+
+
+def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
+    """:meth:`survive.Survive.state_dict`: the tensors by group (:data:`FILES`) and JSON-ready metadata."""
+    weights, moments, steps = agent.models.state_dict()
+    memory = {
+        **prefixed("replay", agent.replay.state_dict()),
+        **prefixed("danger_dangerous", agent.danger_memory.dangerous.state_dict()),
+        **prefixed("danger_safe", agent.danger_memory.safe.state_dict()),
+        **moments,
+        "torch_rng": agent.torch_rng.get_state(),
+    }
+    meta: dict[str, Any] = {
+        "seed": agent.seed,
+        "num_timesteps": agent.num_timesteps,
+        "episodes": agent.episodes,
+        "failures": agent.failures,
+        "numpy_rng": agent.rng.bit_generator.state,
+        "predict_rng": agent.predict_rng.bit_generator.state,
+        "optimizer_steps": steps,
+    }
+    return {"weights": weights, "memory": memory}, meta
+
+
+def load_agent_state(agent: Any, tensors: dict[str, dict[str, torch.Tensor]], meta: dict[str, Any]) -> None:
+    """:meth:`survive.Survive.load_state_dict`: the inverse of :func:`agent_state`, strict."""
+    memory = tensors["memory"]
+    agent.models.load_state_dict(tensors["weights"], memory, meta["optimizer_steps"])
+    agent.replay.load_state_dict(unprefixed(memory, "replay"))
+    agent.danger_memory.dangerous.load_state_dict(unprefixed(memory, "danger_dangerous"))
+    agent.danger_memory.safe.load_state_dict(unprefixed(memory, "danger_safe"))
+    agent.torch_rng.set_state(memory["torch_rng"])
+    agent.rng.bit_generator.state = meta["numpy_rng"]
+    agent.predict_rng.bit_generator.state = meta["predict_rng"]
+    agent.num_timesteps, agent.episodes, agent.failures = (
+        int(meta[k]) for k in ("num_timesteps", "episodes", "failures")
+    )
 
 
 def load_agent(cls: Any, path: Path, env: str | gym.Env | None, open_env: bool = True) -> Any:

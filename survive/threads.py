@@ -1,10 +1,10 @@
 """How many threads Survive's arithmetic may use: PyTorch's and NumPy's BLAS, limited while it works.
 
 Survive's networks are tiny (a batch of a few hundred rows through 64 units): a second thread only adds
-synchronization, and when anything else runs on the machine the default thread counts cost 8-20x
-(PyTorch during training) and about 2x (NumPy's OpenBLAS during planning, where every decision is a
-few dozen small matmuls). ``learn`` limits both, ``predict`` and ``danger`` limit the BLAS, and each
-puts the previous settings back afterwards, so the rest of a program keeps its own.
+synchronization, and when anything else runs on the machine the libraries' default thread counts make
+training and planning several times slower (benchmarks/README.md has the measurements). ``learn``
+limits both, ``predict`` and ``danger`` limit the BLAS, and each puts the previous settings back
+afterwards, so the rest of a program keeps its own.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 DEFAULT_THREADS = 1
-"""Threads Survive's arithmetic may use (benchmarks/README.md has the measurements)."""
+"""Threads Survive's arithmetic may use, unless an agent is given ``torch_threads``."""
 
 
 @cache

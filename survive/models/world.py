@@ -143,6 +143,11 @@ class SurvivalModels:
         """The reward model's r(s, a, s'): (n, obs_dim), (n, *action_shape) internal, (n, obs_dim) -> (n,)."""
         if self.reward is None:
             raise ValueError("this agent has no reward model (it needs objective='reward')")
+        if not len(states) == len(actions) == len(next_states):
+            raise ValueError(
+                f"predict_rewards: one action and next state per state, got {len(states)} states, "
+                f"{len(actions)} actions and {len(next_states)} next states"
+            )
         with torch.inference_mode():
             inputs = torch.from_numpy(np.ascontiguousarray(actions))
             return self.reward(torch.from_numpy(states), inputs, torch.from_numpy(next_states)).numpy()
