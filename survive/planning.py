@@ -12,9 +12,9 @@ that state from the previous step (or None). Planners are built once from the co
 - :class:`CEMPlanner`: the cross-entropy method over per-step categorical action distributions, refined
   over a few iterations towards the safest sequences (PETS, mbrl-lib's ``TrajectoryOptimizer``).
 
-Both sampling planners can add closed-loop candidates (:func:`greedy_continuations`). On CartPole they,
-not more samples or CEM's refinement, are what let a decision made from scratch (predict without its
-state) play as well as one warm-started with the last plan: benchmarks/README.md has the measurements.
+Both sampling planners can add closed-loop candidates (:func:`greedy_continuations`), which let a decision
+made from scratch (predict without its state) tell the first actions apart where random open-loop
+sequences all fail.
 
 Dangers are compared in log space (log D, discounted): the ordering is that of D, and it stays
 distinguishable where the sigmoid saturates.

@@ -25,11 +25,10 @@ from survive.models.transition import ConditionedTransitionModel, PerActionTrans
 STATE_CLIP_STDS = 100.0
 """Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
 
-A model compounding its own errors over a 30-step rollout of a fast unstable system (the double pendulum)
-can grow without bound until float32 overflows and the danger scores turn NaN; a state this far outside
-everything seen is an extrapolation anyway. The bound is far: at 10 standard deviations the narrow
-statistics of the first episodes clipped real predictions and changed a CartPole-v1 run; at 100 the
-3,000-step run of seed 0 is identical to one without clipping."""
+A model compounding its own errors over a long rollout of a fast unstable system can grow without bound
+until float32 overflows and the danger scores turn NaN; a state this far outside everything seen is an
+extrapolation anyway. The bound is far, so that it only stops runaway rollouts: the narrow statistics of
+the first episodes must not clip real predictions (benchmarks/README.md has how far is far enough)."""
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
