@@ -58,9 +58,20 @@ class Dynamics(Protocol):
         ...
 
 
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    """The danger D = 1 / (1 + exp(-x)) of logits x, written with tanh so that large |x| does not overflow."""
+    return 0.5 + 0.5 * np.tanh(0.5 * x)
+
+
 def log_danger(logits: np.ndarray) -> np.ndarray:
     """log sigmoid(logits), computed without overflow: log D in (-inf, 0]."""
     return -np.logaddexp(0.0, -logits)
+
+
+def foreseen_danger(scores: np.ndarray, plan_score: str) -> np.ndarray:
+    """Sequence scores (:func:`sequence_scores`, :func:`lookahead_scores`) as the danger they stand for, in
+    [0, 1]: 'max' scores are the worst discounted log danger, so D is their exp; 'mean' scores are dangers."""
+    return np.exp(scores) if plan_score == "max" else scores
 
 
 def pick_least(scores: np.ndarray, rng: Random) -> np.ndarray:
@@ -154,7 +165,7 @@ def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
     danger for 'max', the mean discounted danger for 'mean' (see :func:`sequence_scores`)."""
     steps = np.arange(len(logits), dtype=np.float64).reshape(-1, *([1] * (logits.ndim - 1)))
     if score == "mean":
-        return (discount**steps * (0.5 + 0.5 * np.tanh(0.5 * logits))).mean(axis=0)
+        return (discount**steps * sigmoid(logits)).mean(axis=0)
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
 
 

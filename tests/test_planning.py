@@ -7,11 +7,15 @@ from survive.planning import (
     Dynamics,
     GreedyPlanner,
     ShootingPlanner,
+    foreseen_danger,
     greedy_continuations,
+    log_danger,
+    lookahead_scores,
     make_planner,
     pick_least,
     sample_sequences,
     sequence_scores,
+    sigmoid,
     uniform,
 )
 
@@ -237,3 +241,18 @@ def test_the_discrete_planners_defaults_are_the_configs():
         config.plan_discount,
         config.plan_warm_start,
     )
+
+
+def test_foreseen_danger_reads_either_score_as_a_danger():
+    states = np.array([[0.0]], dtype=np.float32)
+    sequences = np.array([[[1, 1, 0]]])  # visits x = 1, 2, 1: danger logits 1, 2, 1
+    worst = foreseen_danger(sequence_scores(LineWorld(), states, sequences, "max"), "max")
+    np.testing.assert_allclose(worst, [[1 / (1 + np.exp(-2.0))]], rtol=1e-12)
+    mean = sequence_scores(LineWorld(), states, sequences, "mean")
+    assert foreseen_danger(mean, "mean") is mean
+    arrivals = np.array([[2.0], [-1.0]], dtype=np.float32)
+    np.testing.assert_allclose(
+        foreseen_danger(lookahead_scores(LineWorld(), arrivals, 3), "max"), sigmoid(np.array([2.0, 0.0])), rtol=1e-6
+    )
+    logits = np.array([-800.0, -3.0, 0.0, 40.0])  # no overflow either way
+    np.testing.assert_allclose(np.exp(log_danger(logits)), sigmoid(logits), rtol=1e-12, atol=1e-300)

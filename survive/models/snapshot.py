@@ -21,6 +21,7 @@ from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
+from survive.planning import sigmoid
 
 STATE_CLIP_STDS = 100.0
 """Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
@@ -29,11 +30,6 @@ A model compounding its own errors over a long rollout of a fast unstable system
 until float32 overflows and the danger scores turn NaN; a state this far outside everything seen is an
 extrapolation anyway. The bound is far, so that it only stops runaway rollouts: the narrow statistics of
 the first episodes must not clip real predictions (benchmarks/README.md has how far is far enough)."""
-
-
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    """1 / (1 + exp(-x)), written with tanh so that large |x| does not overflow."""
-    return 0.5 + 0.5 * np.tanh(0.5 * x)
 
 
 def _folded_layers(
