@@ -38,11 +38,34 @@ TIE_TOLERANCE = 1e-6
 """Scores this close to the best count as ties, broken at random (float noise is no preference)."""
 
 
+class Rewards(Protocol):
+    """What the reward objective needs of a reward model (:class:`survive.models.snapshot.RewardSnapshot`)."""
+
+    def action_inputs(self, actions: np.ndarray) -> np.ndarray:
+        """Candidate indices (...) int, or internal box actions (..., d) float -> model inputs (..., input_dim)."""
+        ...
+
+    def rewards(self, states: np.ndarray, inputs: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+        """(n, obs_dim), (n, input_dim) model inputs, (n, obs_dim) -> (n,) predicted rewards."""
+        ...
+
+
 class Dynamics(Protocol):
-    """What a planner needs of the models (:class:`survive.models.snapshot.ModelSnapshot` provides it)."""
+    """What planners and objectives need of the models (:mod:`survive.models.snapshot` provides it)."""
 
     n_candidates: int
     """How many candidate actions the one-step rule chooses among (every action of a discrete space)."""
+
+    @property
+    def candidates(self) -> np.ndarray | None:
+        """(n_candidates, input_dim) float32: the candidate actions as model inputs, for box actions the
+        internal actions themselves (box planners need them); None for models with one network per action."""
+        ...
+
+    @property
+    def reward(self) -> Rewards | None:
+        """The reward model (:class:`SafeReturn` needs it); None without one."""
+        ...
 
     def next_states_all(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (n_candidates, batch, obs_dim): the next state under every candidate action."""
@@ -56,6 +79,13 @@ class Dynamics(Protocol):
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
         ...
+
+
+def _box_candidates(models: Dynamics) -> np.ndarray:
+    """The candidate actions as internal box actions: (n_candidates, d) float32."""
+    if models.candidates is None:
+        raise ValueError("planning over box actions needs action-conditioned models (their candidate actions)")
+    return models.candidates
 
 
 def sigmoid(x: np.ndarray) -> np.ndarray:
@@ -132,22 +162,22 @@ class SafeReturn(LeastDanger):
         super().__init__(score, discount)
         self.threshold, self.reward_discount = threshold, reward_discount
 
-    def returns(self, models: Any, states: np.ndarray, sequences: np.ndarray, visited: np.ndarray) -> np.ndarray:
+    def returns(self, models: Dynamics, states: np.ndarray, sequences: np.ndarray, visited: np.ndarray) -> np.ndarray:
         """The predicted discounted return of each sequence: -> (batch, n_sequences)."""
+        reward = _reward_model(models)
         batch, n_sequences, horizon = sequences.shape[:3]
         flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:]).swapaxes(0, 1)
         before = np.concatenate([np.repeat(states, n_sequences, axis=0)[None], visited[:-1]])
-        inputs = models.reward.action_inputs(flat)  # (horizon, batch * n_sequences, input_dim)
+        inputs = reward.action_inputs(flat)  # (horizon, batch * n_sequences, input_dim)
         obs_dim, rows = states.shape[1], horizon * batch * n_sequences
-        rewards = models.reward.rewards(
+        rewards = reward.rewards(
             before.reshape(rows, obs_dim), inputs.reshape(rows, -1), visited.reshape(rows, obs_dim)
         ).reshape(horizon, batch, n_sequences)
         weights = self.reward_discount ** np.arange(horizon, dtype=np.float64)
         return np.tensordot(weights, rewards.astype(np.float64), axes=1)
 
-    def __call__(self, models: Any, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
-        if models.reward is None:
-            raise ValueError("the reward-aware objective needs models with a reward model (objective='reward')")
+    def __call__(self, models: Dynamics, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
+        _reward_model(models)  # before the rollouts it would waste
         visited, logits = _rolled_out(models, states, sequences)
         danger = _scored(logits, self.score, self.discount)
         limit = np.log(self.threshold) if self.score == "max" else self.threshold
@@ -158,6 +188,12 @@ class SafeReturn(LeastDanger):
         worst_safe = np.where(np.isfinite(worst_safe), worst_safe, 0.0)
         unsafe = worst_safe + 1.0 + (danger - danger.min(axis=1, keepdims=True))
         return np.where(safe, value, unsafe)
+
+
+def _reward_model(models: Dynamics) -> Rewards:
+    if models.reward is None:
+        raise ValueError("the reward-aware objective needs models with a reward model (objective='reward')")
+    return models.reward
 
 
 def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
@@ -367,8 +403,6 @@ class ContinuousPlanner:
     As for discrete actions, the shifted previous plan (``warm_start``) and the closed-loop
     :func:`greedy_continuations` over the candidate actions (``greedy_rollouts``) join the first round,
     and every candidate action is tried as a first action. Plans are (batch, horizon, d) float32.
-
-    The models must provide ``candidates`` (k, d): the candidate actions as internal actions.
     """
 
     def __init__(
@@ -413,9 +447,9 @@ class ContinuousPlanner:
         return drawn
 
     def plan(
-        self, models: Any, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        candidates = models.candidates
+        candidates = _box_candidates(models)
         batch = len(states)
         rows = np.arange(batch)
         mean = std = best = None
@@ -451,9 +485,9 @@ class ContinuousGreedyPlanner:
     plan_length = 1
 
     def plan(
-        self, models: Any, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        actions = models.candidates[pick_least(one_step(models, states)[1].T, rng)]
+        actions = _box_candidates(models)[pick_least(one_step(models, states)[1].T, rng)]
         return actions, actions[:, None]
 
 

@@ -6,9 +6,10 @@ normalizers into the first and last layers and runs the same networks as a few N
 rebuilt whenever the models are trained (tests check it equals the PyTorch models).
 
 Both snapshots provide the planner's :class:`survive.planning.Dynamics`: ``n_candidates``,
+``candidates`` (the action-conditioned model's action inputs; None for the per-action one),
 ``next_states_all`` over the candidate actions, ``rollout`` of int sequences (indices into the
-candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d), and
-``danger_logits``.
+candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d),
+``danger_logits``, and ``reward`` (a :class:`RewardSnapshot` for the reward objective, else None).
 """
 
 from __future__ import annotations
@@ -122,6 +123,9 @@ class _DangerSnapshot:
 
 class PerActionSnapshot(_DangerSnapshot):
     """Inference-only copies of a PerActionTransitionModel and a DangerModel (float32 NumPy)."""
+
+    candidates = None
+    """No action inputs: an action picks its own network."""
 
     def __init__(self, transition: PerActionTransitionModel, danger: DangerModel, clip: bool = True) -> None:
         super().__init__(danger, transition.state_normalizer, clip)
