@@ -2,32 +2,36 @@
 
 Every planner follows one rule, "take the action whose predicted future is least dangerous", and one
 contract: ``plan(models, states, rng, previous) -> (actions, plans)``, where ``plans`` (batch,
-plan_length) int64 is what :meth:`survive.Survive.predict` hands back as its state, and ``previous`` is
-that state from the previous step (or None). Planners are built once from the config
-(:func:`make_planner`) and hold no state of their own: the warm start travels in ``plans``.
+plan_length) int64 candidate indices, or (batch, plan_length, d) float32 internal box actions, is what
+:meth:`survive.Survive.predict` hands back as its state, and ``previous`` is that state from the previous
+step (or None). Planners are built once from the config (:func:`make_planner`) and hold no state of their
+own: the warm start travels in ``plans``.
 
-- :class:`GreedyPlanner`: the danger of each action's predicted next state (the paper's one-step rule).
-- :class:`ShootingPlanner`: random action sequences rolled out through the transition models, each
-  scored by the (discounted) worst danger along it; the first action of the safest sequence is taken.
-- :class:`CEMPlanner`: the cross-entropy method over per-step categorical action distributions, refined
-  over a few iterations towards the safest sequences (PETS, mbrl-lib's ``TrajectoryOptimizer``).
-
-Both sampling planners can add closed-loop candidates (:func:`greedy_continuations`), which let a decision
-made from scratch (predict without its state) tell the first actions apart where random open-loop
-sequences all fail.
+- :class:`GreedyPlanner`: the danger of each candidate action's predicted next state (the paper's
+  one-step rule).
+- :class:`SequencePlanner`: action sequences rolled out through the transition models and ranked by an
+  objective; the first action of the best is taken. It splits as mbrl-lib's ``TrajectoryOptimizer`` and
+  ``CEMOptimizer`` do: the planner owns the plan across steps (the warm start, :func:`shifted`) and the
+  closed-loop candidates (:func:`greedy_continuations`), which let a decision made from scratch tell the
+  first actions apart where random open-loop sequences all fail; :class:`CrossEntropy` owns the search,
+  rounds of sequences drawn by a sampler (:class:`CategoricalSampler` for discrete actions,
+  :class:`BoxSampler` for box actions in [-1, 1]^d) and refit to each round's elites (PETS). Random
+  shooting is the one-round case.
 
 Dangers are compared in log space (log D, discounted): the ordering is that of D, and it stays
 distinguishable where the sigmoid saturates.
 
-What a sampling planner ranks its sequences by is its objective: :class:`LeastDanger` (the paper's, the
+What a sequence planner ranks its sequences by is its objective: :class:`LeastDanger` (the paper's, the
 default) or :class:`SafeReturn` (``objective="reward"``: the best predicted return among the sequences
-predicted to stay under a danger threshold, the least dangerous where none does). Where the planners'
-docstrings say "safest", read "best by the objective": the same under the survival objective.
+predicted to stay under a danger threshold, the least dangerous where none does). Where the docstrings
+say "best", read "safest" under the survival objective.
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from collections.abc import Callable
+from functools import partial
+from typing import Any, Generic, Literal, Protocol, TypeVar
 
 import numpy as np
 
@@ -136,6 +140,15 @@ def _rolled_out(models: Dynamics, states: np.ndarray, sequences: np.ndarray) -> 
     return visited, logits
 
 
+def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
+    """The danger logits along sequences, (horizon, ...) -> their scores (...): the worst discounted log
+    danger for 'max', the mean discounted danger for 'mean' (see :func:`sequence_scores`)."""
+    steps = np.arange(len(logits), dtype=np.float64).reshape(-1, *([1] * (logits.ndim - 1)))
+    if score == "mean":
+        return (discount**steps * sigmoid(logits)).mean(axis=0)
+    return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
+
+
 class LeastDanger:
     """The paper's objective: a sequence scores its predicted danger (:func:`sequence_scores`)."""
 
@@ -194,15 +207,6 @@ def _reward_model(models: Dynamics) -> Rewards:
     if models.reward is None:
         raise ValueError("the reward-aware objective needs models with a reward model (objective='reward')")
     return models.reward
-
-
-def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
-    """The danger logits along sequences, (horizon, ...) -> their scores (...): the worst discounted log
-    danger for 'max', the mean discounted danger for 'mean' (see :func:`sequence_scores`)."""
-    steps = np.arange(len(logits), dtype=np.float64).reshape(-1, *([1] * (logits.ndim - 1)))
-    if score == "mean":
-        return (discount**steps * sigmoid(logits)).mean(axis=0)
-    return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
 
 
 def persist(rng: Random, sequences: np.ndarray, persistence: float) -> np.ndarray:
@@ -294,229 +298,307 @@ def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:
     return np.full((batch, horizon, n_actions), 1.0 / n_actions)
 
 
-class GreedyPlanner:
-    """The paper's rule: the action whose predicted next state is least dangerous. Plans are (batch, 1)."""
+def shifted(previous: np.ndarray, repeat_last: bool = True) -> np.ndarray:
+    """The previous plan moved on by the step just acted on, for the warm start: (batch, horizon[, d]) ->
+    (batch, horizon[, d]), its last step repeated; with ``repeat_last=False``, (batch, horizon - 1[, d]).
 
-    plan_length = 1
+    :func:`join` writes the warm plan over the first steps of a sampled sequence, so without the repeat
+    that sequence's own random last step stays: the discrete shooting planner's warm start. The CEM and
+    box planners repeat the last step, so that their warm plan is a whole plan, the first round's best so
+    far. Each variant is kept as it was: either change moves seed-0 runs (shooting is the default).
+    """
+    moved = previous[:, 1:]
+    return np.concatenate([moved, previous[:, -1:]], axis=1) if repeat_last else moved
 
-    def plan(
-        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        actions = pick_least(one_step(models, states)[1].T, rng)
-        return actions, actions[:, None]
+
+Crowded = Literal["skip", "replace", "append"]
+"""Where a plan joins a round that has no random sample, only the candidates' forced first actions."""
 
 
-class ShootingPlanner:
-    """Random shooting: ``sequences`` random sequences of ``horizon`` steps, the safest one's first action.
+def join(drawn: np.ndarray, plan: np.ndarray, sampled: bool, crowded: Crowded) -> np.ndarray:
+    """A round's sequences (batch, n, horizon[, d]) with ``plan`` (batch, h <= horizon[, d]), the warm start
+    or the best so far, among them: written over the first h steps of the last sequence, a random sample.
 
-    With ``warm_start``, the previous plan shifted by one step competes with the fresh samples
-    (model-predictive control's warm start), so a good plan found once is not lost to sampling. With
-    ``greedy_rollouts``, the closed-loop :func:`greedy_continuations` compete too.
+    Where the round has no random sample (not ``sampled``: it drew no more sequences than there are
+    candidate first actions, each forced into one), ``crowded`` says what happens: 'skip' leaves the plan
+    out (discrete shooting), 'replace' writes it over the last candidate's sequence all the same (discrete
+    CEM), 'append' adds it as one sequence more (box planners), so that every first action is still tried.
+    """
+    if sampled or crowded == "replace":
+        drawn[:, -1, : plan.shape[1]] = plan
+    elif crowded == "append":
+        drawn = np.concatenate([drawn, plan[:, None]], axis=1)
+    return drawn
+
+
+Fit = TypeVar("Fit")
+
+BoxFit = tuple[np.ndarray, np.ndarray] | None
+"""A box sampler's distribution: per step and dimension mean and std, (batch, horizon, d) each; None
+before the first refit."""
+
+
+class Sampler(Protocol[Fit]):
+    """How a :class:`CrossEntropy` round draws its sequences from a distribution ``Fit``, and how the
+    distribution is refit to the round's elites."""
+
+    dtype: np.dtype[Any]
+    """The plans' dtype: int64 candidate indices, or float32 internal box actions."""
+
+    def start(self, models: Dynamics, batch: int, horizon: int) -> Fit:
+        """The first round's distribution."""
+        ...
+
+    def draw(self, rng: Random, models: Dynamics, fitted: Fit, shape: tuple[int, int, int]) -> np.ndarray:
+        """``shape`` = (batch, n, horizon) sequences drawn from ``fitted``, the first of them starting with
+        each candidate action in turn (so none is ruled out by sampling alone): (batch, n, horizon[, d])."""
+        ...
+
+    def fit(self, elites: np.ndarray, fitted: Fit, smoothing: float) -> Fit:
+        """``fitted`` moved a fraction ``smoothing`` towards the ``elites`` (batch, n_elites, horizon[, d])."""
+        ...
+
+    def greedy(self, models: Dynamics, states: np.ndarray, horizon: int) -> np.ndarray:
+        """:func:`greedy_continuations` as this sampler's sequences: (batch, n_candidates, horizon[, d])."""
+        ...
+
+
+class CategoricalSampler:
+    """Discrete actions: a categorical distribution per step, (batch, horizon, n_actions), uniform at first
+    and refit to the elites' action frequencies. ``persistence``: see :func:`sample_sequences`."""
+
+    dtype: np.dtype[Any] = np.dtype(np.int64)
+
+    def __init__(self, persistence: float = 0.0) -> None:
+        self.persistence = persistence
+
+    def start(self, models: Dynamics, batch: int, horizon: int) -> np.ndarray:
+        return uniform(batch, horizon, models.n_candidates)
+
+    def draw(self, rng: Random, models: Dynamics, fitted: np.ndarray, shape: tuple[int, int, int]) -> np.ndarray:
+        return sample_sequences(rng, fitted, shape[1], self.persistence)
+
+    def fit(self, elites: np.ndarray, fitted: np.ndarray, smoothing: float) -> np.ndarray:
+        frequencies = (elites[..., None] == np.arange(fitted.shape[2])).mean(axis=1)  # (batch, horizon, n_actions)
+        return (1 - smoothing) * fitted + smoothing * frequencies
+
+    def greedy(self, models: Dynamics, states: np.ndarray, horizon: int) -> np.ndarray:
+        return greedy_continuations(models, states, horizon)
+
+
+class BoxSampler:
+    """Box actions in [-1, 1]^d: a Gaussian per step and dimension, clipped to the box (PETS).
+
+    The first round has no distribution yet: it draws uniformly from the box, or with ``grid`` from its
+    grid {-1, 0, 1}^d (full push either way or none, per dimension). The first refit takes the elites'
+    mean and std, later ones move a fraction ``smoothing`` towards them. Each drawn step repeats the whole
+    action of the step before with probability ``persistence`` (:func:`persist`).
+    """
+
+    dtype: np.dtype[Any] = np.dtype(np.float32)
+
+    def __init__(self, persistence: float = 0.0, grid: bool = False) -> None:
+        self.persistence, self.grid = persistence, grid
+
+    def start(self, models: Dynamics, batch: int, horizon: int) -> BoxFit:
+        return None
+
+    def draw(self, rng: Random, models: Dynamics, fitted: BoxFit, shape: tuple[int, int, int]) -> np.ndarray:
+        candidates = _box_candidates(models)
+        size = (*shape, candidates.shape[1])
+        if fitted is not None:
+            mean, std = fitted
+            drawn = np.clip(mean[:, None] + std[:, None] * rng.standard_normal(size), -1.0, 1.0)
+        elif self.grid:
+            drawn = rng.integers(-1, 2, size=size).astype(np.float64)
+        else:
+            drawn = rng.uniform(-1.0, 1.0, size=size)
+        drawn = persist(rng, drawn.astype(np.float32), self.persistence)
+        shown = min(len(candidates), shape[1])
+        drawn[:, :shown, 0] = candidates[:shown]
+        return drawn
+
+    def fit(self, elites: np.ndarray, fitted: BoxFit, smoothing: float) -> BoxFit:
+        mean, std = elites.mean(axis=1), elites.std(axis=1)
+        if fitted is None:
+            return mean, std
+        return (1 - smoothing) * fitted[0] + smoothing * mean, (1 - smoothing) * fitted[1] + smoothing * std
+
+    def greedy(self, models: Dynamics, states: np.ndarray, horizon: int) -> np.ndarray:
+        return _box_candidates(models)[greedy_continuations(models, states, horizon)]
+
+
+class CrossEntropy(Generic[Fit]):
+    """The cross-entropy method over action sequences (mbrl-lib's ``CEMOptimizer``).
+
+    Each of ``iterations`` rounds draws ``sequences`` sequences from the sampler's distribution, scores
+    them, and refits the distribution to the ``elites`` best (a fraction ``smoothing`` of the way, as the
+    sampler does it). The best sequence of any round is the result and joins the next round (elitism,
+    :func:`join`, with ``crowded``), so a round never loses the best so far. One round is random shooting.
     """
 
     def __init__(
         self,
-        horizon: int,
-        sequences: int,
-        persistence: float = 0.0,
-        score: str = "max",
-        discount: float = 1.0,
-        warm_start: bool = True,
-        greedy_rollouts: bool = False,
-        objective: LeastDanger | None = None,
-    ) -> None:
-        self.plan_length, self.sequences, self.persistence = horizon, sequences, persistence
-        self.score, self.discount, self.warm_start = score, discount, warm_start
-        self.greedy_rollouts = greedy_rollouts
-        self.objective = objective or LeastDanger(score, discount)
-
-    def candidates(
-        self, models: Dynamics, states: np.ndarray, probs: np.ndarray, rng: Random, greedy: bool
-    ) -> np.ndarray:
-        """Sequences sampled from ``probs``, after the greedy continuations if ``greedy``: (batch, n, horizon)."""
-        sampled = sample_sequences(rng, probs, self.sequences, self.persistence)
-        if not greedy:
-            return sampled
-        return np.concatenate([greedy_continuations(models, states, self.plan_length), sampled], axis=1)
-
-    def plan(
-        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        batch, n_actions = len(states), models.n_candidates
-        probs = uniform(batch, self.plan_length, n_actions)
-        candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts)
-        if previous is not None and self.warm_start and self.sequences > n_actions:
-            candidates[:, -1, :-1] = previous[:, 1:]
-        scores = self.objective(models, states, candidates)
-        plans = candidates[np.arange(batch), pick_least(scores, rng)]
-        return plans[:, 0], plans
-
-
-class CEMPlanner(ShootingPlanner):
-    """The cross-entropy method for discrete actions.
-
-    Each of ``iterations`` rounds samples ``sequences`` sequences from per-step categorical
-    distributions, keeps the ``elites`` safest, and moves the distributions a fraction ``smoothing``
-    towards the elites' action frequencies; the safest sequence seen in any round is the plan (it is
-    also carried into the next round, so a round never loses the best so far). The first round samples
-    uniformly, or around the shifted previous plan when one is given (``warm_start``). Other keywords
-    are :class:`ShootingPlanner`'s.
-    """
-
-    def __init__(
-        self, horizon: int, sequences: int, iterations: int, elites: int, smoothing: float = 0.7, **shooting: Any
-    ) -> None:
-        super().__init__(horizon, sequences, **shooting)
-        self.iterations, self.elites, self.smoothing = iterations, min(elites, sequences), smoothing
-
-    def plan(
-        self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        batch, n_actions, horizon = len(states), models.n_candidates, self.plan_length
-        rows = np.arange(batch)
-        probs = uniform(batch, horizon, n_actions)
-        best = None
-        if previous is not None and self.warm_start:
-            best = np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
-        for iteration in range(self.iterations):
-            candidates = self.candidates(models, states, probs, rng, self.greedy_rollouts and iteration == 0)
-            if best is not None:
-                candidates[:, -1] = best  # elitism: the best so far competes in every round
-            scores = self.objective(models, states, candidates)
-            best = candidates[rows, pick_least(scores, rng)]
-            elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]  # (batch, elites)
-            chosen = np.take_along_axis(candidates, elite[..., None], axis=1)  # (batch, elites, horizon)
-            frequencies = (chosen[..., None] == np.arange(n_actions)).mean(axis=1)  # (batch, horizon, n_actions)
-            probs = (1 - self.smoothing) * probs + self.smoothing * frequencies
-        assert best is not None
-        return best[:, 0], best
-
-
-class ContinuousPlanner:
-    """Planning over continuous action sequences in [-1, 1]^d (the agent's internal box actions).
-
-    ``iterations`` = 1 is random shooting: ``sequences`` sequences drawn uniformly from the box, or with
-    ``grid`` from its grid {-1, 0, 1}^d (full push either way or none, per dimension). More
-    iterations are the cross-entropy method over a Gaussian per step and dimension, clipped to the box
-    (PETS): each round keeps the ``elites`` safest and moves the mean and standard deviation a fraction
-    ``smoothing`` towards theirs; the safest sequence of any round is the plan, and competes in the next.
-    As for discrete actions, the shifted previous plan (``warm_start``) and the closed-loop
-    :func:`greedy_continuations` over the candidate actions (``greedy_rollouts``) join the first round,
-    and every candidate action is tried as a first action. Plans are (batch, horizon, d) float32.
-    """
-
-    def __init__(
-        self,
-        horizon: int,
+        sampler: Sampler[Fit],
         sequences: int,
         iterations: int = 1,
         elites: int = 8,
         smoothing: float = 0.7,
-        persistence: float = 0.0,
-        score: str = "max",
-        discount: float = 1.0,
+        crowded: Crowded = "append",
+    ) -> None:
+        self.sampler, self.sequences, self.iterations = sampler, sequences, iterations
+        self.elites, self.smoothing, self.crowded = min(elites, sequences), smoothing, crowded
+
+    def optimize(
+        self,
+        models: Dynamics,
+        score: Callable[[np.ndarray], np.ndarray],
+        batch: int,
+        horizon: int,
+        rng: Random,
+        first: np.ndarray | None = None,
+        best: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The best sequence found for each row: (batch, horizon[, d]).
+
+        score: sequences (batch, n, horizon[, d]) -> (batch, n), lower is better. ``first`` (batch, m,
+        horizon[, d]): sequences that join the first round only, before its draws; ``best``: a plan that
+        joins the first round as the best so far joins the later ones (the warm start).
+        """
+        rows = np.arange(batch)
+        sampled = self.sequences > models.n_candidates  # a round draws random samples besides the forced ones
+        fitted = self.sampler.start(models, batch, horizon)
+        for iteration in range(self.iterations):
+            drawn = self.sampler.draw(rng, models, fitted, (batch, self.sequences, horizon))
+            if iteration == 0 and first is not None:
+                drawn = np.concatenate([first, drawn], axis=1)
+            if best is not None:
+                drawn = join(drawn, best, sampled, self.crowded)
+            scores = score(drawn)
+            best = drawn[rows, pick_least(scores, rng)]
+            if iteration + 1 < self.iterations:
+                elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]  # (batch, elites)
+                index = elite.reshape(*elite.shape, *([1] * (drawn.ndim - 2)))
+                fitted = self.sampler.fit(np.take_along_axis(drawn, index, axis=1), fitted, self.smoothing)
+        assert best is not None  # iterations >= 1
+        return best
+
+
+class SequencePlanner(Generic[Fit]):
+    """Planning over action sequences (mbrl-lib's ``TrajectoryOptimizer``): the best one the ``optimizer``
+    finds by the ``objective`` (default :class:`LeastDanger`), its first action taken.
+
+    With ``warm_start``, the previous plan moved on one step (:func:`shifted`, ``repeat_last``) joins the
+    first round, so a good plan found once is not lost to sampling (model-predictive control's warm
+    start); with ``greedy_rollouts``, so do the closed-loop :func:`greedy_continuations`, one per
+    candidate first action. Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d)
+    float32. Built by :func:`shooting_planner`, :func:`cem_planner` and :func:`box_planner`.
+    """
+
+    def __init__(
+        self,
+        optimizer: CrossEntropy[Fit],
+        horizon: int,
+        objective: LeastDanger | None = None,
         warm_start: bool = True,
         greedy_rollouts: bool = False,
-        grid: bool = False,
-        objective: LeastDanger | None = None,
+        repeat_last: bool = True,
     ) -> None:
-        self.plan_length, self.sequences, self.iterations, self.grid = horizon, sequences, iterations, grid
-        self.elites, self.smoothing, self.persistence = min(elites, sequences), smoothing, persistence
-        self.score, self.discount, self.warm_start, self.greedy_rollouts = score, discount, warm_start, greedy_rollouts
-        self.objective = objective or LeastDanger(score, discount)
-
-    def _sample(
-        self,
-        rng: Random,
-        candidates: np.ndarray,
-        batch: int,
-        mean: np.ndarray | None,
-        std: np.ndarray | None,
-    ) -> np.ndarray:
-        """(batch, horizon, d) mean and std, or None for uniform -> (batch, sequences, horizon, d)."""
-        shape = (batch, self.sequences, self.plan_length, candidates.shape[1])
-        if (mean is None or std is None) and self.grid:
-            drawn = rng.integers(-1, 2, size=shape).astype(np.float64)
-        elif mean is None or std is None:
-            drawn = rng.uniform(-1.0, 1.0, size=shape)
-        else:
-            drawn = np.clip(mean[:, None] + std[:, None] * rng.standard_normal(shape), -1.0, 1.0)
-        drawn = persist(rng, drawn.astype(np.float32), self.persistence)
-        shown = min(len(candidates), self.sequences)
-        drawn[:, :shown, 0] = candidates[:shown]
-        return drawn
+        self.optimizer, self.plan_length, self.objective = optimizer, horizon, objective or LeastDanger()
+        self.warm_start, self.greedy_rollouts, self.repeat_last = warm_start, greedy_rollouts, repeat_last
 
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        candidates = _box_candidates(models)
-        batch = len(states)
-        rows = np.arange(batch)
-        mean = std = best = None
-        if previous is not None and self.warm_start:
-            best = np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
-        for iteration in range(self.iterations):
-            sampled = self._sample(rng, candidates, batch, mean, std)
-            if iteration == 0 and self.greedy_rollouts:
-                greedy = candidates[greedy_continuations(models, states, self.plan_length)]
-                sampled = np.concatenate([greedy, sampled], axis=1)
-            if best is not None:  # elitism: the best so far competes in every round
-                if self.sequences > len(candidates):  # in place of a random sample, not a candidate's
-                    sampled[:, -1] = best
-                else:
-                    sampled = np.concatenate([sampled, best[:, None]], axis=1)
-            scores = self.objective(models, states, sampled)
-            best = sampled[rows, pick_least(scores, rng)]
-            elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]
-            chosen = np.take_along_axis(sampled, elite[:, :, None, None], axis=1)  # (batch, elites, horizon, d)
-            fitted_mean, fitted_std = chosen.mean(axis=1), chosen.std(axis=1)
-            if mean is None or std is None:
-                mean, std = fitted_mean, fitted_std
-            else:
-                mean = (1 - self.smoothing) * mean + self.smoothing * fitted_mean
-                std = (1 - self.smoothing) * std + self.smoothing * fitted_std
-        assert best is not None
-        return best[:, 0], best.astype(np.float32)
+        warm = shifted(previous, self.repeat_last) if previous is not None and self.warm_start else None
+        first = self.optimizer.sampler.greedy(models, states, self.plan_length) if self.greedy_rollouts else None
+        score = partial(self.objective, models, states)
+        best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm)
+        return best[:, 0], best.astype(self.optimizer.sampler.dtype, copy=False)
 
 
-class ContinuousGreedyPlanner:
-    """The paper's one-step rule over the candidate actions of a box; plans are (batch, 1, d)."""
+def shooting_planner(
+    horizon: int, sequences: int, persistence: float = 0.0, **planner: Any
+) -> SequencePlanner[np.ndarray]:
+    """Random shooting over discrete actions: one round of ``sequences`` uniform sequences of ``horizon``
+    steps. Its warm plan keeps the last step of the sample it is written over and joins only in place of a
+    random sample ('skip', see :func:`shifted` and :func:`join`). ``planner``: :class:`SequencePlanner`'s
+    keywords."""
+    optimizer = CrossEntropy(CategoricalSampler(persistence), sequences, crowded="skip")
+    return SequencePlanner(optimizer, horizon, repeat_last=False, **planner)
+
+
+def cem_planner(
+    horizon: int,
+    sequences: int,
+    iterations: int,
+    elites: int,
+    smoothing: float = 0.7,
+    persistence: float = 0.0,
+    **planner: Any,
+) -> SequencePlanner[np.ndarray]:
+    """The cross-entropy method over per-step categorical distributions of discrete actions; the best so
+    far (the warm plan first) takes the last drawn sequence's place ('replace', :func:`join`)."""
+    optimizer = CrossEntropy(CategoricalSampler(persistence), sequences, iterations, elites, smoothing, "replace")
+    return SequencePlanner(optimizer, horizon, **planner)
+
+
+def box_planner(
+    horizon: int,
+    sequences: int,
+    iterations: int = 1,
+    elites: int = 8,
+    smoothing: float = 0.7,
+    persistence: float = 0.0,
+    grid: bool = False,
+    **planner: Any,
+) -> SequencePlanner[BoxFit]:
+    """Planning over box actions in [-1, 1]^d (:class:`BoxSampler`): random shooting with one round, the
+    cross-entropy method with more; the best so far never takes a candidate's place ('append', :func:`join`)."""
+    optimizer = CrossEntropy(BoxSampler(persistence, grid), sequences, iterations, elites, smoothing, "append")
+    return SequencePlanner(optimizer, horizon, **planner)
+
+
+class GreedyPlanner:
+    """The paper's rule: the candidate action whose predicted next state is least dangerous. Plans are
+    (batch, 1) candidate indices or, with ``box``, (batch, 1, d) internal box actions."""
 
     plan_length = 1
 
+    def __init__(self, box: bool = False) -> None:
+        self.box = box
+
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        actions = _box_candidates(models)[pick_least(one_step(models, states)[1].T, rng)]
+        picked = pick_least(one_step(models, states)[1].T, rng)
+        actions = _box_candidates(models)[picked] if self.box else picked
         return actions, actions[:, None]
 
 
-Planner = GreedyPlanner | ShootingPlanner | CEMPlanner | ContinuousPlanner | ContinuousGreedyPlanner
+Planner = GreedyPlanner | SequencePlanner[np.ndarray] | SequencePlanner[BoxFit]
 
 
 def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
     """The planner that ``config.planner`` names, with the config's sizes, for discrete actions or
     (``continuous``) the internal box actions of :mod:`survive.actions`."""
     c = config
-    shooting: dict[str, Any] = dict(
+    if c.planner == "greedy":
+        return GreedyPlanner(box=continuous)
+    objective = (
+        SafeReturn(c.danger_threshold, c.reward_discount, c.plan_score, c.plan_discount)
+        if c.objective == "reward"
+        else LeastDanger(c.plan_score, c.plan_discount)
+    )
+    planner: dict[str, Any] = dict(
         persistence=c.plan_persistence,
-        score=c.plan_score,
-        discount=c.plan_discount,
+        objective=objective,
         warm_start=c.plan_warm_start,
         greedy_rollouts=c.plan_greedy_rollouts,
     )
-    if c.objective == "reward":
-        shooting["objective"] = SafeReturn(c.danger_threshold, c.reward_discount, c.plan_score, c.plan_discount)
+    if c.planner == "shooting" and not continuous:
+        return shooting_planner(c.plan_horizon, c.plan_sequences, **planner)
+    rounds = (c.plan_iterations if c.planner == "cem" else 1, c.plan_elites, c.plan_smoothing)
     if continuous:
-        if c.planner == "greedy":
-            return ContinuousGreedyPlanner()
-        rounds: dict[str, Any] = dict(iterations=c.plan_iterations, elites=c.plan_elites, smoothing=c.plan_smoothing)
-        grid = c.plan_box_sampling == "grid"
-        return ContinuousPlanner(
-            c.plan_horizon, c.plan_sequences, **(rounds if c.planner == "cem" else {}), **shooting, grid=grid
-        )
-    if c.planner == "greedy":
-        return GreedyPlanner()
-    if c.planner == "shooting":
-        return ShootingPlanner(c.plan_horizon, c.plan_sequences, **shooting)
-    return CEMPlanner(c.plan_horizon, c.plan_sequences, c.plan_iterations, c.plan_elites, c.plan_smoothing, **shooting)
+        return box_planner(c.plan_horizon, c.plan_sequences, *rounds, grid=c.plan_box_sampling == "grid", **planner)
+    return cem_planner(c.plan_horizon, c.plan_sequences, *rounds, **planner)

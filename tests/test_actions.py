@@ -10,7 +10,7 @@ from survive import Survive, SurviveConfig
 from survive.actions import BoxActions, DiscreteActions, action_set
 from survive.models import ConditionedTransitionModel, DangerModel
 from survive.models.snapshot import ConditionedSnapshot, snapshot
-from survive.planning import ContinuousGreedyPlanner, ContinuousPlanner, make_planner
+from survive.planning import BoxSampler, GreedyPlanner, SequencePlanner, box_planner, make_planner
 from tests.helpers import BALANCE, TINY, fit_transitions
 
 
@@ -101,9 +101,9 @@ class Slide:
 @pytest.mark.parametrize(
     "planner",
     [
-        ContinuousGreedyPlanner(),
-        ContinuousPlanner(horizon=3, sequences=16),
-        ContinuousPlanner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True),
+        GreedyPlanner(box=True),
+        box_planner(horizon=3, sequences=16),
+        box_planner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True),
     ],
     ids=["greedy", "shooting", "cem"],
 )
@@ -116,17 +116,20 @@ def test_continuous_planners_push_away_from_danger(planner):
 
 
 def test_continuous_warm_start_keeps_the_previous_plan():
-    planner = ContinuousPlanner(horizon=3, sequences=2)
+    planner = box_planner(horizon=3, sequences=2)
     previous = np.full((1, 3, 1), -1.0, np.float32)  # the best possible plan; two random samples rarely match it
     actions, plans = planner.plan(Slide(), np.array([[0.0]], np.float32), np.random.default_rng(0), previous)
     np.testing.assert_array_equal(plans[0, :2], previous[0, 1:])
 
 
 def test_make_planner_picks_the_continuous_planners():
-    assert isinstance(make_planner(SurviveConfig(planner="greedy"), continuous=True), ContinuousGreedyPlanner)
+    greedy = make_planner(SurviveConfig(planner="greedy"), continuous=True)
+    assert isinstance(greedy, GreedyPlanner) and greedy.box
     cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4), continuous=True)
-    assert isinstance(cem, ContinuousPlanner) and cem.iterations == 4
-    assert make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True).iterations == 1
+    assert isinstance(cem, SequencePlanner) and isinstance(cem.optimizer.sampler, BoxSampler)
+    assert (cem.optimizer.iterations, cem.optimizer.crowded, cem.repeat_last) == (4, "append", True)
+    shooting = make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True)
+    assert isinstance(shooting.optimizer.sampler, BoxSampler) and shooting.optimizer.iterations == 1
 
 
 @pytest.fixture(scope="module")
@@ -178,12 +181,9 @@ def test_a_mujoco_task_with_native_continuous_actions_trains_and_predicts():
 def test_grid_sampling_pushes_fully_or_not_at_all():
     actions = BoxActions(gym.spaces.Box(-1, 1, (2,), np.float32), grid=True)
     assert set(np.unique(actions.random(np.random.default_rng(0), 200))) == {-1.0, 0.0, 1.0}
-    planner = ContinuousPlanner(horizon=4, sequences=64, grid=True)
-    drawn = planner._sample(np.random.default_rng(0), Slide.candidates, 2, None, None)
+    drawn = BoxSampler(grid=True).draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
     assert set(np.unique(drawn)) == {-1.0, 0.0, 1.0}
-    uniform = ContinuousPlanner(horizon=4, sequences=64)._sample(
-        np.random.default_rng(0), Slide.candidates, 2, None, None
-    )
+    uniform = BoxSampler().draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
     assert len(np.unique(uniform)) > 100
 
 
@@ -210,16 +210,17 @@ TARGET_STATES = np.linspace(-0.3, 0.3, 20, dtype=np.float32)[:, None]
 
 def _cem_rounds(seed, smoothing=0.5, iterations=6):
     """The samples of each round of a continuous CEM on Target: (rounds) of (batch, drawn, 1, 1)."""
-    planner = ContinuousPlanner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False)
+    planner = box_planner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False)
     rounds = []
-    sample = planner._sample
+    sampler = planner.optimizer.sampler
+    sample = sampler.draw
 
     def spy(*args):
         drawn = sample(*args)
         rounds.append(drawn[:, 3:].copy())  # past the forced candidate rows; the planner writes into drawn later
         return drawn
 
-    planner._sample = spy
+    sampler.draw = spy
     planner.plan(Target(), TARGET_STATES, np.random.default_rng(seed))
     return rounds
 
@@ -243,7 +244,7 @@ def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
             return np.where(states[:, 0] < -0.5, -10.0, 10.0)
 
     previous = np.ones((1, 1, 1), np.float32)
-    planner = ContinuousPlanner(horizon=1, sequences=sequences)  # the three candidates, and one draw with 4
+    planner = box_planner(horizon=1, sequences=sequences)  # the three candidates, and one draw with 4
     for seed in range(10):
         actions, _ = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(seed), previous)
         assert actions.tolist() == [[-1.0]], seed
@@ -252,25 +253,25 @@ def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
 def test_box_sampling_reaches_the_continuous_planner():
     for sampling, grid in (("grid", True), ("uniform", False)):
         config = SurviveConfig(planner="shooting", plan_box_sampling=sampling)
-        assert make_planner(config, continuous=True).grid is grid
-    drawn = ContinuousPlanner(horizon=4, sequences=64, grid=True)._sample(
-        np.random.default_rng(0), Slide.candidates, 2, None, None
-    )
+        assert make_planner(config, continuous=True).optimizer.sampler.grid is grid
+    drawn = BoxSampler(grid=True).draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
     for value in (-1.0, 0.0, 1.0):  # all three, in every row
         assert ((drawn[:, 3:] == value).mean(axis=(1, 2, 3)) > 0.2).all()
 
 
 def test_continuous_persistence_repeats_the_whole_action_of_the_step_before():
-    planner = ContinuousPlanner(horizon=20, sequences=200, persistence=0.8)
-    drawn = planner._sample(np.random.default_rng(0), np.zeros((1, 2), np.float32), 1, None, None)[:, 1:]
+    class Still(Slide):
+        candidates = np.zeros((1, 2), np.float32)
+
+    drawn = BoxSampler(persistence=0.8).draw(np.random.default_rng(0), Still(), None, (1, 200, 20))[:, 1:]
     repeated = np.all(drawn[:, :, 1:] == drawn[:, :, :-1], axis=-1)  # both dimensions at once
     moved = np.any(drawn[:, :, 1:] != drawn[:, :, :-1], axis=-1)
     assert 0.75 < repeated.mean() < 0.85 and np.array_equal(moved, ~repeated)
 
 
 def test_the_continuous_planners_defaults_are_the_configs():
-    config, planner = SurviveConfig(), ContinuousPlanner(horizon=5, sequences=64, iterations=2)
-    assert (planner.elites, planner.smoothing, planner.warm_start) == (
+    config, planner = SurviveConfig(), box_planner(horizon=5, sequences=64, iterations=2)
+    assert (planner.optimizer.elites, planner.optimizer.smoothing, planner.warm_start) == (
         config.plan_elites,
         config.plan_smoothing,
         config.plan_warm_start,
@@ -288,6 +289,6 @@ def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(mo
         return score(models, states, sequences, *args)
 
     monkeypatch.setattr(planning, "sequence_scores", spy)
-    cem = ContinuousPlanner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
+    cem = box_planner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
     cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
     assert scored == [3 + 8, 8, 8]  # the 3 candidates' greedy continuations, then the rounds' own samples

@@ -32,10 +32,10 @@ def test_epsilon_decays_linearly_over_its_steps_then_stays():
     ("field", "value", "attribute"),
     [
         ("plan_horizon", 7, "plan_length"),
-        ("plan_sequences", 33, "sequences"),
-        ("plan_persistence", 0.4, "persistence"),
-        ("plan_score", "mean", "score"),
-        ("plan_discount", 0.9, "discount"),
+        ("plan_sequences", 33, "optimizer.sequences"),
+        ("plan_persistence", 0.4, "optimizer.sampler.persistence"),
+        ("plan_score", "mean", "objective.score"),
+        ("plan_discount", 0.9, "objective.discount"),
         ("plan_warm_start", False, "warm_start"),
         ("plan_greedy_rollouts", False, "greedy_rollouts"),
     ],
@@ -43,13 +43,16 @@ def test_epsilon_decays_linearly_over_its_steps_then_stays():
 def test_every_planner_field_reaches_the_agents_planner(field, value, attribute):
     for planner in ("shooting", "cem"):
         agent = Survive("CartPole-v1", config=SurviveConfig(**{**TINY, field: value}, planner=planner), seed=0)
-        assert getattr(agent.planner, attribute) == value, (planner, field)
+        reached = agent.planner
+        for name in attribute.split("."):  # the planner, its search, or its objective
+            reached = getattr(reached, name)
+        assert reached == value, (planner, field)
 
 
 def test_cem_fields_reach_the_planner():
     config = SurviveConfig(**TINY, planner="cem", plan_iterations=4, plan_elites=3, plan_smoothing=0.3)
-    planner = Survive("CartPole-v1", config=config, seed=0).planner
-    assert (planner.iterations, planner.elites, planner.smoothing) == (4, 3, 0.3)
+    search = Survive("CartPole-v1", config=config, seed=0).planner.optimizer
+    assert (search.iterations, search.elites, search.smoothing) == (4, 3, 0.3)
 
 
 def test_plan_score_and_persistence_change_the_decisions():

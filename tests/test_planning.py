@@ -3,18 +3,23 @@ import pytest
 
 from survive.config import SurviveConfig
 from survive.planning import (
-    CEMPlanner,
+    CategoricalSampler,
     Dynamics,
     GreedyPlanner,
-    ShootingPlanner,
+    LeastDanger,
+    SequencePlanner,
+    cem_planner,
     foreseen_danger,
     greedy_continuations,
+    join,
     log_danger,
     lookahead_scores,
     make_planner,
     pick_least,
     sample_sequences,
     sequence_scores,
+    shifted,
+    shooting_planner,
     sigmoid,
     uniform,
 )
@@ -45,8 +50,8 @@ class Corridor(LineWorld):
 
 PLANNERS = [
     GreedyPlanner(),
-    ShootingPlanner(horizon=3, sequences=16),
-    CEMPlanner(horizon=3, sequences=16, iterations=2, elites=4),
+    shooting_planner(horizon=3, sequences=16),
+    cem_planner(horizon=3, sequences=16, iterations=2, elites=4),
 ]
 
 
@@ -62,7 +67,7 @@ def test_pick_least_breaks_ties_at_random():
     assert pick_least(np.array([[2.0, 1.0], [0.0, 1.0]]), rng).tolist() == [1, 0]
 
 
-@pytest.mark.parametrize("planner", PLANNERS, ids=lambda p: type(p).__name__)
+@pytest.mark.parametrize("planner", PLANNERS, ids=["greedy", "shooting", "cem"])
 def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
     states = np.array([[2.0], [5.0]], dtype=np.float32)
     actions, plans = planner.plan(LineWorld(), states, np.random.default_rng(1))
@@ -73,7 +78,7 @@ def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
 
 def test_shooting_tries_every_first_action_even_with_two_sequences():
     states = np.array([[3.0]], dtype=np.float32)
-    planner = ShootingPlanner(horizon=1, sequences=2)
+    planner = shooting_planner(horizon=1, sequences=2)
     actions = {int(planner.plan(LineWorld(), states, np.random.default_rng(s))[0][0]) for s in range(10)}
     assert actions == {0}
 
@@ -82,11 +87,11 @@ def test_warm_start_keeps_a_good_plan():
     # one sequence besides the forced first actions: the shifted previous plan must be among them
     states = np.array([[0.5]], dtype=np.float32)
     previous = np.zeros((1, 4), dtype=np.int64)  # all-left: the safest plan
-    for warm in (ShootingPlanner(4, 3), CEMPlanner(4, 3, iterations=1, elites=1)):
+    for name, warm in (("shooting", shooting_planner(4, 3)), ("cem", cem_planner(4, 3, iterations=1, elites=1))):
         _, plans = warm.plan(LineWorld(), states, np.random.default_rng(0), previous)
-        assert plans[0, :3].tolist() == [0, 0, 0], type(warm).__name__
+        assert plans[0, :3].tolist() == [0, 0, 0], name
     # without the warm start, three random sequences almost never find all-left
-    cold = ShootingPlanner(4, 3, warm_start=False)
+    cold = shooting_planner(4, 3, warm_start=False)
     found = [cold.plan(LineWorld(), states, np.random.default_rng(s), previous)[1][0, :3].tolist() for s in range(20)]
     assert found.count([0, 0, 0]) < 20
 
@@ -97,8 +102,9 @@ def test_cem_refines_towards_a_plan_that_random_sampling_misses():
     states = np.zeros((1, 1), dtype=np.float32)
     safe = lambda plan: sequence_scores(Corridor(), states, plan[None, None])[0, 0] < -5  # noqa: E731
     # the same number of rollouts for both: 4 rounds of 32 against 128 at once
-    shooting = ShootingPlanner(horizon=8, sequences=128, discount=0.9, warm_start=False)
-    cem = CEMPlanner(horizon=8, sequences=32, iterations=4, elites=4, smoothing=0.7, discount=0.9, warm_start=False)
+    later = LeastDanger(discount=0.9)
+    shooting = shooting_planner(horizon=8, sequences=128, objective=later, warm_start=False)
+    cem = cem_planner(horizon=8, sequences=32, iterations=4, elites=4, smoothing=0.7, objective=later, warm_start=False)
     found = {
         name: sum(safe(planner.plan(Corridor(), states, np.random.default_rng(s))[1][0]) for s in range(20))
         for name, planner in (("shooting", shooting), ("cem", cem))
@@ -130,10 +136,13 @@ def test_persistent_sequences_repeat_actions_and_follow_the_distribution():
 
 def test_make_planner_follows_the_config():
     assert isinstance(make_planner(SurviveConfig(planner="greedy")), GreedyPlanner)
-    cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4, plan_horizon=7))
-    assert isinstance(cem, CEMPlanner) and cem.iterations == 4 and cem.plan_length == 7
+    cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4, plan_horizon=7, plan_elites=3))
+    assert isinstance(cem, SequencePlanner) and cem.plan_length == 7
+    assert (cem.optimizer.iterations, cem.optimizer.elites, cem.optimizer.crowded) == (4, 3, "replace")
     shooting = make_planner(SurviveConfig(planner="shooting", plan_discount=0.9, plan_warm_start=False))
-    assert type(shooting) is ShootingPlanner and shooting.discount == 0.9 and not shooting.warm_start
+    assert isinstance(shooting.optimizer.sampler, CategoricalSampler) and shooting.optimizer.iterations == 1
+    assert (shooting.optimizer.crowded, shooting.repeat_last) == ("skip", False)
+    assert type(shooting.objective) is LeastDanger and shooting.objective.discount == 0.9 and not shooting.warm_start
 
 
 class Pendulum(LineWorld):
@@ -168,8 +177,8 @@ def test_greedy_continuations_follow_the_one_step_rule_after_each_first_action()
 def test_greedy_rollouts_find_the_plan_that_random_sequences_miss():
     # balancing for 12 steps needs the right push at every step: 1 random sequence in 4,096 does it
     states = np.array([[0.4]], dtype=np.float32)
-    plain = ShootingPlanner(horizon=12, sequences=16, warm_start=False)
-    closed = ShootingPlanner(horizon=12, sequences=16, warm_start=False, greedy_rollouts=True)
+    plain = shooting_planner(horizon=12, sequences=16, warm_start=False)
+    closed = shooting_planner(horizon=12, sequences=16, warm_start=False, greedy_rollouts=True)
     survives = lambda planner, s: survived(  # noqa: E731
         sequence_scores(Pendulum(), states, planner.plan(Pendulum(), states, np.random.default_rng(s))[1][:, None])
     )[0, 0]
@@ -180,14 +189,15 @@ def test_greedy_rollouts_find_the_plan_that_random_sequences_miss():
 def test_a_planner_acts_on_the_first_step_of_its_plan_when_the_plan_turns():
     # from 0 in the corridor the one safe plan alternates, so a plan's first and second actions differ
     states = np.zeros((1, 1), dtype=np.float32)
-    planners = (
-        CEMPlanner(horizon=4, sequences=32, iterations=3, elites=4, discount=0.9, warm_start=False),
-        ShootingPlanner(horizon=4, sequences=64, discount=0.9, warm_start=False),
-    )
-    for planner in planners:
+    later = LeastDanger(discount=0.9)
+    planners = {
+        "cem": cem_planner(horizon=4, sequences=32, iterations=3, elites=4, objective=later, warm_start=False),
+        "shooting": shooting_planner(horizon=4, sequences=64, objective=later, warm_start=False),
+    }
+    for name, planner in planners.items():
         actions, plans = planner.plan(Corridor(), states, np.random.default_rng(0))
-        assert plans[0, 0] != plans[0, 1], type(planner).__name__
-        assert actions.tolist() == [plans[0, 0]], type(planner).__name__
+        assert plans[0, 0] != plans[0, 1], name
+        assert actions.tolist() == [plans[0, 0]], name
 
 
 def test_the_mean_score_is_the_mean_discounted_danger_along_the_sequence():
@@ -214,7 +224,7 @@ def test_a_draw_past_the_last_cumulative_probability_still_picks_the_last_action
 
 def test_cem_joins_the_greedy_continuations_in_its_first_round():
     states = np.array([[0.4]], dtype=np.float32)
-    cem = CEMPlanner(horizon=12, sequences=16, iterations=1, elites=4, warm_start=False, greedy_rollouts=True)
+    cem = cem_planner(horizon=12, sequences=16, iterations=1, elites=4, warm_start=False, greedy_rollouts=True)
     plans = [cem.plan(Pendulum(), states, np.random.default_rng(s))[1] for s in range(10)]
     assert all(survived(sequence_scores(Pendulum(), states, plan[:, None]))[0, 0] for plan in plans)
 
@@ -228,19 +238,46 @@ class RightIsSafe(LineWorld):
 
 def test_cems_best_so_far_takes_a_random_samples_place_never_a_first_actions():
     # three sequences of one step: the two first actions and one random; the previous plan (left) is unsafe
-    cem = CEMPlanner(horizon=1, sequences=3, iterations=1, elites=1)
+    cem = cem_planner(horizon=1, sequences=3, iterations=1, elites=1)
     states, previous = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int64)
     chosen = [int(cem.plan(RightIsSafe(), states, np.random.default_rng(s), previous)[0][0]) for s in range(20)]
     assert chosen == [1] * 20
 
 
 def test_the_discrete_planners_defaults_are_the_configs():
-    config, shooting = SurviveConfig(), ShootingPlanner(horizon=5, sequences=64)
-    assert (shooting.score, shooting.discount, shooting.warm_start) == (
+    config, shooting = SurviveConfig(), shooting_planner(horizon=5, sequences=64)
+    assert (shooting.objective.score, shooting.objective.discount, shooting.warm_start) == (
         config.plan_score,
         config.plan_discount,
         config.plan_warm_start,
     )
+
+
+def test_shooting_is_one_round_of_the_cross_entropy_method():
+    states = np.array([[0.3], [2.0]], dtype=np.float32)
+    for seed in range(3):
+        shooting = shooting_planner(6, 16, persistence=0.5, warm_start=False, greedy_rollouts=True)
+        one_round = cem_planner(6, 16, iterations=1, elites=4, persistence=0.5, warm_start=False, greedy_rollouts=True)
+        np.testing.assert_array_equal(
+            shooting.plan(Pendulum(), states, np.random.default_rng(seed))[1],
+            one_round.plan(Pendulum(), states, np.random.default_rng(seed))[1],
+        )
+
+
+def test_the_warm_plan_moves_on_one_step_and_joins_in_place_of_a_random_sample():
+    previous = np.array([[1, 2, 3]])
+    assert shifted(previous).tolist() == [[2, 3, 3]]
+    assert shifted(previous, repeat_last=False).tolist() == [[2, 3]]
+    drawn = np.zeros((1, 3, 3), dtype=np.int64)  # the last row is a random sample's
+    assert join(drawn.copy(), shifted(previous, repeat_last=False), True, "skip")[0].tolist() == [[0] * 3] * 2 + [
+        [2, 3, 0]
+    ]
+    assert join(drawn.copy(), shifted(previous), True, "append")[0, -1].tolist() == [2, 3, 3]
+    # no random sample, every row a candidate's first action: each planner's own way
+    assert join(drawn.copy(), shifted(previous), False, "skip").tolist() == drawn.tolist()
+    assert join(drawn.copy(), shifted(previous), False, "replace")[0, -1].tolist() == [2, 3, 3]
+    appended = join(drawn.copy(), shifted(previous), False, "append")
+    assert appended.shape == (1, 4, 3) and appended[0, -1].tolist() == [2, 3, 3] and not appended[0, :3].any()
 
 
 def test_foreseen_danger_reads_either_score_as_a_danger():
