@@ -6,9 +6,10 @@ normalizers into the first and last layers and runs the same networks as a few N
 rebuilt whenever the models are trained (tests check it equals the PyTorch models).
 
 Both snapshots provide the planner's :class:`survive.planning.Dynamics`: ``n_candidates``,
+``candidates`` (the action-conditioned model's action inputs; None for the per-action one),
 ``next_states_all`` over the candidate actions, ``rollout`` of int sequences (indices into the
-candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d), and
-``danger_logits``.
+candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d),
+``danger_logits``, and ``reward`` (a :class:`RewardSnapshot` for the reward objective, else None).
 """
 
 from __future__ import annotations
@@ -21,20 +22,15 @@ from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
+from survive.planning import sigmoid
 
 STATE_CLIP_STDS = 100.0
 """Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
 
-A model compounding its own errors over a 30-step rollout of a fast unstable system (the double pendulum)
-can grow without bound until float32 overflows and the danger scores turn NaN; a state this far outside
-everything seen is an extrapolation anyway. The bound is far: at 10 standard deviations the narrow
-statistics of the first episodes clipped real predictions and changed a CartPole-v1 run; at 100 the
-3,000-step run of seed 0 is identical to one without clipping."""
-
-
-def sigmoid(x: np.ndarray) -> np.ndarray:
-    """1 / (1 + exp(-x)), written with tanh so that large |x| does not overflow."""
-    return 0.5 + 0.5 * np.tanh(0.5 * x)
+A model compounding its own errors over a long rollout of a fast unstable system can grow without bound
+until float32 overflows and the danger scores turn NaN; a state this far outside everything seen is an
+extrapolation anyway. The bound is far, so that it only stops runaway rollouts: the narrow statistics of
+the first episodes must not clip real predictions (benchmarks/README.md has how far is far enough)."""
 
 
 def _folded_layers(
@@ -127,6 +123,9 @@ class _DangerSnapshot:
 
 class PerActionSnapshot(_DangerSnapshot):
     """Inference-only copies of a PerActionTransitionModel and a DangerModel (float32 NumPy)."""
+
+    candidates = None
+    """No action inputs: an action picks its own network."""
 
     def __init__(self, transition: PerActionTransitionModel, danger: DangerModel, clip: bool = True) -> None:
         super().__init__(danger, transition.state_normalizer, clip)
