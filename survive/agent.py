@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from survive.actions import action_set
-from survive.buffers import DangerMemory, ReplayBuffer
+from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback, step_locals
 from survive.config import SurviveConfig
 from survive.envs import ObservationError, check_spaces, flatten_observations, make_env
@@ -118,8 +118,10 @@ class Survive:
         self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
         self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
         self.models = SurvivalModels(self.obs_dim, self.actions, c, self.torch_rng)
-        rewarded = self.models.reward is not None
-        self.replay = ReplayBuffer(c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype, rewarded)
+        rewarded, valued = self.models.reward is not None, self.models.value is not None
+        self.replay = ReplayBuffer(
+            c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype, rewarded, outcomes=valued
+        )
         self.danger_memory = DangerMemory(c.danger_memory_size, self.obs_dim)
         self.policy = PlanningPolicy(c, self.actions, self._decision_key)
         self._episode: Episode | None = None  # learn's episode in progress
@@ -229,6 +231,8 @@ class Survive:
         if failed and not c.keep_danger_memory:
             self.danger_memory.clear()  # the paper's μ: only the last failed episode
         self.danger_memory.add(np.stack(states), labels, known)
+        if self.replay.has_outcomes:  # what the survival value bootstraps from
+            self.replay.mark_end(FAILED if failed else ENDED_SAFELY if end.terminated else GOES_ON)
         self.episodes += 1
         self.failures += int(failed)
         losses = self.models.update(self.replay, self.danger_memory, len(states) - 1)

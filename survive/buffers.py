@@ -97,9 +97,24 @@ class RewardBatch(NamedTuple):
     rewards: torch.Tensor
 
 
+class OutcomeBatch(NamedTuple):
+    """A minibatch for the survival value: states and next_states (batch, obs_dim) float32, outcomes
+    (batch,) int64 (:data:`GOES_ON`, :data:`FAILED` or :data:`ENDED_SAFELY`: what followed s')."""
+
+    states: torch.Tensor
+    next_states: torch.Tensor
+    outcomes: torch.Tensor
+
+
+GOES_ON, FAILED, ENDED_SAFELY = 0, 1, 2
+"""What a transition's s' was: a state the episode went on from (or was truncated at), a failure, or a
+termination that is no failure (a landing)."""
+
+
 class ReplayBuffer(RingBuffer):
-    """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M), and with ``rewards``
-    the reward r_t+1 each paid (for the reward-aware objective; the paper's agent needs none)."""
+    """Transitions <s_t, a_t, s_t+1> of every step (the paper's replay buffer M); with ``rewards`` the
+    reward r_t+1 each paid (for the reward-aware objective), with ``outcomes`` what s_t+1 was (for the
+    survival value: :meth:`mark_end` sets it on an episode's last transition)."""
 
     def __init__(
         self,
@@ -108,6 +123,7 @@ class ReplayBuffer(RingBuffer):
         action_shape: tuple[int, ...] = (),
         action_dtype: Any = np.int64,
         rewards: bool = False,
+        outcomes: bool = False,
     ) -> None:
         columns: dict[str, tuple[tuple[int, ...], Any]] = {
             "states": ((obs_dim,), np.float32),
@@ -116,18 +132,46 @@ class ReplayBuffer(RingBuffer):
         }
         if rewards:
             columns["rewards"] = ((), np.float32)
+        if outcomes:
+            columns["outcomes"] = ((), np.int64)
         super().__init__(capacity, columns)
 
     @property
     def has_rewards(self) -> bool:
         return "rewards" in self.columns
 
+    @property
+    def has_outcomes(self) -> bool:
+        return "outcomes" in self.columns
+
+    def mark_end(self, outcome: int) -> None:
+        """Set the outcome (:data:`FAILED`, :data:`ENDED_SAFELY`, or :data:`GOES_ON` for a truncation) of
+        the transition added last: the one that ended its episode."""
+        if not self.has_outcomes or not self.size:
+            raise ValueError("mark_end needs a buffer made with outcomes=True that holds a transition")
+        self.columns["outcomes"][(self.cursor - 1) % self.capacity] = outcome
+
+    def sample_outcomes(self, batch_size: int, failure_share: float, generator: torch.Generator) -> OutcomeBatch:
+        """A minibatch for the survival value: ``round(failure_share * batch_size)`` rows drawn from the
+        transitions into a failure (when there are any), the rest uniformly; with replacement."""
+        if not self.has_outcomes or not self.size:
+            raise ValueError("sample_outcomes needs a buffer made with outcomes=True that holds a transition")
+        failed = np.flatnonzero(self.view("outcomes") == FAILED)
+        n_failed = round(failure_share * batch_size) if len(failed) else 0
+        index = torch.randint(self.size, (batch_size,), generator=generator).numpy()
+        if n_failed:
+            index[:n_failed] = failed[torch.randint(len(failed), (n_failed,), generator=generator).numpy()]
+        states, next_states, outcomes = (self.columns[k][index] for k in ("states", "next_states", "outcomes"))
+        return OutcomeBatch(torch.from_numpy(states), torch.from_numpy(next_states), torch.from_numpy(outcomes))
+
     def add(self, state: np.ndarray, action: Any, next_state: np.ndarray, reward: float = 0.0) -> None:
         """Store one transition: state, next_state (obs_dim,); action internal (an int, or (d,) floats);
-        reward kept only by a buffer made with ``rewards``."""
+        reward kept only by a buffer made with ``rewards``; its outcome starts as :data:`GOES_ON`."""
         rows: dict[str, np.ndarray] = dict(states=state[None], actions=np.array([action]), next_states=next_state[None])
         if self.has_rewards:
             rows["rewards"] = np.array([reward], dtype=np.float32)
+        if self.has_outcomes:
+            rows["outcomes"] = np.array([GOES_ON])
         self.extend(**rows)
 
     def sample(self, batch_size: int, generator: torch.Generator) -> TransitionBatch:
@@ -138,7 +182,7 @@ class ReplayBuffer(RingBuffer):
         """A uniform minibatch of transitions and their rewards, with replacement (a buffer with ``rewards``)."""
         if not self.has_rewards:
             raise ValueError("this replay buffer keeps no rewards (make it with rewards=True)")
-        return RewardBatch(*self.sample_rows(batch_size, generator))
+        return RewardBatch(*self.sample_rows(batch_size, generator)[:4])
 
 
 class DangerMemory:

@@ -174,6 +174,28 @@ class SurviveConfig:
     danger_prior: float = 0.02
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 
+    survival_value: bool = False
+    """Also learn a survival value V(s) in [0, 1]: the discounted probability of failing anywhere in the
+    state's future (gamma**(steps to the failure), as the danger labels are, without their
+    reverse_horizon cut), by temporal differences on every stored transition, against a copy of itself
+    refreshed at each training. Each plan's last predicted state is scored by it beside the danger map
+    (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon."""
+
+    value_hidden: tuple[int, ...] = (64,)
+    """survival_value: hidden layer widths of the value network."""
+
+    value_lr: float = 1e-3
+    """survival_value: Adam learning rate of the value network."""
+
+    value_gradient_steps: int = 200
+    """survival_value: gradient steps of the value network after each episode (gradient_steps_per_env_step
+    limits them as it limits the others)."""
+
+    value_failure_share: float = 0.25
+    """survival_value: the share of each minibatch (danger_batch_size) drawn from the transitions that
+    ended in a failure, so that rare failures are not forgotten among the many safe steps (Recovery RL's
+    balanced batches; Lipton et al.'s "Sisyphean curse")."""
+
     failure: str = "terminated"
     """What counts as a failure, judged on the step that ends an episode: a name from
     survive.failure.FAILURES ('terminated': every termination; 'terminated_with_penalty': a
@@ -208,7 +230,7 @@ class SurviveConfig:
         _check_real(self, "epsilon_start", 0.0, 1.0)
         _check_real(self, "epsilon_end", 0.0, 1.0)
         _check_int(self, "epsilon_decay_steps", 0)
-        for name in ("transition_hidden", "danger_hidden", "reward_hidden"):
+        for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden"):
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
@@ -236,10 +258,14 @@ class SurviveConfig:
         except ValueError as error:
             _fail("failure", self.failure, str(error))
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
-        for name in ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap"):
+        bools = ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap")
+        for name in (*bools, "survival_value"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "True or False")
         _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
+        _check_real(self, "value_lr", 0.0, 1.0, open_low=True)
+        _check_int(self, "value_gradient_steps", 0)
+        _check_real(self, "value_failure_share", 0.0, 1.0, open_high=True)
 
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:

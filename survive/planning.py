@@ -84,6 +84,11 @@ class Dynamics(Protocol):
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
         ...
 
+    def value_logits(self, states: np.ndarray) -> np.ndarray | None:
+        """(batch, obs_dim) -> (batch,) the survival value's pre-sigmoid V(s), or None without a value:
+        scored at the state a plan ends in, it stands for the failures beyond the plan's horizon."""
+        ...
+
 
 def _box_candidates(models: Dynamics) -> np.ndarray:
     """The candidate actions as internal box actions: (n_candidates, d) float32."""
@@ -132,12 +137,23 @@ def sequence_scores(
 def _rolled_out(models: Dynamics, states: np.ndarray, sequences: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each sequence rolled out from its state: (batch, n_sequences, horizon[, d]) -> the states visited
     (horizon, batch * n_sequences, obs_dim), row b * n_sequences + k following sequence k from state b,
-    and their danger logits (horizon, batch, n_sequences)."""
+    and their danger logits (horizon, batch, n_sequences), with a survival value one more row: the
+    value of the last state (:func:`with_value`)."""
     batch, n_sequences, horizon = sequences.shape[:3]
     flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:])
     visited = models.rollout(np.repeat(states, n_sequences, axis=0), flat)
     logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
-    return visited, logits
+    return visited, with_value(models, logits, visited[-1])
+
+
+def with_value(models: Dynamics, logits: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """The danger logits along sequences (horizon, ...), and after them, where the models have a survival
+    value, the value's logits of the states the sequences end in (``last``: (prod(...), obs_dim)) as one
+    step more: -> (horizon [+ 1], ...). Scored as a step, V(s_H) counts the failures beyond the plan."""
+    end = models.value_logits(last)
+    if end is None:
+        return logits
+    return np.concatenate([logits, end.reshape(1, *logits.shape[1:]).astype(logits.dtype)])
 
 
 def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
@@ -263,19 +279,35 @@ def greedy_continuations(models: Dynamics, states: np.ndarray, horizon: int) -> 
     return sequences.reshape(batch, n_actions, horizon)
 
 
-def follow_rule(models: Dynamics, states: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+def follow_rule(models: Dynamics, states: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's one-step rule followed from each state through the models for ``steps`` steps:
-    (n, obs_dim) -> the candidate taken at each step (steps, n) int64, and the danger logit of the
-    state it led to (steps, n) float64."""
+    (n, obs_dim) -> the candidate taken at each step (steps, n) int64, the danger logit of the state it
+    led to (steps, n) float64, and the last state reached (n, obs_dim). With a survival value the rule
+    is the one-step planner's (:func:`one_step_scores`): it also shuns states the value says are doomed."""
     rows = np.arange(len(states))
     actions = np.empty((steps, len(states)), dtype=np.int64)
     logits = np.empty((steps, len(states)))
     x = states
     for step in range(steps):
         following, step_logits = one_step(models, x)
-        actions[step] = step_logits.argmin(axis=0)
+        actions[step] = _with_end_value(models, step_logits, following).argmin(axis=0)
         logits[step], x = step_logits[actions[step], rows], following[actions[step], rows]
-    return actions, logits
+    return actions, logits, x
+
+
+def _with_end_value(models: Dynamics, logits: np.ndarray, next_states: np.ndarray) -> np.ndarray:
+    """One-step logits (n_candidates, batch) of next states (n_candidates, batch, obs_dim), raised to the
+    survival value's where the models have one."""
+    end = models.value_logits(next_states.reshape(-1, next_states.shape[-1]))
+    return logits if end is None else np.maximum(logits, end.reshape(logits.shape))
+
+
+def one_step_scores(models: Dynamics, states: np.ndarray) -> np.ndarray:
+    """The logit of each candidate action's foreseen danger as the one-step planner sees it: (batch,
+    obs_dim) -> (n_candidates, batch), the danger of the predicted next state or, with a survival value,
+    the greater of its danger and its value (the next state is where a one-step plan ends)."""
+    next_states, logits = one_step(models, states)
+    return _with_end_value(models, logits, next_states)
 
 
 def lookahead_scores(
@@ -289,8 +321,8 @@ def lookahead_scores(
     candidate action leads to, this is that candidate's :func:`greedy_continuations` score.
     """
     first = models.danger_logits(next_states)[None].astype(np.float64)
-    logits = np.concatenate([first, follow_rule(models, next_states, horizon - 1)[1]])  # (horizon, n)
-    return _scored(logits, score, discount)
+    _, following, last = follow_rule(models, next_states, horizon - 1)
+    return _scored(with_value(models, np.concatenate([first, following]), last), score, discount)  # (horizon, n)
 
 
 def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:
@@ -571,7 +603,7 @@ class GreedyPlanner:
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        picked = pick_least(one_step(models, states)[1].T, rng)
+        picked = pick_least(one_step_scores(models, states).T, rng)
         actions = _box_candidates(models)[picked] if self.box else picked
         return actions, actions[:, None]
 

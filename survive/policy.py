@@ -16,7 +16,15 @@ import numpy as np
 from survive.actions import Actions
 from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
-from survive.planning import Dynamics, greedy_continuations, make_planner, one_step, sequence_scores
+from survive.planning import (
+    Dynamics,
+    foreseen_danger,
+    greedy_continuations,
+    make_planner,
+    one_step_scores,
+    sequence_scores,
+    sigmoid,
+)
 
 
 class PlanningPolicy:
@@ -121,7 +129,7 @@ class PlanningPolicy:
         (see :meth:`survive.Survive.planned_dangers`)."""
         c = self.config
         if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
-            return (1.0 / (1.0 + np.exp(-one_step(models, states)[1].T))).astype(np.float32)
+            return sigmoid(one_step_scores(models, states).T).astype(np.float32)
         sequences = greedy_continuations(models, states, self.planner.plan_length)
         scores = sequence_scores(models, states, sequences, c.plan_score, c.plan_discount)
-        return (np.exp(scores) if c.plan_score == "max" else scores).astype(np.float32)
+        return foreseen_danger(scores, c.plan_score).astype(np.float32)

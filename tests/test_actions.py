@@ -97,6 +97,9 @@ class Slide:
     def danger_logits(self, states):
         return 3.0 * states[:, 0]
 
+    def value_logits(self, states):
+        return None  # no survival value
+
 
 @pytest.mark.parametrize(
     "planner",

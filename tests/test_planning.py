@@ -40,6 +40,9 @@ class LineWorld:
     def danger_logits(self, states):
         return np.maximum(states[:, 0], 0.0)
 
+    def value_logits(self, states):
+        return None  # no survival value
+
 
 class Corridor(LineWorld):
     """Safe only at 0 and 1: from 0, the one safe plan alternates right and left."""

@@ -30,6 +30,9 @@ class Steps:
     def danger_logits(self, states):
         return 4.0 * (states[:, 0] - 2.0)  # the danger passes 0.5 at x = 2 and rises the further right
 
+    def value_logits(self, states):
+        return None  # no survival value
+
     def action_inputs(self, actions):
         return np.eye(2, dtype=np.float32)[actions]
 

@@ -98,27 +98,47 @@ class RewardSnapshot:
 
 class _DangerSnapshot:
     """The danger map's part of a snapshot, and the bounds predicted states are clipped to; ``reward``
-    is the reward model's snapshot for the reward-aware objective (None without one)."""
+    is the reward model's snapshot for the reward-aware objective (None without one); ``set_value``
+    adds the survival value."""
 
     reward: RewardSnapshot | None = None
+    _v_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
         mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
         bound = STATE_CLIP_STDS * std if clip else np.full_like(std, np.inf)
         self._low, self._high = mean - bound, mean + bound
-        self._d_layers = [(w[0], b[0]) for w, b in _folded_layers(danger.network, danger.normalizer, None)]
+        self._d_layers = _one_member(danger)
+
+    def set_value(self, value: DangerModel | None) -> None:
+        """Plan with this survival value (a network of the danger map's kind), or with none."""
+        self._v_layers = None if value is None else _one_member(value)
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
-        x = states
-        for w, b in self._d_layers[:-1]:
-            x = np.maximum(x @ w + b, 0.0)
-        w, b = self._d_layers[-1]
-        return (x @ w + b)[:, 0]
+        return _logits(states, self._d_layers)
+
+    def value_logits(self, states: np.ndarray) -> np.ndarray | None:
+        """(batch, obs_dim) -> (batch,) the survival value's pre-sigmoid V(s); None without a value."""
+        return None if self._v_layers is None else _logits(states, self._v_layers)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
         return sigmoid(self.danger_logits(states))
+
+
+def _one_member(model: DangerModel) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A danger-map-like network's layers, its normalizer folded in: [(weight (in, out), bias (1, out))]."""
+    return [(w[0], b[0]) for w, b in _folded_layers(model.network, model.normalizer, None)]
+
+
+def _logits(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """A one-output network on (batch, obs_dim) states -> (batch,) logits."""
+    x = states
+    for w, b in layers[:-1]:
+        x = np.maximum(x @ w + b, 0.0)
+    w, b = layers[-1]
+    return (x @ w + b)[:, 0]
 
 
 class PerActionSnapshot(_DangerSnapshot):
@@ -244,14 +264,16 @@ def snapshot(
     danger: DangerModel,
     clip: bool = True,
     reward: RewardModel | None = None,
+    value: DangerModel | None = None,
 ) -> Snapshot:
-    """The NumPy snapshot of either kind of transition model, with the danger map (and the reward model,
-    when given). ``clip``: clip predicted states to the fitted state normalizer's mean ± STATE_CLIP_STDS
-    std (only meaningful once it is fitted)."""
+    """The NumPy snapshot of either kind of transition model, with the danger map (and the reward model
+    and the survival value, when given). ``clip``: clip predicted states to the fitted state
+    normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted)."""
     models: Snapshot
     if isinstance(transition, ConditionedTransitionModel):
         models = ConditionedSnapshot(transition, danger, clip)
     else:
         models = PerActionSnapshot(transition, danger, clip)
     models.reward = None if reward is None else RewardSnapshot(reward)
+    models.set_value(value)
     return models

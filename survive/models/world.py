@@ -1,5 +1,5 @@
-"""Survive's learned models and their training: the transition models, the danger map and, for the
-reward-aware objective, the reward model.
+"""Survive's learned models and their training: the transition models, the danger map, for the
+reward-aware objective the reward model, and (``survival_value``) the survival value.
 
 :class:`SurvivalModels` owns the networks and their Adam optimizers. ``update`` trains them on the
 agent's memories at an episode's end (the last lines of Algorithm 1), ``snapshot`` hands the planners
@@ -8,6 +8,7 @@ a NumPy copy, and ``state_dict`` / ``load_state_dict`` are what a saved agent ho
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable
 
@@ -15,7 +16,7 @@ import numpy as np
 import torch
 
 from survive.actions import Actions
-from survive.buffers import DangerMemory, ReplayBuffer
+from survive.buffers import ENDED_SAFELY, FAILED, DangerMemory, OutcomeBatch, ReplayBuffer
 from survive.config import SurviveConfig
 from survive.labels import bootstrap_labels
 from survive.models.danger import DangerModel
@@ -64,9 +65,14 @@ class SurvivalModels:
         self.reward_optimizer = (
             None if self.reward is None else torch.optim.Adam(self.reward.parameters(), lr=c.reward_lr)
         )
+        # the survival value, drawn last: a config without it draws the weights of earlier versions
+        self.value = DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator) if c.survival_value else None
+        self.value_optimizer = None if self.value is None else torch.optim.Adam(self.value.parameters(), lr=c.value_lr)
         self.losses: Losses = {"transition_loss": None, "danger_loss": None}
         if self.reward is not None:
             self.losses["reward_loss"] = None
+        if self.value is not None:
+            self.losses["value_loss"] = None
         self._snapshot: Snapshot | None = None
 
     def update(self, replay: ReplayBuffer, danger_memory: DangerMemory, episode_steps: int) -> Losses:
@@ -103,7 +109,28 @@ class SurvivalModels:
                 self.gradient_steps(c.transition_gradient_steps, episode_steps),
                 lambda: reward.loss(*replay.sample_rewarded(c.transition_batch_size, self.generator)),
             )
+        value, optimizer = self.value, self.value_optimizer
+        if value is not None and optimizer is not None and c.value_gradient_steps:
+            if c.normalize:
+                value.normalizer.fit(torch.from_numpy(replay.view("states")))
+            target = copy.deepcopy(value)  # the bootstrap's copy, fixed while this training runs
+            self.losses["value_loss"] = _fit(
+                optimizer,
+                self.gradient_steps(c.value_gradient_steps, episode_steps),
+                lambda: self.value_loss(
+                    target, replay.sample_outcomes(c.danger_batch_size, c.value_failure_share, self.generator)
+                ),
+            )
         return dict(self.losses)
+
+    def value_loss(self, target: DangerModel, batch: OutcomeBatch) -> torch.Tensor:
+        """Cross-entropy of V(s) against its TD target gamma * (1 after a failure, 0 after a safe end,
+        else the target copy's V(s')): the discounted probability of failing in s's future."""
+        assert self.value is not None
+        with torch.no_grad():
+            ahead = target(batch.next_states)
+            ahead = torch.where(batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead))
+        return self.value.loss(batch.states, self.config.gamma * ahead)
 
     def gradient_steps(self, maximum: int, episode_steps: int) -> int:
         """The gradient steps after an episode of ``episode_steps`` steps (``gradient_steps_per_env_step``)."""
@@ -126,7 +153,9 @@ class SurvivalModels:
         """The NumPy copy planners roll out (:mod:`survive.models.snapshot`), made once per training."""
         if self._snapshot is None:
             # predicted states are clipped to the data's range only where it is measured (normalize)
-            self._snapshot = snapshot(self.transition, self.danger, clip=self.config.normalize, reward=self.reward)
+            self._snapshot = snapshot(
+                self.transition, self.danger, clip=self.config.normalize, reward=self.reward, value=self.value
+            )
         return self._snapshot
 
     def danger_of(self, states: np.ndarray) -> np.ndarray:
@@ -166,10 +195,14 @@ class SurvivalModels:
             "transition": optimizer_steps(self.transition_optimizer),
             "danger": optimizer_steps(self.danger_optimizer),
         }
-        if self.reward is not None and self.reward_optimizer is not None:
-            weights.update(prefixed("reward", self.reward.state_dict()))
-            moments.update(prefixed("reward_optimizer", optimizer_tensors(self.reward_optimizer)))
-            steps["reward"] = optimizer_steps(self.reward_optimizer)
+        for name, model, optimizer in (
+            ("reward", self.reward, self.reward_optimizer),
+            ("value", self.value, self.value_optimizer),
+        ):
+            if model is not None and optimizer is not None:
+                weights.update(prefixed(name, model.state_dict()))
+                moments.update(prefixed(f"{name}_optimizer", optimizer_tensors(optimizer)))
+                steps[name] = optimizer_steps(optimizer)
         return weights, moments, steps
 
     def load_state_dict(
@@ -179,14 +212,17 @@ class SurvivalModels:
         model without the reward objective a ValueError, a missing step count a KeyError."""
         self.transition.load_state_dict(unprefixed(weights, "transition"), strict=True)
         self.danger.load_state_dict(unprefixed(weights, "danger"), strict=True)
-        if self.reward is not None:
-            self.reward.load_state_dict(unprefixed(weights, "reward"), strict=True)
-        elif unprefixed(weights, "reward"):
-            raise ValueError("the weights hold a reward model but the config's objective is 'survival'")
         load_optimizer(self.transition_optimizer, unprefixed(moments, "transition_optimizer"), steps["transition"])
         load_optimizer(self.danger_optimizer, unprefixed(moments, "danger_optimizer"), steps["danger"])
-        if self.reward_optimizer is not None:
-            load_optimizer(self.reward_optimizer, unprefixed(moments, "reward_optimizer"), steps.get("reward", {}))
+        for name, model, optimizer, needs in (
+            ("reward", self.reward, self.reward_optimizer, "objective='reward'"),
+            ("value", self.value, self.value_optimizer, "survival_value=True"),
+        ):
+            if model is not None and optimizer is not None:
+                model.load_state_dict(unprefixed(weights, name), strict=True)
+                load_optimizer(optimizer, unprefixed(moments, f"{name}_optimizer"), steps.get(name, {}))
+            elif unprefixed(weights, name):
+                raise ValueError(f"the weights hold a {name} model but the config lacks {needs}")
         self._snapshot = None
 
 

@@ -1,0 +1,154 @@
+"""The survival value (``survival_value=True``): V(s) learned by temporal differences sees failures that the
+reverse-horizon labels and the plans do not reach."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive, SurviveConfig
+from survive.actions import action_set
+from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
+from survive.models.world import SurvivalModels
+from tests.helpers import TINY
+
+GAMMA = 0.9
+
+
+def chain_models(**fields) -> tuple[SurvivalModels, ReplayBuffer]:
+    """Models over a 1-D state and a replay buffer of a chain 0 -> 1 -> 2 that fails at 2, and a state 5
+    that loops safely until truncated."""
+    config = SurviveConfig(
+        gamma=GAMMA, survival_value=True, transition_gradient_steps=0, danger_gradient_steps=0, **fields
+    )
+    actions = action_set(gym.spaces.Discrete(2))
+    models = SurvivalModels(1, actions, config, torch.Generator().manual_seed(0))
+    replay = ReplayBuffer(1000, 1, outcomes=True)
+    for _ in range(20):
+        for state, next_state in ((0.0, 1.0), (1.0, 2.0)):
+            replay.add(np.array([state], np.float32), 0, np.array([next_state], np.float32))
+        replay.mark_end(FAILED)
+        for _ in range(3):
+            replay.add(np.array([5.0], np.float32), 1, np.array([5.0], np.float32))
+        replay.mark_end(GOES_ON)  # truncated: the value bootstraps on
+    return models, replay
+
+
+def test_the_value_is_the_discounted_probability_of_failing_beyond_one_step():
+    models, replay = chain_models(value_gradient_steps=150, danger_batch_size=64)
+    memory = DangerMemory(100, 1)  # empty: only the value trains
+    for _ in range(6):  # each training refreshes the bootstrap's copy: one more step of the chain each time
+        losses = models.update(replay, memory, 3)
+    assert losses["value_loss"] is not None and losses["danger_loss"] is None
+    with torch.no_grad():
+        value = models.value(torch.tensor([[0.0], [1.0], [5.0]])).numpy()
+    # one step before the failure: gamma; two steps: gamma ** 2, which the 1-step labels never reach
+    np.testing.assert_allclose(value[:2], [GAMMA**2, GAMMA], atol=0.06)
+    assert value[2] < 0.1  # a state that never fails
+
+
+def test_a_batch_draws_its_failure_share_from_the_transitions_into_a_failure():
+    _, replay = chain_models()
+    batch = replay.sample_outcomes(40, 0.25, torch.Generator().manual_seed(1))
+    assert (batch.outcomes[:10] == FAILED).all()  # round(0.25 * 40) rows, drawn from the failures
+    assert batch.states.shape == (40, 1) and batch.next_states.shape == (40, 1)
+    none_failed = ReplayBuffer(10, 1, outcomes=True)
+    none_failed.add(np.zeros(1, np.float32), 0, np.zeros(1, np.float32))
+    assert (none_failed.sample_outcomes(8, 0.5, torch.Generator()).outcomes == GOES_ON).all()
+
+
+def test_an_episode_end_marks_its_last_transition_with_what_followed():
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(120)
+    outcomes = agent.replay.view("outcomes")
+    assert (outcomes == FAILED).sum() == agent.failures > 0
+    assert set(np.unique(outcomes)) <= {GOES_ON, FAILED}  # CartPole never ends safely
+    states = np.zeros((3, 4), np.float32)
+    agent.observe_episode(np.concatenate([states, states[:1]]), np.array([0, 1, 0]), 1.0, True, False)
+    assert agent.replay.view("outcomes")[-1] == FAILED  # before wrapping, the newest row is the last
+
+
+def test_a_termination_that_is_no_failure_ends_safely():
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True, failure="never"), seed=0)
+    agent.observe_episode(np.zeros((3, 4), np.float32), np.array([0, 1]), 1.0, True, False)
+    assert agent.replay.view("outcomes").tolist() == [GOES_ON, ENDED_SAFELY]
+
+
+def test_the_survival_value_is_saved_and_loaded(tmp_path):
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(150)
+    loaded = Survive.load(agent.save(tmp_path / "agent"))
+    for key, tensor in agent.models.value.state_dict().items():
+        assert torch.equal(tensor, loaded.models.value.state_dict()[key]), key
+    assert loaded.models.value_optimizer.state_dict()["state"]
+    np.testing.assert_array_equal(agent.replay.view("outcomes"), loaded.replay.view("outcomes"))
+    plain = Survive.from_spaces(agent.observation_space, agent.action_space, SurviveConfig(**TINY))
+    tensors, meta = agent.state_dict()
+    with pytest.raises(ValueError, match="value model but the config lacks survival_value=True"):
+        plain.load_state_dict(tensors, meta)
+
+
+def test_without_the_value_nothing_of_it_is_built_or_kept():
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY), seed=0)
+    assert agent.models.value is None and not agent.replay.has_outcomes
+    assert "value_loss" not in agent.models.losses
+
+
+class Cliff:
+    """A stand-in for the models: action 0 moves left, 1 right; nothing within reach looks dangerous, but the
+    survival value knows that left of 0 every future fails."""
+
+    n_candidates, candidates, reward = 2, None, None
+
+    def __init__(self, value: bool = True):
+        self.value = value
+
+    def next_states_all(self, states):
+        return np.stack([states - 1.0, states + 1.0])
+
+    def rollout(self, states, actions):
+        steps = np.where(actions == 1, 1.0, -1.0).cumsum(axis=1).T[..., None]
+        return states[None] + steps.astype(np.float32)
+
+    def danger_logits(self, states):
+        return np.full(len(states), -10.0)
+
+    def value_logits(self, states):
+        return np.where(states[:, 0] < 0.0, 10.0, -10.0) if self.value else None
+
+
+@pytest.mark.parametrize("name", ["greedy", "shooting", "cem"])
+def test_every_planner_steers_by_the_value_where_the_plan_ends(name):
+    from survive.planning import GreedyPlanner, cem_planner, shooting_planner
+
+    planner = {
+        "greedy": GreedyPlanner(),
+        "shooting": shooting_planner(horizon=3, sequences=16),
+        "cem": cem_planner(horizon=3, sequences=16, iterations=2, elites=4),
+    }[name]
+    states = np.full((1, 1), 0.5, np.float32)
+
+    def ends(models, seed):
+        plan = planner.plan(models, states, np.random.default_rng(seed))[1][0]
+        return float(states[0, 0] + np.where(plan == 1, 1.0, -1.0).sum())
+
+    assert all(ends(Cliff(), seed) >= 0.0 for seed in range(20))
+    assert any(ends(Cliff(value=False), seed) < 0.0 for seed in range(20))  # without it, all plans tie
+
+
+def test_the_shield_looks_ahead_to_the_value_beyond_its_horizon():
+    from survive.planning import foreseen_danger, lookahead_scores
+
+    arrivals = np.array([[-2.5], [1.5]], np.float32)  # from -2.5 no rule gets back right of 0 in two steps
+    for horizon in (1, 3):
+        danger = foreseen_danger(lookahead_scores(Cliff(), arrivals, horizon), "max")
+        assert danger[0] > 0.99 and danger[1] < 0.01, horizon
+        assert (foreseen_danger(lookahead_scores(Cliff(value=False), arrivals, horizon), "max") < 0.01).all()
+
+
+def test_an_agent_with_the_value_plans_with_it():
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(150)
+    models = agent.models.snapshot()
+    states = agent.replay.view("states")[:8]
+    with torch.no_grad():
+        expected = agent.models.value.logits(torch.from_numpy(states)).numpy()
+    np.testing.assert_allclose(models.value_logits(states), expected, rtol=1e-4, atol=1e-4)
+    assert Survive("CartPole-v1", SurviveConfig(**TINY), seed=0).models.snapshot().value_logits(states) is None
