@@ -5,5 +5,6 @@ recorder: the learning curve of a run, recorded from inside its training by the 
 algorithm. plan: the runs a command asks for. task: one run (train, evaluate on the shared schedule).
 runner: running tasks locally or on Ray. results: the results folder (resumable). stats: IQMs,
 bootstrap CIs, probability of improvement, paired differences. versions: what a result depends on.
-report: figures and report.md. cli: the ``compare`` and ``report`` subcommands.
+summary: what the report says about each algorithm. report: figures and report.md. cli: the ``compare``
+and ``report`` subcommands.
 """

@@ -1,4 +1,4 @@
-"""The figures of ``survive report``, drawn from the per-algorithm summaries of :mod:`survive.compare.report`.
+"""The figures of ``survive report``, drawn from the per-algorithm summaries of :mod:`survive.compare.summary`.
 
 ``learning_curves.png`` and ``.svg`` (IQM of the greedy evaluation return across seeds with 95% bootstrap
 bands, and the training-episode return), ``failures.png`` (cumulative training failures against
@@ -11,15 +11,13 @@ paid for it, as Recovery RL plots successes against constraint violations) and `
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from survive.compare.stats import cumulative_failures, curve_matrix, interval_estimates
+from survive.compare.summary import AlgoSummary
 from survive.plots.figure import pyplot
-
-if TYPE_CHECKING:
-    from survive.compare.report import AlgoSummary
 
 COLORS = {
     "survive": "#d62728",
