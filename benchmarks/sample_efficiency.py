@@ -118,7 +118,7 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
     import gymnasium as gym
 
     from survive.compare.recorder import EVAL_KEYS
-    from survive.compare.stats import failures_before, steps_to_solve
+    from survive.compare.stats import failures_before, steps_to_solve, train_s_at
     from survive.compare.versions import versions
 
     spec = gym.spec(args.env)
@@ -129,7 +129,8 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
         steps = np.array([steps_to_solve(runs[s]["points"], threshold, key) for s in seeds], dtype=float)
         solved = np.isfinite(steps)
         failures = [failures_before(runs[s]["train_episodes"], t, time_limit) for s, t in zip(seeds, steps)]
-        train_s = [_train_s_at(runs[s]["points"], t) for s, t in zip(seeds, steps)]
+        seconds = [train_s_at(runs[s]["points"], t) for s, t in zip(seeds, steps)]
+        train_s = [t if np.isfinite(t) else None for t in seconds]  # None: unsolved (JSON has no inf)
         patterns[pattern] = {
             "key": key,
             "solved": int(solved.sum()),
@@ -195,10 +196,6 @@ def predict_ms(agent_path: Path, seed: int, env_id: str = ENV) -> float | None:
         if terminated or truncated:
             obs, _ = env.reset()
     return float(np.median(times) * 1e3)
-
-
-def _train_s_at(points: list[dict[str, Any]], timesteps: float) -> float | None:
-    return next((p["train_s"] for p in points if p["timesteps"] == timesteps), None)
 
 
 def _median(values: np.ndarray, lower_bound: bool, reps: int) -> dict[str, Any]:

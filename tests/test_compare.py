@@ -26,6 +26,7 @@ from survive.compare.stats import (
     probability_fewer,
     stable_steps_to_solve,
     steps_to_solve,
+    train_s_at,
 )
 from survive.compare.task import RunTask, run_task
 from survive.config import SurviveConfig
@@ -148,6 +149,15 @@ def test_steps_to_solve_reads_the_key_it_is_given():
     assert steps_to_solve(points, 475, key="eval_return_mean_stateless") == 300
     assert steps_to_solve(points, 495, key="eval_return_mean_stateless") == UNSOLVED
     assert steps_to_solve(points, 0, key="train_return_mean") == UNSOLVED
+
+
+def test_training_seconds_to_solve_are_the_solving_points_and_inf_for_an_unsolved_run():
+    points = [
+        {"timesteps": 100, "eval_return_mean": 300.0, "train_s": 1.5},
+        {"timesteps": 200, "eval_return_mean": 480.0, "train_s": 3.25},
+    ]
+    assert train_s_at(points, steps_to_solve(points, 475)) == 3.25
+    assert train_s_at(points, steps_to_solve(points, 500)) == UNSOLVED  # inf, as its steps-to-solve
 
 
 def test_stable_solve_needs_a_second_new_evaluation_at_the_threshold():

@@ -28,6 +28,7 @@ from survive.compare.stats import (
     probability_fewer,
     stable_steps_to_solve,
     steps_to_solve,
+    train_s_at,
 )
 from survive.compare.summary import AlgoSummary
 from survive.compare.versions import REPORT_PACKAGES, versions
@@ -66,7 +67,7 @@ def summarize(results: ResultsDir, threshold: float) -> dict[str, AlgoSummary]:
             for run, at in zip(done, steps)
         ]
         total = [float(failures_before(run["train_episodes"], float("inf"), limit)) for run in done]
-        seconds = [_train_s_at(run["points"], at) for run, at in zip(done, steps)]
+        seconds = [train_s_at(run["points"], at) for run, at in zip(done, steps)]
         summaries[algo] = AlgoSummary(
             algo,
             done,
@@ -90,13 +91,6 @@ def _time_limit(env_id: str) -> int | None:
         return gym.spec(env_id).max_episode_steps
     except gym.error.Error:
         return None
-
-
-def _train_s_at(points: list[dict[str, Any]], timesteps: float) -> float:
-    for point in points:
-        if point["timesteps"] == timesteps:
-            return float(point["train_s"])
-    return UNSOLVED
 
 
 def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, threshold: float | None = None) -> Path:

@@ -54,6 +54,20 @@ def stable_steps_to_solve(points: Sequence[dict[str, Any]], threshold: float, ke
     return UNSOLVED
 
 
+def train_s_at(points: Sequence[dict[str, Any]], timesteps: float) -> float:
+    """The training seconds (evaluations excluded) of the point at real step ``timesteps``, else inf.
+
+    timesteps: a :func:`steps_to_solve` of the same points. An unsolved run (inf, which no point has) gives
+    inf (:data:`UNSOLVED`), as its steps-to-solve does: the report keeps these in float arrays, where
+    ``np.isfinite`` marks the unsolved runs (None would turn into NaN there). A writer of JSON, which has no
+    inf, makes it None (benchmarks/sample_efficiency.py).
+    """
+    for point in points:
+        if point["timesteps"] == timesteps:
+            return float(point["train_s"])
+    return UNSOLVED
+
+
 def cumulative_failures(
     train_episodes: Sequence[Sequence[Any]], steps: np.ndarray, max_episode_steps: int | None = None
 ) -> np.ndarray:
