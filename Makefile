@@ -22,14 +22,14 @@ demo: install
 	$(BIN)/survive eval runs/cartpole --episodes 20
 
 test: install
-	$(BIN)/ruff check survive tests benchmarks
-	$(BIN)/ruff format --check survive tests benchmarks
+	$(BIN)/ruff check survive tests benchmarks tools
+	$(BIN)/ruff format --check survive tests benchmarks tools
 	$(BIN)/mypy survive
 	$(BIN)/python -m pytest -q -n 2
 
 # Mutation testing of the core modules (not in CI: minutes to an hour per module here; resumable).
 # make mutate MODULES=labels,compare.stats
-MODULES ?= labels,buffers,evaluation,planning,callbacks,serialization,agent,compare.stats,compare.report,compare.results,compare.plan
+MODULES ?= labels,buffers,evaluation,planning,callbacks,serialization,agent,compare.stats,compare.report,compare.summary,compare.results,compare.plan,shield
 mutate: install
 	$(BIN)/python -m pip install --quiet -e ".[mutation]"
-	$(BIN)/python benchmarks/mutation.py --modules $(MODULES)
+	$(BIN)/python tools/mutation.py --modules $(MODULES)

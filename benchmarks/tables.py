@@ -230,7 +230,7 @@ def screens() -> str:
 
 
 def mutation() -> str:
-    """Mutation score per core module (benchmarks/mutation.py): killed / non-equivalent mutants, on the
+    """Mutation score per core module (tools/mutation.py): killed / non-equivalent mutants, on the
     sample the tests were written against and on held-out mutants outside it."""
     modules = json.loads((RESULTS / "mutation.json").read_text())["modules"]
 

@@ -9,16 +9,16 @@ left). Not part of CI: a whole module takes up to hours on this 2-core machine, 
 module is measured on a seeded random sample of its mutants (``--sample 0``: all of them), and the
 score comes with a 95% Wilson interval for the whole module.
 
-    python benchmarks/mutation.py [--modules labels,compare.stats] [--sample 80] [--timeout 120]
-    python benchmarks/mutation.py --retry-survivors   # after new tests: rerun only the survivors
-    python benchmarks/mutation.py --held-out 25 --held-out-seed 2   # then 25 mutants no test was aimed at
+    python tools/mutation.py [--modules labels,compare.stats] [--sample 80] [--timeout 120]
+    python tools/mutation.py --retry-survivors   # after new tests: rerun only the survivors
+    python tools/mutation.py --held-out 25 --held-out-seed 2   # then 25 mutants no test was aimed at
 
 Writes benchmarks/results/mutation.json: per module, killed / survived / incompetent (the mutant did
 not import or run) / equivalent / skipped (not in the sample) and the score killed / (killed +
 survived - equivalent), with every other survivor's diff. Equivalent survivors are the ones no test
 can kill, for two reasons only: a change to a type annotation (every core module has ``from
 __future__ import annotations``, so no code evaluates them), or a change listed with its reason in
-``benchmarks/mutation_equivalent.json`` after reading it (``x is not 0`` for a small int, ...).
+``tools/mutation_equivalent.json`` after reading it (``x is not 0`` for a small int, ...).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from pathlib import Path
 ROOT = Path(__file__).parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "mutation.json"
 SCRATCH = ROOT / ".mutation"
-EQUIVALENT = ROOT / "benchmarks" / "mutation_equivalent.json"
+EQUIVALENT = ROOT / "tools" / "mutation_equivalent.json"
 
 MODULES: dict[str, list[str]] = {
     "labels": ["tests/test_labels.py"],
@@ -49,8 +49,10 @@ MODULES: dict[str, list[str]] = {
     "agent": ["tests/test_agent.py", "tests/test_config_fields.py", "tests/test_save_load.py", "tests/test_actions.py"],
     "compare.stats": ["tests/test_compare.py"],
     "compare.report": ["tests/test_compare.py"],
+    "compare.summary": ["tests/test_compare.py"],
     "compare.results": ["tests/test_compare.py"],
     "compare.plan": ["tests/test_compare.py"],
+    "shield": ["tests/test_shield.py"],
 }
 """Core module (under survive/) -> the test files that run against each of its mutants (the learning
 test is left out: 100 s a mutant, and what it checks end to end the faster tests check in parts)."""
@@ -250,7 +252,7 @@ def _update_copy(scratch: Path) -> None:
     """Bring today's code, tests and benchmarks into a kept copy, for a retry; refused if a mutated module changed.
 
     A session's mutants are positions in the module as it was when the session was made, so every
-    module with a session here must be unchanged; everything else (tests, other modules) may move on."""
+    module with a session here must be unchanged; everything else (tests, other modules, tools) may move on."""
     copy = scratch / "repo"
     for module in sorted(
         {session.name.split(".held_out")[0].removesuffix(".sqlite") for session in scratch.glob("*.sqlite")}
@@ -261,7 +263,7 @@ def _update_copy(scratch: Path) -> None:
     if not copy.exists():  # sessions brought from another scratch folder, to retry beside its running stream
         _refresh_copy(scratch)
         return
-    for folder in ("survive", "tests", "benchmarks"):
+    for folder in ("survive", "tests", "benchmarks", "tools"):
         shutil.rmtree(copy / folder, ignore_errors=True)
         shutil.copytree(ROOT / folder, copy / folder, ignore=IGNORED)
 
