@@ -1,0 +1,170 @@
+"""survive's import graph has no cycle: every import counts, wherever it sits.
+
+Module-level imports, those under ``if TYPE_CHECKING:`` and those inside functions all count: a lazy import
+hides a cycle from the interpreter but not from the reader, and a cycle under TYPE_CHECKING breaks the type
+checker's view the same way. ``from survive import X`` and ``import survive`` import the package's
+``__init__``, whose lazy table ``_WHERE`` (name -> module) counts as importing each module it names.
+The imports in :data:`PENDING` are left out until the files that hold them are rewritten; a second test
+fails once one is gone, so the list cannot outlive them.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).parents[1] / "survive"
+
+PENDING = {
+    ("survive.serialization", "survive"): "for survive.__version__ (agent.py imports serialization lazily because of "
+    "it); to be importlib.metadata.version('survive'), in the rewrite of serialization.py",
+}
+"""Imports that close a cycle in files being rewritten elsewhere, left out of the graph until then: (from, to)."""
+
+
+def module_names(root: Path = PACKAGE) -> dict[str, Path]:
+    """Dotted name -> file of every module under ``root`` (a package's ``__init__.py`` is the package)."""
+    names = {}
+    for path in sorted(root.rglob("*.py")):
+        parts = path.relative_to(root.parent).with_suffix("").parts
+        names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return names
+
+
+def imports_of(source: str, module: str, known: set[str], is_package: bool = False) -> set[str]:
+    """The modules of ``known`` that ``source`` (the text of ``module``) imports, anywhere in it."""
+    package = module if is_package else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = package
+            for _ in range(node.level - 1):
+                base = base.rpartition(".")[0]
+            origin = ".".join(part for part in (base if node.level else "", node.module or "") if part)
+            for alias in node.names:  # a submodule if there is one by that name, else a name of ``origin``
+                found.add(f"{origin}.{alias.name}" if f"{origin}.{alias.name}" in known else origin)
+        elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "_WHERE" for t in node.targets):
+            if isinstance(node.value, ast.Dict):  # the lazy table of a package's __getattr__: name -> module
+                found |= _strings(node.value.values)
+        elif isinstance(node, ast.Call) and _called(node) == "import_module":
+            found |= _strings(node.args[:1])
+    return (found & known) - {module}
+
+
+def _strings(nodes: list) -> set[str]:
+    return {node.value for node in nodes if isinstance(node, ast.Constant) and isinstance(node.value, str)}
+
+
+def _called(call: ast.Call) -> str | None:
+    """The name a call calls: ``f`` of ``f(...)`` and of ``module.f(...)``."""
+    return getattr(call.func, "attr", getattr(call.func, "id", None))
+
+
+def import_graph(root: Path = PACKAGE) -> dict[str, set[str]]:
+    """Module -> the modules it imports, for every module under ``root``."""
+    names = module_names(root)
+    known = set(names)
+    return {
+        name: imports_of(path.read_text(), name, known, is_package=path.name == "__init__.py")
+        for name, path in names.items()
+    }
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One shortest cycle per strongly connected component that has one: [a, b, ..., a] each, sorted."""
+    found = []
+    for component in _components(graph):
+        start = min(component)
+        # breadth-first from start within the component, back to start: the shortest cycle through it
+        paths, seen, queue = {start: [start]}, {start}, [start]
+        while queue:
+            node = queue.pop(0)
+            if start in graph[node]:
+                found.append([*paths[node], start])
+                break
+            for after in sorted(graph[node] & component - seen):
+                seen.add(after)
+                paths[after] = [*paths[node], after]
+                queue.append(after)
+    return sorted(found)
+
+
+def _components(graph: dict[str, set[str]]) -> list[set[str]]:
+    """Tarjan's strongly connected components with a cycle (more than one module, or one importing itself)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    result = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for after in sorted(graph.get(node, ())):
+            if after not in index:
+                visit(after)
+                low[node] = min(low[node], low[after])
+            elif after in on_stack:
+                low[node] = min(low[node], index[after])
+        if low[node] == index[node]:
+            component = set()
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.add(member)
+                if member == node:
+                    break
+            if len(component) > 1 or node in graph.get(node, ()):
+                result.append(component)
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return result
+
+
+def test_survive_imports_no_module_that_imports_it_back():
+    graph = import_graph()
+    for importer, imported in PENDING:
+        graph[importer].discard(imported)
+    found = cycles(graph)
+    assert not found, "import cycles:\n" + "\n".join(" -> ".join(cycle) for cycle in found)
+
+
+def test_every_import_left_out_of_the_graph_is_still_there():
+    graph = import_graph()
+    gone = [f"{importer} -> {imported}" for importer, imported in PENDING if imported not in graph[importer]]
+    assert not gone, f"gone, so take them out of PENDING: {gone}"
+
+
+def test_every_kind_of_import_is_an_edge_of_the_graph():
+    known = {"survive", "survive.a", "survive.b", "survive.c", "survive.d", "survive.e", "survive.sub", "survive.sub.f"}
+    source = """
+from __future__ import annotations
+from typing import TYPE_CHECKING
+import numpy
+import survive.a
+if TYPE_CHECKING:
+    from survive.b import Thing
+def later():
+    from survive import c
+    from .sub import f
+    from . import Name
+_WHERE = {"Other": "survive.d"}
+importlib.import_module("survive.e")
+"""
+    edges = imports_of(source, "survive.x", known)
+    assert edges == {"survive", "survive.a", "survive.b", "survive.c", "survive.d", "survive.e", "survive.sub.f"}
+    assert imports_of("from .. import a\nfrom . import f", "survive.sub", known, is_package=True) == {
+        "survive.a",
+        "survive.sub.f",
+    }
+
+
+def test_a_cycle_is_named_module_by_module():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"e"}, "f": {"d"}}
+    assert cycles(graph) == [["a", "b", "c", "a"], ["e", "e"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
