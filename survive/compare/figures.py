@@ -10,6 +10,7 @@ paid for it, as Recovery RL plots successes against constraint violations) and `
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from survive.compare.stats import cumulative_failures, curve_matrix, interval_estimates
 from survive.compare.summary import AlgoSummary
-from survive.plots.figure import pyplot
+from survive.plots.figure import pyplot, save_figure
 
 COLORS = {
     "survive": "#d62728",
@@ -42,13 +43,19 @@ def _color(algo: str, index: int) -> str:
     return COLORS.get(algo, f"C{index % 10}")
 
 
+def _drawn(summaries: dict[str, AlgoSummary]) -> Iterator[tuple[str, AlgoSummary, str]]:
+    """(algo, summary, colour) of each algorithm with finished runs; its colour is fixed by its place among all
+    of them, so an algorithm keeps its colour in every figure whichever others have runs."""
+    for index, (algo, summary) in enumerate(summaries.items()):
+        if summary.runs:
+            yield algo, summary, _color(algo, index)
+
+
 def plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x_scale: str, reps: int, out: Path):
     plt = pyplot()
     fig, (ax_eval, ax_train) = plt.subplots(1, 2, figsize=(13, 4.8), sharex=True)
-    for index, (algo, summary) in enumerate(summaries.items()):
-        if not summary.runs:
-            continue
-        color, label = _color(algo, index), f"{algo} ({len(summary.runs)} runs)"
+    for algo, summary, color in _drawn(summaries):
+        label = f"{algo} ({len(summary.runs)} runs)"
         grid, values = curve_matrix(summary.runs)
         estimates = interval_estimates(values, "iqm", reps)
         ax_eval.plot(grid, [e.value for e in estimates], color=color, lw=2, label=label)
@@ -74,25 +81,20 @@ def plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x_
     ax_eval.legend(loc="upper left", fontsize=9)
     fig.suptitle(f"{env}: learning curves (dotted: solved at {solve_at:g})")
     fig.tight_layout()
-    for suffix in ("png", "svg"):
-        fig.savefig(out / f"learning_curves.{suffix}", dpi=130)
-    plt.close(fig)
+    save_figure(fig, out, "learning_curves", ("png", "svg"))
 
 
 def plot_failures(summaries: dict[str, AlgoSummary], env: str, x_scale: str, out: Path) -> None:
     """Cumulative training failures against environment steps: median across runs, band 25th-75th."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    for index, (algo, summary) in enumerate(summaries.items()):
-        if not summary.runs:
-            continue
+    for algo, summary, color in _drawn(summaries):
         reached = min(int(run.get("num_timesteps") or run["points"][-1]["timesteps"]) for run in summary.runs)
         steps = np.unique(np.geomspace(10, max(reached, 11), 200).astype(int))
         counts = np.array(
             [cumulative_failures(r["train_episodes"], steps, summary.max_episode_steps) for r in summary.runs]
         )
         low, median, high = np.percentile(counts, [25, 50, 75], axis=0)
-        color = _color(algo, index)
         label = f"{algo} ({len(summary.runs)} runs; median {np.median(summary.failures_total):,.0f} in all)"
         ax.plot(steps, median, color=color, lw=2, label=label)
         ax.fill_between(steps, low, high, color=color, alpha=0.2)
@@ -110,8 +112,7 @@ def plot_failures(summaries: dict[str, AlgoSummary], env: str, x_scale: str, out
     ax.grid(alpha=0.3, which="major")
     ax.legend(loc="upper left", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "failures.png", dpi=130)
-    plt.close(fig)
+    save_figure(fig, out, "failures")
 
 
 def plot_failures_vs_return(summaries: dict[str, AlgoSummary], env: str, solve_at: float, out: Path) -> None:
@@ -120,10 +121,7 @@ def plot_failures_vs_return(summaries: dict[str, AlgoSummary], env: str, solve_a
     last point) in bold. Up and to the left is better: more return for fewer failures."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    for index, (algo, summary) in enumerate(summaries.items()):
-        if not summary.runs:
-            continue
-        color = _color(algo, index)
+    for algo, summary, color in _drawn(summaries):
         failures, returns = [], []
         for run in summary.runs:
             steps = np.array([p["timesteps"] for p in run["points"]], float)
@@ -151,18 +149,17 @@ def plot_failures_vs_return(summaries: dict[str, AlgoSummary], env: str, solve_a
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=9)
     fig.tight_layout()
-    fig.savefig(out / "failures_vs_return.png", dpi=130)
-    plt.close(fig)
+    save_figure(fig, out, "failures_vs_return")
 
 
 def plot_sample_efficiency(summaries: dict[str, AlgoSummary], env: str, solve_at: float, reps: int, out: Path):
     plt = pyplot()
-    algos = [algo for algo, s in summaries.items() if s.runs]
+    drawn = list(_drawn(summaries))
+    algos = [algo for algo, _, _ in drawn]
     fig, ax = plt.subplots(figsize=(8, 0.8 + 0.7 * len(algos)))
     rng = np.random.default_rng(0)  # vertical jitter of the dots only
-    for row, algo in enumerate(algos):
-        summary, y = summaries[algo], len(algos) - 1 - row
-        color = _color(algo, list(summaries).index(algo))
+    for row, (_, summary, color) in enumerate(drawn):
+        y = len(algos) - 1 - row
         steps = summary.steps_at_budget()
         estimate = interval_estimates(steps[:, None], "iqm", reps)[0]
         ax.errorbar(
@@ -199,5 +196,4 @@ def plot_sample_efficiency(summaries: dict[str, AlgoSummary], env: str, solve_at
     ax.grid(alpha=0.3, axis="x", which="both")
     ax.set_ylim(-0.6, len(algos) - 0.4)
     fig.tight_layout()
-    fig.savefig(out / "sample_efficiency.png", dpi=130)
-    plt.close(fig)
+    save_figure(fig, out, "sample_efficiency")
