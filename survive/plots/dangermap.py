@@ -56,10 +56,7 @@ def danger_pairs(
     obs_dim = agent.obs_dim
     resolution = check_resolution(resolution)
     dims = check_dims(range(obs_dim) if dims is None else dims, obs_dim, "dims", minimum=2)
-    info = state_info(agent.env_id, obs_dim)
-    base = slice_state(agent, slice)
-    bounds = grid_bounds(agent) if bounds is None else _check_bounds(bounds, obs_dim)
-    thresholds = termination_bounds(info, getattr(agent, "env", None))
+    info, base, bounds, thresholds = _where(agent, slice, bounds)
     pairs = list(itertools.combinations(dims, 2))
     ncols = min(len(pairs), max(2, math.ceil(math.sqrt(1.5 * len(pairs)))))
     nrows = math.ceil(len(pairs) / ncols)
@@ -120,12 +117,9 @@ def danger_surfaces(
     """
     plt = pyplot()
     obs_dim = agent.obs_dim
-    info = state_info(agent.env_id, obs_dim)
     resolution = check_resolution(resolution)
     axes, values, vary = surface_panels(agent, axes, values, vary)
-    base = slice_state(agent, slice)
-    bounds = grid_bounds(agent) if bounds is None else _check_bounds(bounds, obs_dim)
-    thresholds = termination_bounds(info, getattr(agent, "env", None))
+    info, base, bounds, thresholds = _where(agent, slice, bounds)
     rows: list[tuple[int | None, float]] = [(d, v) for d in vary for v in values] or [
         (None, 0.0)
     ]  # a 2-D env: one surface
@@ -193,6 +187,17 @@ def surface_panels(
     if set(vary) & set(axes):
         raise ValueError(f"vary {list(vary)} must not contain the surface axes {list(axes)}; they are the grid")
     return axes, check_values(values), vary
+
+
+def _where(
+    agent: Any, slice: str | Sequence[float] | None, bounds: np.ndarray | None
+) -> tuple[StateInfo, np.ndarray, np.ndarray, dict[int, float]]:
+    """What both figures draw on: the env's dimensions, the (obs_dim,) state the undrawn dimensions are held at,
+    the (obs_dim, 2) grid bounds (checked when given) and the termination thresholds read from the env."""
+    info = state_info(agent.env_id, agent.obs_dim)
+    base = slice_state(agent, slice)
+    bounds = grid_bounds(agent) if bounds is None else _check_bounds(bounds, agent.obs_dim)
+    return info, base, bounds, termination_bounds(info, getattr(agent, "env", None))
 
 
 def _check_bounds(bounds: np.ndarray, obs_dim: int) -> np.ndarray:
