@@ -4,8 +4,6 @@ Module-level imports, those under ``if TYPE_CHECKING:`` and those inside functio
 hides a cycle from the interpreter but not from the reader, and a cycle under TYPE_CHECKING breaks the type
 checker's view the same way. ``from survive import X`` and ``import survive`` import the package's
 ``__init__``, whose lazy table ``_WHERE`` (name -> module) counts as importing each module it names.
-The imports in :data:`PENDING` are left out until the files that hold them are rewritten; a second test
-fails once one is gone, so the list cannot outlive them.
 """
 
 from __future__ import annotations
@@ -14,12 +12,6 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).parents[1] / "survive"
-
-PENDING = {
-    ("survive.serialization", "survive"): "for survive.__version__ (agent.py imports serialization lazily because of "
-    "it); to be importlib.metadata.version('survive'), in the rewrite of serialization.py",
-}
-"""Imports that close a cycle in files being rewritten elsewhere, left out of the graph until then: (from, to)."""
 
 
 def module_names(root: Path = PACKAGE) -> dict[str, Path]:
@@ -127,17 +119,8 @@ def _components(graph: dict[str, set[str]]) -> list[set[str]]:
 
 
 def test_survive_imports_no_module_that_imports_it_back():
-    graph = import_graph()
-    for importer, imported in PENDING:
-        graph[importer].discard(imported)
-    found = cycles(graph)
+    found = cycles(import_graph())
     assert not found, "import cycles:\n" + "\n".join(" -> ".join(cycle) for cycle in found)
-
-
-def test_every_import_left_out_of_the_graph_is_still_there():
-    graph = import_graph()
-    gone = [f"{importer} -> {imported}" for importer, imported in PENDING if imported not in graph[importer]]
-    assert not gone, f"gone, so take them out of PENDING: {gone}"
 
 
 def test_every_kind_of_import_is_an_edge_of_the_graph():

@@ -1,0 +1,112 @@
+"""Does an agent stay solved? Train for a long budget and play 100 greedy episodes at checkpoints.
+
+The issue's target for CartPole-v1: after 20,000 training steps, at least 99 of 100 greedy episodes reach
+500 on every one of 10 held-out seeds, with ``predict``'s state passed back and without it. Each seed
+trains one agent (a config given as JSON fields over the default) and, at every checkpoint, plays
+``--episodes`` greedy episodes both ways on envs seeded training seed + 10,000 + i (the protocol of
+``survive.evaluation``); the training failures so far are recorded beside them.
+
+    python benchmarks/staying_solved.py [--env CartPole-v1] [--seeds 100-109] [--checkpoints 3000,10000,20000]
+        [--episodes 100] [--workers 2] [--config '{"field": value}'] [--name default]
+
+Writes benchmarks/results/staying_solved_<env>_<name>.json (per seed and checkpoint: episodes at the
+solved return, mean return, failures so far, training seconds) and prints a summary. A seed that has
+already run is read back, so an interrupted run resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).parent / "results"
+SOLVED_RETURN = {"CartPole-v1": 500.0, "InvertedPendulum-v5": 1000.0}
+"""The return of an episode that lasted its whole time limit."""
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'100-109' or '100,101' -> the seeds."""
+    if "-" in text:
+        first, last = (int(part) for part in text.split("-"))
+        return list(range(first, last + 1))
+    return [int(part) for part in text.split(",") if part]
+
+
+def run_seed(env_id: str, seed: int, checkpoints: list[int], episodes: int, config: dict[str, Any]) -> dict:
+    """Train one agent to each checkpoint in turn and evaluate it there, both calling patterns."""
+    from survive import Survive, SurviveConfig
+    from survive.evaluation import EVAL_SEED_OFFSET, evaluate
+
+    agent = Survive(env_id, SurviveConfig(**config), seed=seed)
+    solved_return, points, trained_s, done = SOLVED_RETURN.get(env_id, float("inf")), [], 0.0, 0
+    for checkpoint in checkpoints:
+        start = time.perf_counter()
+        agent.learn(checkpoint - done, reset_num_timesteps=done == 0)
+        trained_s += time.perf_counter() - start
+        done = checkpoint
+        point: dict[str, Any] = {"steps": checkpoint, "failures": agent.failures, "train_s": round(trained_s, 2)}
+        for name, pass_state in (("state", True), ("stateless", False)):
+            returns = evaluate(agent, env_id, episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
+            point[f"solved_episodes_{name}"] = int((returns >= solved_return).sum())
+            point[f"return_mean_{name}"] = round(float(returns.mean()), 2)
+        points.append(point)
+    return {"seed": seed, "points": points}
+
+
+def summary(runs: list[dict], checkpoints: list[int], episodes: int) -> dict[str, Any]:
+    """Per checkpoint and calling pattern: the seeds with >= 99% of episodes solved, and the median return."""
+    import numpy as np
+
+    out: dict[str, Any] = {}
+    for i, checkpoint in enumerate(checkpoints):
+        row: dict[str, Any] = {}
+        for name in ("state", "stateless"):
+            solved = [run["points"][i][f"solved_episodes_{name}"] for run in runs]
+            row[f"seeds_at_99pct_{name}"] = int(sum(s >= 0.99 * episodes for s in solved))
+            row[f"median_solved_episodes_{name}"] = float(np.median(solved))
+            row[f"min_solved_episodes_{name}"] = int(min(solved))
+            row[f"median_return_{name}"] = float(np.median([run["points"][i][f"return_mean_{name}"] for run in runs]))
+        row["median_failures"] = float(np.median([run["points"][i]["failures"] for run in runs]))
+        out[str(checkpoint)] = row
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="CartPole-v1")
+    parser.add_argument("--seeds", default="100-109", help="'100-109' or a comma-separated list")
+    parser.add_argument("--checkpoints", default="3000,10000,20000", help="training steps at which to evaluate")
+    parser.add_argument("--episodes", type=int, default=100, help="greedy episodes per checkpoint and pattern")
+    parser.add_argument("--workers", type=int, default=2, help="seeds trained side by side (one process each)")
+    parser.add_argument("--config", default="{}", help="JSON SurviveConfig fields over the default")
+    parser.add_argument("--name", default="default", help="names the results file")
+    args = parser.parse_args()
+    seeds, checkpoints = parse_seeds(args.seeds), sorted(int(c) for c in args.checkpoints.split(","))
+    config = json.loads(args.config)
+    out_file = RESULTS / f"staying_solved_{args.env.replace('/', '_')}_{args.name}.json"
+    protocol = {"env": args.env, "checkpoints": checkpoints, "episodes": args.episodes, "config": config}
+    previous = json.loads(out_file.read_text()) if out_file.exists() else {}
+    runs = [run for run in previous.get("runs", []) if previous.get("protocol") == protocol and run["seed"] in seeds]
+    todo = [seed for seed in seeds if seed not in {run["seed"] for run in runs}]
+
+    def write() -> None:
+        runs.sort(key=lambda run: run["seed"])
+        result = {"protocol": protocol, "summary": summary(runs, checkpoints, args.episodes) if runs else {}}
+        out_file.write_text(json.dumps({**result, "runs": runs}, indent=1) + "\n")
+
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = [pool.submit(run_seed, args.env, s, checkpoints, args.episodes, config) for s in todo]
+        for future in futures:
+            runs.append(future.result())
+            print(json.dumps(runs[-1]), flush=True)
+            write()
+    write()
+    print(json.dumps(json.loads(out_file.read_text())["summary"], indent=1))
+
+
+if __name__ == "__main__":
+    main()
