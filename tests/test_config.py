@@ -124,6 +124,11 @@ BOUNDS = {
     "danger_bootstrap": ([True, False], [0]),
     "normalize": ([True, False], ["yes"]),
     "danger_prior": ([1e-9, 1 - 1e-9], [0.0, 1.0]),
+    "survival_value": ([True, False], [1]),
+    "value_hidden": ([(), (1,)], [(0,), [64]]),
+    "value_lr": ([1.0, 1e-9], [0.0, 1.5]),
+    "value_gradient_steps": ([0], [-1]),
+    "value_failure_share": ([0.0, 1 - 1e-9], [1.0, -0.1]),
     "failure": (["terminated", "info:crashed"], ["crashed", "info:", 3]),
 }
 
