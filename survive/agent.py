@@ -323,14 +323,7 @@ class Survive:
 
     def planned_dangers(self, states: np.ndarray) -> np.ndarray:
         """What the planner foresees after each candidate first action: (n, *obs_shape) or one observation
-        -> (n, n_candidates) (one row for one observation).
-
-        For each candidate action, the danger of its closed-loop rollout over the plan horizon (that
-        action, then the one-step rule at every predicted state: the planner's greedy continuation),
-        scored as the planner scores (``plan_score``, ``plan_discount``): the worst discounted danger, or
-        the mean. With the one-step planner it is the danger of the predicted next state. The planner
-        also weighs random and warm-started sequences, so its action is usually, not always, the lowest.
-        """
+        -> (n, n_candidates) (one row for one observation); :meth:`survive.policy.PlanningPolicy.planned_dangers`."""
         batch = flatten_observations(states, self.obs_shape, "planned_dangers")[0]
         with limit_blas(self.torch_threads):
             return self.policy.planned_dangers(self.models.snapshot(), batch)

@@ -125,8 +125,14 @@ class PlanningPolicy:
         return plans.astype(self.actions.dtype)
 
     def planned_dangers(self, models: Dynamics, states: np.ndarray) -> np.ndarray:
-        """The danger foreseen after each candidate first action: (n, obs_dim) -> (n, n_candidates) float32
-        (see :meth:`survive.Survive.planned_dangers`)."""
+        """The danger foreseen after each candidate first action: (n, obs_dim) -> (n, n_candidates) float32.
+
+        For each candidate action, the danger of its closed-loop rollout over the plan horizon (that
+        action, then the one-step rule at every predicted state: the planner's greedy continuation),
+        scored as the planner scores (``plan_score``, ``plan_discount``): the worst discounted danger, or
+        the mean. With the one-step planner it is the danger of the predicted next state. The planner
+        also weighs random and warm-started sequences, so its action is usually, not always, the lowest.
+        """
         c = self.config
         if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
             return sigmoid(one_step_scores(models, states).T).astype(np.float32)
