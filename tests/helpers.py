@@ -56,13 +56,14 @@ class StateReader:
 
 class Balance(gym.Env):
     """An unstable 1-D system with a continuous push: x' = 1.2 x + 0.1 a, a in [-2, 2]; it fails when
-    |x| > 1 and is cut at 100 steps (``tests/Balance-v0``). Pushing against x keeps it alive forever."""
+    |x| > 1 and is cut at 100 steps (``tests/Balance-v0``). Pushing against x keeps it alive forever.
+    ``discrete``: the pushes -2, 0 and 2 are actions 0, 1 and 2 of a Discrete(3) (``tests/BalanceDiscrete-v0``)."""
 
     observation_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-    action_space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
 
-    def __init__(self, render_mode=None):
-        self.render_mode = render_mode
+    def __init__(self, discrete: bool = False, render_mode=None):
+        self.discrete, self.render_mode = discrete, render_mode
+        self.action_space = gym.spaces.Discrete(3) if discrete else gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -70,8 +71,13 @@ class Balance(gym.Env):
         return np.array([self.x], np.float32), {}
 
     def step(self, action):
-        assert self.action_space.contains(np.asarray(action, np.float32)), action
-        self.x = 1.2 * self.x + 0.1 * float(np.asarray(action).reshape(-1)[0])
+        if self.discrete:
+            assert self.action_space.contains(action), action
+            push = 2.0 * (int(action) - 1)
+        else:
+            assert self.action_space.contains(np.asarray(action, np.float32)), action
+            push = float(np.asarray(action).reshape(-1)[0])
+        self.x = 1.2 * self.x + 0.1 * push
         failed = abs(self.x) > 1.0
         return np.array([self.x], np.float32), 1.0, failed, False, {"fell": failed}
 
@@ -79,6 +85,9 @@ class Balance(gym.Env):
 BALANCE = "tests/Balance-v0"
 if BALANCE not in gym.registry:
     gym.register(BALANCE, entry_point=Balance, max_episode_steps=100)
+BALANCE_DISCRETE = "tests/BalanceDiscrete-v0"
+if BALANCE_DISCRETE not in gym.registry:
+    gym.register(BALANCE_DISCRETE, entry_point=Balance, kwargs={"discrete": True}, max_episode_steps=100)
 
 
 class Ledge(gym.Env):
@@ -137,21 +146,27 @@ class GridWorld(gym.Env):
 
 class Glitch(gym.Wrapper):
     """CartPole whose observation turns NaN: at training step ``nan_step`` (counted over all episodes) or
-    at reset number ``nan_reset`` (1 is the first); ``tests/Glitch-v0`` turns NaN at step 150."""
+    at reset number ``nan_reset`` (1 is the first), in every entry or only at ``nan_index``;
+    ``tests/Glitch-v0`` turns NaN at step 150."""
 
-    def __init__(self, nan_step=None, nan_reset=None, render_mode=None):
+    def __init__(self, nan_step=None, nan_reset=None, nan_index=None, render_mode=None):
         super().__init__(gym.make("CartPole-v1", render_mode=render_mode))
-        self.nan_step, self.nan_reset, self.steps, self.resets = nan_step, nan_reset, 0, 0
+        self.nan_step, self.nan_reset, self.nan_index, self.steps, self.resets = nan_step, nan_reset, nan_index, 0, 0
+
+    def _nan(self, obs):
+        obs = np.array(obs)
+        obs[... if self.nan_index is None else self.nan_index] = np.nan
+        return obs
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
         self.resets += 1
-        return (np.full_like(obs, np.nan) if self.resets == self.nan_reset else obs), info
+        return (self._nan(obs) if self.resets == self.nan_reset else obs), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.steps += 1
-        return (np.full_like(obs, np.nan) if self.steps == self.nan_step else obs), reward, terminated, truncated, info
+        return (self._nan(obs) if self.steps == self.nan_step else obs), reward, terminated, truncated, info
 
 
 GLITCH = "tests/Glitch-v0"
