@@ -5,7 +5,7 @@ import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
 from survive.failure import EpisodeEnd
-from tests.helpers import TINY, progress_rows
+from tests.helpers import BALANCE, TINY, progress_rows
 
 
 def weights(agent):
@@ -541,3 +541,34 @@ def test_learn_is_quiet_by_default_and_warns_only_when_no_episode_can_fail(tiny_
         Survive("CartPole-v1", config=tiny_config, seed=0).learn(30)
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out == ""  # no progress bar unless asked
+
+
+def test_the_agent_explores_on_the_grid_unless_told_otherwise(tiny_config):
+    def explored(sampling):
+        config = tiny_config.replace(epsilon_start=1.0, epsilon_end=1.0, plan_box_sampling=sampling)
+        return np.unique(Survive(BALANCE, config=config, seed=0).learn(50).replay.view("actions"))
+
+    assert set(explored("grid")) <= {-1.0, 0.0, 1.0}
+    assert len(explored("uniform")) > 40
+    with pytest.raises(ValueError, match="plan_box_sampling='cube' is invalid"):
+        SurviveConfig(plan_box_sampling="cube")
+
+
+def test_a_mujoco_task_with_native_continuous_actions_trains_and_predicts(tiny_config):
+    pytest.importorskip("mujoco")
+    agent = Survive("InvertedPendulum-v5", config=tiny_config, seed=0).learn(60)
+    assert agent.failures >= 1 and agent.replay.view("actions").shape == (60, 1)
+    action, _ = agent.predict(agent.env.reset(seed=1)[0], deterministic=True)
+    assert agent.action_space.contains(action)
+
+
+@pytest.mark.learning
+def test_box_agent_learns_to_push_against_the_fall(tiny_config):
+    from survive.evaluation import evaluate
+
+    balancer = Survive(BALANCE, config=tiny_config.replace(transition_gradient_steps=50), seed=0).learn(1500)
+    # once trained, it pushes left right of 0 and right left of 0, and survives the time limit
+    actions, _ = balancer.predict(np.array([[0.6], [-0.6]], np.float32), deterministic=True)
+    assert actions[0, 0] < 0 < actions[1, 0]
+    returns = evaluate(balancer, gym.make(BALANCE), 5, seed=10_000, pass_state=False)
+    assert (returns == 100).all()

@@ -1,9 +1,11 @@
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
 
-from survive.models import DangerModel, Normalizer, PerActionTransitionModel, StackedMLP
-from survive.models.snapshot import PerActionSnapshot
+from survive.actions import BoxActions
+from survive.models import ConditionedTransitionModel, DangerModel, Normalizer, PerActionTransitionModel, StackedMLP
+from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot, snapshot
 from tests.helpers import fit_transitions
 
 
@@ -109,3 +111,48 @@ def test_rollouts_of_a_diverging_model_stay_finite():
             np.ones((3, 2), np.float32), np.zeros((3, 200), np.int64)
         )
     assert not np.isfinite(unclipped).all()  # the case the clipping is for
+
+
+def _models(actions, hidden=(16,)):
+    generator = torch.Generator().manual_seed(0)
+    transition = ConditionedTransitionModel(2, actions, hidden, generator)
+    transition.fit_normalizers(torch.randn(50, 2) * 3 + 1, torch.randn(50, 2) * 2)
+    danger = DangerModel(2, (8,), 0.1, generator)
+    danger.normalizer.fit(torch.randn(50, 2))
+    torch.nn.init.normal_(danger.network.weights[-1])
+    return transition, danger
+
+
+@pytest.mark.parametrize("hidden", [(), (16,), (16, 8)])
+def test_conditioned_snapshot_matches_the_torch_model(hidden):
+    actions = BoxActions(gym.spaces.Box(-1, 1, (3,), np.float32))
+    transition, danger = _models(actions, hidden)
+    frozen = snapshot(transition, danger)
+    assert isinstance(frozen, ConditionedSnapshot) and frozen.n_candidates == 27
+    x = torch.randn(5, 2)
+    with torch.no_grad():
+        np.testing.assert_allclose(frozen.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)
+        np.testing.assert_allclose(frozen.danger(x.numpy()), danger(x).numpy(), atol=1e-6)
+        sequence = torch.rand(5, 4, 3) * 2 - 1  # float internal actions
+        expected, state = [], x
+        for t in range(4):
+            state = transition(state, sequence[:, t])
+            expected.append(state)
+        np.testing.assert_allclose(
+            frozen.rollout(x.numpy(), sequence.numpy()), torch.stack(expected).numpy(), atol=1e-4
+        )
+        # int sequences index the candidate actions
+        indices = np.array([[1, 2, 0, 6]] * 5)
+        as_floats = frozen.rollout(x.numpy(), actions.candidates[indices])
+        np.testing.assert_allclose(frozen.rollout(x.numpy(), indices), as_floats, atol=1e-6)
+
+
+def test_conditioned_model_learns_how_the_action_moves_the_state():
+    actions = BoxActions(gym.spaces.Box(-1, 1, (1,), np.float32))
+    model = ConditionedTransitionModel(1, actions, (32,), torch.Generator().manual_seed(0))
+    states, pushes = torch.randn(512, 1), torch.rand(512, 1) * 2 - 1
+    next_states = states + 0.5 * pushes  # the push, not the state, sets the change
+    fit_transitions(model, states, pushes, next_states)
+    with torch.no_grad():
+        predicted = model(torch.tensor([[0.3], [0.3]]), torch.tensor([[-1.0], [1.0]]))
+    np.testing.assert_allclose(predicted.numpy().ravel(), [-0.2, 0.8], atol=0.05)

@@ -1,13 +1,18 @@
+"""Planners on fake models that make their behaviour obvious: ``LineWorld`` and its variants for discrete
+actions, ``Slide`` and ``Target`` for box actions; and how the config builds the planner."""
+
 import numpy as np
 import pytest
 
 from survive.config import SurviveConfig
 from survive.planning import (
+    BoxSampler,
     CategoricalSampler,
     Dynamics,
     GreedyPlanner,
     LeastDanger,
     SequencePlanner,
+    box_planner,
     cem_planner,
     foreseen_danger,
     greedy_continuations,
@@ -148,6 +153,16 @@ def test_make_planner_follows_the_config():
     assert type(shooting.objective) is LeastDanger and shooting.objective.discount == 0.9 and not shooting.warm_start
 
 
+def test_make_planner_picks_the_continuous_planners():
+    greedy = make_planner(SurviveConfig(planner="greedy"), continuous=True)
+    assert isinstance(greedy, GreedyPlanner) and greedy.box
+    cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4), continuous=True)
+    assert isinstance(cem, SequencePlanner) and isinstance(cem.optimizer.sampler, BoxSampler)
+    assert (cem.optimizer.iterations, cem.optimizer.crowded, cem.repeat_last) == (4, "append", True)
+    shooting = make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True)
+    assert isinstance(shooting.optimizer.sampler, BoxSampler) and shooting.optimizer.iterations == 1
+
+
 class Pendulum(LineWorld):
     """Unstable: the state runs away unless pushed back every step (x' = 2x -/+ 1); safe within |x| < 2."""
 
@@ -256,6 +271,15 @@ def test_the_discrete_planners_defaults_are_the_configs():
     )
 
 
+def test_the_continuous_planners_defaults_are_the_configs():
+    config, planner = SurviveConfig(), box_planner(horizon=5, sequences=64, iterations=2)
+    assert (planner.optimizer.elites, planner.optimizer.smoothing, planner.warm_start) == (
+        config.plan_elites,
+        config.plan_smoothing,
+        config.plan_warm_start,
+    )
+
+
 def test_shooting_is_one_round_of_the_cross_entropy_method():
     states = np.array([[0.3], [2.0]], dtype=np.float32)
     for seed in range(3):
@@ -296,3 +320,140 @@ def test_foreseen_danger_reads_either_score_as_a_danger():
     )
     logits = np.array([-800.0, -3.0, 0.0, 40.0])  # no overflow either way
     np.testing.assert_allclose(np.exp(log_danger(logits)), sigmoid(logits), rtol=1e-12, atol=1e-300)
+
+
+class Slide:
+    """A continuous stand-in for the models: the action moves the state; danger grows to the right of 0."""
+
+    candidates = np.array([[0.0], [1.0], [-1.0]], np.float32)
+    n_candidates = 3
+
+    def next_states_all(self, states):
+        return states[None] + self.candidates[:, None]
+
+    def rollout(self, states, actions):
+        pushes = self.candidates[actions] if np.issubdtype(actions.dtype, np.integer) else actions
+        return (states[:, None] + np.cumsum(pushes, axis=1)).transpose(1, 0, 2).astype(np.float32)
+
+    def danger_logits(self, states):
+        return 3.0 * states[:, 0]
+
+    def value_logits(self, states):
+        return None  # no survival value
+
+
+BOX_PLANNERS = [
+    GreedyPlanner(box=True),
+    box_planner(horizon=3, sequences=16),
+    box_planner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True),
+]
+
+
+@pytest.mark.parametrize("planner", BOX_PLANNERS, ids=["greedy", "shooting", "cem"])
+def test_continuous_planners_push_away_from_danger(planner):
+    states = np.array([[0.5], [2.0]], np.float32)
+    actions, plans = planner.plan(Slide(), states, np.random.default_rng(0))
+    assert actions.shape == (2, 1) and plans.shape == (2, planner.plan_length, 1) and plans.dtype == np.float32
+    assert (actions < -0.9).all()  # the hardest push left
+    np.testing.assert_array_equal(plans[:, 0], actions)
+
+
+def test_continuous_warm_start_keeps_the_previous_plan():
+    planner = box_planner(horizon=3, sequences=2)
+    previous = np.full((1, 3, 1), -1.0, np.float32)  # the best possible plan; two random samples rarely match it
+    actions, plans = planner.plan(Slide(), np.array([[0.0]], np.float32), np.random.default_rng(0), previous)
+    np.testing.assert_array_equal(plans[0, :2], previous[0, 1:])
+
+
+def test_grid_sampling_pushes_fully_or_not_at_all_and_uniform_sampling_anywhere():
+    drawn = BoxSampler(grid=True).draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
+    assert set(np.unique(drawn)) == {-1.0, 0.0, 1.0}
+    uniform = BoxSampler().draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
+    assert len(np.unique(uniform)) > 100
+
+
+class Target(Slide):
+    """Safe only where the state lands at 0.6: the best push from s is 0.6 - s."""
+
+    def danger_logits(self, states):
+        return 50.0 * np.abs(states[:, 0] - 0.6) - 5.0
+
+
+TARGET_STATES = np.linspace(-0.3, 0.3, 20, dtype=np.float32)[:, None]
+
+
+def _cem_rounds(seed, smoothing=0.5, iterations=6):
+    """The samples of each round of a continuous CEM on Target: (rounds) of (batch, drawn, 1, 1)."""
+    planner = box_planner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False)
+    rounds = []
+    sampler = planner.optimizer.sampler
+    sample = sampler.draw
+
+    def spy(*args):
+        drawn = sample(*args)
+        rounds.append(drawn[:, 3:].copy())  # past the forced candidate rows; the planner writes into drawn later
+        return drawn
+
+    sampler.draw = spy
+    planner.plan(Target(), TARGET_STATES, np.random.default_rng(seed))
+    return rounds
+
+
+@pytest.mark.parametrize("seed, smoothing", [(0, 0.5), (1, 0.5), (2, 1.0), (3, 1.0)])
+def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(seed, smoothing):
+    rounds = _cem_rounds(seed, smoothing)
+    best = 0.6 - TARGET_STATES[:, 0]
+    off = [float(np.abs(drawn.mean(axis=1)[:, 0, 0] - best).mean()) for drawn in rounds]
+    spreads = [float(drawn.std(axis=1).mean()) for drawn in rounds]
+    assert len(rounds) == 6 and off[0] > 0.2 and off[-1] < 0.08, off  # uniform at first, then around the best
+    assert all(later < earlier for earlier, later in zip(spreads[1:], spreads[2:])), spreads
+
+
+@pytest.mark.parametrize("sequences", [3, 4])
+def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
+    class OnlyBack(Slide):
+        """Only the last candidate (a push of -1) is safe; the previous plan (pushes of +1) is not."""
+
+        def danger_logits(self, states):
+            return np.where(states[:, 0] < -0.5, -10.0, 10.0)
+
+    previous = np.ones((1, 1, 1), np.float32)
+    planner = box_planner(horizon=1, sequences=sequences)  # the three candidates, and one draw with 4
+    for seed in range(10):
+        actions, _ = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(seed), previous)
+        assert actions.tolist() == [[-1.0]], seed
+
+
+def test_box_sampling_reaches_the_continuous_planner():
+    for sampling, grid in (("grid", True), ("uniform", False)):
+        config = SurviveConfig(planner="shooting", plan_box_sampling=sampling)
+        assert make_planner(config, continuous=True).optimizer.sampler.grid is grid
+    drawn = BoxSampler(grid=True).draw(np.random.default_rng(0), Slide(), None, (2, 64, 4))
+    for value in (-1.0, 0.0, 1.0):  # all three, in every row
+        assert ((drawn[:, 3:] == value).mean(axis=(1, 2, 3)) > 0.2).all()
+
+
+def test_continuous_persistence_repeats_the_whole_action_of_the_step_before():
+    class Still(Slide):
+        candidates = np.zeros((1, 2), np.float32)
+
+    drawn = BoxSampler(persistence=0.8).draw(np.random.default_rng(0), Still(), None, (1, 200, 20))[:, 1:]
+    repeated = np.all(drawn[:, :, 1:] == drawn[:, :, :-1], axis=-1)  # both dimensions at once
+    moved = np.any(drawn[:, :, 1:] != drawn[:, :, :-1], axis=-1)
+    assert 0.75 < repeated.mean() < 0.85 and np.array_equal(moved, ~repeated)
+
+
+def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(monkeypatch):
+    from survive import planning
+
+    scored = []
+    score = planning.sequence_scores
+
+    def spy(models, states, sequences, *args):
+        scored.append(sequences.shape[1])
+        return score(models, states, sequences, *args)
+
+    monkeypatch.setattr(planning, "sequence_scores", spy)
+    cem = box_planner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
+    cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
+    assert scored == [3 + 8, 8, 8]  # the 3 candidates' greedy continuations, then the rounds' own samples
