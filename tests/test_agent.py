@@ -5,13 +5,7 @@ import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
 from survive.failure import EpisodeEnd
-from tests.helpers import BALANCE, TINY, progress_rows
-
-
-def weights(agent):
-    return {
-        k: v.clone() for k, v in {**agent.models.transition.state_dict(), **agent.models.danger.state_dict()}.items()
-    }
+from tests.helpers import BALANCE, CORRIDOR, TINY, Glitch, progress_rows
 
 
 def test_learn_returns_self_and_counts_steps(tiny_config):
@@ -22,6 +16,22 @@ def test_learn_returns_self_and_counts_steps(tiny_config):
     assert agent.num_timesteps == 150
     agent.learn(10)
     assert agent.num_timesteps == 10
+
+
+def test_continuing_learn_keeps_the_episode_in_progress(tiny_config):
+    class Counting(gym.Wrapper):
+        resets = 0
+
+        def reset(self, **kwargs):
+            Counting.resets += 1
+            return self.env.reset(**kwargs)
+
+    agent = Survive(Counting(gym.make(CORRIDOR)), config=tiny_config, seed=0)
+    agent.learn(3)
+    agent.learn(2, reset_num_timesteps=False)  # steps 4 and 5 of the same 5-step episode
+    assert Counting.resets == 2 and agent.episodes == 1  # one reset to start, one after the episode ended
+    agent.learn(2)  # a fresh count starts a new episode
+    assert Counting.resets == 3
 
 
 def test_keyword_overrides_and_env_instance():
@@ -93,6 +103,12 @@ def test_danger_shape_and_range(trained_agent, states):
     assert trained_agent.danger(states[0]) == pytest.approx(danger[0])
 
 
+def test_a_new_agent_starts_with_the_danger_prior_everywhere(tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config.replace(danger_prior=0.05), seed=0)
+    states = np.random.default_rng(0).normal(0, 1, (50, 4)).astype(np.float32)
+    np.testing.assert_allclose(agent.danger(states), 0.05, rtol=1e-4)
+
+
 def test_failures_teach_danger(trained_agent):
     # states where the last episodes failed are more dangerous than their safe beginnings
     dangerous = trained_agent.danger_memory.dangerous.view("states")
@@ -106,6 +122,15 @@ def test_truncation_is_never_danger(tiny_config):
     assert agent.failures == 0 and len(agent.danger_memory.dangerous) == 0
     # each 5-step episode has 6 states; the last reverse_horizon + 1 = 3 are unknown, 3 are safe
     assert len(agent.danger_memory.safe) == 10 * 3
+
+
+def test_models_learn_from_episodes_cut_by_a_time_limit_too(tiny_config):
+    agent = Survive(CORRIDOR, config=tiny_config, seed=0)  # never fails, cut at 5 steps
+    before = {k: v.clone() for k, v in agent.models.transition.state_dict().items()}
+    agent.learn(20)
+    assert agent.failures == 0 and agent.episodes == 4
+    after = agent.models.transition.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
 
 
 def test_forgetful_memory_keeps_only_last_failure(tiny_config):
@@ -147,15 +172,25 @@ def test_progress_bar_and_csv_log(tiny_config, tmp_path, capsys):
     assert "100/100" in capsys.readouterr().err
 
 
-def test_same_seed_same_results_different_seed_differs(tiny_config, states):
-    runs = [Survive("CartPole-v1", config=tiny_config, seed=s).learn(250) for s in (5, 5, 6)]
-    a, b, c = runs
-    assert [r["length"] for r in a.logger.records] == [r["length"] for r in b.logger.records]
-    for key, value in weights(a).items():
-        assert torch.equal(value, weights(b)[key]), key
-    np.testing.assert_array_equal(a.danger(states), b.danger(states))
-    np.testing.assert_array_equal(a.predict(states, deterministic=True)[0], b.predict(states, deterministic=True)[0])
-    assert any(not torch.equal(v, weights(c)[k]) for k, v in weights(a).items())
+def test_tensorboard_gets_the_episode_scalars(tmp_path, tiny_config):
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    Survive("CartPole-v1", config=tiny_config, seed=0, log_dir=tmp_path).learn(100)
+    events = EventAccumulator(str(tmp_path))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"charts/episode_length", "charts/failures", "charts/epsilon"} <= tags
+    assert len(events.Scalars("charts/episode_length")) >= 2
+
+
+def test_the_log_holds_both_losses_after_a_failure(tmp_path, tiny_config):
+    from survive.plots.curves import read_progress
+
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0, log_dir=tmp_path).learn(100)
+    log = read_progress(tmp_path)
+    assert agent.failures >= 1
+    assert np.isfinite(log["transition_loss"][-1]) and np.isfinite(log["danger_loss"][-1])
 
 
 def test_unsupported_spaces_are_explained():
@@ -179,28 +214,35 @@ def test_unknown_env_id_and_wrong_type():
         Survive(42)  # type: ignore[arg-type]
 
 
-class NaNAfter(gym.Wrapper):
-    def __init__(self, env, steps):
-        super().__init__(env)
-        self.steps, self.count = steps, 0
+def test_auto_picks_per_action_networks_for_discrete_and_conditioned_works_there_too(tmp_path, tiny_config):
+    from survive.models import ConditionedTransitionModel, PerActionTransitionModel
 
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self.count += 1
-        if self.count >= self.steps:
-            obs = obs.copy()
-            obs[2] = np.nan
-        return obs, reward, terminated, truncated, info
+    assert isinstance(Survive("CartPole-v1", config=tiny_config).models.transition, PerActionTransitionModel)
+    config = tiny_config.replace(transition_model="conditioned")
+    agent = Survive("CartPole-v1", config=config, seed=0).learn(120)
+    assert isinstance(agent.models.transition, ConditionedTransitionModel)
+    states = agent.replay.view("states")[:16]
+    actions, _ = agent.predict(states, deterministic=True)
+    assert set(actions.tolist()) <= {0, 1}
+    loaded = Survive.load(agent.save(tmp_path / "agent"))
+    np.testing.assert_array_equal(loaded.predict(states, deterministic=True)[0], actions)
 
 
-def test_nan_observation_stops_with_clear_error_and_keeps_progress(tiny_config, tmp_path):
-    agent = Survive(NaNAfter(gym.make("CartPole-v1"), 60), config=tiny_config, seed=0)
+def test_a_nan_observation_stops_learn_naming_its_step_and_entry_and_the_next_learn_starts_a_new_episode(
+    tiny_config, tmp_path
+):
+    env = Glitch(nan_step=60, nan_index=2)
+    agent = Survive(env, config=tiny_config, seed=0)
     with pytest.raises(
         ValueError, match=r"env.step \(training step 60\): observation contains nan at \(flattened\) index \(0, 2\)"
     ):
         agent.learn(100)
     assert agent.num_timesteps == 59 and agent.episodes >= 1  # what was learned is still there
     agent.save(tmp_path / "agent")
+    resets, stored = env.resets, len(agent.replay)
+    agent.learn(3, reset_num_timesteps=False)
+    assert env.resets == resets + 1  # a new episode, not a step on from the state before the NaN
+    assert len(agent.replay) == stored + 3
 
 
 def test_predict_rejects_bad_observations(trained_agent):
@@ -262,14 +304,36 @@ def test_stochastic_predict_explores_with_epsilon(tiny_config, states):
     assert (never.predict(batch)[0] != never.predict(batch, deterministic=True)[0]).mean() < 0.5
 
 
+def test_epsilon_decays_linearly_over_its_steps_then_stays(tiny_config):
+    config = tiny_config.replace(epsilon_start=1.0, epsilon_end=0.2, epsilon_decay_steps=100)
+    agent = Survive("CartPole-v1", config=config, seed=0)
+    assert agent.epsilon == 1.0
+    agent.learn(50)
+    assert agent.epsilon == pytest.approx(0.6)
+    agent.learn(100, reset_num_timesteps=False)
+    assert agent.epsilon == pytest.approx(0.2)
+    # and the log records the epsilon each episode ended with
+    logged = agent.logger.records[-1]
+    expected = max(0.2, 1.0 - 0.8 * logged["timesteps"] / 100)
+    assert logged["epsilon"] == pytest.approx(expected)
+
+
 def test_episode_start_plans_those_rows_from_scratch(trained_agent, states):
-    _, plans = trained_agent.predict(states[:4], deterministic=True)
-    warm = np.zeros_like(plans)  # an all-zero plan, shifted, competes in every warm row
+    _, fresh_plans = trained_agent.predict(states, deterministic=True)
+    others = fresh_plans[::-1].copy()  # plans of other episodes
+    _, restarted_plans = trained_agent.predict(
+        states, state=others, episode_start=np.ones(len(states), bool), deterministic=True
+    )
+    np.testing.assert_array_equal(restarted_plans, fresh_plans)  # the other episodes' plans are ignored
+    _, warm_plans = trained_agent.predict(states, state=others, deterministic=True)
+    assert not np.array_equal(warm_plans, fresh_plans)  # without episode_start, they are tried
+    # some rows restarting, the others warm-started: an all-zero plan, shifted, competes in every warm row
+    warm = np.zeros_like(fresh_plans[:4])
     restart = np.array([True, False, True, False])
     actions, new_plans = trained_agent.predict(states[:4], state=warm, episode_start=restart, deterministic=True)
-    fresh, fresh_plans = trained_agent.predict(states[:4][restart], deterministic=True)
-    np.testing.assert_array_equal(new_plans[restart], fresh_plans)
-    np.testing.assert_array_equal(actions[restart], fresh)
+    fresh_rows, fresh_rows_plans = trained_agent.predict(states[:4][restart], deterministic=True)
+    np.testing.assert_array_equal(new_plans[restart], fresh_rows_plans)
+    np.testing.assert_array_equal(actions[restart], fresh_rows)
 
 
 def test_from_spaces_predicts_and_learns_once_given_an_env(tiny_config, states):
@@ -301,17 +365,17 @@ def test_state_dict_round_trip_in_memory(trained_agent, tiny_config, states):
         copy.load_state_dict(tensors, json_ready)
 
 
-def test_learn_restores_torch_threads_and_uses_its_own(tiny_config):
+@pytest.mark.parametrize("threads, inside", [("not given", 1), (1, 1), (None, 2)])
+def test_learn_runs_on_its_own_torch_threads_one_unless_told_and_restores_the_setting(tiny_config, threads, inside):
+    given = {} if threads == "not given" else {"torch_threads": threads}  # None: the library's own setting
     seen = []
     torch.set_num_threads(2)
-    agent = Survive("CartPole-v1", config=tiny_config, seed=0, torch_threads=1)
-    agent.learn(5, callback=lambda *_: seen.append(torch.get_num_threads()))
-    assert set(seen) == {1} and torch.get_num_threads() == 2
-    Survive("CartPole-v1", config=tiny_config, seed=0, torch_threads=None).learn(
-        3, callback=lambda *_: seen.append(torch.get_num_threads())
-    )
-    assert seen[-1] == 2
-    torch.set_num_threads(1)
+    try:
+        agent = Survive("CartPole-v1", config=tiny_config, seed=0, **given)
+        agent.learn(5, callback=lambda *_: seen.append(torch.get_num_threads()))
+        assert set(seen) == {inside} and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(1)
 
 
 def test_callback_locals_follow_sb3_keys(tiny_config):

@@ -50,6 +50,30 @@ def test_a_function_stops_learn_by_returning_false_and_only_then():
     assert agent.num_timesteps == 5
 
 
+def test_callbacks_may_be_a_plain_list_and_any_member_stops_learning(tiny_config):
+    calls = []
+
+    class StopAt(BaseCallback):
+        def _on_step(self):
+            return self.num_timesteps < 7
+
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0)
+    agent.learn(100, callback=[lambda step_locals, _: calls.append(1), StopAt()])
+    assert agent.num_timesteps == 7 and len(calls) == 7
+
+
+def test_callbacks_see_termination_and_truncation_apart(tiny_config):
+    seen = []
+    record = lambda step_locals, _: seen.append(  # noqa: E731
+        (bool(step_locals["terminated"][0]), bool(step_locals["truncated"][0]), bool(step_locals["dones"][0]))
+    )
+    Survive(CORRIDOR, config=tiny_config, seed=0).learn(5, callback=record)
+    assert seen[-1] == (False, True, True) and seen[0] == (False, False, False)  # Corridor is cut at 5 steps
+    seen.clear()
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(60, callback=record)
+    assert agent.failures >= 1 and (True, False, True) in seen
+
+
 def test_anything_else_as_a_callback_is_refused_by_name():
     with pytest.raises(ValueError, match="callback must be a BaseCallback, a function, a list of them or None, got 3"):
         as_callback(3)
@@ -69,6 +93,14 @@ def test_eval_callback_stops_at_a_mean_return_equal_to_its_target_not_below():
     above = EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=1, n_eval_episodes=2, seed=0, stop_at_return=4.5)
     assert _driven(at, model) is False and _driven(above, model) is True
     assert at.evaluations == [(10, 4.0, 0.0)]
+
+
+def test_eval_callback_stops_training_once_the_return_is_reached(tiny_config):
+    stop = EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=10, n_eval_episodes=2, seed=0, stop_at_return=0.0)
+    agent = Survive(CORRIDOR, config=tiny_config, seed=0).learn(100, callback=stop)
+    assert agent.num_timesteps == 10 and len(stop.evaluations) == 1
+    goes_on = EvalCallback(make_eval_envs(CORRIDOR, 2), eval_freq=10, n_eval_episodes=2, seed=0)
+    assert Survive(CORRIDOR, config=tiny_config, seed=0).learn(30, callback=goes_on).num_timesteps == 30
 
 
 def test_eval_callback_records_the_mean_and_spread_of_episodes_seeded_from_its_seed(capsys):

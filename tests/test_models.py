@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import torch
 
+from survive import Survive
 from survive.actions import BoxActions
 from survive.models import ConditionedTransitionModel, DangerModel, Normalizer, PerActionTransitionModel, StackedMLP
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot, snapshot
@@ -156,3 +157,15 @@ def test_conditioned_model_learns_how_the_action_moves_the_state():
     with torch.no_grad():
         predicted = model(torch.tensor([[0.3], [0.3]]), torch.tensor([[-1.0], [1.0]]))
     np.testing.assert_allclose(predicted.numpy().ravel(), [-0.2, 0.8], atol=0.05)
+
+
+def test_the_danger_backup_raises_labels_only_when_enabled(tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(200)
+    with torch.no_grad():
+        agent.models.danger.network.biases[-1].fill_(8.0)  # every predicted next state looks deadly
+    states = torch.from_numpy(agent.replay.view("states")[:32])
+    labels = torch.zeros(32)
+    with_backup = agent.models.danger_loss(states, labels)
+    agent.models.config = agent.models.config.replace(danger_bootstrap=False)
+    without = agent.models.danger_loss(states, labels)
+    assert with_backup < without  # the backup raised the labels towards gamma * D(s') ~ gamma

@@ -4,6 +4,7 @@ actions, ``Slide`` and ``Target`` for box actions; and how the config builds the
 import numpy as np
 import pytest
 
+from survive import Survive
 from survive.config import SurviveConfig
 from survive.planning import (
     BoxSampler,
@@ -161,6 +162,51 @@ def test_make_planner_picks_the_continuous_planners():
     assert (cem.optimizer.iterations, cem.optimizer.crowded, cem.repeat_last) == (4, "append", True)
     shooting = make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True)
     assert isinstance(shooting.optimizer.sampler, BoxSampler) and shooting.optimizer.iterations == 1
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "attribute"),
+    [
+        ("plan_horizon", 7, "plan_length"),
+        ("plan_sequences", 33, "optimizer.sequences"),
+        ("plan_persistence", 0.4, "optimizer.sampler.persistence"),
+        ("plan_score", "mean", "objective.score"),
+        ("plan_discount", 0.9, "objective.discount"),
+        ("plan_warm_start", False, "warm_start"),
+        ("plan_greedy_rollouts", False, "greedy_rollouts"),
+    ],
+)
+def test_every_planner_field_reaches_the_agents_planner(field, value, attribute, tiny_config):
+    for planner in ("shooting", "cem"):
+        agent = Survive("CartPole-v1", config=tiny_config.replace(**{field: value}, planner=planner), seed=0)
+        reached = agent.planner
+        for name in attribute.split("."):  # the planner, its search, or its objective
+            reached = getattr(reached, name)
+        assert reached == value, (planner, field)
+
+
+def test_cem_fields_reach_the_planner(tiny_config):
+    config = tiny_config.replace(planner="cem", plan_iterations=4, plan_elites=3, plan_smoothing=0.3)
+    search = Survive("CartPole-v1", config=config, seed=0).planner.optimizer
+    assert (search.iterations, search.elites, search.smoothing) == (4, 3, 0.3)
+
+
+def test_plan_score_and_persistence_change_the_decisions(tiny_config):
+    states = np.random.default_rng(0).normal(0, 0.05, (64, 4)).astype(np.float32)
+    base = Survive("CartPole-v1", config=tiny_config, seed=0).learn(300)
+    actions, plans = base.predict(states, deterministic=True)
+    for change in ({"plan_score": "mean"}, {"plan_persistence": 0.9}):
+        other = Survive.from_spaces(base.observation_space, base.action_space, base.config.replace(**change), seed=0)
+        other.load_state_dict(*base.state_dict())
+        _, other_plans = other.predict(states, deterministic=True)
+        assert not np.array_equal(other_plans, plans), change
+    # persistence makes plans repeat their actions more often
+    persistent = Survive.from_spaces(
+        base.observation_space, base.action_space, base.config.replace(plan_persistence=0.9), seed=0
+    )
+    persistent.load_state_dict(*base.state_dict())
+    _, sticky = persistent.predict(states, deterministic=True)
+    assert (np.diff(sticky, axis=1) == 0).mean() > (np.diff(plans, axis=1) == 0).mean()
 
 
 class Pendulum(LineWorld):
