@@ -71,16 +71,16 @@ def test_a_batch_of_greedy_decisions_equals_the_same_decisions_one_by_one(tiny_c
     np.testing.assert_array_equal(warm, one_by_one)
 
 
-def test_a_batch_of_box_decisions_equals_the_same_decisions_one_by_one():
+def test_a_batch_of_box_decisions_equals_the_same_decisions_one_by_one(tiny_config):
     from tests.helpers import Balance
 
-    agent = Survive(Balance(), config=SurviveConfig(**TINY), seed=0).learn(20)  # early: many ties, broken at random
+    agent = Survive(Balance(), config=tiny_config, seed=0).learn(20)  # early: many ties, broken at random
     states = np.random.default_rng(0).uniform(-0.5, 0.5, (12, *agent.obs_shape)).astype(np.float32)
     batch, _ = agent.predict(states, deterministic=True)
     np.testing.assert_array_equal(batch, np.stack([agent.predict(s, deterministic=True)[0] for s in states]))
 
 
-def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(trained_agent, states):
+def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(trained_agent, states, tiny_config):
     planned = trained_agent.planned_dangers(states)
     assert planned.shape == (32, 2) and ((planned >= 0) & (planned <= 1)).all()
     one_step = trained_agent.danger(trained_agent.predict_next_states(states).reshape(-1, 4)).reshape(2, 32).T
@@ -92,7 +92,7 @@ def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(t
     greedy.load_state_dict(*trained_agent.state_dict())
     np.testing.assert_allclose(greedy.planned_dangers(states), one_step, rtol=1e-5, atol=1e-6)  # the paper's rule
     # the one-step rule needs no rollout, so linear transition models (no hidden layer) work too
-    linear = Survive("CartPole-v1", config=SurviveConfig(**TINY, planner="greedy", transition_hidden=()), seed=0)
+    linear = Survive("CartPole-v1", config=tiny_config.replace(planner="greedy", transition_hidden=()), seed=0)
     assert linear.learn(40).planned_dangers(states).shape == (32, 2)
 
 
@@ -412,10 +412,10 @@ def test_an_env_that_reuses_its_observation_buffer_is_stored_step_by_step(tiny_c
     assert len(np.unique(states, axis=0)) == len(states)  # no episode's states collapsed into its last one
 
 
-def test_grid_and_bool_observations_are_flattened_and_cast():
+def test_grid_and_bool_observations_are_flattened_and_cast(tiny_config):
     from tests.helpers import GridWorld
 
-    agent = Survive(GridWorld(), config=SurviveConfig(**TINY, reverse_horizon=1), seed=0).learn(30)
+    agent = Survive(GridWorld(), config=tiny_config.replace(reverse_horizon=1), seed=0).learn(30)
     assert agent.obs_shape == (2, 3) and agent.obs_dim == 6  # the shape is kept, the models see 6 floats
     assert agent.replay.view("states").dtype == np.float32 and agent.replay.view("states").max() == 1.0
     grid = GridWorld().reset()[0]
@@ -430,9 +430,9 @@ def test_grid_and_bool_observations_are_flattened_and_cast():
 
 
 @pytest.mark.parametrize("ratio, expected", [(None, [7, 7]), (0.5, [2, 3]), (10.0, [7, 7])])
-def test_gradient_steps_follow_the_episode_length(ratio, expected):
+def test_gradient_steps_follow_the_episode_length(ratio, expected, tiny_config):
     # two episodes of 3 and 5 steps: ceil(0.5 * 3) = 2 and ceil(0.5 * 5) = 3 gradient steps, at most 7
-    config = SurviveConfig(**{**TINY, "transition_gradient_steps": 7}, gradient_steps_per_env_step=ratio)
+    config = tiny_config.replace(transition_gradient_steps=7, gradient_steps_per_env_step=ratio)
     agent = Survive("CartPole-v1", config=config, seed=0)
     agent.replay.add(np.zeros(4, np.float32), 0, np.ones(4, np.float32))
     steps = []
@@ -477,7 +477,7 @@ def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent
     assert seen == [1] and after == 2
 
 
-def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own_numbers(tmp_path):
+def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own_numbers(tmp_path, tiny_config):
     class Shifted(gym.ActionWrapper):  # CartPole's actions renumbered 5 and 6
         def __init__(self, env):
             super().__init__(env)
@@ -488,7 +488,7 @@ def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own
             return int(action) - 5
 
     seen = []
-    agent = Survive(Shifted(gym.make("CartPole-v1")), config=SurviveConfig(**TINY), seed=0)
+    agent = Survive(Shifted(gym.make("CartPole-v1")), config=tiny_config, seed=0)
     agent.learn(60, callback=lambda local, _: seen.append(int(local["actions"][0])) or True)
     assert set(seen) <= {5, 6} and set(np.unique(agent.replay.view("actions"))) <= {0, 1}  # internal: 0 and 1
     states = np.zeros((3, 4), np.float32)
@@ -540,14 +540,14 @@ def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_co
     assert given[0] == expected and expected > 1 and all(s is None for s in given[1:])  # once, then it runs on
 
 
-def test_box_actions_are_planned_on_the_grid_only_when_asked():
+def test_box_actions_are_planned_on_the_grid_only_when_asked(tiny_config):
     env = gym.make("Pendulum-v1")
     for sampling, grid in (("grid", True), ("uniform", False)):
-        assert Survive(env, config=SurviveConfig(**TINY, plan_box_sampling=sampling)).actions.grid is grid
+        assert Survive(env, config=tiny_config.replace(plan_box_sampling=sampling)).actions.grid is grid
 
 
-def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_path):
-    config = SurviveConfig(**{**TINY, "transition_gradient_steps": 10_000}, gradient_steps_per_env_step=0.5)
+def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_path, tiny_config):
+    config = tiny_config.replace(transition_gradient_steps=10_000, gradient_steps_per_env_step=0.5)
     agent = Survive(gym.make("CartPole-v1", max_episode_steps=15), config=config, seed=0, log_dir=tmp_path).learn(80)
     agent.logger.flush()
     lengths = [int(row["length"]) for row in progress_rows(tmp_path)]
@@ -555,8 +555,8 @@ def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_pa
     assert len(lengths) >= 3 and steps == sum(-(-length // 2) for length in lengths)  # ceil(0.5 * length) each
 
 
-def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused():
-    agent = Survive("Pendulum-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
+def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused(tiny_config):
+    agent = Survive("Pendulum-v1", config=tiny_config, seed=0).learn(30)
     obs = np.zeros(3, np.float32)
     _, plan = agent.predict(obs, deterministic=True)
     assert plan.shape == (1, agent.planner.plan_length, 1) and np.all(np.abs(plan) <= 1)
@@ -567,8 +567,8 @@ def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused()
             agent.predict(obs, state=bad, deterministic=True)
 
 
-def test_learns_warnings_point_at_the_line_that_called_learn():
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY, failure="never"), seed=0)
+def test_learns_warnings_point_at_the_line_that_called_learn(tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config.replace(failure="never"), seed=0)
     with pytest.warns(UserWarning, match="no episode can fail") as record:
         agent.learn(5)
     assert record[0].filename == __file__

@@ -4,10 +4,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from survive import BaseCallback, CallbackList, EvalCallback, Survive, SurviveConfig
+from survive import BaseCallback, CallbackList, EvalCallback, Survive
 from survive.callbacks import as_callback
 from survive.evaluation import evaluate, make_eval_envs
-from tests.helpers import CORRIDOR, TINY, StateReader
+from tests.helpers import CORRIDOR, StateReader
 
 
 class Recorder(BaseCallback):
@@ -31,9 +31,9 @@ class Recorder(BaseCallback):
         self.log.append((self.name, "end", self.num_timesteps))
 
 
-def test_every_callback_of_a_list_sees_every_hook_even_the_step_another_stops_at():
+def test_every_callback_of_a_list_sees_every_hook_even_the_step_another_stops_at(tiny_config):
     log = []
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(20)
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(20)
     agent.learn(10, reset_num_timesteps=False, callback=CallbackList([Recorder("a", log, 23), Recorder("b", log)]))
     assert log[:4] == [("a", "init"), ("b", "init"), ("a", "start", 20, 10), ("b", "start", 20, 10)]
     steps = [entry for entry in log if entry[1] == "step"]
@@ -41,9 +41,9 @@ def test_every_callback_of_a_list_sees_every_hook_even_the_step_another_stops_at
     assert log[-2:] == [("a", "end", 23), ("b", "end", 23)] and agent.num_timesteps == 23
 
 
-def test_a_function_stops_learn_by_returning_false_and_only_then():
+def test_a_function_stops_learn_by_returning_false_and_only_then(tiny_config):
     seen = []
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0)
     agent.learn(30, callback=lambda step, _: seen.append(step["dones"][0]) or (None if len(seen) < 12 else False))
     assert agent.num_timesteps == 12 and len(seen) == 12
     agent.learn(5, callback=[lambda step, _: 0, lambda step, _: None])  # falsy is not False: go on
@@ -119,8 +119,8 @@ def test_eval_callback_needs_a_step_and_an_episode(freq, episodes):
         EvalCallback(gym.make("CartPole-v1"), eval_freq=freq, n_eval_episodes=episodes)
 
 
-def test_the_progress_bar_shows_episodes_and_failures(capsys):
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(60, progress_bar=True)
+def test_the_progress_bar_shows_episodes_and_failures(capsys, tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(60, progress_bar=True)
     err = capsys.readouterr().err
     assert "60/60" in err and f"episodes={agent.episodes}" in err and f"failures={agent.failures}" in err
 
@@ -139,8 +139,8 @@ def test_eval_callback_is_quiet_unless_verbose(capsys):
     assert capsys.readouterr().out == ""
 
 
-def test_the_progress_bar_counts_the_episode_that_ends_on_the_last_step(capsys):
-    agent = Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0)  # cut at 5 steps, never fails
+def test_the_progress_bar_counts_the_episode_that_ends_on_the_last_step(capsys, tiny_config):
+    agent = Survive(CORRIDOR, config=tiny_config, seed=0)  # cut at 5 steps, never fails
     agent.learn(15, progress_bar=True)
     last = capsys.readouterr().err.rstrip().rsplit("\r", 1)[-1]  # the bar as it was left
     assert agent.episodes == 3 and "15/15" in last and "episodes=3" in last

@@ -230,14 +230,14 @@ def test_recorder_notes_episodes_records_due_points_and_stops_at_the_budget():
     assert all("eval_return_mean_stateless" not in p for p in recorder.points)
 
 
-def test_recorder_evaluates_again_only_when_what_predict_reads_has_changed(monkeypatch):
+def test_recorder_evaluates_again_only_when_what_predict_reads_has_changed(monkeypatch, tiny_config):
     from survive import Survive
     from survive.compare import recorder as recorder_module
 
     calls = []
     real = recorder_module.evaluate
     monkeypatch.setattr(recorder_module, "evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(30)
     recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [1, 2, 3, 4], n_eval_episodes=2, eval_seed=0)
     recorder.record(agent, 1)
     agent.learn(3, reset_num_timesteps=False)  # a few steps, no episode ends: the models are unchanged
@@ -976,10 +976,10 @@ def test_the_report_follows_the_comparisons_order_and_shows_failed_and_missing_r
     assert "Probability that Survive" not in make_report(alone, reps=50).read_text()  # no baseline to compare
 
 
-def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_reward_objective(tmp_path):
+def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_reward_objective(tmp_path, tiny_config):
     from survive.compare.runner import run_comparison
 
-    config = SurviveConfig(**TINY).to_dict()
+    config = tiny_config.to_dict()
     algos = parse_algos("survive,survive+reward")
     _, runs = run_comparison(tmp_path, "CartPole-v1", algos, [0], 300, 150, 2, config, progress=False)
     settings = {run["algo"]: run["hyperparams"]["config"] for run in runs}

@@ -6,7 +6,7 @@ import pytest
 
 from survive import Survive, SurviveConfig
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning, register_failure
-from tests.helpers import TINY, GridWorld
+from tests.helpers import GridWorld
 
 
 def end(reward=0.0, terminated=True, truncated=False, info=None):
@@ -53,9 +53,9 @@ def test_a_registered_predicate_can_be_used_and_names_cannot_be_taken_twice(monk
         ("never", False, 0),
     ],
 )
-def test_the_agent_counts_and_labels_failures_by_its_predicate(failure, land, expected):
+def test_the_agent_counts_and_labels_failures_by_its_predicate(failure, land, expected, tiny_config):
     # every GridWorld episode ends within 3 steps; with H_r = 1 a failure's last two states are dangerous
-    config = SurviveConfig(**TINY, failure=failure, reverse_horizon=1, gamma=0.5)
+    config = tiny_config.replace(failure=failure, reverse_horizon=1, gamma=0.5)
     agent = Survive(GridWorld(land=land), config=config, seed=0)
     agent.learn(40)
     assert agent.failures == expected * agent.episodes
@@ -66,17 +66,17 @@ def test_the_agent_counts_and_labels_failures_by_its_predicate(failure, land, ex
         assert safe == sum(record["length"] + 1 for record in agent.logger.records)
 
 
-def test_the_failure_rule_is_saved_with_the_agent(tmp_path):
-    agent = Survive(GridWorld(land=True), config=SurviveConfig(**TINY, failure="terminated_with_penalty"), seed=0)
+def test_the_failure_rule_is_saved_with_the_agent(tmp_path, tiny_config):
+    agent = Survive(GridWorld(land=True), config=tiny_config.replace(failure="terminated_with_penalty"), seed=0)
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent", env=GridWorld(land=True))
     assert loaded.config.failure == "terminated_with_penalty" and not loaded.is_failure(end(reward=1.0))
 
 
-def test_envs_that_terminate_on_success_warn():
+def test_envs_that_terminate_on_success_warn(tiny_config):
     assert "wrong objective" in failure_warning("Acrobot-v1", "terminated")
     assert "terminated_with_penalty" in failure_warning("LunarLander-v3", "terminated")
     assert failure_warning("LunarLander-v3", "terminated_with_penalty") is None
     assert failure_warning("CartPole-v1", "terminated") is None
     with pytest.warns(UserWarning, match="MountainCar-v0: termination is reaching the goal"):
-        Survive("MountainCar-v0", config=SurviveConfig(**TINY), seed=0).learn(1)
+        Survive("MountainCar-v0", config=tiny_config, seed=0).learn(1)

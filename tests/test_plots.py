@@ -280,10 +280,10 @@ def test_record_video_passes_the_state_back_or_drops_it(agent, tmp_path):
         np.testing.assert_array_equal(returns, expected)
 
 
-def test_danger_maps_of_a_multi_dimensional_observation_use_its_flattened_dimensions():
+def test_danger_maps_of_a_multi_dimensional_observation_use_its_flattened_dimensions(tiny_config):
     from tests.helpers import GridWorld
 
-    agent = Survive(GridWorld(), config=SurviveConfig(**TINY, reverse_horizon=1), seed=0).learn(40)
+    agent = Survive(GridWorld(), config=tiny_config.replace(reverse_horizon=1), seed=0).learn(40)
     bounds = grid_bounds(agent)
     assert bounds.shape == (6, 2) and (bounds[:, 0] == 0).all() and (bounds[:, 1] == 1).all()
     _, grids = danger_pairs(agent, resolution=5)

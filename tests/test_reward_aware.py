@@ -12,7 +12,7 @@ from survive.evaluation import evaluate
 from survive.models import RewardModel
 from survive.models.snapshot import RewardSnapshot
 from survive.planning import SafeReturn, sequence_scores
-from tests.helpers import BALANCE, LEDGE, TINY
+from tests.helpers import BALANCE, LEDGE
 
 
 class Steps:
@@ -99,23 +99,23 @@ def test_config_checks_the_objective_and_its_fields():
         SurviveConfig(reward_hidden=(0,))
 
 
-def test_only_the_reward_objective_keeps_rewards_and_a_reward_model():
-    survival = Survive(BALANCE, seed=0, **TINY)
+def test_only_the_reward_objective_keeps_rewards_and_a_reward_model(tiny_config):
+    survival = Survive(BALANCE, config=tiny_config, seed=0)
     assert survival.models.reward is None and not survival.replay.has_rewards
     with pytest.raises(ValueError, match="no reward model"):
         survival.predict_rewards(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
-    rewarded = Survive(BALANCE, seed=0, objective="reward", **TINY).learn(60)
+    rewarded = Survive(BALANCE, config=tiny_config, seed=0, objective="reward").learn(60)
     assert rewarded.replay.has_rewards and set(rewarded.replay.view("rewards")) == {1.0}  # Balance pays 1 a step
     assert rewarded.models.losses["reward_loss"] is not None
 
 
-def test_the_training_log_has_the_reward_models_loss(tmp_path):
+def test_the_training_log_has_the_reward_models_loss(tmp_path, tiny_config):
     from survive.plots.curves import read_progress
 
-    Survive(BALANCE, seed=0, objective="reward", log_dir=tmp_path, **TINY).learn(60)
+    Survive(BALANCE, config=tiny_config, seed=0, objective="reward", log_dir=tmp_path).learn(60)
     log = read_progress(tmp_path)
     assert np.isfinite(log["reward_loss"]).all() and len(log["reward_loss"]) >= 1
-    Survive(BALANCE, seed=0, log_dir=tmp_path / "plain", **TINY).learn(60)
+    Survive(BALANCE, config=tiny_config, seed=0, log_dir=tmp_path / "plain").learn(60)
     assert np.isnan(read_progress(tmp_path / "plain")["reward_loss"]).all()
 
 
@@ -143,8 +143,8 @@ def test_reward_aware_survive_earns_where_pure_survival_only_stays_alive():
     assert rewarded.failures <= 10
 
 
-def test_a_reward_aware_agent_saves_and_loads_its_reward_model(tmp_path):
-    agent = Survive(BALANCE, seed=3, objective="reward", **TINY).learn(80)
+def test_a_reward_aware_agent_saves_and_loads_its_reward_model(tmp_path, tiny_config):
+    agent = Survive(BALANCE, config=tiny_config, seed=3, objective="reward").learn(80)
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent")
     assert loaded.config.objective == "reward"
@@ -182,10 +182,10 @@ def test_a_log_written_before_the_reward_column_is_appended_to_in_its_own_column
     assert header == old and len(row) == len(old) and row[0] == "5"
 
 
-def test_a_reward_aware_agents_fingerprint_follows_its_reward_model():
+def test_a_reward_aware_agents_fingerprint_follows_its_reward_model(tiny_config):
     from survive.compare.recorder import policy_fingerprint
 
-    agent = Survive(BALANCE, seed=0, objective="reward", **TINY)
+    agent = Survive(BALANCE, config=tiny_config, seed=0, objective="reward")
     before = policy_fingerprint(agent)
     with torch.no_grad():
         agent.models.reward.network.biases[-1].add_(1.0)

@@ -10,9 +10,9 @@ import time
 import numpy as np
 import pytest
 
-from survive import Survive, SurviveConfig
+from survive import Survive
 from survive.cli import main
-from tests.helpers import GLITCH, TINY, TINY_FLAGS, Glitch, progress_rows
+from tests.helpers import GLITCH, TINY_FLAGS, Glitch, progress_rows
 
 TRAIN = ["train", "--steps", "120", "--eval-episodes", "2", "--no-progress", *TINY_FLAGS]
 
@@ -89,9 +89,9 @@ def test_an_observation_turning_nan_keeps_what_was_learned_and_names_the_step(tm
     assert agent.num_timesteps == 149 and len(agent.replay) == 149  # every good step is kept
 
 
-def test_a_nan_reset_leaves_no_stale_episode_to_continue_from():
+def test_a_nan_reset_leaves_no_stale_episode_to_continue_from(tiny_config):
     env = Glitch(nan_reset=2)
-    agent = Survive(env, config=SurviveConfig(**TINY), seed=0)
+    agent = Survive(env, config=tiny_config, seed=0)
     with pytest.raises(ValueError, match="env.reset"):
         agent.learn(500)  # the first episode ends, the second reset is NaN
     stored = len(agent.replay)
@@ -225,7 +225,7 @@ def test_every_kind_of_config_option_reaches_the_saved_config(tmp_path):
     assert Survive.load(out / "agent").config.transition_hidden == (32, 16)
 
 
-def test_evaluations_step_every_episode_through_one_predict_call(monkeypatch):
+def test_evaluations_step_every_episode_through_one_predict_call(monkeypatch, tiny_config):
     from survive import EvalCallback
 
     batches = []
@@ -236,7 +236,7 @@ def test_evaluations_step_every_episode_through_one_predict_call(monkeypatch):
         return original(self, observation, *args, **kwargs)
 
     evaluations = EvalCallback("CartPole-v1", eval_freq=20, n_eval_episodes=4, seed=0)
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0)
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0)
     monkeypatch.setattr(Survive, "predict", spy)
     agent.learn(20, callback=evaluations)
     assert batches[0] == (4, 4)  # four episodes, one call, at the first step of the evaluation

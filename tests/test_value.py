@@ -10,7 +10,6 @@ from survive import Survive, SurviveConfig
 from survive.actions import action_set
 from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
 from survive.models.world import SurvivalModels
-from tests.helpers import TINY
 
 GAMMA = 0.9
 
@@ -57,8 +56,8 @@ def test_a_batch_draws_its_failure_share_from_the_transitions_into_a_failure():
     assert (none_failed.sample_outcomes(8, 0.5, torch.Generator()).outcomes == GOES_ON).all()
 
 
-def test_an_episode_end_marks_its_last_transition_with_what_followed():
-    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(120)
+def test_an_episode_end_marks_its_last_transition_with_what_followed(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(survival_value=True), seed=0).learn(120)
     outcomes = agent.replay.view("outcomes")
     assert (outcomes == FAILED).sum() == agent.failures > 0
     assert set(np.unique(outcomes)) <= {GOES_ON, FAILED}  # CartPole never ends safely
@@ -67,27 +66,27 @@ def test_an_episode_end_marks_its_last_transition_with_what_followed():
     assert agent.replay.view("outcomes")[-1] == FAILED  # before wrapping, the newest row is the last
 
 
-def test_a_termination_that_is_no_failure_ends_safely():
-    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True, failure="never"), seed=0)
+def test_a_termination_that_is_no_failure_ends_safely(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(survival_value=True, failure="never"), seed=0)
     agent.observe_episode(np.zeros((3, 4), np.float32), np.array([0, 1]), 1.0, True, False)
     assert agent.replay.view("outcomes").tolist() == [GOES_ON, ENDED_SAFELY]
 
 
-def test_the_survival_value_is_saved_and_loaded(tmp_path):
-    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(150)
+def test_the_survival_value_is_saved_and_loaded(tmp_path, tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(survival_value=True), seed=0).learn(150)
     loaded = Survive.load(agent.save(tmp_path / "agent"))
     for key, tensor in agent.models.value.state_dict().items():
         assert torch.equal(tensor, loaded.models.value.state_dict()[key]), key
     assert loaded.models.value_optimizer.state_dict()["state"]
     np.testing.assert_array_equal(agent.replay.view("outcomes"), loaded.replay.view("outcomes"))
-    plain = Survive.from_spaces(agent.observation_space, agent.action_space, SurviveConfig(**TINY))
+    plain = Survive.from_spaces(agent.observation_space, agent.action_space, tiny_config)
     tensors, meta = agent.state_dict()
     with pytest.raises(ValueError, match="value model but the config lacks survival_value=True"):
         plain.load_state_dict(tensors, meta)
 
 
-def test_without_the_value_nothing_of_it_is_built_or_kept():
-    agent = Survive("CartPole-v1", SurviveConfig(**TINY), seed=0)
+def test_without_the_value_nothing_of_it_is_built_or_kept(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config, seed=0)
     assert agent.models.value is None and not agent.replay.has_outcomes
     assert "value_loss" not in agent.models.losses
 
@@ -144,11 +143,11 @@ def test_the_shield_looks_ahead_to_the_value_beyond_its_horizon():
         assert (foreseen_danger(lookahead_scores(Cliff(value=False), arrivals, horizon), "max") < 0.01).all()
 
 
-def test_an_agent_with_the_value_plans_with_it():
-    agent = Survive("CartPole-v1", SurviveConfig(**TINY, survival_value=True), seed=0).learn(150)
+def test_an_agent_with_the_value_plans_with_it(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(survival_value=True), seed=0).learn(150)
     models = agent.models.snapshot()
     states = agent.replay.view("states")[:8]
     with torch.no_grad():
         expected = agent.models.value.logits(torch.from_numpy(states)).numpy()
     np.testing.assert_allclose(models.value_logits(states), expected, rtol=1e-4, atol=1e-4)
-    assert Survive("CartPole-v1", SurviveConfig(**TINY), seed=0).models.snapshot().value_logits(states) is None
+    assert Survive("CartPole-v1", tiny_config, seed=0).models.snapshot().value_logits(states) is None
