@@ -119,6 +119,7 @@ def test_the_training_log_has_the_reward_models_loss(tmp_path, tiny_config):
     assert np.isnan(read_progress(tmp_path / "plain")["reward_loss"]).all()
 
 
+@pytest.mark.learning
 def test_the_reward_model_learns_what_the_env_pays():
     agent = Survive(LEDGE, seed=0, objective="reward", plan_horizon=8, plan_sequences=16).learn(600)
     replay = agent.replay
@@ -132,6 +133,7 @@ def test_the_reward_model_learns_what_the_env_pays():
         agent.predict_rewards(states[:2], actions[:1], next_states[:2])
 
 
+@pytest.mark.learning
 def test_reward_aware_survive_earns_where_pure_survival_only_stays_alive():
     # Ledge pays x and drops the agent past x = 1: pure survival backs off to the wall (-1 a step);
     # the reward-aware agent stands close to the edge, and does not fall in evaluation

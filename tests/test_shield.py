@@ -230,6 +230,7 @@ def test_a_shield_refuses_settings_it_cannot_use():
         SurviveShield(gym.make("CartPole-v1"), config=SurviveConfig(objective="reward"))
 
 
+@pytest.mark.learning
 def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it():
     from stable_baselines3.common.env_util import make_vec_env
 
@@ -259,6 +260,7 @@ def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it()
     assert sum(ends) * 3 < failures_alone, (sum(ends), failures_alone)
 
 
+@pytest.mark.learning
 def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_predictions(tmp_path):
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
