@@ -74,10 +74,11 @@ def test_predict_gives_a_batch_actions_of_the_space_with_the_state_passed_back_o
         if deterministic:  # a batch gets the actions its rows get one by one; a restarted row drops its plan
             starts = np.zeros(n, bool) if episode_start is None else episode_start
             alone = [
-                agent.predict(o, state=None if state is None or start else plan[None], deterministic=True)[0]
+                agent.predict(o, state=None if state is None or start else plan[None], deterministic=True)
                 for o, plan, start in zip(OBSERVATIONS, plans, starts)
             ]
-            np.testing.assert_array_equal(actions, np.stack(alone))
+            np.testing.assert_array_equal(actions, np.stack([action for action, _ in alone]))
+            np.testing.assert_array_equal(new_plans, np.concatenate([plan for _, plan in alone]))
     with pytest.raises(ValueError, match="plans returned by the previous call"):
         agent.predict(OBSERVATIONS, state=plans[:-1])
 

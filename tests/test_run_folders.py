@@ -26,7 +26,7 @@ def test_a_failed_train_into_an_existing_run_leaves_it_as_it_was(tmp_path, capsy
     out = tmp_path / "run"
     assert main([*TRAIN, "--out", str(out)]) == 0
     before = contents(out)
-    # the repro of the issue: another env and config into a used folder
+    # another env and config into a folder that holds a run: refused, and nothing in it changes
     assert main(["train", "--env", "Pendulum-v1", "--gamma", "0.5", "--steps", "10", "--out", str(out)]) == 2
     assert "already holds a run" in capsys.readouterr().err
     # and with --overwrite, a bad option is found before anything is removed
