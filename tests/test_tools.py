@@ -21,7 +21,7 @@ def test_the_mutation_map_names_modules_and_tests_that_exist_and_its_judged_equi
     for module, tests in mutation.MODULES.items():
         assert (ROOT / "survive" / Path(*module.split("."))).with_suffix(".py").is_file(), module
         assert tests and all((ROOT / test).is_file() for test in tests), module
-    assert mutation.MODULES["shield"] == ["tests/test_shield.py"]
+    assert {"shield", "models.world", "policy"} <= set(mutation.MODULES)  # the modules of this round have scores
     assert mutation.EQUIVALENT.is_file() and mutation.RESULTS.is_file()
     assert set(json.loads(mutation.EQUIVALENT.read_text())) <= set(mutation.MODULES)
     assert mutation._judged_equivalent("agent")  # read from the committed file

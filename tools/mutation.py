@@ -41,10 +41,11 @@ EQUIVALENT = ROOT / "tools" / "mutation_equivalent.json"
 
 MODULES: dict[str, list[str]] = {
     "labels": ["tests/test_labels.py"],
-    "buffers": ["tests/test_buffers.py", "tests/test_save_load.py"],
+    "buffers": ["tests/test_buffers.py", "tests/test_save_load.py", "tests/test_value.py"],
     "evaluation": ["tests/test_evaluation.py"],
     "planning": [
         "tests/test_planning.py",
+        "tests/test_value.py",
         "tests/test_contract.py",
         "tests/test_actions.py",
         "tests/test_models.py",
@@ -73,7 +74,16 @@ MODULES: dict[str, list[str]] = {
     "compare.summary": ["tests/test_compare.py"],
     "compare.results": ["tests/test_compare.py"],
     "compare.plan": ["tests/test_compare.py"],
-    "shield": ["tests/test_shield.py"],
+    "shield": ["tests/test_shield.py", "tests/test_value.py"],
+    "models.world": [
+        "tests/test_value.py",
+        "tests/test_models.py",
+        "tests/test_save_load.py",
+        "tests/test_contract.py",
+    ],
+    "policy": ["tests/test_contract.py", "tests/test_agent.py", "tests/test_planning.py"],
+    "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py"],
+    "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
 }
 """Core module (under survive/) -> the test files that run against each of its mutants (the learning
 test is left out: 100 s a mutant, and what it checks end to end the faster tests check in parts)."""
