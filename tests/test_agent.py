@@ -636,3 +636,19 @@ def test_box_agent_learns_to_push_against_the_fall(tiny_config):
     assert actions[0, 0] < 0 < actions[1, 0]
     returns = evaluate(balancer, gym.make(BALANCE), 5, seed=10_000, pass_state=False)
     assert (returns == 100).all()
+
+
+def test_set_planning_changes_how_a_trained_agent_decides_and_nothing_it_learned(trained_agent, states):
+    weights = {k: v.clone() for k, v in trained_agent.models.danger.state_dict().items()}
+    _, plans = trained_agent.predict(states, deterministic=True)
+    trained_agent.set_planning(planner="greedy")
+    actions, greedy_plans = trained_agent.predict(states, deterministic=True)
+    assert plans.shape[1] == trained_agent.config.plan_horizon != 1 and greedy_plans.shape == (len(states), 1)
+    assert trained_agent.config.planner == trained_agent.models.config.planner == "greedy"
+    best = trained_agent.planned_dangers(states).argmin(axis=1)
+    np.testing.assert_array_equal(actions, best)  # the one-step rule, without ties in these states
+    assert all(torch.equal(v, trained_agent.models.danger.state_dict()[k]) for k, v in weights.items())
+    with pytest.raises(ValueError, match=r"\['gamma'\] are not planning fields"):
+        trained_agent.set_planning(gamma=0.5)
+    with pytest.raises(ValueError, match="plan_horizon=0 is invalid"):
+        trained_agent.set_planning(plan_horizon=0)

@@ -215,6 +215,22 @@ def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
         SurviveShield.load(folder, gym.make("CartPole-v1"))
 
 
+def test_a_trained_agent_can_be_the_shield_and_intervene_counts_what_screen_replaces():
+    from survive.shield import DangerShield
+
+    agent = Survive("CartPole-v1", SurviveConfig(**TINY), seed=4).learn(400)
+    shield = DangerShield.from_agent(agent, threshold=0.3, learning=False)
+    assert shield.survive is agent and shield.threshold == 0.3 and not shield.learning
+    observations = np.random.default_rng(4).normal(scale=0.4, size=(60, 4)).astype(np.float32)
+    reports = [shield.intervene(obs, action)[1] for obs in observations for action in (0, 1)]
+    assert shield.interventions == sum(report["replaced"] for report in reports) > 0
+    before = shield.interventions
+    assert [shield.screen(obs, 0)[1] for obs in observations] == reports[::2]  # screen decides alike...
+    assert shield.interventions == before  # ...and counts nothing
+    with pytest.raises(ValueError, match="objective must be 'survival'"):
+        DangerShield.from_agent(Survive("CartPole-v1", SurviveConfig(**TINY, objective="reward")))
+
+
 def test_a_shield_refuses_settings_it_cannot_use():
     with pytest.raises(ValueError, match=r"threshold must be a danger in \[0, 1\], got 1.5"):
         SurviveShield(gym.make("CartPole-v1"), threshold=1.5)
