@@ -169,3 +169,35 @@ def test_the_danger_backup_raises_labels_only_when_enabled(tiny_config):
     agent.models.config = agent.models.config.replace(danger_bootstrap=False)
     without = agent.models.danger_loss(states, labels)
     assert with_backup < without  # the backup raised the labels towards gamma * D(s') ~ gamma
+
+
+def test_fit_returns_the_mean_loss_of_its_gradient_steps():
+    from survive.models.world import _fit
+
+    weight = torch.nn.Parameter(torch.zeros(()))
+    optimizer = torch.optim.SGD([weight], lr=0.0)  # no movement: the losses are the ones given
+    losses = iter([1.0, 2.0, 6.0])
+    assert _fit(optimizer, 3, lambda: weight * 0 + next(losses)) == pytest.approx(3.0)
+
+
+def test_the_models_train_at_least_one_step_after_any_episode_and_fit_every_normalizer():
+    import gymnasium as gym
+
+    from survive import SurviveConfig
+    from survive.actions import action_set
+    from survive.buffers import FAILED, DangerMemory, ReplayBuffer
+    from survive.models.world import SurvivalModels
+
+    config = SurviveConfig(survival_value=True, objective="reward", gradient_steps_per_env_step=0.5)
+    models = SurvivalModels(2, action_set(gym.spaces.Discrete(2)), config, torch.Generator().manual_seed(0))
+    assert models.gradient_steps(200, 0) == 1 and models.gradient_steps(200, 3) == 2
+    replay = ReplayBuffer(50, 2, rewards=True, outcomes=True)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        replay.add(rng.normal(3.0, 2.0, 2).astype(np.float32), 1, rng.normal(3.0, 2.0, 2).astype(np.float32), 1.0)
+    replay.mark_end(FAILED)
+    losses = models.update(replay, DangerMemory(100, 2), 4)
+    assert losses["reward_loss"] is not None and losses["value_loss"] is not None
+    mean = torch.from_numpy(replay.view("states")).mean(dim=0)
+    for normalizer in (models.danger.normalizer, models.value.normalizer, models.reward.state_normalizer):
+        torch.testing.assert_close(normalizer.mean, mean)
