@@ -15,6 +15,7 @@ if TYPE_CHECKING:
     from survive.config import SurviveConfig
     from survive.evaluation import evaluate
     from survive.shield import DangerShield, ShieldedPolicy, SurviveShield
+    from survive.vec_shield import VecSurviveShield
 
 from survive.version import installed_version
 
@@ -30,6 +31,7 @@ _WHERE = {
     "DangerShield": "survive.shield",
     "ShieldedPolicy": "survive.shield",
     "SurviveShield": "survive.shield",
+    "VecSurviveShield": "survive.vec_shield",  # needs stable-baselines3 (the bench extra)
 }
 
 __all__ = [
@@ -41,6 +43,7 @@ __all__ = [
     "Survive",
     "SurviveConfig",
     "SurviveShield",
+    "VecSurviveShield",
     "__version__",
     "evaluate",
 ]

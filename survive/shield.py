@@ -135,11 +135,24 @@ class DangerShield:
         self.open_streams(streams)
 
     def open_streams(self, streams: int) -> None:
-        """Make room for ``streams`` envs stepping side by side; episodes in progress are dropped."""
+        """Make room for ``streams`` envs stepping side by side (streams 0 to ``streams - 1``); episodes in
+        progress are dropped."""
         if streams < 1:
             raise ValueError(f"streams must be >= 1 env, got {streams!r}")
-        self._observations: list[list[Any]] = [[] for _ in range(streams)]
-        self._actions: list[list[Any]] = [[] for _ in range(streams)]
+        self._observations: dict[int, list[Any]] = {stream: [] for stream in range(streams)}
+        self._actions: dict[int, list[Any]] = {stream: [] for stream in range(streams)}
+
+    def add_stream(self) -> int:
+        """Make room for one more env beside those stepping through already (a :class:`SurviveShield`
+        sharing this shield with others); returns its stream."""
+        stream = max(self._observations, default=-1) + 1
+        self._observations[stream], self._actions[stream] = [], []
+        return stream
+
+    def close_stream(self, stream: int) -> None:
+        """The env of ``stream`` steps through no more; its episode in progress is dropped."""
+        self._observations.pop(stream, None)
+        self._actions.pop(stream, None)
 
     @property
     def streams(self) -> int:
@@ -166,7 +179,9 @@ class DangerShield:
 
     def screen(self, obs: Any, action: Any) -> tuple[Any, dict[str, Any]]:
         """What to send for ``action``, proposed at ``obs`` (env units), and why: {"replaced": bool,
-        "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}.
+        "action": what to send, "danger": the proposal's foreseen danger, "danger_sent": the sent one's}
+        (the dangers are floats). What to send is of one type whether kept or replaced: an ``int`` for a
+        discrete space, a NumPy array (a copy of the proposal, or the replacement in the space's dtype) for a box.
 
         With more candidate actions than ``alone_first_above`` (:data:`ALONE_FIRST_ABOVE`), the proposal
         is looked at alone first, and the candidates only when it is vetoed: most proposals are safe, and
@@ -176,11 +191,10 @@ class DangerShield:
         state = flatten_observations(obs, agent.obs_shape, "DangerShield.screen")[0]
         proposed = agent.actions.from_env(np.asarray(action)[None])
         models = agent.models.snapshot()
-        report = {
-            "replaced": False,
-            "action": np.array(action) if isinstance(action, np.ndarray) else action,  # not the caller's buffer
-        }
         continuous, mine = agent.actions.continuous, (0 if agent.actions.continuous else int(proposed[0]))
+        # not the caller's buffer; a discrete action as the int the env takes, as a replacement is
+        kept = np.array(action) if continuous else int(agent.actions.to_env(proposed)[0])
+        report: dict[str, Any] = {"replaced": False, "action": kept}
         with limit_blas(agent.torch_threads):
             arrivals = models.next_states_all(state)[:, 0]  # (k, obs_dim): where each candidate leads
             # where the proposal leads: a discrete proposal is a candidate
@@ -200,7 +214,7 @@ class DangerShield:
         best = int(np.argmin(options))
         if own > self.threshold and options[best] < own - TIE_TOLERANCE:  # float noise is no better action
             sent = agent.actions.to_env(agent.actions.candidates[best : best + 1])[0]
-            report.update(replaced=True, action=sent, danger_sent=float(options[best]))
+            report.update(replaced=True, action=sent if continuous else int(sent), danger_sent=float(options[best]))
         return report["action"], report
 
     def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
@@ -220,7 +234,7 @@ class DangerShield:
         self.steps += 1
         if not self.learning:
             return
-        if not self._observations[stream]:
+        if not self._observations.get(stream):
             raise RuntimeError("SurviveShield: a step before the episode's reset")
         self._observations[stream].append(np.array(obs))
         self._actions[stream].append(np.array(sent))
@@ -263,17 +277,19 @@ class ShieldedEnv:
         shield: DangerShield | None,
         settings: dict[str, Any],
         spaces: tuple[gym.Space, gym.Space],
-        streams: int,
+        streams: int | None,
         where: str,
         env_id: str | None = None,
     ) -> DangerShield:
-        """``shield`` checked against the env's spaces and given ``streams``, or one built from ``settings``."""
+        """``shield`` checked against the env's spaces and given ``streams`` (None: its streams kept), or one
+        built from ``settings`` (with ``streams``, or one)."""
         if shield is None:
-            return DangerShield(*spaces, streams=streams, env_id=env_id, **settings)
+            return DangerShield(*spaces, streams=streams or 1, env_id=env_id, **settings)
         if settings:
             raise TypeError(f"{where}: give a shield or its settings, not both (got {sorted(settings)})")
         shield.check_spaces(*spaces, where)  # one loaded or built for another env must fit this one
-        shield.open_streams(streams)
+        if streams is not None:
+            shield.open_streams(streams)
         return shield
 
     @property
@@ -292,19 +308,28 @@ class ShieldedEnv:
         return self.shield.save(path)
 
 
-class SurviveShield(ShieldedEnv, gym.Wrapper):
+class SurviveShield(ShieldedEnv, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """A :class:`DangerShield` around one env: every action sent through ``step`` is screened, and replaced
     if it is too dangerous; ``info["shield"]`` says what happened (:meth:`DangerShield.screen`).
 
-    Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already.
+    Takes ``env`` and :class:`DangerShield`'s keywords, or ``shield``: one built or loaded already, which
+    several SurviveShields may share (each env its own stream of episodes, all teaching the one shield).
     The counters and ``save`` are the shield's; its settings are ``.shield``'s.
+
+    Its spec records what it was given, so Gymnasium makes it again from the spec (``gym.make(env.spec)``,
+    the copies of a vector env, SB3's ``make_vec_env``): made from settings, each new env gets a new shield
+    of those settings; given ``shield``, that shield, shared (a wrapper around this one copies the spec and
+    the shield with it, as Gymnasium copies every wrapper's arguments).
     """
 
     def __init__(self, env: gym.Env, shield: DangerShield | None = None, **settings: Any) -> None:
+        given = {"shield": shield} if shield is not None else {}
+        gym.utils.RecordConstructorArgs.__init__(self, _disable_deepcopy=True, **given, **settings)
         super().__init__(env)
         spaces = (env.observation_space, env.action_space)
         env_id = getattr(env.spec, "id", None)
-        self.shield = self._adopt(shield, settings, spaces, 1, "SurviveShield", env_id)
+        self.shield = self._adopt(shield, settings, spaces, None, "SurviveShield", env_id)
+        self._stream = 0 if shield is None else self.shield.add_stream()
         self._obs: Any = None
 
     @classmethod
@@ -318,7 +343,7 @@ class SurviveShield(ShieldedEnv, gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._obs = obs
-        self.shield.begin(0, obs)
+        self.shield.begin(self._stream, obs)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict]:
@@ -326,10 +351,14 @@ class SurviveShield(ShieldedEnv, gym.Wrapper):
             raise RuntimeError("SurviveShield.step: reset the env first")
         sent, report = self.shield.intervene(self._obs, action)
         obs, reward, terminated, truncated, info = self.env.step(sent)
-        self.shield.record(0, sent, obs, float(reward), terminated, truncated, info)
+        self.shield.record(self._stream, sent, obs, float(reward), terminated, truncated, info)
         self._obs = None if terminated or truncated else obs
         given = float(reward) - self.shield.penalty if report["replaced"] else reward
-        return obs, given, terminated, truncated, {**info, "shield": {**report, "reward": reward}}
+        return obs, given, terminated, truncated, {**info, "shield": {**report, "reward": float(reward)}}
+
+    def close(self) -> None:
+        self.shield.close_stream(self._stream)
+        super().close()
 
 
 class ShieldedPolicy:

@@ -1,0 +1,119 @@
+"""The shield's env wrappers as the tools around them see them: Gymnasium's and SB3's checkers, envs made
+again from a spec, vector envs, and what ``info["shield"]`` holds."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from survive import SurviveConfig, SurviveShield
+from tests.helpers import BALANCE, TINY
+
+SHIELD = dict(seed=0, config=SurviveConfig(**TINY, gradient_steps_per_env_step=1.0))
+ENVS = ["CartPole-v1", BALANCE, "InvertedPendulum-v5"]
+"""A discrete env and two box envs (InvertedPendulum-v5 with the mujoco extra)."""
+
+
+def make(env_id):
+    if env_id.startswith("Inverted"):
+        pytest.importorskip("mujoco", reason="the mujoco extra is not installed")
+    return gym.make(env_id)
+
+
+@pytest.fixture(autouse=True)
+def _quiet_checker(recwarn):
+    """Gymnasium's checker warns about things of the envs, not of the shield (a wrapped env, unbounded boxes)."""
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_gymnasiums_checker_passes_the_shield_alone_under_a_wrapper_and_made_again_from_its_spec(env_id):
+    shield = SurviveShield(make(env_id), **SHIELD)
+    check_env(shield, skip_render_check=True)
+    check_env(gym.wrappers.RecordEpisodeStatistics(SurviveShield(make(env_id), **SHIELD)), skip_render_check=True)
+    again = gym.make(shield.spec)
+    assert isinstance(again, SurviveShield) and again.shield is not shield.shield  # a new shield, the same settings
+    assert again.shield.threshold == shield.shield.threshold and again.shield.survive.config == SHIELD["config"]
+    check_env(again, skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id", ENVS)
+def test_sb3s_checker_passes_the_shield(env_id):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(SurviveShield(make(env_id), **SHIELD))
+
+
+def test_a_vector_env_made_from_the_spec_of_a_given_shield_shares_it_and_teaches_it_every_copys_episodes():
+    given = SurviveShield(gym.make("CartPole-v1"), **SHIELD).shield
+    spec = SurviveShield(gym.make("CartPole-v1"), shield=given).spec
+    assert gym.make(spec).shield is given  # made again: guarded by that shield
+    venv = gym.make_vec(spec, num_envs=2, vectorization_mode="sync")
+    first, second = venv.envs
+    assert first.shield is not given  # make_vec copies the spec, and the shield with it (the class says so)
+    assert first.shield is second.shield  # one shield for both copies
+    venv.action_space.seed(0)
+    venv.reset(seed=0)
+    ends = 0
+    for _ in range(120):  # random actions: CartPole fails every 20 or so steps
+        *_, terminated, truncated, _ = venv.step(venv.action_space.sample())
+        ends += int(np.sum(terminated | truncated))
+    assert first.shield.survive.episodes == ends > 4  # every episode of both copies, none mixed with another
+    assert len(first.shield.survive.replay) == first.shield.steps - sum(len(o) - 1 for o in _open(first.shield))
+    venv.close()
+    assert not {first._stream, second._stream} & set(first.shield._observations)  # closed with their envs
+
+
+def _open(shield):
+    """The observations of every episode in progress."""
+    return [observations for observations in shield._observations.values() if observations]
+
+
+class IntegerReward(gym.Wrapper):
+    """Rewards as ints, as InvertedPendulum-v5 pays them."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, int(reward), terminated, truncated, info
+
+
+@pytest.mark.parametrize("env_id, kind", [("CartPole-v1", int), (BALANCE, np.ndarray)])
+def test_the_shields_report_holds_one_type_of_action_and_a_float_reward_whether_kept_or_replaced(
+    env_id, kind, monkeypatch
+):
+    env = SurviveShield(IntegerReward(gym.make(env_id)), **SHIELD)
+    # first the proposal (discrete: action 0) dangerous and one other candidate safe, so it is replaced;
+    # then everything safe, so the proposal is kept
+    discrete = kind is int
+    dangers = iter([lambda n: np.where(np.arange(n) == 1, 0.1, 0.9), lambda n: np.full(n, 0.1)])
+    monkeypatch.setattr(env.shield, "_foreseen", lambda arrivals: next(dangers)(len(arrivals)))
+    env.reset(seed=0)
+    replaced = env.step(np.int64(0) if discrete else np.array([0.7], np.float32))[-1]["shield"]
+    kept = env.step(np.int64(1) if discrete else np.array([1.0], np.float32))[-1]["shield"]
+    assert replaced["replaced"] and not kept["replaced"]
+    assert type(replaced["action"]) is kind and type(kept["action"]) is kind
+    assert type(replaced["reward"]) is float and type(kept["reward"]) is float
+    assert all(type(report[key]) is float for report in (replaced, kept) for key in ("danger", "danger_sent"))
+
+
+def test_the_vector_shield_is_importable_from_survive_and_keeps_sb3s_vec_env_contract():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive import VecSurviveShield
+
+    venv = VecSurviveShield(make_vec_env(BALANCE, n_envs=3, seed=0), **SHIELD)
+    obs = venv.reset()
+    assert obs.shape == (3, *venv.observation_space.shape) and obs.dtype == venv.observation_space.dtype
+    ends = 0
+    for _ in range(150):
+        actions = np.stack([venv.action_space.sample() for _ in range(3)])
+        obs, rewards, dones, infos = venv.step(actions)
+        assert obs.shape == (3, 1) and rewards.shape == (3,) and dones.shape == (3,) and dones.dtype == bool
+        assert len(infos) == 3 and all(isinstance(info["shield"]["action"], np.ndarray) for info in infos)
+        for i in np.flatnonzero(dones):
+            assert venv.observation_space.contains(infos[i]["terminal_observation"].astype(np.float32))
+            ends += 1
+    assert ends > 3 and venv.shield.survive.episodes == ends and venv.shield.steps == 450
+    assert len(venv.get_attr("render_mode")) == 3 and len(venv.seed(1)) == 3
+    venv.close()
