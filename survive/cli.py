@@ -21,6 +21,16 @@ from survive.config import PRESETS, SurviveConfig, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's defaults in the help, except where an option's help says its default in words already
+    (``--env``'s "default: CartPole-v1; with --resume, the saved agent's"), which gets no second one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.help and "(default:" in action.help:
+            return action.help
+        return super()._get_help_string(action)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -35,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="survive",
         description="Survive: model-based reinforcement learning that learns where failure lies and avoids it.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -44,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train an agent and save it with its config and log",
         description="Train Survive, save the agent into OUT/agent, its config and training log beside it, "
         "then evaluate it greedily and print a summary.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     train.add_argument(
         "--env",
@@ -88,7 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         "eval",
         help="evaluate a saved run greedily",
         description="Evaluate a saved agent greedily on a freshly seeded env and print its returns.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     evaluate.add_argument(
         "run_path", metavar="RUN", type=Path, help="a run folder (from survive train) or an agent folder"
@@ -123,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Draw D, the learned danger map, as contours over every pair of state dimensions "
         "(DIR/danger_pairs) and as surfaces over two dimensions for several values of the others "
         "(DIR/danger_surfaces). Values are in observation units (radians for angles).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     dangermap.add_argument(
         "run_path", metavar="RUN", type=Path, help="a run folder (from survive train) or an agent folder"
@@ -187,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw a run's training curves to an image",
         description="Draw the training curves of progress.csv (episode length, failures, losses, epsilon, time) "
         "without TensorBoard; several runs are overlaid.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     plot.add_argument("run_paths", metavar="RUN", type=Path, nargs="+", help="run folders written by survive train")
     plot.add_argument(

@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -101,3 +102,16 @@ def test_help_does_not_import_torch():
     code = "import sys; from survive.cli import build_parser; build_parser(); print('torch' in sys.modules)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert result.stdout.strip() == "False", result.stderr
+
+
+@pytest.mark.parametrize("command", ["train", "eval", "dangermap", "plot", "compare", "report"])
+def test_every_option_says_its_default_once(command, capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args([command, "--help"])
+    text = capsys.readouterr().out
+    options = re.split(r"\n  (?=-)", text)  # one piece per option: its flags and help, up to the next option's
+    twice = [piece.split()[0] for piece in options if piece.count("(default:") > 1]
+    assert not twice, twice
+    flat = " ".join(text.split())
+    if command == "train":
+        assert "(default: CartPole-v1; with --resume, the saved agent's)" in flat and "(default: 0)" in flat

@@ -15,6 +15,7 @@ from typing import Any
 
 def add_compare_commands(commands: Any) -> None:
     """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
+    from survive.cli import HelpFormatter
     from survive.compare.algos import ALGOS
     from survive.config import PRESETS
 
@@ -25,7 +26,7 @@ def add_compare_commands(commands: Any) -> None:
         "env seeded apart from training, and write OUT/results.csv, a JSON per run and the report. Baselines are "
         "Stable-Baselines3's (TRPO: sb3-contrib's) with the rl-baselines3-zoo hyperparameters for the env. "
         "Rerunning the same command resumes: finished runs are kept and skipped, failed ones retried.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     compare.add_argument("--env", default="CartPole-v1", help="Gymnasium env id")
     compare.add_argument(
@@ -98,7 +99,7 @@ def add_compare_commands(commands: Any) -> None:
         help="write the figures and the table of a comparison",
         description="From a results folder written by survive compare, write learning_curves.png/.svg, "
         "sample_efficiency.png and report.md into the same folder.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     report.add_argument("results", metavar="DIR", type=Path, help="results folder of survive compare")
     _add_report_options(report)
