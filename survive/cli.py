@@ -39,6 +39,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f"survive {args.command}: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as stop:  # Ctrl-C (or SIGTERM where a command takes it) before anything was saved
+        from survive.signals import stopped_by
+
+        word, code = stopped_by(stop)
+        print(f"survive {args.command}: {word}", file=sys.stderr)
+        return code
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -252,12 +258,12 @@ def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
 RUN_FILES = ("agent", "config.json", "summary.json", "progress.csv", "training_curves.png", "figures")
 """What ``survive train`` writes into a run folder (and ``--overwrite`` replaces), besides TensorBoard events."""
 DEFAULT_ENV = "CartPole-v1"
-EXIT_TRAINING_ERROR, EXIT_INTERRUPTED = 1, 130
+EXIT_TRAINING_ERROR = 1
 
 
 def _train(args: argparse.Namespace) -> int:
     from survive.envs import ObservationError
-    from survive.evaluation import evaluate, make_eval_envs
+    from survive.signals import Terminated, deferred_signals, stop_on_signals, stopped_by
 
     if args.steps < 1 or args.eval_episodes < 1:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
@@ -269,52 +275,57 @@ def _train(args: argparse.Namespace) -> int:
     if args.threads < 0:
         raise ValueError(f"--threads must be >= 1, or 0 for the libraries' own settings, got {args.threads}")
     # everything is checked and the agent built before the run folder is touched: a bad option leaves it as it was
-    agent, out = _resumed_agent(args) if args.resume else _new_agent(args)
+    agent, out, replaced = _resumed_agent(args) if args.resume else _new_agent(args)
     env_id = agent.env_id or args.env
     agent.torch_threads = args.threads or None
+    # Ctrl-C and SIGTERM (timeout, Slurm, docker stop) stop training alike, and the agent is saved; the first
+    # Ctrl-C still evaluates it, a second one or SIGTERM ends the command as soon as the agent is written
+    stops: list[KeyboardInterrupt] = []
     start, status, error = time.perf_counter(), "finished", None
-    try:
-        agent.learn(args.steps, progress_bar=args.progress, reset_num_timesteps=not args.resume)
-    except KeyboardInterrupt:
-        status = "interrupted"
-        print(f"interrupted at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
-    except ObservationError as failure:  # the env returned NaN: keep everything learned up to that step
-        status, error = "error", str(failure)
-    train_s = time.perf_counter() - start
-    agent.save(out / "agent")
-    summary: dict[str, Any] = {
-        "env": env_id,
-        "seed": agent.seed,
-        "status": status,
-        "error": error,
-        "timesteps": agent.num_timesteps,
-        "episodes": agent.episodes,
-        "failures": agent.failures,
-        "train_s": round(train_s, 2),
-    }
-    returns = stateless = None
-    if status != "error":
-        eval_seed = agent.seed + EVAL_SEED_OFFSET
+    with stop_on_signals():
         try:
-            envs = make_eval_envs(env_id, args.eval_episodes)  # all episodes at once, one predict call per step
-            returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
-            stateless = evaluate(agent, envs, args.eval_episodes, eval_seed, pass_state=False, progress=args.progress)
-        except KeyboardInterrupt:
-            status = summary["status"] = "interrupted"
-            print("evaluation interrupted; the agent is saved", file=sys.stderr)
-        if stateless is not None and returns is not None:
-            summary.update(
-                eval_episodes=args.eval_episodes,
-                eval_seed=eval_seed,
-                eval_return_mean=float(returns.mean()),
-                eval_return_std=float(returns.std()),
-                eval_return_mean_stateless=float(stateless.mean()),
-                eval_return_std_stateless=float(stateless.std()),
-            )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            with deferred_signals():  # the folder is prepared whole, or not at all
+                _prepare_run_folder(agent, out, replaced, args.resume)
+            agent.learn(args.steps, progress_bar=args.progress, reset_num_timesteps=not args.resume)
+        except KeyboardInterrupt as stop:
+            stops.append(stop)
+            print(f"{stopped_by(stop)[0]} at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
+        except ObservationError as failure:  # the env returned NaN: keep everything learned up to that step
+            status, error = "error", str(failure)
+        train_s = time.perf_counter() - start
+        _written_whole(lambda: agent.save(out / "agent"), stops)  # a second Ctrl-C waits for it
+        summary: dict[str, Any] = {
+            "env": env_id,
+            "seed": agent.seed,
+            "status": status,
+            "error": error,
+            "timesteps": agent.num_timesteps,
+            "episodes": agent.episodes,
+            "failures": agent.failures,
+            "train_s": round(train_s, 2),
+        }
+        evaluated = None
+        if status != "error" and len(stops) < 2 and not any(isinstance(stop, Terminated) for stop in stops):
+            if stops:
+                print(
+                    f"the agent is saved; evaluating it over {args.eval_episodes} episodes (Ctrl-C again to skip)",
+                    file=sys.stderr,
+                )
+            try:
+                evaluated = _final_evaluation(agent, env_id, args)
+            except KeyboardInterrupt as stop:
+                stops.append(stop)
+                print("evaluation stopped; the agent is saved", file=sys.stderr)
+        if evaluated is not None:
+            summary.update(evaluated[2])
+        if stops:
+            summary["status"] = "terminated" if any(isinstance(stop, Terminated) for stop in stops) else "interrupted"
+        _written_whole(lambda: (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n"), stops)
     counts = f"{agent.episodes} episodes, {agent.failures} failures"
     print(f"trained to step {agent.num_timesteps} in {train_s:.1f} s: {counts}")
-    if returns is not None and stateless is not None:
+    if evaluated is not None:
+        returns, stateless, _ = evaluated
+        eval_seed = summary["eval_seed"]
         print(
             f"greedy evaluation over {args.eval_episodes} episodes "
             f"(env seeds {eval_seed}-{eval_seed + args.eval_episodes - 1}):\n"
@@ -325,10 +336,44 @@ def _train(args: argparse.Namespace) -> int:
     if status == "error":
         print(f"survive train: error: training stopped at step {agent.num_timesteps}: {error}", file=sys.stderr)
         return EXIT_TRAINING_ERROR
-    return EXIT_INTERRUPTED if status == "interrupted" else 0
+    if stops:  # SIGTERM's code if one came, else Ctrl-C's
+        return max(stopped_by(stop)[1] for stop in stops)
+    return 0
 
 
-def _new_agent(args: argparse.Namespace) -> tuple[Any, Path]:
+def _written_whole(write: Any, stops: list[KeyboardInterrupt]) -> None:
+    """``write()``, which no Ctrl-C or SIGTERM cuts short: one that comes meanwhile is added to ``stops``."""
+    from survive.signals import deferred_signals
+
+    try:
+        with deferred_signals():
+            write()
+    except KeyboardInterrupt as stop:
+        stops.append(stop)
+
+
+def _final_evaluation(agent: Any, env_id: str, args: argparse.Namespace) -> tuple[Any, Any, dict[str, Any]]:
+    """The greedy evaluation ``train`` ends with, both ways: (returns, stateless returns, summary fields)."""
+    from survive.evaluation import evaluate, make_eval_envs
+
+    eval_seed = agent.seed + EVAL_SEED_OFFSET
+    envs = make_eval_envs(env_id, args.eval_episodes)  # all episodes at once, one predict call per step
+    returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
+    stateless = evaluate(agent, envs, args.eval_episodes, eval_seed, pass_state=False, progress=args.progress)
+    fields = {
+        "eval_episodes": args.eval_episodes,
+        "eval_seed": eval_seed,
+        "eval_return_mean": float(returns.mean()),
+        "eval_return_std": float(returns.std()),
+        "eval_return_mean_stateless": float(stateless.mean()),
+        "eval_return_std_stateless": float(stateless.std()),
+    }
+    return returns, stateless, fields
+
+
+def _new_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
+    """The agent of a new run, its folder, and what of an earlier run there ``--overwrite`` replaces;
+    nothing is written yet."""
     from survive import Survive
 
     env_id = args.env or DEFAULT_ENV
@@ -342,17 +387,22 @@ def _new_agent(args: argparse.Namespace) -> tuple[Any, Path]:
             "--overwrite to replace it, or another --out"
         )
     config = _config_from_args(args)
-    agent = Survive(env_id, config=config, seed=args.seed)
-    for name in written:
+    return Survive(env_id, config=config, seed=args.seed), out, written
+
+
+def _prepare_run_folder(agent: Any, out: Path, replaced: list[str], resumed: bool) -> None:
+    """Remove what ``replaced`` names from the run folder ``out``, and start the run's log and config there
+    (a resumed run's log goes on, its config stays)."""
+    for name in replaced:
         path = out / name
         shutil.rmtree(path) if path.is_dir() else path.unlink()
     out.mkdir(parents=True, exist_ok=True)
-    agent.set_log_dir(out)
-    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-    return agent, out
+    agent.set_log_dir(out)  # a resumed run's progress.csv goes on, its step counts continuing
+    if not resumed:
+        (out / "config.json").write_text(json.dumps(agent.config.to_dict(), indent=2) + "\n")
 
 
-def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path]:
+def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
     from survive import Survive
     from survive.serialization import AGENT_JSON
 
@@ -374,8 +424,7 @@ def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path]:
     agent = Survive.load(out / "agent", env=args.env)
     if args.env is not None and agent.env_id not in (None, args.env):
         raise ValueError(f"--resume: the agent in {out} was trained on {agent.env_id}, not {args.env}")
-    agent.set_log_dir(out)  # progress.csv goes on, its step counts continuing
-    return agent, out
+    return agent, out, []
 
 
 def _returns_line(returns: Any) -> str:

@@ -12,6 +12,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from survive.signals import Terminated  # SIGTERM, handled as Ctrl-C is: runs in flight stop, finished ones are kept
+
 
 def add_compare_commands(commands: Any) -> None:
     """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
@@ -179,10 +181,6 @@ def _compare(args: argparse.Namespace) -> int:
     if args.report and results.finished():
         _write_report(results.path, args)
     return 1 if failed else 0
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, handled as Ctrl-C is: the runs in flight are stopped, finished ones are kept."""
 
 
 def _terminate(signum: int, frame: Any) -> None:

@@ -7,6 +7,7 @@ the whole of ``survive compare`` short of its report: plan, open the folder, run
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -149,7 +150,9 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # spawn: a fresh interpreter per worker, never a fork of a process that holds torch threads
-    pool = ProcessPoolExecutor(min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(
+        min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup
+    )
     futures: dict[Any, RunTask] = {}
     try:
         futures = {pool.submit(run_task, task): task for task in tasks}
@@ -166,6 +169,19 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
         pool.shutdown(wait=False, cancel_futures=True)
         for process in workers_left:
             process.terminate()
+
+
+def _worker_setup() -> None:
+    """Each worker leaves stopping to this process, which ends it: it ignores Ctrl-C (a terminal sends it to
+    every process of the command, and a worker waiting for a run would die with a traceback). Its progress
+    bars (never shown) lock with a thread lock: tqdm's own is a multiprocessing lock, a semaphore, which a
+    terminated worker cannot release ("resource_tracker: There appear to be 2 leaked semaphore objects")."""
+    import threading
+
+    from tqdm import tqdm
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tqdm.set_lock(threading.RLock())
 
 
 def _run_ray(tasks: list[RunTask], workers: int, address: str | None) -> Iterator[dict[str, Any]]:

@@ -1,0 +1,68 @@
+"""Stopping a command on Ctrl-C or SIGTERM, and the few steps no signal may cut short.
+
+SIGTERM is what ``timeout``, Slurm and ``docker stop`` send; inside :func:`stop_on_signals` it raises
+:class:`Terminated`, a ``KeyboardInterrupt``, so that one ``except KeyboardInterrupt`` stops a command
+on either signal and says which. Inside :func:`deferred_signals` (writing a saved agent) both wait until
+the block is done, then are raised as if they had come then.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""The shell's exit codes for a process stopped by each signal (128 + its number)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised as Ctrl-C's KeyboardInterrupt is."""
+
+
+def stopped_by(stop: KeyboardInterrupt) -> tuple[str, int]:
+    """What stopped a command, in a word, and its exit code: ("terminated", 143) or ("interrupted", 130)."""
+    if isinstance(stop, Terminated):
+        return "terminated", EXIT_CODES[signal.SIGTERM]
+    return "interrupted", EXIT_CODES[signal.SIGINT]
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Inside, SIGTERM raises :class:`Terminated` and Ctrl-C a KeyboardInterrupt, even where a library loaded
+    before (or a test runner) replaced their handlers; the handlers before are put back after."""
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
+        yield
+        return
+    previous_term = signal.signal(signal.SIGTERM, _terminate)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+        signal.signal(signal.SIGINT, previous_int)
+
+
+@contextmanager
+def deferred_signals() -> Iterator[None]:
+    """Inside, Ctrl-C and SIGTERM wait: the block (writing a file that must be whole) runs to its end, then
+    the first of them to have come is raised again, to the handlers there were before."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = {signum: signal.signal(signum, lambda signum, frame: caught.append(signum)) for signum in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if caught:
+            signal.raise_signal(caught[0])
