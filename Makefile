@@ -6,7 +6,7 @@ VENV ?= .venv
 TORCH ?= torch==2.13.0
 BIN := $(VENV)/bin
 
-.PHONY: demo test install mutate
+.PHONY: demo test test-slow install mutate
 
 install: $(VENV)/.installed
 
@@ -25,7 +25,11 @@ test: install
 	$(BIN)/ruff check survive tests benchmarks
 	$(BIN)/ruff format --check survive tests benchmarks
 	$(BIN)/mypy survive
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 -m "not slow"
+
+# The tests marked slow (tens of seconds each; not in CI): a two-node Ray cluster on 127.0.0.1
+test-slow: install
+	$(BIN)/python -m pytest -q -m slow
 
 # Mutation testing of the core modules (not in CI: minutes to an hour per module here; resumable).
 # make mutate MODULES=labels,compare.stats

@@ -441,16 +441,6 @@ def test_local_processes(tmp_path, tiny_survive):
     assert {r["algo"] for r in rows(out)} == {"ppo", "a2c"}
 
 
-@pytest.mark.compare
-def test_ray_backend_on_a_local_instance(tmp_path, tiny_survive):
-    pytest.importorskip("ray", reason="Ray is not installed (pip install 'survive[ray]')")
-    out = tmp_path / "compare"
-    args = compare_args(out, tiny_survive, "survive,ppo", "1", "--backend", "ray", "--no-report")
-    args[args.index("--workers") + 1] = "2"
-    assert main(args) == 0
-    assert {(r["algo"], r["seed"]) for r in rows(out)} == {("survive", "0"), ("ppo", "0")}
-
-
 def test_budget_caps_each_algorithms_own_budget():
     specs = parse_algos("survive,ppo,dqn,a2c,trpo")
     tasks = plan_tasks("CartPole-v1", specs, [0], 100_000, None, 20, EVAL_SEED_OFFSET, {"survive": {"config": TINY}})
@@ -819,6 +809,9 @@ class FakeRay:
 
     def get(self, ref):
         return ref.result
+
+    def get_runtime_context(self):  # every run is on this one node
+        return type("Context", (), {"get_node_id": staticmethod(lambda: "node-0")})()
 
     def cancel(self, ref, force):
         self.cancelled.append(ref)

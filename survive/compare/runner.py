@@ -7,6 +7,8 @@ the whole of ``survive compare`` short of its report: plan, open the folder, run
 
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
 import sys
 from collections.abc import Iterator
@@ -189,24 +191,74 @@ def _run_ray(tasks: list[RunTask], workers: int, address: str | None) -> Iterato
         import ray
     except ImportError as error:
         raise ValueError("--backend ray needs Ray: pip install 'survive[ray]'") from error
-    started_here = not ray.is_initialized()
-    if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:  # a local instance sized by --workers
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    remote: Any = ray.remote(num_cpus=1, max_retries=0)(run_task)
-    pending = {remote.remote(task): task for task in tasks}
-    try:
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            task = pending.pop(ready[0])
-            try:
-                yield ray.get(ready[0])
-            except Exception as error:  # the worker or its node died
-                yield failed_result(task, error)
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+    with contextlib.ExitStack() as stack:
+        started_here = not ray.is_initialized()
         if started_here:
-            ray.shutdown()
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:  # a local instance sized by --workers, reachable from this machine only
+                stack.enter_context(_loopback_ray())
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, _node_ip_address=LOOPBACK)
+        remote: Any = ray.remote(num_cpus=1, max_retries=0)(_run_on_node)
+        pending = {remote.remote(task): task for task in tasks}
+        nodes: set[str] = set()
+        try:
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                task = pending.pop(ready[0])
+                try:
+                    result, node = ray.get(ready[0])
+                except Exception as error:  # the worker or its node died
+                    yield failed_result(task, error)
+                else:
+                    nodes.add(node)
+                    yield result
+            print(f"Ray ran the {len(tasks)} runs on {len(nodes)} node{'s' * (len(nodes) != 1)}", file=sys.stderr)
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            if started_here:
+                ray.shutdown()
+
+
+def _run_on_node(task: RunTask) -> tuple[dict[str, Any], str]:
+    """:func:`run_task` on a Ray worker, and the id of the node it ran on."""
+    import ray
+
+    return run_task(task), ray.get_runtime_context().get_node_id()
+
+
+LOOPBACK = "127.0.0.1"
+RAY_LOOPBACK_FLAG = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+"""Ray's switch for multi-node clusters: 0 keeps a node on 127.0.0.1 (read when Ray is imported)."""
+
+
+@contextlib.contextmanager
+def _loopback_ray() -> Iterator[None]:
+    """Inside, a Ray instance started here has its node on 127.0.0.1 and binds every server there.
+
+    ``ray.init(_node_ip_address="127.0.0.1")`` alone is not enough: while Ray's multi-node clusters are
+    on, it swaps 127.0.0.1 for the machine's network address (``ray._private.services.resolve_ip_for_localhost``)
+    and its servers listen on every interface. ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` turns them off (a
+    local instance is one node); Ray reads it into ``ray_constants.ENABLE_RAY_CLUSTER`` when it is first
+    imported, so that is set too. Both are put back after.
+    """
+    constants: Any = None
+    try:
+        import ray._private.ray_constants as constants
+    except ImportError:  # a Ray without the module: the variable alone, read by the Ray processes started here
+        pass
+    before_env = os.environ.get(RAY_LOOPBACK_FLAG)
+    before_flag = getattr(constants, "ENABLE_RAY_CLUSTER", None)
+    os.environ[RAY_LOOPBACK_FLAG] = "0"
+    if constants is not None:
+        constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        if before_env is None:
+            os.environ.pop(RAY_LOOPBACK_FLAG, None)
+        else:
+            os.environ[RAY_LOOPBACK_FLAG] = before_env
+        if constants is not None and before_flag is not None:
+            constants.ENABLE_RAY_CLUSTER = before_flag
