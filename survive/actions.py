@@ -151,6 +151,8 @@ def action_set(space: gym.Space, grid: bool = False) -> Actions:
             )
         return BoxActions(space, grid)
     raise ValueError(
-        f"Survive needs a Discrete or a bounded Box action space, got {space}. "
-        "For other spaces, flatten them first (gymnasium.wrappers.FlattenObservation works on observations only)."
+        f"Survive needs a Discrete or a bounded Box action space, got {space}. Gymnasium has no wrapper that "
+        "turns other action spaces into one of these: write a gymnasium.ActionWrapper whose action_space is a "
+        "Discrete (e.g. every combination of a MultiDiscrete's or MultiBinary's choices, numbered) or a bounded "
+        "Box, and whose action() maps it to the env's action"
     )

@@ -7,6 +7,8 @@ shape for plots.
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 
@@ -18,15 +20,37 @@ class ObservationError(ValueError):
 def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
     """An env instance from an id (``"CartPole-v1"``) or the env itself, checked by :func:`check_spaces`."""
     if isinstance(env, str):
+        # render_mode only when one is wanted: an env whose constructor takes none is made as gym.make(id) makes it
+        wanted: dict[str, Any] = {} if render_mode is None else {"render_mode": render_mode}
         try:
-            env = gym.make(env, render_mode=render_mode)
+            env = gym.make(env, **wanted)
+        except gym.error.DependencyNotInstalled as error:
+            raise ValueError(f"cannot make env {env!r}: {error}{_extra_hint(str(error))}") from error
         except gym.error.Error as error:
             raise ValueError(f"cannot make env {env!r}: {error}") from error
+        except TypeError as error:
+            if render_mode is None or "render_mode" not in str(error):
+                raise
+            raise ValueError(
+                f"cannot make env {env!r} with render_mode={render_mode!r}: its constructor takes no render_mode, "
+                "so it cannot render frames"
+            ) from error
     elif not isinstance(env, gym.Env):
         hint = " (a vectorized env? pass one gymnasium.Env)" if hasattr(env, "num_envs") else ""
         raise ValueError(f"expected an env id or a gymnasium.Env, got {type(env).__name__}{hint}")
     check_spaces(env.observation_space, env.action_space)
     return env
+
+
+EXTRAS = {"box2d": "box2d", "mujoco": "mujoco"}
+"""Survive's extras that install an env family's dependency, by a word of Gymnasium's missing-dependency message."""
+
+
+def _extra_hint(message: str) -> str:
+    for word, extra in EXTRAS.items():
+        if word in message.lower():
+            return f" (or install survive's {extra} extra: pip install 'survive[{extra}]')"
+    return ""
 
 
 def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> None:

@@ -1,0 +1,84 @@
+"""Making envs: a user's own (registered from a module of theirs), missing dependencies, spaces Survive cannot take."""
+
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from survive import Survive, SurviveConfig
+from survive.cli import main
+from survive.envs import make_env
+from tests.helpers import TINY, TINY_FLAGS
+
+MODULE = '''
+import gymnasium as gym
+import numpy as np
+
+
+class MyEnv(gym.Env):
+    """A user's env, written as many are: its constructor takes no render_mode."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self):
+        self.t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.full(1, 0.1 * self.t, np.float32), 1.0, self.t >= 5 and action == 0, False, {}
+
+
+gym.register("MyEnv-v0", entry_point=MyEnv, max_episode_steps=20)
+'''
+
+
+@pytest.fixture
+def my_module(tmp_path, monkeypatch):
+    """``mymodule``, importable, registering ``MyEnv-v0`` when imported (``--env mymodule:MyEnv-v0``)."""
+    (tmp_path / "mymodule.py").write_text(textwrap.dedent(MODULE))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield "mymodule"
+    gym.registry.pop("MyEnv-v0", None)
+    sys.modules.pop("mymodule", None)  # imported again, and so registered again, by the next test
+
+
+def test_an_env_whose_constructor_takes_no_render_mode_trains_through_the_library_and_the_cli(my_module, tmp_path):
+    agent = Survive(f"{my_module}:MyEnv-v0", config=SurviveConfig(**TINY), seed=0).learn(30)
+    assert agent.num_timesteps == 30 and agent.episodes > 0
+    out = tmp_path / "run"
+    assert main(["train", "--env", f"{my_module}:MyEnv-v0", "--steps", "30", "--eval-episodes", "1"] + [
+        "--no-progress", "--out", str(out), *TINY_FLAGS,
+    ]) == 0  # fmt: skip
+    loaded = Survive.load(out / "agent")
+    assert loaded.env_id == "mymodule:MyEnv-v0" and loaded.env is not None  # made again to go on learning
+
+
+def test_asking_such_an_env_for_frames_says_it_cannot_render(my_module):
+    with pytest.raises(ValueError, match="its constructor takes no render_mode, so it cannot render frames"):
+        make_env(f"{my_module}:MyEnv-v0", render_mode="rgb_array")
+
+
+def test_an_env_of_a_missing_dependency_names_survives_extra():
+    try:
+        import Box2D  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("Box2D is installed here")
+    with pytest.raises(ValueError, match=r"Box2D is not installed.*pip install 'survive\[box2d\]'"):
+        Survive("LunarLander-v3")
+
+
+@pytest.mark.parametrize("space", [gym.spaces.MultiDiscrete([3, 3]), gym.spaces.MultiBinary(3)])
+def test_an_action_space_survive_cannot_take_gets_advice_about_actions_not_observations(space):
+    with pytest.raises(ValueError, match="Discrete or a bounded Box action space") as error:
+        Survive.from_spaces(gym.spaces.Box(-1, 1, (2,), np.float32), space)
+    assert "FlattenObservation" not in str(error.value) and "gymnasium.ActionWrapper" in str(error.value)
