@@ -42,12 +42,14 @@ class AgentFileError(ValueError):
 
 def save_agent(agent: Any, folder: Path) -> Path:
     """Write ``agent`` (its :meth:`~survive.Survive.state_dict`) into ``folder``, created if needed."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     folder.mkdir(parents=True, exist_ok=True)
     tensors, state = agent.state_dict()
     for group, file in FILES.items():
-        save_file({k: v.contiguous() for k, v in tensors[group].items()}, str(folder / file))
+        # the bytes save_file would write, written as any file is, so that its mode follows the umask
+        # (save_file's are 0600 whatever the umask)
+        _write(folder / file, save({k: v.contiguous() for k, v in tensors[group].items()}))
     meta = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -60,8 +62,15 @@ def save_agent(agent: Any, folder: Path) -> Path:
         "config": agent.config.to_dict(),
         **state,
     }
-    (folder / AGENT_JSON).write_text(json.dumps(meta, indent=2) + "\n")
+    _write(folder / AGENT_JSON, (json.dumps(meta, indent=2) + "\n").encode())
     return folder
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Write ``path`` whole or not at all (an interrupted save leaves the previous file)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    tmp.replace(path)
 
 
 def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:

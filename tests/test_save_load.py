@@ -1,5 +1,7 @@
 import json
+import os
 import pickle
+import stat
 
 import gymnasium as gym
 import numpy as np
@@ -181,3 +183,15 @@ def test_an_agent_of_an_env_not_registered_here_still_loads_and_predicts(trained
     np.testing.assert_array_equal(
         loaded.predict(states, deterministic=True)[0], trained_agent.predict(states, deterministic=True)[0]
     )
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o007])
+def test_a_saved_agents_files_are_made_as_any_file_is_under_the_umask(tiny_config, tmp_path, umask):
+    agent = Survive("CartPole-v1", config=tiny_config, seed=0)
+    previous = os.umask(umask)
+    try:
+        folder = agent.save(tmp_path / "agent")
+    finally:
+        os.umask(previous)
+    modes = {path.name: stat.S_IMODE(path.stat().st_mode) for path in folder.iterdir()}
+    assert modes == dict.fromkeys(["agent.json", "weights.safetensors", "memory.safetensors"], 0o666 & ~umask)
