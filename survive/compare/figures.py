@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from survive.compare.stats import cumulative_failures, curve_matrix, interval_estimates
-from survive.plots.figure import pyplot
+from survive.plots.figure import pyplot, write_figure
 
 if TYPE_CHECKING:
     from survive.compare.report import AlgoSummary
@@ -77,7 +77,7 @@ def plot_curves(summaries: dict[str, AlgoSummary], env: str, solve_at: float, x_
     fig.suptitle(f"{env}: learning curves (dotted: solved at {solve_at:g})")
     fig.tight_layout()
     for suffix in ("png", "svg"):
-        fig.savefig(out / f"learning_curves.{suffix}", dpi=130)
+        write_figure(fig, out / f"learning_curves.{suffix}", dpi=130)  # the same file each time, as the PNGs are
     plt.close(fig)
 
 

@@ -9,6 +9,11 @@ from typing import Any
 FORMATS = ("png", "svg", "pdf")
 """File formats a figure can be written in."""
 
+SVG_SALT = "survive"
+"""Seeds the ids matplotlib gives an SVG's paths (random otherwise), so that a figure drawn twice is the same file."""
+UNDATED = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}
+"""``savefig`` metadata by format: no date of writing (SVG's dc:date, PDF's CreationDate)."""
+
 
 def pyplot() -> Any:
     """``matplotlib.pyplot`` on the Agg backend (files only, never a window); a clear error without it."""
@@ -31,7 +36,16 @@ def save_figure(fig: Any, out_dir: Path, stem: str, formats: Sequence[str] = ("p
         if fmt not in FORMATS:
             raise ValueError(f"figure format must be png, svg or pdf, got {fmt!r}")
         path = out_dir / f"{stem}.{fmt}"
-        fig.savefig(path, dpi=dpi)
+        write_figure(fig, path, dpi)
         paths.append(path)
     plt.close(fig)
     return paths
+
+
+def write_figure(fig: Any, path: Path, dpi: int = 130) -> None:
+    """``fig.savefig(path, dpi=dpi)``, into a file that depends on the figure alone (no date, no random
+    ids: the figure drawn twice is the same file, byte for byte); the format is the path's suffix."""
+    import matplotlib
+
+    with matplotlib.rc_context({"svg.hashsalt": SVG_SALT}):
+        fig.savefig(path, dpi=dpi, metadata=UNDATED.get(path.suffix.lstrip(".").lower(), {}))
