@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import numbers
@@ -22,7 +23,7 @@ from survive.envs import ObservationError, check_spaces, flatten_observations, m
 from survive.episodes import Episode, check_observed_episode
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import danger_labels
-from survive.logger import EpisodeLogger
+from survive.logger import EpisodeLogger, tensorboard_run
 from survive.models.world import SurvivalModels
 from survive.planning import Planner
 from survive.policy import PlanningPolicy
@@ -44,9 +45,13 @@ class Survive:
         seed: seeds the models' initial weights, minibatches, exploration, the planner and the env's
             first reset. None draws one.
         log_dir: where ``progress.csv`` (and TensorBoard events, when installed) are written.
-        verbose: 1 prints a line per episode.
+        verbose: 1 prints a line per episode (per ``log_interval`` episodes of :meth:`learn`).
         torch_threads: threads PyTorch and NumPy's BLAS may use in ``learn`` (both), ``predict`` and
             ``danger`` (the BLAS), restored afterwards; None leaves the libraries' own settings.
+        tensorboard_log: SB3's: a folder in which each :meth:`learn` call writes its TensorBoard events
+            to a run folder of its own, ``tb_log_name`` and a number (``Survive_1``, ``Survive_2``, ...;
+            with ``reset_num_timesteps=False``, the last one goes on), instead of to ``log_dir``. None: the
+            events go to ``log_dir``, if any.
         **overrides: config fields to change, e.g. ``Survive("CartPole-v1", reverse_horizon=15)``.
 
     The learned models and their optimizers are ``models`` (:class:`survive.models.world.SurvivalModels`);
@@ -61,6 +66,7 @@ class Survive:
         log_dir: str | Path | None = None,
         verbose: int = 0,
         torch_threads: int | None = DEFAULT_THREADS,
+        tensorboard_log: str | Path | None = None,
         **overrides: Any,
     ) -> None:
         if env is None:
@@ -70,6 +76,7 @@ class Survive:
         config = config or SurviveConfig()
         config = config.replace(**overrides) if overrides else config
         self._setup(self.env.observation_space, self.env.action_space, config, seed, log_dir, verbose, torch_threads)
+        self.tensorboard_log = tensorboard_log
 
     @classmethod
     def from_spaces(
@@ -82,11 +89,13 @@ class Survive:
         log_dir: str | Path | None = None,
         verbose: int = 0,
         torch_threads: int | None = DEFAULT_THREADS,
+        tensorboard_log: str | Path | None = None,
     ) -> Survive:
         """An agent for these spaces with no env: it predicts, and learns once given one (``set_env``)."""
         agent = cls.__new__(cls)
         agent.env, agent.env_id = None, env_id
         agent._setup(observation_space, action_space, config, seed, log_dir, verbose, torch_threads)
+        agent.tensorboard_log = tensorboard_log
         return agent
 
     def _setup(
@@ -106,17 +115,14 @@ class Survive:
         self.seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         self.verbose, self.torch_threads = verbose, torch_threads
         self.logger = EpisodeLogger(log_dir)
+        self.log_interval: int | None = 1  # learn's: episodes between TensorBoard points and printed lines
         self.num_timesteps = self.episodes = self.failures = 0
         self.obs_shape: tuple[int, ...] = tuple(observation_space.shape or ())
         self.obs_dim = int(np.prod(self.obs_shape))
         self.actions = action_set(action_space, grid=c.plan_box_sampling == "grid")  # int index or [-1, 1]^d
         self.is_failure = failure_predicate(c.failure)
-        # three streams, so that neither evaluating nor predicting shifts what training does
-        streams = np.random.SeedSequence(self.seed).spawn(3)
-        self.rng = np.random.default_rng(streams[0])  # training: exploration and the planner's samples
-        self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
-        self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
-        self.torch_rng = torch.Generator().manual_seed(int(self.rng.integers(2**62)))
+        self.torch_rng = torch.Generator()  # the models' initial weights and minibatches
+        self._seed_generators(self.seed)
         self.models = SurvivalModels(self.obs_dim, self.actions, c, self.torch_rng)
         rewarded = self.models.reward is not None
         self.replay = ReplayBuffer(c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype, rewarded)
@@ -125,6 +131,47 @@ class Survive:
         self._episode: Episode | None = None  # learn's episode in progress
         self._env_seeded = False
         self._learn_start = time.perf_counter()  # wall_s in the log counts from the start of each learn call
+
+    def _seed_generators(self, seed: int) -> None:
+        """The agent's random generators, all from ``seed`` (``torch_rng`` seeded in place: the models draw from it)."""
+        # three streams, so that neither evaluating nor predicting shifts what training does
+        streams = np.random.SeedSequence(seed).spawn(3)
+        self.rng = np.random.default_rng(streams[0])  # training: exploration and the planner's samples
+        self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
+        self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
+        self.torch_rng.manual_seed(int(self.rng.integers(2**62)))
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """SB3's: seed the agent's random generators with ``seed`` from now on (None: nothing changes).
+
+        Exploration, the planner's samples, minibatches, ``predict``'s draws and its deterministic
+        decisions follow ``seed`` as an agent made with it would from its start, and the env is reset from
+        a seed drawn from them at its next episode (from ``seed`` itself if the agent has not learned yet);
+        the models keep their weights. Survive draws from no global generator (no ``np.random``,
+        ``random`` or ``torch.manual_seed``), so unlike SB3's none is seeded.
+        """
+        if seed is None:
+            return
+        self.seed = int(seed)
+        self._seed_generators(self.seed)
+        self.policy = PlanningPolicy(self.config, self.actions, self._decision_key)
+        self._env_seeded = False
+
+    def get_parameters(self) -> dict[str, dict[str, Any]]:
+        """SB3's: the learned networks' and their optimizers' state dicts by name: ``models.transition``,
+        ``models.danger``, ``models.transition_optimizer``, ``models.danger_optimizer`` (and
+        ``models.reward``, ``models.reward_optimizer`` with ``objective="reward"``). Copies; :meth:`save`
+        writes everything else too (memories, generators, counters)."""
+        models = self.models
+        named = {
+            "models.transition": models.transition,
+            "models.danger": models.danger,
+            "models.reward": models.reward,
+            "models.transition_optimizer": models.transition_optimizer,
+            "models.danger_optimizer": models.danger_optimizer,
+            "models.reward_optimizer": models.reward_optimizer,
+        }
+        return {name: copy.deepcopy(part.state_dict()) for name, part in named.items() if part is not None}
 
     @property
     def planner(self) -> Planner:
@@ -144,16 +191,26 @@ class Survive:
         callback: BaseCallback | Any = None,
         progress_bar: bool = False,
         reset_num_timesteps: bool = True,
+        log_interval: int | None = 1,
+        tb_log_name: str = "Survive",
     ) -> Survive:
         """Algorithm 1 for ``total_timesteps`` environment steps; returns self.
 
         With ``reset_num_timesteps=False`` the step count, the epsilon schedule and an episode in
-        progress all carry on from the previous call.
+        progress all carry on from the previous call. SB3's ``log_interval`` counts episodes, as its
+        off-policy algorithms do: every ``log_interval``-th episode is written to TensorBoard and, with
+        ``verbose=1``, printed (None: neither); ``progress.csv`` keeps every episode. ``tb_log_name``
+        names this call's run folder in ``tensorboard_log`` (see the class; unused without it).
         """
         if self.env is None:
             raise ValueError("this agent has no env to learn in: pass one, e.g. Survive.load(path, env=...)")
         if not isinstance(total_timesteps, numbers.Integral) or total_timesteps < 0:
             raise ValueError(f"total_timesteps must be an integer >= 0, got {total_timesteps!r}")
+        if log_interval is not None and (not isinstance(log_interval, numbers.Integral) or log_interval < 1):
+            raise ValueError(f"log_interval must be an integer >= 1 (episodes) or None, got {log_interval!r}")
+        self.log_interval = log_interval
+        if self.tensorboard_log is not None:
+            self.logger.tensorboard_to(tensorboard_run(self.tensorboard_log, tb_log_name, reset_num_timesteps))
         if warning := failure_warning(self.env_id, self.config.failure):
             warnings.warn(warning, stacklevel=2)
         callback = (
@@ -232,7 +289,9 @@ class Survive:
         self.episodes += 1
         self.failures += int(failed)
         losses = self.models.update(self.replay, self.danger_memory, len(states) - 1)
+        shown = self.log_interval is not None and self.episodes % self.log_interval == 0
         self.logger.record(
+            tensorboard=shown,
             timesteps=self.num_timesteps,
             episode=self.episodes,
             length=len(states) - 1,
@@ -243,7 +302,7 @@ class Survive:
             wall_s=time.perf_counter() - self._learn_start,
             **losses,
         )
-        if self.verbose:
+        if self.verbose and shown:
             print(f"episode {self.episodes}: {len(states) - 1} steps, {'failed' if failed else 'survived'}")
 
     def observe_episode(

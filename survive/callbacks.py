@@ -139,7 +139,9 @@ class EvalCallback(BaseCallback):
         seed: episode i of every evaluation starts from ``reset(seed=seed + i)`` (the same start states each time).
         stop_at_return: stop training once the mean return reaches it (e.g. the env's reward threshold).
 
-    After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation.
+    After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation; as in
+    SB3, ``last_mean_reward`` is the last evaluation's mean return and ``best_mean_reward`` the highest
+    so far (both ``-inf`` before the first).
     """
 
     def __init__(
@@ -161,12 +163,15 @@ class EvalCallback(BaseCallback):
         self.eval_env, self.eval_freq, self.n_eval_episodes = eval_env, eval_freq, n_eval_episodes
         self.seed, self.stop_at_return = seed, stop_at_return
         self.evaluations: list[tuple[int, float, float]] = []
+        self.last_mean_reward = self.best_mean_reward = -np.inf
 
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq:
             return True
         returns = evaluate(self.model, self.eval_env, self.n_eval_episodes, self.seed)
         self.evaluations.append((self.num_timesteps, float(returns.mean()), float(returns.std())))
+        self.last_mean_reward = float(returns.mean())
+        self.best_mean_reward = max(self.best_mean_reward, self.last_mean_reward)
         if self.verbose:
             print(f"step {self.num_timesteps}: eval return {returns.mean():.1f} +/- {returns.std():.1f}")
         return bool(self.stop_at_return is None or returns.mean() < self.stop_at_return)  # SB3: a plain bool

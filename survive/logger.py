@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import glob
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +31,14 @@ class EpisodeLogger:
 
     Args:
         log_dir: folder for the CSV and the TensorBoard events; None keeps records in memory only.
+
+    ``tensorboard_dir``, when set (:meth:`tensorboard_to`), takes the TensorBoard events instead of ``log_dir``.
     """
 
     def __init__(self, log_dir: str | Path | None) -> None:
         self.records: list[dict[str, Any]] = []
         self.log_dir = Path(log_dir) if log_dir is not None else None
+        self.tensorboard_dir: Path | None = self.log_dir
         self._writer: Any = None
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -47,23 +51,35 @@ class EpisodeLogger:
                 with self.csv_path.open(newline="") as f:
                     self.columns = tuple(next(csv.reader(f), EPISODE_FIELDS))
 
+    def tensorboard_to(self, folder: str | Path) -> None:
+        """Write the TensorBoard events to ``folder``, made now, from now on (SB3's ``tensorboard_log`` run
+        folders); asked for explicitly, TensorBoard must be installed (an ImportError says so, as SB3's)."""
+        try:
+            from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+        except ImportError as error:
+            raise ImportError("tensorboard_log needs TensorBoard: pip install 'survive[tensorboard]'") from error
+        self.flush()
+        self.tensorboard_dir = Path(folder)
+        self.tensorboard_dir.mkdir(parents=True, exist_ok=True)
+
     def _tensorboard(self) -> Any:
         """The TensorBoard writer, opened on first use (None when TensorBoard is not installed)."""
-        if self._writer is None and self.log_dir is not None:
+        if self._writer is None and self.tensorboard_dir is not None:
             try:
                 from torch.utils.tensorboard import SummaryWriter
             except ImportError:  # TensorBoard is optional; the CSV holds the same numbers
                 return None
-            self._writer = SummaryWriter(str(self.log_dir))
+            self._writer = SummaryWriter(str(self.tensorboard_dir))
         return self._writer
 
-    def record(self, **row: Any) -> None:
+    def record(self, tensorboard: bool = True, **row: Any) -> None:
+        """One finished episode's row (:data:`EPISODE_FIELDS`): kept, written to the CSV, and with
+        ``tensorboard`` to TensorBoard."""
         self.records.append(row)
-        if self.log_dir is None:
-            return
-        with self.csv_path.open("a", newline="") as f:
-            csv.writer(f).writerow([csv_cell(row.get(k)) for k in self.columns])
-        writer = self._tensorboard()
+        if self.log_dir is not None:
+            with self.csv_path.open("a", newline="") as f:
+                csv.writer(f).writerow([csv_cell(row.get(k)) for k in self.columns])
+        writer = self._tensorboard() if tensorboard else None
         if writer is not None:
             step = row["timesteps"]
             writer.add_scalar("charts/episode_length", row["length"], step)
@@ -78,3 +94,15 @@ class EpisodeLogger:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def tensorboard_run(tensorboard_log: str | Path, name: str, new_run: bool) -> Path:
+    """SB3's run folder in ``tensorboard_log``: ``name_N``, N one more than the highest there (the highest
+    itself unless ``new_run``, so that a continued ``learn`` goes on in the same folder; 1 in an empty one)."""
+    numbers = [
+        int(path.name[len(name) + 1 :])
+        for path in Path(tensorboard_log).glob(f"{glob.escape(name)}_*")
+        if path.name[len(name) + 1 :].isdigit()
+    ]
+    latest = max(numbers, default=0)
+    return Path(tensorboard_log) / f"{name}_{latest + 1 if new_run or latest == 0 else latest}"
