@@ -192,3 +192,17 @@ def test_a_reward_aware_agents_fingerprint_follows_its_reward_model(tiny_config)
     with torch.no_grad():
         agent.models.reward.network.biases[-1].add_(1.0)
     assert policy_fingerprint(agent) != before
+
+
+def test_observe_episode_takes_one_finite_reward_per_step(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(objective="reward"), seed=0)
+    states, actions = np.zeros((4, 4), np.float32), np.array([0, 1, 0])
+    with pytest.raises(ValueError, match=r"learns from every step's reward; pass rewards=\(T,\)"):
+        agent.observe_episode(states, actions, 1.0, True, False)
+    for rewards in (np.ones(4), np.ones(2), np.array([1.0, np.nan, 1.0]), np.ones((3, 1))):
+        with pytest.raises(ValueError, match="rewards must be 3 finite numbers, one per step"):
+            agent.observe_episode(states, actions, 1.0, True, False, rewards=rewards)
+    with pytest.raises(ValueError, match="T \\+ 1 observations and T actions, got 3 observations and 3 actions"):
+        agent.observe_episode(states[:3], actions, 1.0, True, False, rewards=np.ones(3))
+    agent.observe_episode(states, actions, 1.0, True, False, rewards=np.ones(3))
+    assert len(agent.replay) == 3 and agent.episodes == 1

@@ -82,7 +82,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_contract.py",
     ],
     "policy": ["tests/test_contract.py", "tests/test_agent.py", "tests/test_planning.py"],
-    "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py"],
+    "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py", "tests/test_reward_aware.py"],
     "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
 }
 """Core module (under survive/) -> the test files that run against each of its mutants (the learning
