@@ -46,7 +46,7 @@ def write_variant(root, name, runs, budget=1000):
         results.save(run)
 
 
-@pytest.mark.parametrize("name", ["tuning", "sample_efficiency"])
+@pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved"])
 def test_help(name):
     result = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--seeds" in result.stdout and "--workers" in result.stdout
@@ -162,3 +162,22 @@ def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_m
         "| 31 of 1000 | 27 | 3 | 90.0% [74%, 96%] (latest draw; draw 1: 100.0%) |" in printed
     )
     assert "| labels | 72 of 72 | 72 | 0 | 0 (0) | 100.0% | – (whole module) | | | |" in printed
+
+
+def test_staying_solved_counts_the_seeds_whose_checkpoints_keep_99_of_100_episodes_solved():
+    staying = load("staying_solved")
+    assert staying.parse_seeds("100-103") == [100, 101, 102, 103] and staying.parse_seeds("5,7") == [5, 7]
+
+    def run(seed, state, stateless):
+        points = [
+            {"steps": steps, "failures": seed, "solved_episodes_state": a, "solved_episodes_stateless": b,
+             "return_mean_state": 5.0 * a, "return_mean_stateless": 5.0 * b}
+            for steps, a, b in zip((3000, 20000), state, stateless)
+        ]  # fmt: skip
+        return {"seed": seed, "points": points}
+
+    runs = [run(1, (50, 99), (40, 100)), run(2, (100, 98), (100, 99)), run(3, (100, 100), (10, 70))]
+    summary = staying.summary(runs, [3000, 20000], 100)
+    assert summary["20000"]["seeds_at_99pct_state"] == 2 and summary["20000"]["seeds_at_99pct_stateless"] == 2
+    assert summary["3000"]["seeds_at_99pct_state"] == 2 and summary["3000"]["min_solved_episodes_stateless"] == 10
+    assert summary["20000"]["median_failures"] == 2.0 and summary["20000"]["median_return_state"] == 495.0
