@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import numbers
@@ -160,20 +159,9 @@ class Survive:
         self._env_seeded = False
 
     def get_parameters(self) -> dict[str, dict[str, Any]]:
-        """SB3's: the learned networks' and their optimizers' state dicts by name: ``models.transition``,
-        ``models.danger``, ``models.transition_optimizer``, ``models.danger_optimizer`` (and
-        ``models.reward``, ``models.reward_optimizer`` with ``objective="reward"``). Copies; :meth:`save`
-        writes everything else too (memories, generators, counters)."""
-        models = self.models
-        named = {
-            "models.transition": models.transition,
-            "models.danger": models.danger,
-            "models.reward": models.reward,
-            "models.transition_optimizer": models.transition_optimizer,
-            "models.danger_optimizer": models.danger_optimizer,
-            "models.reward_optimizer": models.reward_optimizer,
-        }
-        return {name: copy.deepcopy(part.state_dict()) for name, part in named.items() if part is not None}
+        """SB3's: copies of the learned networks' and their optimizers' state dicts by name
+        (:meth:`survive.models.world.SurvivalModels.named_state_dicts`); :meth:`save` writes everything."""
+        return self.models.named_state_dicts()
 
     @property
     def planner(self) -> Planner:

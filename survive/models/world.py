@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -180,6 +181,22 @@ class SurvivalModels:
         with torch.inference_mode():
             inputs = torch.from_numpy(np.ascontiguousarray(actions))
             return self.reward(torch.from_numpy(states), inputs, torch.from_numpy(next_states)).numpy()
+
+    def named_state_dicts(self) -> dict[str, dict[str, Any]]:
+        """Copies of every network's and optimizer's state dict by name, SB3's ``get_parameters``:
+        ``models.transition``, ``models.danger``, their ``*_optimizer``s, and ``models.reward`` and
+        ``models.value`` with theirs where the config has them."""
+        parts = {
+            "transition": self.transition,
+            "danger": self.danger,
+            "reward": self.reward,
+            "value": self.value,
+            "transition_optimizer": self.transition_optimizer,
+            "danger_optimizer": self.danger_optimizer,
+            "reward_optimizer": self.reward_optimizer,
+            "value_optimizer": self.value_optimizer,
+        }
+        return {f"models.{name}": copy.deepcopy(part.state_dict()) for name, part in parts.items() if part is not None}
 
     def state_dict(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], dict[str, dict[str, float]]]:
         """The weights (normalizer statistics included) by model, the optimizers' moments, and their step counts."""
