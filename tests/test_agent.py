@@ -652,3 +652,17 @@ def test_set_planning_changes_how_a_trained_agent_decides_and_nothing_it_learned
         trained_agent.set_planning(gamma=0.5)
     with pytest.raises(ValueError, match="plan_horizon=0 is invalid"):
         trained_agent.set_planning(plan_horizon=0)
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_the_danger_memory_keeps_every_failed_episode_unless_told_to_keep_only_the_last(tiny_config, keep):
+    agent = Survive("CartPole-v1", tiny_config.replace(keep_danger_memory=keep), seed=0)
+    states = np.zeros((4, 4), np.float32)
+    for _ in range(2):  # two failed episodes of three steps: four dangerous states each
+        agent.observe_episode(states, np.array([0, 1, 0]), 1.0, True, False)
+    assert len(agent.danger_memory.dangerous) == (8 if keep else 4)
+
+
+def test_learn_refuses_a_negative_step_count(tiny_config):
+    with pytest.raises(ValueError, match="total_timesteps must be an integer >= 0, got -1"):
+        Survive("CartPole-v1", tiny_config).learn(-1)

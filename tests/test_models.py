@@ -201,3 +201,21 @@ def test_the_models_train_at_least_one_step_after_any_episode_and_fit_every_norm
     mean = torch.from_numpy(replay.view("states")).mean(dim=0)
     for normalizer in (models.danger.normalizer, models.value.normalizer, models.reward.state_normalizer):
         torch.testing.assert_close(normalizer.mean, mean)
+
+
+def test_the_reward_model_predicts_one_reward_per_transition_and_refuses_ragged_batches():
+    import gymnasium as gym
+
+    from survive import SurviveConfig
+    from survive.actions import action_set
+    from survive.models.world import SurvivalModels
+
+    actions = action_set(gym.spaces.Discrete(2))
+    models = SurvivalModels(2, actions, SurviveConfig(objective="reward"), torch.Generator().manual_seed(0))
+    states = np.zeros((3, 2), np.float32)
+    assert models.rewards(states, np.array([0, 1, 0]), states).shape == (3,)
+    with pytest.raises(ValueError, match="one action and next state per state, got 3 states, 2 actions"):
+        models.rewards(states, np.array([0, 1]), states)
+    plain = SurvivalModels(2, actions, SurviveConfig(), torch.Generator())
+    with pytest.raises(ValueError, match="no reward model"):
+        plain.rewards(states, np.array([0, 1, 0]), states)

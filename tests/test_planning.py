@@ -503,3 +503,13 @@ def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(mo
     cem = box_planner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
     cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
     assert scored == [3 + 8, 8, 8]  # the 3 candidates' greedy continuations, then the rounds' own samples
+
+
+def test_a_round_of_no_more_sequences_than_first_actions_leaves_discrete_shootings_warm_plan_out():
+    # one sequence for two first actions: the forced first action (0) is the round; the warm plan (right,
+    # right) would take its place, so shooting leaves it out rather than lose a forced first action
+    states = np.array([[0.0]], dtype=np.float32)
+    planner = shooting_planner(horizon=2, sequences=1)
+    for seed in range(5):
+        actions, _ = planner.plan(LineWorld(), states, np.random.default_rng(seed), np.array([[1, 1]]))
+        assert actions.tolist() == [0]

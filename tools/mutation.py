@@ -46,6 +46,7 @@ MODULES: dict[str, list[str]] = {
     "planning": [
         "tests/test_planning.py",
         "tests/test_value.py",
+        "tests/test_reward_aware.py",
         "tests/test_contract.py",
         "tests/test_actions.py",
         "tests/test_models.py",
