@@ -10,6 +10,7 @@ from survive import Survive, SurviveConfig
 from survive.actions import action_set
 from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
 from survive.models.world import SurvivalModels
+from tests.test_planning import LineWorld
 
 GAMMA = 0.9
 
@@ -91,21 +92,14 @@ def test_without_the_value_nothing_of_it_is_built_or_kept(tiny_config):
     assert "value_loss" not in agent.models.losses
 
 
-class Cliff:
+class Cliff(LineWorld):
     """A stand-in for the models: action 0 moves left, 1 right; nothing within reach looks dangerous, but the
     survival value knows that left of 0 every future fails."""
 
-    n_candidates, candidates, reward = 2, None, None
+    candidates, reward = None, None
 
     def __init__(self, value: bool = True):
         self.value = value
-
-    def next_states_all(self, states):
-        return np.stack([states - 1.0, states + 1.0])
-
-    def rollout(self, states, actions):
-        steps = np.where(actions == 1, 1.0, -1.0).cumsum(axis=1).T[..., None]
-        return states[None] + steps.astype(np.float32)
 
     def danger_logits(self, states):
         return np.full(len(states), -10.0)
