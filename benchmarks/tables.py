@@ -254,6 +254,8 @@ def mutation() -> str:
         row = (
             f"| {name} | {run(m)} | {m['killed']} | {m['survived'] - m['equivalent']} "
             f"| {m['equivalent']} ({by_hand}) | {score(m)} |"
+            if "killed" in m
+            else f"| {name} | held-out draws only | | | | |"  # a module new this round: measured on draws alone
         )
         draws = m.get("held_out") or {}
         held = draws[max(draws, key=int)] if draws else None  # the latest draw: none of its mutants aimed at

@@ -513,3 +513,14 @@ def test_a_round_of_no_more_sequences_than_first_actions_leaves_discrete_shootin
     for seed in range(5):
         actions, _ = planner.plan(LineWorld(), states, np.random.default_rng(seed), np.array([[1, 1]]))
         assert actions.tolist() == [0]
+
+
+def test_the_planner_builders_default_to_the_configs_cem_settings():
+    import inspect
+
+    from survive.planning import CrossEntropy, box_planner
+
+    defaults = SurviveConfig()
+    for built in (CrossEntropy.__init__, cem_planner, box_planner):
+        assert inspect.signature(built).parameters["smoothing"].default == defaults.plan_smoothing, built
+    assert inspect.signature(box_planner).parameters["elites"].default == defaults.plan_elites
