@@ -63,6 +63,7 @@ MODULES: dict[str, list[str]] = {
     "serialization": ["tests/test_save_load.py", "tests/test_run_folders.py"],
     "agent": [
         "tests/test_agent.py",
+        "tests/test_sb3_names.py",
         "tests/test_contract.py",
         "tests/test_save_load.py",
         "tests/test_actions.py",
