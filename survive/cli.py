@@ -17,18 +17,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from survive.cli_help import HelpFormatter
 from survive.config import PRESETS, SurviveConfig, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
-
-
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """argparse's defaults in the help, except where an option's help says its default in words already
-    (``--env``'s "default: CartPole-v1; with --resume, the saved agent's"), which gets no second one."""
-
-    def _get_help_string(self, action: argparse.Action) -> str | None:
-        if action.help and "(default:" in action.help:
-            return action.help
-        return super()._get_help_string(action)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -17,7 +17,7 @@ from survive.signals import Terminated  # SIGTERM, handled as Ctrl-C is: runs in
 
 def add_compare_commands(commands: Any) -> None:
     """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
-    from survive.cli import HelpFormatter
+    from survive.cli_help import HelpFormatter
     from survive.compare.algos import ALGOS
     from survive.config import PRESETS
 
