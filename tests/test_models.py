@@ -14,6 +14,15 @@ def gen(seed=0):
     return torch.Generator().manual_seed(seed)
 
 
+def torch_rollout(transition, states, actions):
+    """The PyTorch model followed step by step: (n, obs_dim), actions (n, horizon[, d]) -> (horizon, n, obs_dim)."""
+    visited = []
+    for step in range(actions.shape[1]):
+        states = transition(states, actions[:, step])
+        visited.append(states)
+    return torch.stack(visited)
+
+
 def test_normalizer_fits_data_and_inverts():
     data = torch.randn(500, 3, generator=gen()) * torch.tensor([1.0, 10.0, 0.1]) + 5
     normalizer = Normalizer(3)
@@ -85,12 +94,8 @@ def test_snapshot_matches_torch_models(hidden):
         np.testing.assert_allclose(snapshot.danger(x.numpy()), danger(x).numpy(), atol=1e-6)
         # a rollout follows each row's own actions, step by step
         actions = torch.randint(3, (20, 5), generator=gen(6))
-        expected, y = [], x
-        for step in range(5):
-            y = transition(y, actions[:, step])
-            expected.append(y)
         np.testing.assert_allclose(
-            snapshot.rollout(x.numpy(), actions.numpy()), torch.stack(expected).numpy(), atol=1e-4
+            snapshot.rollout(x.numpy(), actions.numpy()), torch_rollout(transition, x, actions).numpy(), atol=1e-4
         )
 
 
@@ -135,12 +140,8 @@ def test_conditioned_snapshot_matches_the_torch_model(hidden):
         np.testing.assert_allclose(frozen.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)
         np.testing.assert_allclose(frozen.danger(x.numpy()), danger(x).numpy(), atol=1e-6)
         sequence = torch.rand(5, 4, 3) * 2 - 1  # float internal actions
-        expected, state = [], x
-        for t in range(4):
-            state = transition(state, sequence[:, t])
-            expected.append(state)
         np.testing.assert_allclose(
-            frozen.rollout(x.numpy(), sequence.numpy()), torch.stack(expected).numpy(), atol=1e-4
+            frozen.rollout(x.numpy(), sequence.numpy()), torch_rollout(transition, x, sequence).numpy(), atol=1e-4
         )
         # int sequences index the candidate actions
         indices = np.array([[1, 2, 0, 6]] * 5)

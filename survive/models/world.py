@@ -88,7 +88,9 @@ class SurvivalModels:
         if c.normalize:
             states, next_states = (torch.from_numpy(replay.view(k)) for k in ("states", "next_states"))
             self.transition.fit_normalizers(states, next_states)
-            self.danger.normalizer.fit(states)
+            for model in (self.danger, self.value):  # both map states alone
+                if model is not None:
+                    model.normalizer.fit(states)
         if c.transition_gradient_steps:
             self.losses["transition_loss"] = _fit(
                 self.transition_optimizer,
@@ -112,8 +114,6 @@ class SurvivalModels:
             )
         value, optimizer = self.value, self.value_optimizer
         if value is not None and optimizer is not None and c.value_gradient_steps:
-            if c.normalize:
-                value.normalizer.fit(torch.from_numpy(replay.view("states")))
             target = copy.deepcopy(value)  # the bootstrap's copy, fixed while this training runs
             self.losses["value_loss"] = _fit(
                 optimizer,
