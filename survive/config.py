@@ -19,7 +19,7 @@ Planner = Literal["greedy", "shooting", "cem"]
 PLANNERS: tuple[str, ...] = get_args(Planner)
 BoxSampling = Literal["grid", "uniform"]
 BOX_SAMPLINGS: tuple[str, ...] = get_args(BoxSampling)
-PlanScore = Literal["max", "mean"]
+PlanScore = Literal["max", "mean", "survival"]
 PLAN_SCORES: tuple[str, ...] = get_args(PlanScore)
 Objective = Literal["survival", "reward"]
 OBJECTIVES: tuple[str, ...] = get_args(Objective)
@@ -73,7 +73,10 @@ class SurviveConfig:
     anywhere in the box (benchmarks/README.md compares the two)."""
 
     plan_score: PlanScore = "max"
-    """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger."""
+    """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger; 'survival', its
+    predicted probability of failing, 1 - prod over t of (1 - D_t), with the survival value's D at its
+    end where there is one: unlike 'max' it does not saturate when every sequence fails, so a failure
+    in 9 steps still beats one in 5."""
 
     plan_discount: float = 1.0
     """Weight discount**t of the danger predicted t steps ahead: below 1, a far, uncertain failure

@@ -109,8 +109,22 @@ def log_danger(logits: np.ndarray) -> np.ndarray:
 
 def foreseen_danger(scores: np.ndarray, plan_score: str) -> np.ndarray:
     """Sequence scores (:func:`sequence_scores`, :func:`lookahead_scores`) as the danger they stand for, in
-    [0, 1]: 'max' scores are the worst discounted log danger, so D is their exp; 'mean' scores are dangers."""
-    return np.exp(scores) if plan_score == "max" else scores
+    [0, 1]: 'max' scores are the worst discounted log danger, so D is their exp; 'mean' scores are dangers;
+    'survival' scores are minus the log probability of surviving, so the danger is 1 - exp(-score)."""
+    if plan_score == "max":
+        return np.exp(scores)
+    if plan_score == "survival":
+        return -np.expm1(-scores)
+    return scores
+
+
+def danger_limit(threshold: float, plan_score: str) -> float:
+    """A danger threshold in [0, 1] as the score it stands for (the inverse of :func:`foreseen_danger`)."""
+    if plan_score == "max":
+        return float(np.log(threshold))
+    if plan_score == "survival":
+        return float(-np.log1p(-threshold))
+    return threshold
 
 
 def pick_least(scores: np.ndarray, rng: Random) -> np.ndarray:
@@ -127,7 +141,11 @@ def sequence_scores(
 
     'max': the worst discounted danger along it, log(discount**t * D_t) maximized over t, so of two
     sequences that both fail the later failure is preferred; 'mean': its mean discounted danger, which
-    accepts a brief rise in danger for a lasting fall.
+    accepts a brief rise in danger for a lasting fall; 'survival': minus the log probability of surviving
+    it, sum over t of -discount**t * log(1 - D_t), each step's danger taken as the chance of failing
+    there. 'max' saturates at log 1 = 0 once every sequence is sure to fail somewhere; 'survival' does not
+    (log(1 - D) keeps falling with the logit, and a sequence in danger for 5 steps adds 5 terms where one
+    in danger for 9 adds 9), so it still tells a near failure from a far one.
     states: (batch, obs_dim); sequences: (batch, n_sequences, horizon) int, or (batch, n_sequences,
     horizon, d) float for continuous actions -> (batch, n_sequences).
     """
@@ -158,10 +176,13 @@ def with_value(models: Dynamics, logits: np.ndarray, last: np.ndarray) -> np.nda
 
 def _scored(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
     """The danger logits along sequences, (horizon, ...) -> their scores (...): the worst discounted log
-    danger for 'max', the mean discounted danger for 'mean' (see :func:`sequence_scores`)."""
+    danger for 'max', the mean discounted danger for 'mean', minus the discounted log survival for
+    'survival' (see :func:`sequence_scores`)."""
     steps = np.arange(len(logits), dtype=np.float64).reshape(-1, *([1] * (logits.ndim - 1)))
     if score == "mean":
         return (discount**steps * sigmoid(logits)).mean(axis=0)
+    if score == "survival":  # -log(1 - sigmoid(x)) = log(1 + exp(x)), without overflow
+        return (discount**steps * np.logaddexp(0.0, logits.astype(np.float64))).sum(axis=0)
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
 
 
@@ -180,7 +201,8 @@ class SafeReturn(LeastDanger):
     """Survival and reward together: the most predicted return among the sequences that stay safe.
 
     A sequence is safe when its danger, scored as :class:`LeastDanger` scores it, is at most
-    ``threshold`` (the worst discounted danger for 'max', the mean for 'mean'). Safe sequences score
+    ``threshold`` (the worst discounted danger for 'max', the mean for 'mean', the probability of failing
+    for 'survival'). Safe sequences score
     minus their predicted return, sum over t of ``reward_discount**t * r(s_t, a_t, s_t+1)`` through the
     models; every unsafe one scores worse than every safe one, by its danger, so where none is safe
     the least dangerous wins, as under the survival objective. The models need a ``reward``
@@ -209,7 +231,7 @@ class SafeReturn(LeastDanger):
         _reward_model(models)  # before the rollouts it would waste
         visited, logits = _rolled_out(models, states, sequences)
         danger = _scored(logits, self.score, self.discount)
-        limit = np.log(self.threshold) if self.score == "max" else self.threshold
+        limit = danger_limit(self.threshold, self.score)
         value = -self.returns(models, states, sequences, visited)
         safe = (danger <= limit) & np.isfinite(value)  # a return the models cannot predict is no reason to go
         # every unsafe sequence ranks after every safe one of its row, by its danger

@@ -95,7 +95,7 @@ BOUNDS = {
     "plan_elites": ([1], [0]),
     "plan_smoothing": ([1.0, 1e-9], [0.0, 1.5]),
     "plan_box_sampling": (["grid", "uniform"], ["sobol"]),
-    "plan_score": (["max", "mean"], ["min"]),
+    "plan_score": (["max", "mean", "survival"], ["min"]),
     "plan_discount": ([1.0, 1e-9], [0.0, 1.5]),
     "plan_persistence": ([0.0, 1 - 1e-9], [1.0, -0.1]),
     "plan_greedy_rollouts": ([True, False], [1]),

@@ -15,6 +15,7 @@ from survive.planning import (
     SequencePlanner,
     box_planner,
     cem_planner,
+    danger_limit,
     foreseen_danger,
     greedy_continuations,
     join,
@@ -129,6 +130,43 @@ def test_discount_prefers_the_later_failure():
     discounted = sequence_scores(LineWorld(), states, sequences, "max", discount=0.8)
     assert flat[0, 0] == pytest.approx(flat[0, 1])
     assert discounted[0, 1] < discounted[0, 0]
+
+
+class Cliff(LineWorld):
+    """Sure failure (logit 30, D = 1 - 1e-13) right of x = 1.5: 'max' scores any sequence that gets there 0."""
+
+    def danger_logits(self, states):
+        return np.where(states[:, 0] > 1.5, 30.0, -30.0)
+
+
+def test_the_survival_score_tells_a_near_sure_failure_from_a_far_one_where_max_cannot():
+    states = np.zeros((1, 1), dtype=np.float32)
+    # both reach the cliff: the first at step 2 and stays (5 steps there), the second at its last step
+    sequences = np.array([[[1, 1, 1, 1, 1, 1], [1, 0, 1, 0, 1, 1]]])
+    worst = sequence_scores(Cliff(), states, sequences, "max")
+    assert worst[0, 0] == worst[0, 1] > -1e-12  # both saturate at log D = 0
+    survival = sequence_scores(Cliff(), states, sequences, "survival")
+    np.testing.assert_allclose(survival, [[5 * 30.0, 30.0]], rtol=1e-9)
+    objective = LeastDanger("survival")
+    assert all(pick_least(objective(Cliff(), states, sequences), np.random.default_rng(k)) == 1 for k in range(5))
+
+
+def test_the_survival_score_is_minus_the_log_chance_of_surviving_every_step_and_the_value():
+    class Valued(LineWorld):
+        def value_logits(self, states):
+            return np.full(len(states), -1.0)
+
+    states = np.array([[0.0]], dtype=np.float32)
+    sequences = np.array([[[1, 1, 0]]])  # visits x = 1, 2, 1: danger logits 1, 2, 1, then the value's -1
+    survived = (1 - sigmoid(np.array([1.0, 2.0, 1.0]))).prod()
+    score = sequence_scores(LineWorld(), states, sequences, "survival")
+    np.testing.assert_allclose(foreseen_danger(score, "survival"), [[1 - survived]], rtol=1e-12)
+    discounted = sequence_scores(LineWorld(), states, sequences, "survival", discount=0.5)
+    np.testing.assert_allclose(discounted, [[np.log1p(np.e) + 0.5 * np.log1p(np.e**2) + 0.25 * np.log1p(np.e)]])
+    valued = sequence_scores(Valued(), states, sequences, "survival")
+    np.testing.assert_allclose(foreseen_danger(valued, "survival"), [[1 - survived * (1 - sigmoid(np.array(-1.0)))]])
+    assert danger_limit(0.3, "survival") == pytest.approx(-np.log(0.7))
+    assert foreseen_danger(np.array([danger_limit(0.3, "survival")]), "survival") == pytest.approx([0.3])
 
 
 def test_persistent_sequences_repeat_actions_and_follow_the_distribution():

@@ -71,12 +71,12 @@ def record_video(
     name = agent.env_id or type(env.unwrapped).__name__
 
     horizon = agent.planner.plan_length
-    scored = "worst" if agent.config.plan_score == "max" else "mean"
     discounted = " (discounted)" if agent.config.plan_discount < 1 else ""
+    foreseen = {"max": "worst danger D", "mean": "mean danger D", "survival": "chance of failing"}
     caption = (
         "predicted danger D of the next state"
         if horizon == 1
-        else f"{scored} danger D foreseen{discounted}, {horizon} steps"
+        else f"{foreseen[agent.config.plan_score]} foreseen{discounted}, {horizon} steps"
     )
     path.parent.mkdir(parents=True, exist_ok=True)
     sink = _GifSink(path, fps) if suffix == ".gif" else _Mp4Sink(path, fps)
