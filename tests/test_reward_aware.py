@@ -55,6 +55,16 @@ def test_the_safe_return_objective_takes_the_best_paid_safe_plan_and_else_the_sa
     assert list(np.argsort(both)) == list(np.argsort(survival)) == [2, 3, 1, 0]
 
 
+def test_under_the_survival_score_a_plan_is_safe_when_its_chance_of_failing_is_under_the_threshold():
+    # from x = 0.5, one step right (x = 1.5 three times, logits -2) fails with chance 1 - (1 - sigmoid(-2))**3
+    # = 0.317, under the threshold 0.35 though its score, -log(1 - 0.317) = 0.381, is over it; two steps
+    # right fail with chance 0.99
+    sequences = np.array([[[1, 0, 0], [0, 0, 0], [1, 1, 0]]])
+    objective = SafeReturn(threshold=0.35, reward_discount=1.0, score="survival")
+    scores = objective(Steps(), np.array([[0.5]], np.float32), sequences)[0]
+    assert list(np.argsort(scores)) == [0, 1, 2] and scores[0] == pytest.approx(-1.0)
+
+
 def test_a_plan_whose_return_cannot_be_predicted_is_not_taken_for_it():
     class Unknown(Steps):
         def rewards(self, states, inputs, next_states):
