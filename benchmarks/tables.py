@@ -1,7 +1,7 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
     python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|comparisons|screens
-                                 |shield|mutation ...]
+                                 |shield|mutation|choice ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -124,13 +124,39 @@ def after_3000() -> str:
     return "\n".join(lines)
 
 
+ABSENT_FIELDS = {"survival_value": False}
+"""What a config saved before a field existed meant by it (0.1.0's agents had no survival value)."""
+
+
+def config_changes(config: dict) -> str:
+    """A run's config as the fields that differ from today's default ('default' if none); the value's own
+    fields only where the value is on."""
+    from survive import SurviveConfig
+
+    today = SurviveConfig().to_dict()
+    config = {**ABSENT_FIELDS, **config}
+    changed = [
+        f"`{key}={value}`"
+        for key, value in config.items()
+        if key in today and value != today[key] and (config["survival_value"] or not key.startswith("value_"))
+    ]
+    return ", ".join(changed) or "default"
+
+
+def _seed_range(seeds: list[int]) -> str:
+    """[100, ..., 109] -> '100-109' (contiguous), else the list."""
+    seeds = sorted(seeds)
+    contiguous = seeds == list(range(seeds[0], seeds[-1] + 1))
+    return f"{seeds[0]}-{seeds[-1]}" if contiguous and len(seeds) > 1 else ", ".join(map(str, seeds))
+
+
 def suite() -> str:
-    """Survive's default config on every env with a sample_efficiency*.json: one row per env."""
+    """Survive on every env with a sample_efficiency*.json: one row per env and config."""
     lines = [
-        "| env (solved at) | seeds | budget | solved, passed / stateless | median steps-to-solve, passed "
+        "| env (solved at) | config | seeds | budget | solved, passed / stateless | median steps-to-solve, passed "
         "| median steps-to-solve, stateless | training failures before solving, stateless (median) "
         "| training s to solve, stateless (median) | predict ms |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for file in sorted(RESULTS.glob("sample_efficiency*.json")):
         data = json.loads(file.read_text())
@@ -140,7 +166,9 @@ def suite() -> str:
         seconds = stateless["median_train_s_to_solve"]
         seconds_text = "–" if seconds is None else f"{seconds:.1f}"
         lines.append(
-            f"| {protocol['env']} ({protocol['solved_at']:,.0f}) | {n} | {protocol['budget']:,} "
+            f"| {protocol['env']} ({protocol['solved_at']:,.0f}) | {config_changes(data['config'])} "
+            f"| {_seed_range(protocol['seeds'])} "
+            f"| {protocol['budget']:,} "
             f"| {passed['solved']}/{n} / {stateless['solved']}/{n} | {_steps(passed)} | {_steps(stateless)} "
             f"| {_steps(stateless, 'median_failures_before_solve', 1)} | {seconds_text} "
             f"| {data['predict_ms']['median']:.2f} |"
@@ -229,6 +257,54 @@ def screens() -> str:
     return "\n\n".join(parts)
 
 
+CHOICE_ENVS = {
+    "CartPole-v1": "cartpole",
+    "CartPoleLongPole": "longpole",
+    "InvertedPendulum-v5": "ip",
+    "Hopper-v5": "hopper",
+    "InvertedDoublePendulum-v5 (r = 4)": "idp",
+}
+CHOICE = {
+    "0.1.0's default": {"cartpole": ("value", "default"), "longpole": ("value", "default"),
+                        "ip": ("value", "default"), "hopper": ("value", "default"), "idp": ("value", "default_r4")},
+    "value, 200 steps": {"cartpole": ("value", "value"), "longpole": ("value", "value"), "ip": ("value", "value"),
+                         "hopper": ("value", "value"), "idp": ("value", "value_r4")},
+    "value, 100 steps": {env: ("value_g100", "value_g100") for env in ("cartpole", "longpole", "ip", "hopper")},
+    "value, 50 steps (chosen)": {"cartpole": ("value_g50", "value_g50"), "longpole": ("value_g50", "value_g50"),
+                                 "ip": ("value_g50", "value_g50"), "hopper": ("value_knobs", "value_g50"),
+                                 "idp": ("value_g50_r4", "value_g50_r4")},
+    "value, 50 steps, plan_discount=0.9": {
+        "cartpole": ("value_discount", "value_g50_discount09"), "ip": ("value_discount", "value_g50_discount09"),
+        "hopper": ("value_discount", "value_g50_discount09"), "idp": ("value_g50_r4", "value_g50_discount09_r4")},
+    "value, failure share 0.5": {"hopper": ("value_knobs", "value_share05")},
+    "plan_score='survival'": {"cartpole": ("survival_score", "survival"), "idp": ("survival_score_r4", "survival_r4")},
+    "value, plan_score='survival'": {"cartpole": ("survival_score", "value_survival"),
+                                     "idp": ("survival_score_r4", "value_survival_r4")},
+}  # fmt: skip
+"""Round 8's choice of a default: per candidate and env, (screen file suffix, variant); the screen files are
+results/screen_<env>_<suffix>.json, each on the tuning seeds (0-4; 0-2 for Hopper and the double pendulum)."""
+
+
+def choice() -> str:
+    """The candidates for one default on five envs: mean greedy stateless return and median training failures."""
+    lines = [
+        "| candidate | " + " | ".join(CHOICE_ENVS) + " |",
+        "|---|" + "---|" * len(CHOICE_ENVS),
+    ]
+    for candidate, cells in CHOICE.items():
+        row = []
+        for env in CHOICE_ENVS.values():
+            if env not in cells:
+                row.append("–")
+                continue
+            suffix, variant = cells[env]
+            v = json.loads((RESULTS / f"screen_{env}_{suffix}.json").read_text())["variants"][variant]
+            returns = ", ".join(f"{run['return_mean']:.0f}" for run in v["runs"])
+            row.append(f"{v['mean_return']:.0f} ({returns}); {v['median_failures']:.0f} failures")
+        lines.append(f"| {candidate} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
 def mutation() -> str:
     """Mutation score per core module (tools/mutation.py): killed / non-equivalent mutants, on the
     sample the tests were written against and on held-out mutants outside it."""
@@ -281,6 +357,7 @@ TABLES = {
     "comparisons": comparisons,
     "shield": shield,
     "screens": screens,
+    "choice": choice,
     "mutation": mutation,
 }
 

@@ -177,12 +177,13 @@ class SurviveConfig:
     danger_prior: float = 0.02
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 
-    survival_value: bool = False
+    survival_value: bool = True
     """Also learn a survival value V(s) in [0, 1]: the discounted probability of failing anywhere in the
     state's future (gamma**(steps to the failure), as the danger labels are, without their
     reverse_horizon cut), by temporal differences on every stored transition, against a copy of itself
     refreshed at each training. Each plan's last predicted state is scored by it beside the danger map
-    (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon."""
+    (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon. On by
+    default since 0.2.0 (chosen on five envs; benchmarks/README.md, round 8); False is 0.1.0's agent."""
 
     value_hidden: tuple[int, ...] = (64,)
     """survival_value: hidden layer widths of the value network."""
@@ -190,9 +191,11 @@ class SurviveConfig:
     value_lr: float = 1e-3
     """survival_value: Adam learning rate of the value network."""
 
-    value_gradient_steps: int = 200
+    value_gradient_steps: int = 50
     """survival_value: gradient steps of the value network after each episode (gradient_steps_per_env_step
-    limits them as it limits the others)."""
+    limits them as it limits the others). 50, not the other models' 200: with 200 the value lost Hopper-v5
+    seeds that it stands on with 50 (screens of 50, 100 and 200 on five envs, benchmarks/README.md,
+    round 8); on InvertedPendulum-v5, 200 failed least."""
 
     value_failure_share: float = 0.25
     """survival_value: the share of each minibatch (danger_batch_size) drawn from the transitions that
@@ -284,6 +287,7 @@ class SurviveConfig:
             danger_bootstrap=False,
             gamma=0.9,
             reverse_horizon=10,
+            survival_value=False,  # the paper's agent sees danger only through its labels
         )
         literal.update(overrides)
         return cls(**literal)

@@ -6,7 +6,9 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-TINY = dict(plan_sequences=16, plan_horizon=4, transition_gradient_steps=5, danger_gradient_steps=5)
+TINY = dict(
+    plan_sequences=16, plan_horizon=4, transition_gradient_steps=5, danger_gradient_steps=5, value_gradient_steps=5
+)
 """Small and fast SurviveConfig fields: unit tests check behaviour, not learning quality."""
 
 TINY_FLAGS = [flag for name, value in TINY.items() for flag in ("--" + name.replace("_", "-"), str(value))]

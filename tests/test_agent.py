@@ -451,8 +451,9 @@ def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, danger
     from tests.helpers import GridWorld
 
     config = SurviveConfig(
-        reverse_horizon=10, reverse_horizon_share=share, transition_gradient_steps=0, danger_gradient_steps=0
-    )
+        reverse_horizon=10, reverse_horizon_share=share, transition_gradient_steps=0, danger_gradient_steps=0,
+        survival_value=False,  # the episode below skips the replay buffer, which the value learns from
+    )  # fmt: skip
     agent = Survive(GridWorld(), config=config, seed=0)
     start = np.zeros(agent.obs_dim, np.float32)
     agent._learn_from_episode([start] * 4, EpisodeEnd(start, -1.0, True, False, {}))  # an episode of 3 steps

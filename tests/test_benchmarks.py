@@ -129,7 +129,11 @@ def test_tables_render_the_committed_results(capsys):
     printed = capsys.readouterr().out
     assert "| `shooting_64x30` |" in printed and "predict ms" in printed
     assert tables.main(["suite"]) == 0
-    assert "| CartPole-v1 (475) | 20 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
+    assert "| CartPole-v1 (475) | `survival_value=False` | 0-19 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
+    assert tables.main(["choice"]) == 0
+    printed = capsys.readouterr().out
+    assert "| value, 50 steps (chosen) | 474 (500, 500, 437, 500, 433); 6 failures |" in printed
+    assert "| plan_score='survival' | 386 (146, 437, 500, 500, 347); 9 failures | – |" in printed
     assert tables.main(["comparisons"]) == 0
     printed = capsys.readouterr().out
     failures, steps = printed.split("`compare_cartpole`")[1].split("**Steps and time to solve**")[:2]

@@ -63,7 +63,7 @@ def test_paper_preset_is_one_step_and_forgetful():
     assert SurviveConfig.paper(gamma=0.5).gamma == 0.5
     # the literal reading, field by field; everything the paper does not give keeps the default
     literal = dict(planner="greedy", plan_greedy_rollouts=False, keep_danger_memory=False, normalize=False,
-                   danger_bootstrap=False, gamma=0.9, reverse_horizon=10)  # fmt: skip
+                   danger_bootstrap=False, gamma=0.9, reverse_horizon=10, survival_value=False)  # fmt: skip
     default = SurviveConfig().to_dict()
     assert paper.to_dict() == {**default, **literal}
     assert SurviveConfig.preset("paper") == paper and SurviveConfig.preset("default") == SurviveConfig()

@@ -233,18 +233,21 @@ def test_plan_score_and_persistence_change_the_decisions(tiny_config):
     states = np.random.default_rng(0).normal(0, 0.05, (64, 4)).astype(np.float32)
     base = Survive("CartPole-v1", config=tiny_config, seed=0).learn(300)
     actions, plans = base.predict(states, deterministic=True)
-    for change in ({"plan_score": "mean"}, {"plan_persistence": 0.9}):
+    for change in ({"plan_score": "mean"}, {"plan_score": "survival"}, {"plan_persistence": 0.9}):
         other = Survive.from_spaces(base.observation_space, base.action_space, base.config.replace(**change), seed=0)
         other.load_state_dict(*base.state_dict())
         _, other_plans = other.predict(states, deterministic=True)
         assert not np.array_equal(other_plans, plans), change
-    # persistence makes plans repeat their actions more often
-    persistent = Survive.from_spaces(
-        base.observation_space, base.action_space, base.config.replace(plan_persistence=0.9), seed=0
-    )
-    persistent.load_state_dict(*base.state_dict())
-    _, sticky = persistent.predict(states, deterministic=True)
-    assert (np.diff(sticky, axis=1) == 0).mean() > (np.diff(plans, axis=1) == 0).mean()
+
+    def repeats(persistence):
+        """How often the plans' actions repeat the step before, planned with this persistence."""
+        agent = Survive.from_spaces(
+            base.observation_space, base.action_space, base.config.replace(plan_persistence=persistence), seed=0
+        )
+        agent.load_state_dict(*base.state_dict())
+        return (np.diff(agent.predict(states, deterministic=True)[1], axis=1) == 0).mean()
+
+    assert repeats(0.9) > repeats(0.0)  # persistence makes plans repeat their actions more often
 
 
 class Pendulum(LineWorld):

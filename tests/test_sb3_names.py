@@ -34,7 +34,8 @@ def test_tensorboard_log_gets_a_run_folder_per_learn_call_as_sb3s_does(tmp_path)
 
 
 def test_log_interval_counts_episodes_between_tensorboard_points_and_printed_lines(tmp_path, capsys):
-    agent = Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=0, log_dir=tmp_path, verbose=1)
+    config = SurviveConfig(**TINY, survival_value=False)  # fails often enough in 400 steps for 6 episodes
+    agent = Survive("CartPole-v1", config=config, seed=0, log_dir=tmp_path, verbose=1)
     agent.learn(400, log_interval=3)
     printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode ")]
     assert agent.episodes >= 6 and len(progress_rows(tmp_path)) == agent.episodes  # the CSV keeps every one
@@ -81,14 +82,15 @@ def test_set_random_seed_makes_what_follows_as_the_seed_makes_it_the_models_weig
     assert first.rng.bit_generator.state == state and first.seed == 0
 
 
-@pytest.mark.parametrize("objective", ["survival", "reward", "value"])
+@pytest.mark.parametrize("objective", ["survival", "reward", "no value"])
 def test_get_parameters_gives_sb3s_shape_a_state_dict_per_network_and_optimizer(objective):
-    fields = {"survival_value": True} if objective == "value" else {"objective": objective}
+    fields = {"survival_value": False} if objective == "no value" else {"objective": objective}
     agent = Survive("CartPole-v1", config=SurviveConfig(**TINY, **fields), seed=0).learn(60)
     parameters = agent.get_parameters()
     names = ["models.transition", "models.danger", "models.transition_optimizer", "models.danger_optimizer"]
-    if objective in ("reward", "value"):
-        names += [f"models.{objective}", f"models.{objective}_optimizer"]
+    names += [] if objective == "no value" else ["models.value", "models.value_optimizer"]  # on by default
+    if objective == "reward":
+        names += ["models.reward", "models.reward_optimizer"]
     assert sorted(parameters) == sorted(names)
     for name, tensor in agent.models.danger.state_dict().items():
         assert torch.equal(parameters["models.danger"][name], tensor)

@@ -87,9 +87,16 @@ def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_cl
     got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
     expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
+    # one step ahead: the arrival's danger, and the survival value's discounted danger beyond it
     one_step = lookahead_scores(models, arrivals[0], 1, score, discount)
-    danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
-    np.testing.assert_allclose(np.exp(one_step) if score == "max" else one_step, danger, rtol=1e-5)
+    danger, value = (
+        1 / (1 + np.exp(-logits.astype(np.float64)))
+        for logits in (models.danger_logits(arrivals[0]), models.value_logits(arrivals[0]))
+    )
+    if score == "max":
+        np.testing.assert_allclose(np.exp(one_step), np.maximum(danger, discount * value), rtol=1e-5)
+    else:
+        np.testing.assert_allclose(one_step, (danger + discount * value) / 2, rtol=1e-5)
 
 
 def _play(env, policy, steps, seed):

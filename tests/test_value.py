@@ -80,14 +80,18 @@ def test_the_survival_value_is_saved_and_loaded(tmp_path, tiny_config):
         assert torch.equal(tensor, loaded.models.value.state_dict()[key]), key
     assert loaded.models.value_optimizer.state_dict()["state"]
     np.testing.assert_array_equal(agent.replay.view("outcomes"), loaded.replay.view("outcomes"))
-    plain = Survive.from_spaces(agent.observation_space, agent.action_space, tiny_config)
+    plain = Survive.from_spaces(agent.observation_space, agent.action_space, tiny_config.replace(survival_value=False))
     tensors, meta = agent.state_dict()
     with pytest.raises(ValueError, match="value model but the config lacks survival_value=True"):
         plain.load_state_dict(tensors, meta)
 
 
+def test_the_value_is_on_by_default_and_off_in_the_paper_preset():
+    assert SurviveConfig().survival_value and not SurviveConfig.paper().survival_value
+
+
 def test_without_the_value_nothing_of_it_is_built_or_kept(tiny_config):
-    agent = Survive("CartPole-v1", tiny_config, seed=0)
+    agent = Survive("CartPole-v1", tiny_config.replace(survival_value=False), seed=0)
     assert agent.models.value is None and not agent.replay.has_outcomes
     assert "value_loss" not in agent.models.losses
 
@@ -144,4 +148,5 @@ def test_an_agent_with_the_value_plans_with_it(tiny_config):
     with torch.no_grad():
         expected = agent.models.value.logits(torch.from_numpy(states)).numpy()
     np.testing.assert_allclose(models.value_logits(states), expected, rtol=1e-4, atol=1e-4)
-    assert Survive("CartPole-v1", tiny_config, seed=0).models.snapshot().value_logits(states) is None
+    plain = tiny_config.replace(survival_value=False)
+    assert Survive("CartPole-v1", plain, seed=0).models.snapshot().value_logits(states) is None
