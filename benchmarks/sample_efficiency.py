@@ -62,12 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    import gymnasium as gym
-
     from survive import SurviveConfig
     from survive.compare.algos import ALGOS
     from survive.compare.plan import parse_seeds
     from survive.compare.runner import run_comparison
+    from survive.envs import env_spec
 
     seeds = parse_seeds(args.seeds)
     config = SurviveConfig.preset("default", **json.loads(args.config))
@@ -75,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out = args.out or HERE / f"sample_efficiency{slug}"
     args.summary = args.summary or args.out.with_name(args.out.name + ".json")
     if args.threshold is None:
-        args.threshold = gym.spec(args.env).reward_threshold
+        args.threshold = env_spec(args.env).reward_threshold
     if args.threshold is None:
         parser.error(f"{args.env} has no reward threshold: give --threshold")
     command = shlex.join(["python", "benchmarks/sample_efficiency.py", *(sys.argv[1:] if argv is None else argv)])
@@ -115,13 +114,12 @@ def main(argv: list[str] | None = None) -> int:
 
 def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents: Path, config: dict) -> dict:
     """The summary JSON: per calling pattern, steps, failures and seconds to solve per seed, and medians."""
-    import gymnasium as gym
-
     from survive.compare.recorder import EVAL_KEYS
     from survive.compare.stats import failures_before, steps_to_solve, train_s_at
     from survive.compare.versions import versions
+    from survive.envs import env_spec
 
-    spec = gym.spec(args.env)
+    spec = env_spec(args.env)
     threshold, time_limit = float(args.threshold), spec.max_episode_steps
     seeds = sorted(runs)
     patterns = {}

@@ -7,6 +7,7 @@ shape for plots.
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 import gymnasium as gym
@@ -15,6 +16,16 @@ import numpy as np
 
 class ObservationError(ValueError):
     """An observation Survive cannot take: a wrong shape or dtype, or a NaN or infinity."""
+
+
+def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """The registered spec of an env id, also of ``"module:id"`` (the module imported first, as
+    ``gymnasium.make`` does: ``"survive.suite:survive/CartPoleLongPole-v1"``). A bad id raises
+    ``gymnasium.error.Error``; a module that cannot be imported, ``ModuleNotFoundError``."""
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    return gym.spec(name)
 
 
 def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:

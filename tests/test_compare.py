@@ -990,3 +990,13 @@ def test_the_reward_aware_survive_refuses_a_config_that_cannot_plan_a_return_bef
     assert main(args) == 2
     assert "survive+reward needs a Survive config that plans a return" in capsys.readouterr().err
     assert not (out / "runs").exists()
+
+
+def test_an_env_id_with_its_module_is_compared_as_gymnasium_makes_it(tmp_path, tiny_survive, capsys):
+    # "module:id" imports the module that registers the env first, as gymnasium.make does
+    out, env = tmp_path / "compare", "survive.suite:survive/CartPoleLongPole-v1"
+    assert main(compare_args(out, tiny_survive, "survive", "1", "--env", env, "--stop-when-solved")) == 0
+    assert json.loads((out / "compare.json").read_text())["stop_at_return"] == 475.0  # the suite's threshold
+    assert (out / "report.md").read_text().startswith(f"# {env}: survive")
+    assert main(compare_args(tmp_path / "other", tiny_survive, "survive", "1", "--env", "nosuchmodule:CartPole-v1")) == 2
+    assert "cannot make env 'nosuchmodule:CartPole-v1': No module named 'nosuchmodule'" in capsys.readouterr().err

@@ -256,9 +256,11 @@ def _positive_int(text: str, option: str) -> int:
 def _check_env(env_id: str) -> None:
     import gymnasium as gym
 
+    from survive.envs import env_spec
+
     try:
-        gym.spec(env_id)
-    except gym.error.Error as error:
+        env_spec(env_id)
+    except (gym.error.Error, ModuleNotFoundError) as error:
         raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 

@@ -40,9 +40,9 @@ def threshold_for(env_id: str, given: float | None) -> float:
     """The return that counts as solved: ``given``, else the env's registered reward threshold."""
     if given is not None:
         return given
-    import gymnasium as gym
+    from survive.envs import env_spec
 
-    threshold = gym.spec(env_id).reward_threshold
+    threshold = env_spec(env_id).reward_threshold
     if threshold is None:
         raise ValueError(f"{env_id} has no reward_threshold; pass --threshold")
     return float(threshold)
@@ -87,9 +87,11 @@ def _time_limit(env_id: str) -> int | None:
     """The env's registered time limit: what tells a failure from a cut in runs recorded before the flag."""
     import gymnasium as gym
 
+    from survive.envs import env_spec
+
     try:
-        return gym.spec(env_id).max_episode_steps
-    except gym.error.Error:
+        return env_spec(env_id).max_episode_steps
+    except (gym.error.Error, ModuleNotFoundError):
         return None
 
 
