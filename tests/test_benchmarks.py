@@ -185,3 +185,22 @@ def test_staying_solved_counts_the_seeds_whose_checkpoints_keep_99_of_100_episod
     assert summary["20000"]["seeds_at_99pct_state"] == 2 and summary["20000"]["seeds_at_99pct_stateless"] == 2
     assert summary["3000"]["seeds_at_99pct_state"] == 2 and summary["3000"]["min_solved_episodes_stateless"] == 10
     assert summary["20000"]["median_failures"] == 2.0 and summary["20000"]["median_return_state"] == 495.0
+
+
+def test_predict_latency_times_the_agents_in_turn_and_refuses_a_word_it_cannot_read(tmp_path, monkeypatch, capsys):
+    from survive import Survive
+    from tests.helpers import TINY
+
+    latency = load("predict_latency")
+    monkeypatch.setattr(latency, "HERE", tmp_path)
+    (tmp_path / "results").mkdir()
+    folders = [Survive("CartPole-v1", seed=s, **TINY).learn(50).save(tmp_path / f"agent{s}") for s in (0, 1)]
+    fake = {folders[0]: 2.0, folders[1]: 3.0}
+    monkeypatch.setattr(latency, "predict_ms", lambda folder, seed, env: fake[folder] + seed)
+    assert latency.main(["--agents", f"a={folders[0]}", f"b={folders[1]}", "--rounds", "2", "--name", "t"]) == 0
+    written = json.loads((tmp_path / "results" / "predict_latency_t.json").read_text())
+    assert written["ms"] == {"a": [2.0, 3.0], "b": [3.0, 4.0]} and written["ratio_to_first"] == {"b": [1.5, 1.333]}
+    with pytest.raises(SystemExit, match="--agents takes label=folder words, got 'nowhere'"):
+        latency.main(["--agents", "nowhere"])
+    with pytest.raises(SystemExit, match="no agent folder at /nonexistent"):
+        latency.main(["--agents", "a=/nonexistent"])

@@ -998,5 +998,6 @@ def test_an_env_id_with_its_module_is_compared_as_gymnasium_makes_it(tmp_path, t
     assert main(compare_args(out, tiny_survive, "survive", "1", "--env", env, "--stop-when-solved")) == 0
     assert json.loads((out / "compare.json").read_text())["stop_at_return"] == 475.0  # the suite's threshold
     assert (out / "report.md").read_text().startswith(f"# {env}: survive")
-    assert main(compare_args(tmp_path / "other", tiny_survive, "survive", "1", "--env", "nosuchmodule:CartPole-v1")) == 2
+    other = compare_args(tmp_path / "other", tiny_survive, "survive", "1", "--env", "nosuchmodule:CartPole-v1")
+    assert main(other) == 2
     assert "cannot make env 'nosuchmodule:CartPole-v1': No module named 'nosuchmodule'" in capsys.readouterr().err
