@@ -124,17 +124,13 @@ def after_3000() -> str:
     return "\n".join(lines)
 
 
-ABSENT_FIELDS = {"survival_value": False}
-"""What a config saved before a field existed meant by it (0.1.0's agents had no survival value)."""
-
-
 def config_changes(config: dict) -> str:
     """A run's config as the fields that differ from today's default ('default' if none); the value's own
     fields only where the value is on."""
-    from survive import SurviveConfig
+    from survive.config import FIELDS_AS_BEFORE, SurviveConfig
 
     today = SurviveConfig().to_dict()
-    config = {**ABSENT_FIELDS, **config}
+    config = {**FIELDS_AS_BEFORE, **config}
     changed = [
         f"`{key}={value}`"
         for key, value in config.items()

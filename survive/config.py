@@ -308,6 +308,13 @@ class SurviveConfig:
         return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
+    def from_saved(cls, data: dict[str, Any]) -> SurviveConfig:
+        """A config read back from a file (an agent's, a run folder's, a comparison's): a field the file
+        lacks, because it was written before the field existed, takes the meaning it had then
+        (:data:`FIELDS_AS_BEFORE`) where that is not today's default, else today's default."""
+        return cls.from_dict({**FIELDS_AS_BEFORE, **data})
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SurviveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise a ValueError that lists the known ones."""
         known = {f.name: f for f in dataclasses.fields(cls)}
@@ -316,6 +323,11 @@ class SurviveConfig:
             raise ValueError(f"unknown SurviveConfig field(s) {unknown}; known fields: {sorted(known)}")
         values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**values)
+
+
+FIELDS_AS_BEFORE: dict[str, Any] = {"survival_value": False}
+"""Fields whose default changed after they were added, at the value that a config written before them
+meant: every 0.1.0 agent, run folder and comparison learned no survival value."""
 
 
 def _jsonable(value: Any) -> Any:
