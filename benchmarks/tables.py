@@ -125,16 +125,16 @@ def after_3000() -> str:
 
 
 def config_changes(config: dict) -> str:
-    """A run's config as the fields that differ from today's default ('default' if none); the value's own
-    fields only where the value is on."""
-    from survive.config import FIELDS_AS_BEFORE, SurviveConfig
+    """A run's config as the fields that differ from today's default ('default' if none; a field the
+    file lacks was written before it existed, at its default); the value's own fields only where the
+    value is on."""
+    from survive import SurviveConfig
 
     today = SurviveConfig().to_dict()
-    config = {**FIELDS_AS_BEFORE, **config}
     changed = [
         f"`{key}={value}`"
         for key, value in config.items()
-        if key in today and value != today[key] and (config["survival_value"] or not key.startswith("value_"))
+        if key in today and value != today[key] and (config.get("survival_value") or not key.startswith("value_"))
     ]
     return ", ".join(changed) or "default"
 

@@ -177,13 +177,14 @@ class SurviveConfig:
     danger_prior: float = 0.02
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 
-    survival_value: bool = True
+    survival_value: bool = False
     """Also learn a survival value V(s) in [0, 1]: the discounted probability of failing anywhere in the
     state's future (gamma**(steps to the failure), as the danger labels are, without their
     reverse_horizon cut), by temporal differences on every stored transition, against a copy of itself
     refreshed at each training. Each plan's last predicted state is scored by it beside the danger map
-    (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon. On by
-    default since 0.2.0 (chosen on five envs; benchmarks/README.md, round 8); False is 0.1.0's agent."""
+    (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon. Off by
+    default: chosen on five envs' tuning seeds, it failed the held-out check on InvertedPendulum-v5
+    (benchmarks/README.md, round 8, second part)."""
 
     value_hidden: tuple[int, ...] = (64,)
     """survival_value: hidden layer widths of the value network."""
@@ -308,13 +309,6 @@ class SurviveConfig:
         return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
-    def from_saved(cls, data: dict[str, Any]) -> SurviveConfig:
-        """A config read back from a file (an agent's, a run folder's, a comparison's): a field the file
-        lacks, because it was written before the field existed, takes the meaning it had then
-        (:data:`FIELDS_AS_BEFORE`) where that is not today's default, else today's default."""
-        return cls.from_dict({**FIELDS_AS_BEFORE, **data})
-
-    @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SurviveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise a ValueError that lists the known ones."""
         known = {f.name: f for f in dataclasses.fields(cls)}
@@ -323,11 +317,6 @@ class SurviveConfig:
             raise ValueError(f"unknown SurviveConfig field(s) {unknown}; known fields: {sorted(known)}")
         values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**values)
-
-
-FIELDS_AS_BEFORE: dict[str, Any] = {"survival_value": False}
-"""Fields whose default changed after they were added, at the value that a config written before them
-meant: every 0.1.0 agent, run folder and comparison learned no survival value."""
 
 
 def _jsonable(value: Any) -> Any:

@@ -118,7 +118,7 @@ def load_agent(cls: Any, path: Path, env: str | gym.Env | None, open_env: bool =
         raise AgentFileError(f"{folder}: no saved agent here (expected a folder with {AGENT_JSON})")
     meta = _read_meta(folder / AGENT_JSON)
     try:
-        config = SurviveConfig.from_saved(meta["config"])
+        config = SurviveConfig.from_dict(meta["config"])
         spaces = _box_from_json(meta["observation_space"]), _space_from_json(meta["action_space"])
     except (ValueError, TypeError, KeyError) as error:
         raise AgentFileError(f"{folder / AGENT_JSON}: invalid config or spaces: {error!r}") from error

@@ -129,7 +129,7 @@ def test_tables_render_the_committed_results(capsys):
     printed = capsys.readouterr().out
     assert "| `shooting_64x30` |" in printed and "predict ms" in printed
     assert tables.main(["suite"]) == 0
-    assert "| CartPole-v1 (475) | `survival_value=False` | 0-19 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
+    assert "| CartPole-v1 (475) | default | 0-19 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
     assert tables.main(["choice"]) == 0
     printed = capsys.readouterr().out
     assert "| value, 50 steps (chosen) | 474 (500, 500, 437, 500, 433); 6 failures |" in printed

@@ -195,26 +195,3 @@ def test_a_saved_agents_files_are_made_as_any_file_is_under_the_umask(tiny_confi
         os.umask(previous)
     modes = {path.name: stat.S_IMODE(path.stat().st_mode) for path in folder.iterdir()}
     assert modes == dict.fromkeys(["agent.json", "weights.safetensors", "memory.safetensors"], 0o666 & ~umask)
-
-
-def test_an_agent_saved_before_the_survival_value_existed_loads_without_one(tmp_path, tiny_config, states):
-    # 0.1.0 wrote no survival_value field and learned no value; the default now learns one
-    old = Survive("CartPole-v1", tiny_config.replace(survival_value=False), seed=0).learn(150)
-    folder = old.save(tmp_path / "agent")
-    meta = json.loads((folder / AGENT_JSON).read_text())
-    for field in [f for f in meta["config"] if f == "survival_value" or f.startswith("value_")]:
-        del meta["config"][field]
-    (folder / AGENT_JSON).write_text(json.dumps(meta))
-    loaded = Survive.load(folder)
-    assert not loaded.config.survival_value and loaded.models.value is None
-    np.testing.assert_array_equal(
-        loaded.predict(states, deterministic=True)[0], old.predict(states, deterministic=True)[0]
-    )
-    assert SurviveConfig.from_saved({}).survival_value is False and SurviveConfig.from_dict({}).survival_value is True
-
-
-def test_a_comparison_folder_from_before_the_value_resumes_as_what_it_was(tmp_path):
-    from survive.compare.results import _with_new_fields
-
-    assert _with_new_fields({"gamma": 0.9})["survival_value"] is False  # 0.1.0's folders learned no value
-    assert _with_new_fields(SurviveConfig().to_dict())["survival_value"] is True

@@ -82,15 +82,14 @@ def test_set_random_seed_makes_what_follows_as_the_seed_makes_it_the_models_weig
     assert first.rng.bit_generator.state == state and first.seed == 0
 
 
-@pytest.mark.parametrize("objective", ["survival", "reward", "no value"])
+@pytest.mark.parametrize("objective", ["survival", "reward", "value"])
 def test_get_parameters_gives_sb3s_shape_a_state_dict_per_network_and_optimizer(objective):
-    fields = {"survival_value": False} if objective == "no value" else {"objective": objective}
+    fields = {"survival_value": True} if objective == "value" else {"objective": objective}
     agent = Survive("CartPole-v1", config=SurviveConfig(**TINY, **fields), seed=0).learn(60)
     parameters = agent.get_parameters()
     names = ["models.transition", "models.danger", "models.transition_optimizer", "models.danger_optimizer"]
-    names += [] if objective == "no value" else ["models.value", "models.value_optimizer"]  # on by default
-    if objective == "reward":
-        names += ["models.reward", "models.reward_optimizer"]
+    if objective in ("reward", "value"):
+        names += [f"models.{objective}", f"models.{objective}_optimizer"]
     assert sorted(parameters) == sorted(names)
     for name, tensor in agent.models.danger.state_dict().items():
         assert torch.equal(parameters["models.danger"][name], tensor)

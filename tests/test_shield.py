@@ -78,25 +78,28 @@ def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
         discrete.from_env(np.array([0.5]))
 
 
+@pytest.mark.parametrize("value", [False, True], ids=["no value", "value"])
 @pytest.mark.parametrize("score, discount", [("max", 1.0), ("max", 0.8), ("mean", 0.9)])
 def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_closed_loop_rollout(
-    trained_agent, states, score, discount
+    tiny_config, states, score, discount, value
 ):
-    models, horizon = trained_agent.models.snapshot(), 4
+    agent = Survive("CartPole-v1", config=tiny_config.replace(survival_value=value), seed=3).learn(300)
+    models, horizon = agent.models.snapshot(), 4
     arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim): where each candidate leads
     got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
     expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
     # one step ahead: the arrival's danger, and the survival value's discounted danger beyond it
     one_step = lookahead_scores(models, arrivals[0], 1, score, discount)
-    danger, value = (
-        1 / (1 + np.exp(-logits.astype(np.float64)))
-        for logits in (models.danger_logits(arrivals[0]), models.value_logits(arrivals[0]))
-    )
-    if score == "max":
-        np.testing.assert_allclose(np.exp(one_step), np.maximum(danger, discount * value), rtol=1e-5)
+    danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
+    if not value:
+        np.testing.assert_allclose(np.exp(one_step) if score == "max" else one_step, danger, rtol=1e-5)
+    elif score == "max":
+        beyond = 1 / (1 + np.exp(-models.value_logits(arrivals[0]).astype(np.float64)))
+        np.testing.assert_allclose(np.exp(one_step), np.maximum(danger, discount * beyond), rtol=1e-5)
     else:
-        np.testing.assert_allclose(one_step, (danger + discount * value) / 2, rtol=1e-5)
+        beyond = 1 / (1 + np.exp(-models.value_logits(arrivals[0]).astype(np.float64)))
+        np.testing.assert_allclose(one_step, (danger + discount * beyond) / 2, rtol=1e-5)
 
 
 def _play(env, policy, steps, seed):

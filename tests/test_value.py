@@ -86,8 +86,8 @@ def test_the_survival_value_is_saved_and_loaded(tmp_path, tiny_config):
         plain.load_state_dict(tensors, meta)
 
 
-def test_the_value_is_on_by_default_and_off_in_the_paper_preset():
-    assert SurviveConfig().survival_value and not SurviveConfig.paper().survival_value
+def test_the_value_is_off_by_default_and_in_the_paper_preset():
+    assert not SurviveConfig().survival_value and not SurviveConfig.paper().survival_value
 
 
 def test_without_the_value_nothing_of_it_is_built_or_kept(tiny_config):

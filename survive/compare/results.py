@@ -56,14 +56,14 @@ SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": N
 
 
 def _with_new_fields(config: dict[str, Any] | None) -> dict[str, Any] | None:
-    """A folder's Survive config with the SurviveConfig fields added since it was written, at what the
-    folder meant by them (:meth:`SurviveConfig.from_saved`), so that adding a field does not orphan
+    """A folder's Survive config with the SurviveConfig fields added since it was written, at their
+    defaults (a new field defaults to the behaviour before it), so that adding a field does not orphan
     every results folder made before."""
     if config is None:
         return None
     from survive.config import SurviveConfig
 
-    return SurviveConfig.from_saved(config).to_dict()
+    return {**SurviveConfig().to_dict(), **config}
 
 
 class ResultsDir:
