@@ -261,12 +261,12 @@ CHOICE_ENVS = {
     "InvertedDoublePendulum-v5 (r = 4)": "idp",
 }
 CHOICE = {
-    "0.1.0's default": {"cartpole": ("value", "default"), "longpole": ("value", "default"),
+    "the default": {"cartpole": ("value", "default"), "longpole": ("value", "default"),
                         "ip": ("value", "default"), "hopper": ("value", "default"), "idp": ("value", "default_r4")},
     "value, 200 steps": {"cartpole": ("value", "value"), "longpole": ("value", "value"), "ip": ("value", "value"),
                          "hopper": ("value", "value"), "idp": ("value", "value_r4")},
     "value, 100 steps": {env: ("value_g100", "value_g100") for env in ("cartpole", "longpole", "ip", "hopper")},
-    "value, 50 steps (chosen)": {"cartpole": ("value_g50", "value_g50"), "longpole": ("value_g50", "value_g50"),
+    "value, 50 steps (the candidate)": {"cartpole": ("value_g50", "value_g50"), "longpole": ("value_g50", "value_g50"),
                                  "ip": ("value_g50", "value_g50"), "hopper": ("value_knobs", "value_g50"),
                                  "idp": ("value_g50_r4", "value_g50_r4")},
     "value, 50 steps, plan_discount=0.9": {

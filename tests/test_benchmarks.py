@@ -132,7 +132,7 @@ def test_tables_render_the_committed_results(capsys):
     assert "| CartPole-v1 (475) | default | 0-19 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
     assert tables.main(["choice"]) == 0
     printed = capsys.readouterr().out
-    assert "| value, 50 steps (chosen) | 474 (500, 500, 437, 500, 433); 6 failures |" in printed
+    assert "| value, 50 steps (the candidate) | 474 (500, 500, 437, 500, 433); 6 failures |" in printed
     assert "| plan_score='survival' | 386 (146, 437, 500, 500, 347); 9 failures | – |" in printed
     assert tables.main(["comparisons"]) == 0
     printed = capsys.readouterr().out
