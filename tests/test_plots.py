@@ -22,7 +22,7 @@ from survive.plots import (
     visited_states,
 )
 from survive.plots.grid import danger_in_batches
-from survive.plots.video import compose_frame
+from survive.plots.video import compose_frame, danger_caption
 from tests.helpers import TINY
 
 pytest.importorskip("matplotlib")
@@ -321,3 +321,13 @@ def test_the_video_bars_are_what_the_planner_foresees_and_the_orange_one_is_the_
         assert caption == f"worst danger D foreseen, {agent.planner.plan_length} steps"
     one_step = [agent.danger(agent.predict_next_states(state[None])[:, 0]) for state, _ in foreseen]
     assert any(not np.allclose(bars, d) for (bars, _, _), d in zip(steps, one_step))  # not the one-step danger
+
+
+def test_the_video_says_which_danger_its_bars_show():
+    assert danger_caption(SurviveConfig(), 30) == "worst danger D foreseen, 30 steps"
+    assert (
+        danger_caption(SurviveConfig(plan_score="mean", plan_discount=0.9), 5)
+        == "mean danger D foreseen (discounted), 5 steps"
+    )
+    assert danger_caption(SurviveConfig(plan_score="survival"), 30) == "chance of failing foreseen, 30 steps"
+    assert danger_caption(SurviveConfig.paper(), 1) == "predicted danger D of the next state"

@@ -70,14 +70,7 @@ def record_video(
     )
     name = agent.env_id or type(env.unwrapped).__name__
 
-    horizon = agent.planner.plan_length
-    discounted = " (discounted)" if agent.config.plan_discount < 1 else ""
-    foreseen = {"max": "worst danger D", "mean": "mean danger D", "survival": "chance of failing"}
-    caption = (
-        "predicted danger D of the next state"
-        if horizon == 1
-        else f"{foreseen[agent.config.plan_score]} foreseen{discounted}, {horizon} steps"
-    )
+    caption = danger_caption(agent.config, agent.planner.plan_length)
     path.parent.mkdir(parents=True, exist_ok=True)
     sink = _GifSink(path, fps) if suffix == ".gif" else _Mp4Sink(path, fps)
     scale = GIF_SCREEN_SCALE if suffix == ".gif" else 1.0
@@ -171,6 +164,19 @@ def compose_frame(
     for k, line in enumerate(details):
         draw.text((left, axis_y + 32 + 18 * k), line, fill=(90, 90, 90), font=font)
     return np.asarray(canvas)
+
+
+FORESEEN = {"max": "worst danger D", "mean": "mean danger D", "survival": "chance of failing"}
+"""What a plan's foreseen danger is, per ``plan_score`` (``planning.foreseen_danger``)."""
+
+
+def danger_caption(config: Any, horizon: int) -> str:
+    """The video's label for the danger it shows beside each action: the next state's for the one-step
+    planner, else the plan's foreseen danger as ``plan_score`` and ``plan_discount`` score it."""
+    if horizon == 1:
+        return "predicted danger D of the next state"
+    discounted = " (discounted)" if config.plan_discount < 1 else ""
+    return f"{FORESEEN[config.plan_score]} foreseen{discounted}, {horizon} steps"
 
 
 def _describe(dim: Any, value: float) -> str:
