@@ -20,11 +20,14 @@ class ObservationError(ValueError):
 
 def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     """The registered spec of an env id, also of ``"module:id"`` (the module imported first, as
-    ``gymnasium.make`` does: ``"survive.suite:survive/CartPoleLongPole-v1"``). A bad id raises
-    ``gymnasium.error.Error``; a module that cannot be imported, ``ModuleNotFoundError``."""
+    ``gymnasium.make`` does: ``"survive.suite:survive/CartPoleLongPole-v1"``). A bad id, or a module that
+    cannot be imported, raises ``gymnasium.error.Error``."""
     module, _, name = env_id.rpartition(":")
     if module:
-        importlib.import_module(module)
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as error:  # one error for every way the id is wrong
+            raise gym.error.Error(str(error)) from error
     return gym.spec(name)
 
 

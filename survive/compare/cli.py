@@ -260,7 +260,7 @@ def _check_env(env_id: str) -> None:
 
     try:
         env_spec(env_id)
-    except (gym.error.Error, ModuleNotFoundError) as error:
+    except gym.error.Error as error:
         raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 

@@ -91,7 +91,7 @@ def _time_limit(env_id: str) -> int | None:
 
     try:
         return env_spec(env_id).max_episode_steps
-    except (gym.error.Error, ModuleNotFoundError):
+    except gym.error.Error:
         return None
 
 
