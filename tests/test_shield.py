@@ -78,13 +78,22 @@ def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
         discrete.from_env(np.array([0.5]))
 
 
+@pytest.fixture(scope="module")
+def look_ahead_models():
+    """The models of two trained agents, without and with the survival value, trained once for the module."""
+    agents = {
+        value: Survive("CartPole-v1", config=SurviveConfig(**TINY, survival_value=value), seed=3)
+        for value in (False, True)
+    }
+    return {value: agent.learn(300).models.snapshot() for value, agent in agents.items()}
+
+
 @pytest.mark.parametrize("value", [False, True], ids=["no value", "value"])
 @pytest.mark.parametrize("score, discount", [("max", 1.0), ("max", 0.8), ("mean", 0.9)])
 def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_closed_loop_rollout(
-    tiny_config, states, score, discount, value
+    look_ahead_models, states, score, discount, value
 ):
-    agent = Survive("CartPole-v1", config=tiny_config.replace(survival_value=value), seed=3).learn(300)
-    models, horizon = agent.models.snapshot(), 4
+    models, horizon = look_ahead_models[value], 4
     arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim): where each candidate leads
     got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
     expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
@@ -94,11 +103,11 @@ def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_cl
     danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
     if not value:
         np.testing.assert_allclose(np.exp(one_step) if score == "max" else one_step, danger, rtol=1e-5)
-    elif score == "max":
-        beyond = 1 / (1 + np.exp(-models.value_logits(arrivals[0]).astype(np.float64)))
+        return
+    beyond = 1 / (1 + np.exp(-models.value_logits(arrivals[0]).astype(np.float64)))
+    if score == "max":
         np.testing.assert_allclose(np.exp(one_step), np.maximum(danger, discount * beyond), rtol=1e-5)
     else:
-        beyond = 1 / (1 + np.exp(-models.value_logits(arrivals[0]).astype(np.float64)))
         np.testing.assert_allclose(one_step, (danger + discount * beyond) / 2, rtol=1e-5)
 
 
