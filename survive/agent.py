@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from survive.actions import action_set
-from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
+from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, ChoiceMemory, DangerMemory, ReplayBuffer
 from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback, step_locals
 from survive.config import SurviveConfig
 from survive.envs import ObservationError, check_spaces, flatten_observations, make_env
@@ -121,13 +121,15 @@ class Survive:
         self.actions = action_set(action_space, grid=c.plan_box_sampling == "grid")  # int index or [-1, 1]^d
         self.is_failure = failure_predicate(c.failure)
         self.torch_rng = torch.Generator()  # the models' initial weights and minibatches
+        self.policy_rng = torch.Generator()  # the amortized policy's (amortized): training draws the same without it
         self._seed_generators(self.seed)
-        self.models = SurvivalModels(self.obs_dim, self.actions, c, self.torch_rng)
+        self.models = SurvivalModels(self.obs_dim, self.actions, c, self.torch_rng, self.policy_rng)
         rewarded, valued = self.models.reward is not None, self.models.value is not None
         self.replay = ReplayBuffer(
             c.buffer_size, self.obs_dim, self.actions.shape, self.actions.dtype, rewarded, outcomes=valued
         )
         self.danger_memory = DangerMemory(c.danger_memory_size, self.obs_dim)
+        self.choices = ChoiceMemory(c.amortized_memory_size, self.obs_dim) if c.amortized else None
         self.policy = PlanningPolicy(c, self.actions, self._decision_key)
         self._episode: Episode | None = None  # learn's episode in progress
         self._env_seeded = False
@@ -135,12 +137,14 @@ class Survive:
 
     def _seed_generators(self, seed: int) -> None:
         """The agent's random generators, all from ``seed`` (``torch_rng`` seeded in place: the models draw from it)."""
-        # three streams, so that neither evaluating nor predicting shifts what training does
-        streams = np.random.SeedSequence(seed).spawn(3)
+        # streams of their own, so that neither evaluating, predicting nor the amortized policy shifts what
+        # training does (spawn(4)'s first three are spawn(3)'s: the fourth changed no earlier draw)
+        streams = np.random.SeedSequence(seed).spawn(4)
         self.rng = np.random.default_rng(streams[0])  # training: exploration and the planner's samples
         self.predict_rng = np.random.default_rng(streams[1])  # predict(deterministic=False)
         self._decision_key = int(streams[2].generate_state(1)[0])  # seeds each deterministic decision
         self.torch_rng.manual_seed(int(self.rng.integers(2**62)))
+        self.policy_rng.manual_seed(int(streams[3].generate_state(1, np.uint64)[0] >> np.uint64(2)))
 
     def set_random_seed(self, seed: int | None = None) -> None:
         """SB3's: seed the agent's random generators with ``seed`` from now on (None: nothing changes).
@@ -230,6 +234,8 @@ class Survive:
             action, episode.plan = self.policy.decide(
                 self.models.snapshot(), state[None], episode.plan, self.rng, self.epsilon
             )
+            if self.choices is not None:  # what the amortized policy learns: the plan's first action
+                self.choices.add(state[None], episode.plan[:, 0])
             taken = self.actions.to_env(action)  # as the env takes it
             obs, reward, terminated, truncated, info = env.step(taken[0])
             try:
@@ -280,7 +286,7 @@ class Survive:
             self.replay.mark_end(FAILED if failed else ENDED_SAFELY if end.terminated else GOES_ON)
         self.episodes += 1
         self.failures += int(failed)
-        losses = self.models.update(self.replay, self.danger_memory, len(states) - 1)
+        losses = self.models.update(self.replay, self.danger_memory, len(states) - 1, self.choices)
         shown = self.log_interval is not None and self.episodes % self.log_interval == 0
         self.logger.record(
             tensorboard=shown,

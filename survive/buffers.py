@@ -236,3 +236,20 @@ class DangerMemory:
         dangerous = self.dangerous.sample_rows(half, generator)
         safe = self.safe.sample_rows(batch_size - half, generator)
         return DangerBatch(*(torch.cat([d, s]) for d, s in zip(dangerous, safe)))
+
+
+class ChoiceMemory(RingBuffer):
+    """The planner's most recent decisions, for the amortized policy (``amortized``): states (obs_dim,)
+    float32 and the candidate index the planner chose there (before any exploration replaced it)."""
+
+    def __init__(self, capacity: int, obs_dim: int) -> None:
+        super().__init__(capacity, {"states": ((obs_dim,), np.float32), "choices": ((), np.int64)})
+
+    def add(self, states: np.ndarray, choices: np.ndarray) -> None:
+        """Store decisions: states (n, obs_dim), choices (n,) candidate indices."""
+        self.extend(states=states, choices=np.asarray(choices, dtype=np.int64).reshape(-1))
+
+    def sample(self, batch_size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """A uniform minibatch with replacement: states (batch, obs_dim), choices (batch,)."""
+        states, choices = self.sample_rows(batch_size, generator)
+        return states, choices

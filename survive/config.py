@@ -95,6 +95,10 @@ class SurviveConfig:
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
     is passed back, and always in training)."""
 
+    plan_amortized_confidence: float = 0.9
+    """amortized: predict takes the policy network's action alone in the states where it gives that
+    action more than this probability; the planner decides everywhere else (1.0: never alone)."""
+
     objective: Objective = "survival"
     """What the planner ('shooting' or 'cem') maximizes. 'survival': the paper's objective, the least
     dangerous predicted future. 'reward': the most predicted return over the plan (a reward model
@@ -203,6 +207,27 @@ class SurviveConfig:
     ended in a failure, so that rare failures are not forgotten among the many safe steps (Recovery RL's
     balanced batches; Lipton et al.'s "Sisyphean curse")."""
 
+    amortized: bool = False
+    """Also train a small policy network on the planner's own decisions (an amortized planner, as
+    POPLIN's and TD-MPC's policy prior), and let it act alone in predict where it is confident
+    (plan_amortized_confidence): one network pass instead of a plan. learn always plans (the planner is
+    the teacher, and the policy trains on its choices, from a random stream of its own, so training is
+    the same with it or without it). Discrete actions only."""
+
+    amortized_hidden: tuple[int, ...] = (64,)
+    """amortized: hidden layer widths of the policy network."""
+
+    amortized_lr: float = 1e-3
+    """amortized: Adam learning rate of the policy network."""
+
+    amortized_gradient_steps: int = 50
+    """amortized: gradient steps of the policy network after each episode (gradient_steps_per_env_step
+    limits them as it limits the others)."""
+
+    amortized_memory_size: int = 5_000
+    """amortized: the planner's most recent decisions (state, action) the policy learns from; older
+    ones were made with older models."""
+
     failure: str = "terminated"
     """What counts as a failure, judged on the step that ends an episode: a name from
     survive.failure.FAILURES ('terminated': every termination; 'terminated_with_penalty': a
@@ -237,7 +262,7 @@ class SurviveConfig:
         _check_real(self, "epsilon_start", 0.0, 1.0)
         _check_real(self, "epsilon_end", 0.0, 1.0)
         _check_int(self, "epsilon_decay_steps", 0)
-        for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden"):
+        for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden", "amortized_hidden"):
             widths = getattr(self, name)
             if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
                 _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
@@ -266,13 +291,17 @@ class SurviveConfig:
             _fail("failure", self.failure, str(error))
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
         bools = ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap")
-        for name in (*bools, "survival_value"):
+        for name in (*bools, "survival_value", "amortized"):
             if not isinstance(getattr(self, name), bool):
                 _fail(name, getattr(self, name), "True or False")
         _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
         _check_real(self, "value_lr", 0.0, 1.0, open_low=True)
         _check_int(self, "value_gradient_steps", 0)
         _check_real(self, "value_failure_share", 0.0, 1.0, open_high=True)
+        _check_real(self, "plan_amortized_confidence", 0.0, 1.0, open_low=True)
+        _check_real(self, "amortized_lr", 0.0, 1.0, open_low=True)
+        _check_int(self, "amortized_gradient_steps", 0)
+        _check_int(self, "amortized_memory_size", 1)
 
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:

@@ -89,6 +89,11 @@ class Dynamics(Protocol):
         scored at the state a plan ends in, it stands for the failures beyond the plan's horizon."""
         ...
 
+    def policy_logits(self, states: np.ndarray) -> np.ndarray | None:
+        """(batch, obs_dim) -> (batch, n_candidates) the amortized policy's logits, or None without one
+        (:mod:`survive.models.amortized`; planners never call it, ``predict`` does)."""
+        ...
+
 
 def _box_candidates(models: Dynamics) -> np.ndarray:
     """The candidate actions as internal box actions: (n_candidates, d) float32."""

@@ -3,7 +3,9 @@
 One path serves training (exploring with the agent's training generator, warm-started by its own last
 plan) and ``predict`` (exploring with predict's own generator, or deterministic). A deterministic
 decision draws the planner's samples from a generator seeded by the agent's seed and the row's own
-inputs (its observation and plan), so a batch gets the actions its rows would get one by one.
+inputs (its observation and plan), so a batch gets the actions its rows would get one by one. With an
+amortized policy (``amortized``), ``predict`` takes its action alone in the rows where it is confident
+and plans the others; training always plans.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from survive.planning import (
     make_planner,
     one_step_scores,
     sequence_scores,
+    shifted,
     sigmoid,
 )
 
@@ -64,7 +67,8 @@ class PlanningPolicy:
         """:meth:`survive.Survive.predict` on flattened states (batch, obs_dim): internal actions and plans.
 
         ``state`` is the plans of the previous call (checked) or None; rows where ``episode_start`` is
-        True are planned from scratch, the others warm-started with their plan.
+        True are planned from scratch, the others warm-started with their plan. Rows where the amortized
+        policy is confident (:meth:`amortized`) take its action without a plan.
         """
         previous = None if state is None else self.check_plans(state, len(states))
         restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
@@ -72,6 +76,51 @@ class PlanningPolicy:
             raise ValueError(
                 f"predict: episode_start must hold one bool per observation ({len(states)}), got {restart.shape}"
             )
+        chosen, alone = self.amortized(models, states)
+        if not alone.any():
+            return self._planned(models, states, previous, restart, deterministic, rng, epsilon)
+        actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
+        plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)
+        if (~alone).any():
+            given = None if previous is None else previous[~alone]
+            actions[~alone], plans[~alone] = self._planned(
+                models, states[~alone], given, restart[~alone], deterministic, rng, epsilon
+            )
+        # the policy's action starts the plan handed back; the rest is the last plan moved on, or it again
+        taken = chosen[alone]
+        ahead = np.repeat(taken[:, None], self.planner.plan_length, axis=1)
+        if previous is not None:
+            ahead = np.where(restart[alone, None], ahead, shifted(previous[alone]))
+            ahead[:, 0] = taken
+        if not deterministic:
+            explore = rng.random(len(taken)) < epsilon
+            taken = np.where(explore, self.actions.random(rng, len(taken)), taken)
+        actions[alone], plans[alone] = taken, ahead
+        return actions, plans
+
+    def amortized(self, models: Dynamics, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The amortized policy's actions (batch,) int64 and where it acts alone (batch,) bool: where it
+        gives its action more than ``plan_amortized_confidence`` probability (nowhere without a policy,
+        or at 1.0)."""
+        logits = models.policy_logits(states)
+        if logits is None:
+            return np.zeros(len(states), np.int64), np.zeros(len(states), bool)
+        top = logits.max(axis=1, keepdims=True)
+        probabilities = np.exp(logits - top)
+        probabilities /= probabilities.sum(axis=1, keepdims=True)
+        return logits.argmax(axis=1), probabilities.max(axis=1) > self.config.plan_amortized_confidence
+
+    def _planned(
+        self,
+        models: Dynamics,
+        states: np.ndarray,
+        previous: np.ndarray | None,
+        restart: np.ndarray,
+        deterministic: bool,
+        rng: np.random.Generator,
+        epsilon: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The planner's actions and plans, rows where ``restart`` planned from scratch."""
         if previous is None or not restart.any():
             return self._rows(models, states, previous, deterministic, rng, epsilon)
         actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)

@@ -4,7 +4,8 @@ An agent folder holds:
 - ``agent.json``: format name and version, package versions, env id, spaces, config, counters and
   the NumPy generators' states;
 - ``weights.safetensors``: the models' state dicts (normalizer statistics included);
-- ``memory.safetensors``: replay buffer, danger memory, optimizer moments and the torch generator,
+- ``memory.safetensors``: replay buffer, danger memory, optimizer moments and the torch generator (with
+  ``amortized``, also the planner's decisions and the policy's generator),
   so that learning continues from the same memories, optimizer state and generators (and two loads of
   one save continue identically). An episode in progress is not saved: learning after a load starts a
   new one, and a wrapped memory is stored oldest-first, so minibatches differ from an unsaved run's.
@@ -83,6 +84,9 @@ def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[st
         **moments,
         "torch_rng": agent.torch_rng.get_state(),
     }
+    if agent.choices is not None:
+        memory.update(prefixed("choices", agent.choices.state_dict()))
+        memory["policy_rng"] = agent.policy_rng.get_state()
     meta: dict[str, Any] = {
         "seed": agent.seed,
         "num_timesteps": agent.num_timesteps,
@@ -103,6 +107,9 @@ def load_agent_state(agent: Any, tensors: dict[str, dict[str, torch.Tensor]], me
     agent.danger_memory.dangerous.load_state_dict(unprefixed(memory, "danger_dangerous"))
     agent.danger_memory.safe.load_state_dict(unprefixed(memory, "danger_safe"))
     agent.torch_rng.set_state(memory["torch_rng"])
+    if agent.choices is not None:
+        agent.choices.load_state_dict(unprefixed(memory, "choices"))
+        agent.policy_rng.set_state(memory["policy_rng"])
     agent.rng.bit_generator.state = meta["numpy_rng"]
     agent.predict_rng.bit_generator.state = meta["predict_rng"]
     agent.num_timesteps, agent.episodes, agent.failures = (

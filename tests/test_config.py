@@ -32,6 +32,10 @@ def test_defaults_are_valid_and_frozen():
         ("plan_smoothing", 0.0, "(0.0, 1.0]"),
         ("plan_discount", 1.5, "(0.0, 1.0]"),
         ("plan_greedy_rollouts", 1, "True or False"),
+        ("plan_amortized_confidence", 1.5, "(0.0, 1.0]"),
+        ("amortized", "yes", "True or False"),
+        ("amortized_hidden", (0,), "tuple of positive integers"),
+        ("amortized_memory_size", 0, "integer >= 1"),
     ],
 )
 def test_invalid_values_name_field_value_and_range(field, value, allowed):

@@ -50,6 +50,9 @@ class LineWorld:
     def value_logits(self, states):
         return None  # no survival value
 
+    def policy_logits(self, states):
+        return None  # no amortized policy
+
 
 class Corridor(LineWorld):
     """Safe only at 0 and 1: from 0, the one safe plan alternates right and left."""

@@ -9,7 +9,8 @@ Both snapshots provide the planner's :class:`survive.planning.Dynamics`: ``n_can
 ``candidates`` (the action-conditioned model's action inputs; None for the per-action one),
 ``next_states_all`` over the candidate actions, ``rollout`` of int sequences (indices into the
 candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d),
-``danger_logits``, and ``reward`` (a :class:`RewardSnapshot` for the reward objective, else None).
+``danger_logits``, ``value_logits`` and ``policy_logits`` (None without a survival value or an amortized
+policy), and ``reward`` (a :class:`RewardSnapshot` for the reward objective, else None).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from survive.models.amortized import AmortizedPolicy
 from survive.models.danger import DangerModel
 from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
@@ -99,10 +101,11 @@ class RewardSnapshot:
 class _DangerSnapshot:
     """The danger map's part of a snapshot, and the bounds predicted states are clipped to; ``reward``
     is the reward model's snapshot for the reward-aware objective (None without one); ``set_value``
-    adds the survival value."""
+    adds the survival value, ``set_policy`` the amortized policy."""
 
     reward: RewardSnapshot | None = None
     _v_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
+    _p_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
         mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
@@ -114,9 +117,17 @@ class _DangerSnapshot:
         """Plan with this survival value (a network of the danger map's kind), or with none."""
         self._v_layers = None if value is None else _one_member(value)
 
+    def set_policy(self, policy: AmortizedPolicy | None) -> None:
+        """Act with this amortized policy where it is confident, or with none."""
+        self._p_layers = None if policy is None else _one_member(policy)
+
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
         return _logits(states, self._d_layers)
+
+    def policy_logits(self, states: np.ndarray) -> np.ndarray | None:
+        """(batch, obs_dim) -> (batch, n_candidates) the amortized policy's logits; None without one."""
+        return None if self._p_layers is None else _outputs(states, self._p_layers)
 
     def value_logits(self, states: np.ndarray) -> np.ndarray | None:
         """(batch, obs_dim) -> (batch,) the survival value's pre-sigmoid V(s); None without a value."""
@@ -127,18 +138,23 @@ class _DangerSnapshot:
         return sigmoid(self.danger_logits(states))
 
 
-def _one_member(model: DangerModel) -> list[tuple[np.ndarray, np.ndarray]]:
-    """A danger-map-like network's layers, its normalizer folded in: [(weight (in, out), bias (1, out))]."""
+def _one_member(model: DangerModel | AmortizedPolicy) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A network over states, its normalizer folded in: [(weight (in, out), bias (1, out))]."""
     return [(w[0], b[0]) for w, b in _folded_layers(model.network, model.normalizer, None)]
 
 
-def _logits(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """A one-output network on (batch, obs_dim) states -> (batch,) logits."""
+def _outputs(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """A network over (batch, obs_dim) states -> (batch, out)."""
     x = states
     for w, b in layers[:-1]:
         x = np.maximum(x @ w + b, 0.0)
     w, b = layers[-1]
-    return (x @ w + b)[:, 0]
+    return x @ w + b
+
+
+def _logits(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """A one-output network on (batch, obs_dim) states -> (batch,) logits."""
+    return _outputs(states, layers)[:, 0]
 
 
 class PerActionSnapshot(_DangerSnapshot):
@@ -265,9 +281,10 @@ def snapshot(
     clip: bool = True,
     reward: RewardModel | None = None,
     value: DangerModel | None = None,
+    policy: AmortizedPolicy | None = None,
 ) -> Snapshot:
     """The NumPy snapshot of either kind of transition model, with the danger map (and the reward model
-    and the survival value, when given). ``clip``: clip predicted states to the fitted state
+    the survival value and the amortized policy, when given). ``clip``: clip predicted states to the fitted state
     normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted)."""
     models: Snapshot
     if isinstance(transition, ConditionedTransitionModel):
@@ -276,4 +293,5 @@ def snapshot(
         models = PerActionSnapshot(transition, danger, clip)
     models.reward = None if reward is None else RewardSnapshot(reward)
     models.set_value(value)
+    models.set_policy(policy)
     return models

@@ -1,5 +1,6 @@
 """Survive's learned models and their training: the transition models, the danger map, for the
-reward-aware objective the reward model, and (``survival_value``) the survival value.
+reward-aware objective the reward model, (``survival_value``) the survival value, and (``amortized``)
+the policy network that learns the planner's decisions.
 
 :class:`SurvivalModels` owns the networks and their Adam optimizers. ``update`` trains them on the
 agent's memories at an episode's end (the last lines of Algorithm 1), ``snapshot`` hands the planners
@@ -17,9 +18,10 @@ import numpy as np
 import torch
 
 from survive.actions import Actions
-from survive.buffers import ENDED_SAFELY, FAILED, DangerMemory, OutcomeBatch, ReplayBuffer
+from survive.buffers import ENDED_SAFELY, FAILED, ChoiceMemory, DangerMemory, OutcomeBatch, ReplayBuffer
 from survive.config import SurviveConfig
 from survive.labels import bootstrap_labels
+from survive.models.amortized import AmortizedPolicy
 from survive.models.danger import DangerModel
 from survive.models.reward import RewardModel
 from survive.models.snapshot import Snapshot, snapshot
@@ -39,9 +41,18 @@ class SurvivalModels:
         actions: the agent's action set (:mod:`survive.actions`).
         config: sizes, learning rates, batch sizes and gradient steps.
         generator: the source of the initial weights and of every minibatch.
+        policy_generator: with ``amortized``, the policy network's own source of initial weights and
+            minibatches, so that the other models draw what they would draw without it.
     """
 
-    def __init__(self, obs_dim: int, actions: Actions, config: SurviveConfig, generator: torch.Generator) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        actions: Actions,
+        config: SurviveConfig,
+        generator: torch.Generator,
+        policy_generator: torch.Generator | None = None,
+    ) -> None:
         c = self.config = config
         self.generator = generator
         kind = c.transition_model
@@ -69,19 +80,36 @@ class SurvivalModels:
         # the survival value, drawn last: a config without it draws the weights of earlier versions
         self.value = DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator) if c.survival_value else None
         self.value_optimizer = None if self.value is None else torch.optim.Adam(self.value.parameters(), lr=c.value_lr)
+        self.policy, self.policy_optimizer, self.policy_generator = None, None, policy_generator
+        if c.amortized:
+            if actions.continuous:
+                raise ValueError(f"amortized=True needs a Discrete action space, got {actions.space}")
+            if policy_generator is None:
+                raise ValueError("amortized=True needs a policy_generator of its own")
+            self.policy = AmortizedPolicy(obs_dim, actions.n_candidates, c.amortized_hidden, policy_generator)
+            self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=c.amortized_lr)
         self.losses: Losses = {"transition_loss": None, "danger_loss": None}
         if self.reward is not None:
             self.losses["reward_loss"] = None
         if self.value is not None:
             self.losses["value_loss"] = None
+        if self.policy is not None:
+            self.losses["policy_loss"] = None
         self._snapshot: Snapshot | None = None
 
-    def update(self, replay: ReplayBuffer, danger_memory: DangerMemory, episode_steps: int) -> Losses:
+    def update(
+        self,
+        replay: ReplayBuffer,
+        danger_memory: DangerMemory,
+        episode_steps: int,
+        choices: ChoiceMemory | None = None,
+    ) -> Losses:
         """Train on the memories after an episode of ``episode_steps`` steps; returns :attr:`losses`.
 
         The normalizers are refitted to the replay buffer first (``normalize``); the transition models
         learn from the replay buffer, the danger map from the danger memory once it holds both kinds
-        of state, the reward model from the replay buffer's rewards.
+        of state, the reward model from the replay buffer's rewards, the amortized policy (last) from
+        the planner's decisions in ``choices``.
         """
         c = self.config
         self._snapshot = None
@@ -122,6 +150,17 @@ class SurvivalModels:
                     target, replay.sample_outcomes(c.danger_batch_size, c.value_failure_share, self.generator)
                 ),
             )
+        policy, optimizer = self.policy, self.policy_optimizer
+        if policy is not None and optimizer is not None and choices and c.amortized_gradient_steps:
+            if c.normalize:
+                policy.normalizer.fit(torch.from_numpy(choices.view("states")))
+            generator = self.policy_generator
+            assert generator is not None  # the constructor refuses amortized without one
+            self.losses["policy_loss"] = _fit(
+                optimizer,
+                self.gradient_steps(c.amortized_gradient_steps, episode_steps),
+                lambda: policy.loss(*choices.sample(c.transition_batch_size, generator)),
+            )
         return dict(self.losses)
 
     def value_loss(self, target: DangerModel, batch: OutcomeBatch) -> torch.Tensor:
@@ -155,7 +194,12 @@ class SurvivalModels:
         if self._snapshot is None:
             # predicted states are clipped to the data's range only where it is measured (normalize)
             self._snapshot = snapshot(
-                self.transition, self.danger, clip=self.config.normalize, reward=self.reward, value=self.value
+                self.transition,
+                self.danger,
+                clip=self.config.normalize,
+                reward=self.reward,
+                value=self.value,
+                policy=self.policy,
             )
         return self._snapshot
 
@@ -185,16 +229,18 @@ class SurvivalModels:
     def named_state_dicts(self) -> dict[str, dict[str, Any]]:
         """Copies of every network's and optimizer's state dict by name, SB3's ``get_parameters``:
         ``models.transition``, ``models.danger``, their ``*_optimizer``s, and ``models.reward`` and
-        ``models.value`` with theirs where the config has them."""
+        ``models.value`` and ``models.policy`` with theirs where the config has them."""
         parts = {
             "transition": self.transition,
             "danger": self.danger,
             "reward": self.reward,
             "value": self.value,
+            "policy": self.policy,
             "transition_optimizer": self.transition_optimizer,
             "danger_optimizer": self.danger_optimizer,
             "reward_optimizer": self.reward_optimizer,
             "value_optimizer": self.value_optimizer,
+            "policy_optimizer": self.policy_optimizer,
         }
         return {f"models.{name}": copy.deepcopy(part.state_dict()) for name, part in parts.items() if part is not None}
 
@@ -215,6 +261,7 @@ class SurvivalModels:
         for name, model, optimizer in (
             ("reward", self.reward, self.reward_optimizer),
             ("value", self.value, self.value_optimizer),
+            ("policy", self.policy, self.policy_optimizer),
         ):
             if model is not None and optimizer is not None:
                 weights.update(prefixed(name, model.state_dict()))
@@ -234,6 +281,7 @@ class SurvivalModels:
         for name, model, optimizer, needs in (
             ("reward", self.reward, self.reward_optimizer, "objective='reward'"),
             ("value", self.value, self.value_optimizer, "survival_value=True"),
+            ("policy", self.policy, self.policy_optimizer, "amortized=True"),
         ):
             if model is not None and optimizer is not None:
                 model.load_state_dict(unprefixed(weights, name), strict=True)
