@@ -46,7 +46,7 @@ def write_variant(root, name, runs, budget=1000):
         results.save(run)
 
 
-@pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved"])
+@pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved", "speed", "amortized"])
 def test_help(name):
     result = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--seeds" in result.stdout and "--workers" in result.stdout
@@ -204,3 +204,25 @@ def test_predict_latency_times_the_agents_in_turn_and_refuses_a_word_it_cannot_r
         latency.main(["--agents", "nowhere"])
     with pytest.raises(SystemExit, match="no agent folder at /nonexistent"):
         latency.main(["--agents", "a=/nonexistent"])
+
+
+def test_speed_takes_each_runs_training_seconds_to_its_solving_evaluation_and_bounds_unsolved_medians():
+    speed = load("speed")
+    solved, unsolved = fake_run(1, 500, None, []), fake_run(2, None, None, [])
+    expected = {"seed": 1, "steps_to_solve": 500, "train_s_to_solve": 5.0, "wall_s": 1.0}
+    assert speed.run_summary(solved, 475.0) == expected
+    rows = [{**speed.run_summary(r, 475.0), "budget": 1000, "train_s_at_budget": 10.0} for r in (solved, unsolved)]
+    summary = speed.algo_summary(rows)
+    assert summary["solved"] == 1 and summary["lower_bound"]
+    assert summary["median_train_s_to_solve"] == 7.5 and summary["median_steps_to_solve"] == 750
+
+
+def test_speed_profiles_deciding_training_and_the_env_inside_learn_apart_from_evaluating():
+    from tests.helpers import TINY
+
+    profile = load("speed").profile("CartPole-v1", TINY, 0, 80, 2)
+    inside = profile["deciding_s"] + profile["training_s"] + profile["env_step_s"]
+    assert all(profile[k] > 0 for k in ("deciding_s", "training_s", "env_step_s"))
+    assert inside <= profile["learn_s"] + 0.01 and profile["other_s"] >= -0.01  # evaluating is not counted in
+    assert profile["gradient_steps"]["transition"] == 5 * profile["episodes"]
+    assert profile["evaluation"]["episodes"] == 2 and profile["predict_ms"] > 0
