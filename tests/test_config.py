@@ -104,6 +104,7 @@ BOUNDS = {
     "plan_persistence": ([0.0, 1 - 1e-9], [1.0, -0.1]),
     "plan_greedy_rollouts": ([True, False], [1]),
     "plan_warm_start": ([True, False], [0]),
+    "plan_amortized_confidence": ([1.0, 1e-9], [0.0, 1.5]),
     "objective": (["survival", "reward"], ["return"]),
     "danger_threshold": ([1.0, 1e-9], [0.0, 1.5]),
     "reward_discount": ([1.0, 1e-9], [0.0, 1.5]),
@@ -133,6 +134,11 @@ BOUNDS = {
     "value_lr": ([1.0, 1e-9], [0.0, 1.5]),
     "value_gradient_steps": ([0], [-1]),
     "value_failure_share": ([0.0, 1 - 1e-9], [1.0, -0.1]),
+    "amortized": ([True, False], [1]),
+    "amortized_hidden": ([(), (1,)], [(0,), [64]]),
+    "amortized_lr": ([1.0, 1e-9], [0.0, 1.5]),
+    "amortized_gradient_steps": ([0], [-1]),
+    "amortized_memory_size": ([1], [0]),
     "failure": (["terminated", "info:crashed"], ["crashed", "info:", 3]),
 }
 
