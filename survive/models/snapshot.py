@@ -15,6 +15,8 @@ policy), and ``reward`` (a :class:`RewardSnapshot` for the reward objective, els
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -25,6 +27,10 @@ from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
 from survive.planning import sigmoid
+
+# the ufunc np.clip calls, called directly: its Python wrappers cost more than the clip on a planner's
+# small arrays (7 µs against 3); where NumPy keeps it elsewhere, np.clip itself
+_clip: Any = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", np.clip)
 
 STATE_CLIP_STDS = 100.0
 """Predicted states are clipped to the replay data's mean ± this many standard deviations per dimension.
@@ -147,9 +153,13 @@ def _outputs(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) ->
     """A network over (batch, obs_dim) states -> (batch, out)."""
     x = states
     for w, b in layers[:-1]:
-        x = np.maximum(x @ w + b, 0.0)
+        x = x @ w
+        x += b  # in place: the same sums, one temporary fewer
+        np.maximum(x, 0.0, out=x)
     w, b = layers[-1]
-    return x @ w + b
+    out = x @ w
+    out += b
+    return out
 
 
 def _logits(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -189,7 +199,7 @@ class PerActionSnapshot(_DangerSnapshot):
         else:
             hidden = np.maximum(hidden, 0.0).reshape(len(states), self.n_candidates, self._t_width)
             deltas = _hidden_then_out(hidden.transpose(1, 0, 2), self._t_rest)
-        return np.clip(states[None] + deltas, self._low, self._high)
+        return _clip(states[None] + deltas, self._low, self._high)
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """Follow each row's action sequence through the models.
@@ -200,18 +210,32 @@ class PerActionSnapshot(_DangerSnapshot):
         if len(self._t_rest) == 0:
             raise ValueError("rollouts need transition models with at least one hidden layer")
         batch, horizon = actions.shape
-        one_hot = np.eye(self.n_candidates, dtype=np.float32)[actions].transpose(1, 0, 2)  # (horizon, batch, A)
-        # one mask per hidden layer: (horizon, batch, n_actions * width)
-        widths = [self._t_width] + [w.shape[1] // self.n_candidates for w, _ in self._t_blocks]
-        masks = [np.repeat(one_hot, width, axis=2) for width in widths]
-        last_bias = self._t_last_b[actions].transpose(1, 0, 2)  # (horizon, batch, obs_dim)
+        steps = actions.T  # (horizon, batch)
+        one_hot = np.eye(self.n_candidates, dtype=np.float32)[steps][..., None]  # (horizon, batch, A, 1)
+        last_bias = self._t_last_b[steps]  # (horizon, batch, obs_dim)
         visited = np.empty((horizon, batch, states.shape[1]), dtype=np.float32)
         x = states.astype(np.float32)
+        # each hidden layer's units, for every action, written in place step after step; a row's one-hot
+        # over the actions (broadcast over each action's units) keeps only its action's network
+        first = np.empty((batch, self._t_first_w.shape[1]), dtype=np.float32)
+        hidden_layers = [np.empty((batch, w.shape[1]), dtype=np.float32) for w, _ in self._t_blocks]
+        step_to = np.empty((batch, states.shape[1]), dtype=np.float32)
         for step in range(horizon):
-            hidden = np.maximum(x @ self._t_first_w + self._t_first_b, 0.0) * masks[0][step]
-            for (w, b), mask in zip(self._t_blocks, masks[1:]):
-                hidden = np.maximum(hidden @ w + b, 0.0) * mask[step]
-            x = visited[step] = np.clip(x + hidden @ self._t_last_w + last_bias[step], self._low, self._high)
+            np.matmul(x, self._t_first_w, out=first)
+            first += self._t_first_b
+            np.maximum(first, 0.0, out=first)
+            first.reshape(batch, self.n_candidates, -1)[...] *= one_hot[step]
+            hidden = first
+            for (w, b), out in zip(self._t_blocks, hidden_layers):
+                np.matmul(hidden, w, out=out)
+                out += b
+                np.maximum(out, 0.0, out=out)
+                out.reshape(batch, self.n_candidates, -1)[...] *= one_hot[step]
+                hidden = out
+            np.matmul(hidden, self._t_last_w, out=step_to)
+            np.add(x, step_to, out=step_to)
+            step_to += last_bias[step]
+            x = _clip(step_to, self._low, self._high, out=visited[step])
         return visited
 
 
@@ -246,7 +270,7 @@ class ConditionedSnapshot(_DangerSnapshot):
         """(batch, obs_dim) -> (n_candidates, batch, obs_dim): the next state under every candidate action."""
         from_state = states @ self._w_state + self._first_b  # (batch, width)
         from_action = self.candidates @ self._w_action  # (k, width)
-        return np.clip(states[None] + self._out(from_state[None] + from_action[:, None]), self._low, self._high)
+        return _clip(states[None] + self._out(from_state[None] + from_action[:, None]), self._low, self._high)
 
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """states: (batch, obs_dim); actions: (batch, horizon) int (candidate indices) or (batch, horizon,
@@ -258,7 +282,7 @@ class ConditionedSnapshot(_DangerSnapshot):
         x = states.astype(np.float32)
         for step in range(horizon):
             step_to = x + self._out(x @ self._w_state + self._first_b + from_action[step])
-            x = visited[step] = np.clip(step_to, self._low, self._high)
+            x = _clip(step_to, self._low, self._high, out=visited[step])
         return visited
 
 
