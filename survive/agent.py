@@ -16,9 +16,23 @@ import torch
 
 from survive.actions import action_set
 from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, ChoiceMemory, DangerMemory, ReplayBuffer
-from survive.callbacks import BaseCallback, CallbackList, ProgressBarCallback, as_callback, step_locals
+from survive.callbacks import (
+    BaseCallback,
+    CallbackList,
+    ProgressBarCallback,
+    as_callback,
+    batch_step_locals,
+    step_locals,
+)
 from survive.config import SurviveConfig
-from survive.envs import ObservationError, check_spaces, flatten_observations, make_env
+from survive.envs import (
+    ObservationError,
+    check_spaces,
+    env_id_of,
+    flatten_observations,
+    is_vec_env,
+    make_learning_env,
+)
 from survive.episodes import Episode, check_observed_episode
 from survive.failure import EpisodeEnd, failure_predicate, failure_warning
 from survive.labels import danger_labels
@@ -37,9 +51,10 @@ class Survive:
     """Model-based survival: learn where failure lies, then steer away from it.
 
     Args:
-        env: an env id such as ``"CartPole-v1"`` or a ``gymnasium.Env``: Box observations of any shape
-            and dtype (flattened to float32), Discrete or bounded Box actions. To build an agent without
-            an env (to predict with, or to load into), use :meth:`from_spaces`.
+        env: an env id such as ``"CartPole-v1"``, a ``gymnasium.Env``, or a Stable-Baselines3 VecEnv
+            (``make_vec_env("CartPole-v1", n_envs=8)``: every copy is stepped with one batched plan): Box
+            observations of any shape and dtype (flattened to float32), Discrete or bounded Box actions.
+            To build an agent without an env (to predict with, or to load into), use :meth:`from_spaces`.
         config: hyperparameters; ``SurviveConfig()`` when omitted.
         seed: seeds the models' initial weights, minibatches, exploration, the planner and the env's
             first reset. None draws one.
@@ -70,8 +85,8 @@ class Survive:
     ) -> None:
         if env is None:
             raise ValueError("Survive needs an env (an id or a gymnasium.Env); without one use Survive.from_spaces")
-        self.env: gym.Env | None = make_env(env)
-        self.env_id = env if isinstance(env, str) else getattr(self.env.spec, "id", None)
+        self.env: Any = make_learning_env(env)  # a gymnasium.Env or an SB3 VecEnv
+        self.env_id = env if isinstance(env, str) else env_id_of(self.env)
         config = config or SurviveConfig()
         config = config.replace(**overrides) if overrides else config
         self._setup(self.env.observation_space, self.env.action_space, config, seed, log_dir, verbose, torch_threads)
@@ -132,6 +147,7 @@ class Survive:
         self.choices = ChoiceMemory(c.amortized_memory_size, self.obs_dim) if c.amortized else None
         self.policy = PlanningPolicy(c, self.actions, self._decision_key)
         self._episode: Episode | None = None  # learn's episode in progress
+        self._episodes: list[Episode] | None = None  # with a VecEnv, one per copy
         self._env_seeded = False
         self._learn_start = time.perf_counter()  # wall_s in the log counts from the start of each learn call
 
@@ -212,13 +228,18 @@ class Survive:
         )
         callback.init_callback(self)
         self._learn_start = time.perf_counter()
-        if reset_num_timesteps or self._episode is None:
+        vectorized = is_vec_env(self.env)
+        if reset_num_timesteps or (self._episodes if vectorized else self._episode) is None:
             self.num_timesteps = 0 if reset_num_timesteps else self.num_timesteps
-            self._start_episode(self.env)
+            if vectorized:
+                self._start_episodes(self.env)
+            else:
+                self._start_episode(self.env)
         callback.on_training_start({"total_timesteps": int(total_timesteps)})
         try:
             with limit_threads(self.torch_threads):
-                self._algorithm_1(self.env, int(total_timesteps), callback)
+                loop = self._algorithm_1_vectorized if vectorized else self._algorithm_1
+                loop(self.env, int(total_timesteps), callback)
         finally:  # also when a step raises: the progress bar closes and the log is written out
             callback.on_training_end()
             self.logger.flush()
@@ -253,15 +274,65 @@ class Survive:
             if not callback.on_step(step_locals(next_state, taken, reward, terminated, truncated, info)):
                 break
 
+    def _algorithm_1_vectorized(self, env: Any, total_timesteps: int, callback: BaseCallback) -> None:
+        """Algorithm 1 on every copy of an SB3 VecEnv at once, for at least ``total_timesteps`` steps of
+        all copies together (SB3's count): one batched plan per step decides for every copy, each copy's
+        transitions are stored and its episodes labelled and trained on as they end."""
+        for _ in range(-(-total_timesteps // env.num_envs)):
+            episodes = self._episodes
+            assert episodes is not None, "learn starts the episodes before the first step"
+            states = np.stack([episode.states[-1] for episode in episodes])
+            # one plan for all copies, each warm-started by its own last plan
+            actions, plans = self.policy.decide_each(
+                self.models.snapshot(), states, [e.plan for e in episodes], self.rng, self.epsilon
+            )
+            taken = self.actions.to_env(actions)
+            obs, rewards, dones, infos = env.step(taken)
+            for i, episode in enumerate(episodes):  # the copies' steps, in order
+                last = infos[i]["terminal_observation"] if dones[i] else obs[i]  # SB3 resets a finished copy
+                try:
+                    next_state = self._state(last, f"VecEnv.step (training step {self.num_timesteps + 1}, copy {i})")
+                except ObservationError:
+                    self._episodes = None  # the copies have moved on: continuing starts new episodes
+                    raise
+                self.replay.add(states[i], actions[i], next_state, float(rewards[i]))
+                if self.choices is not None:
+                    self.choices.add(states[i][None], plans[i, :1])
+                episode.states.append(next_state)
+                episode.plan = plans[i : i + 1]
+                self.num_timesteps += 1
+                if dones[i]:  # SB3 says truncation in the info; the rest of a done is a termination
+                    truncated = bool(infos[i].get("TimeLimit.truncated", False))
+                    self._learn_from_episode(
+                        episode.states, EpisodeEnd(last, float(rewards[i]), not truncated, truncated, infos[i])
+                    )
+                    episodes[i] = Episode([self._state(obs[i], f"VecEnv.step's reset of copy {i}")])
+            terminated = np.array([bool(d) and not i.get("TimeLimit.truncated", False) for d, i in zip(dones, infos)])
+            if not callback.on_step(batch_step_locals(obs, taken, rewards, terminated, dones & ~terminated, infos)):
+                break
+
     def _start_episode(self, env: gym.Env) -> None:
-        seed = None
-        if not self._env_seeded:  # a new env, or one given after loading: seed it once, reproducibly
-            fresh = self.num_timesteps == 0 and self.episodes == 0
-            seed = self.seed if fresh else int(self.rng.integers(2**31))
-            self._env_seeded = True
         self._episode = None  # a reset that fails leaves no episode in progress, not the last one's end state
-        obs, _ = env.reset(seed=seed)
+        obs, _ = env.reset(seed=self._reset_seed())
         self._episode = Episode([self._state(obs, "env.reset")])
+
+    def _start_episodes(self, env: Any) -> None:
+        """Reset every copy of a VecEnv (SB3 seeds copy i with seed + i) and start an episode in each."""
+        self._episodes = None
+        seed = self._reset_seed()
+        if seed is not None:
+            env.seed(seed)
+        states = flatten_observations(env.reset(), self.obs_shape, "VecEnv.reset")[0]
+        self._episodes = [Episode([state]) for state in states]
+
+    def _reset_seed(self) -> int | None:
+        """The seed of the env's next reset: the agent's seed at the start, one drawn from it for an env
+        given later (after loading), None once the env has been seeded."""
+        if self._env_seeded:
+            return None
+        self._env_seeded = True  # a new env, or one given after loading: seeded once, reproducibly
+        fresh = self.num_timesteps == 0 and self.episodes == 0
+        return self.seed if fresh else int(self.rng.integers(2**31))
 
     def _state(self, obs: Any, where: str) -> np.ndarray:
         """One observation as the models see it: (obs_dim,) float32 (an ObservationError if it is not one)."""
@@ -327,7 +398,7 @@ class Survive:
         step_rewards = check_observed_episode(states, actions, terminated, truncated, rewards, needs_rewards)
         internal = self.actions.from_env(actions)
         end = EpisodeEnd(observations[-1], float(reward), bool(terminated), bool(truncated), info or {})
-        self._episode = None
+        self._episode = self._episodes = None
         for t in range(len(internal)):
             self.replay.add(states[t], internal[t], states[t + 1], float(step_rewards[t]))
         self.num_timesteps += len(internal)
@@ -413,19 +484,20 @@ class Survive:
         self.logger.flush()
         self.logger = EpisodeLogger(log_dir)
 
-    def get_env(self) -> gym.Env | None:
+    def get_env(self) -> Any:
         return self.env
 
-    def set_env(self, env: str | gym.Env) -> None:
-        """Learn in ``env`` from now on; its spaces must match the agent's."""
-        env = make_env(env)
+    def set_env(self, env: Any) -> None:
+        """Learn in ``env`` (an id, a ``gymnasium.Env`` or an SB3 VecEnv) from now on; its spaces must
+        match the agent's."""
+        env = make_learning_env(env)
         if env.observation_space.shape != self.observation_space.shape or env.action_space != self.action_space:
             raise ValueError(
                 f"the env's spaces {env.observation_space}, {env.action_space} do not match the agent's "
                 f"{self.observation_space}, {self.action_space}"
             )
-        self.env, self._episode, self._env_seeded = env, None, False
-        self.env_id = self.env_id or getattr(env.spec, "id", None)
+        self.env, self._episode, self._episodes, self._env_seeded = env, None, None, False
+        self.env_id = self.env_id or env_id_of(env)
 
     def state_dict(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
         """What a saved agent holds: tensors by group and JSON-ready metadata.

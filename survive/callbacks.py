@@ -1,16 +1,18 @@
 """Callbacks in Stable-Baselines3's style: ``on_step`` returning False stops ``learn``.
 
 After every environment step a callback's ``locals`` is a dict with SB3's keys, documented here rather
-than the loop's local variables, so that renaming a variable in ``learn`` breaks no callback. Survive
-steps one env, so every value holds one entry:
+than the loop's local variables, so that renaming a variable in ``learn`` breaks no callback. With one
+env every value holds one entry (n = 1); with an SB3 VecEnv of n copies, one per copy, and a callback is
+called once per step of all of them, as SB3 calls it:
 
-- ``new_obs``: (1, obs_dim) float32, the observation the step returned;
-- ``actions``: (1,) int64 or (1, *action_shape) float, the action taken, as the env took it;
-- ``rewards``: (1,) float, the env's reward (Survive does not learn from it);
-- ``dones``: (1,) bool, terminated or truncated;
-- ``terminated``, ``truncated``: (1,) bool, kept apart as Gymnasium does (only ``terminated`` is failure);
-- ``infos``: a list of one info dict (``info["episode"]`` where the env is wrapped in
-  ``gymnasium.wrappers.RecordEpisodeStatistics``, as SB3's Monitor writes it).
+- ``new_obs``: (n, obs_dim) float32, the observation the step returned (with a VecEnv, what it returned:
+  a finished copy's first observation of its next episode);
+- ``actions``: (n,) int64 or (n, *action_shape) float, the action taken, as the env took it;
+- ``rewards``: (n,) float, the env's reward (Survive does not learn from it);
+- ``dones``: (n,) bool, terminated or truncated;
+- ``terminated``, ``truncated``: (n,) bool, kept apart as Gymnasium does (only ``terminated`` is failure);
+- ``infos``: a list of n info dicts (``info["episode"]`` where the env is wrapped in
+  ``gymnasium.wrappers.RecordEpisodeStatistics`` or SB3's Monitor).
 """
 
 from __future__ import annotations
@@ -107,8 +109,8 @@ class ProgressBarCallback(BaseCallback):
         self._bar = tqdm(total=self.locals["total_timesteps"], unit="step", desc="Survive")
 
     def _on_step(self) -> bool:
-        self._bar.update(1)
-        if self.locals["dones"][0]:
+        self._bar.update(len(self.locals["dones"]))  # a VecEnv's step is a step of every copy
+        if self.locals["dones"].any():
             self._bar.set_postfix(episodes=self.model.episodes, failures=self.model.failures, refresh=False)
         return True
 
@@ -195,12 +197,28 @@ def step_locals(
 ) -> dict[str, Any]:
     """What a callback sees after a step (the module docstring lists the keys): next_state (obs_dim,),
     action (1, ...) as the env took it."""
+    return batch_step_locals(
+        next_state[None], action, np.array([float(reward)]), np.array([terminated]), np.array([truncated]), [info]
+    )
+
+
+def batch_step_locals(
+    new_obs: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    infos: list[dict],
+) -> dict[str, Any]:
+    """:func:`step_locals` for every copy of a VecEnv: arrays of one row per copy (SB3's keys; ``new_obs``
+    is what the VecEnv returned, a finished copy's first observation of its next episode, as in SB3)."""
+    terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
     return {
-        "new_obs": next_state[None],
-        "actions": action,
-        "rewards": np.array([float(reward)]),
-        "dones": np.array([terminated or truncated]),
-        "terminated": np.array([terminated]),
-        "truncated": np.array([truncated]),
-        "infos": [info],
+        "new_obs": new_obs,
+        "actions": actions,
+        "rewards": np.asarray(rewards, dtype=np.float64),
+        "dones": terminated | truncated,
+        "terminated": terminated,
+        "truncated": truncated,
+        "infos": list(infos),
     }

@@ -50,10 +50,42 @@ def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
                 "so it cannot render frames"
             ) from error
     elif not isinstance(env, gym.Env):
-        hint = " (a vectorized env? pass one gymnasium.Env)" if hasattr(env, "num_envs") else ""
+        hint = (
+            " (a vectorized env: Survive learns from Stable-Baselines3's VecEnv, e.g. make_vec_env(id, n_envs=8), "
+            "not Gymnasium's vector envs)"
+            if hasattr(env, "num_envs")
+            else ""
+        )
         raise ValueError(f"expected an env id or a gymnasium.Env, got {type(env).__name__}{hint}")
     check_spaces(env.observation_space, env.action_space)
     return env
+
+
+def is_vec_env(env: Any) -> bool:
+    """Whether ``env`` is a Stable-Baselines3 VecEnv (DummyVecEnv, SubprocVecEnv, their wrappers), known by
+    its API rather than its class, since SB3 is an optional extra: ``num_envs`` copies stepped together,
+    auto-reset, each finished episode's last observation in ``info["terminal_observation"]``."""
+    return all(hasattr(env, name) for name in ("num_envs", "step_async", "step_wait", "reset", "seed", "get_attr"))
+
+
+def make_learning_env(env: Any) -> Any:
+    """What :class:`survive.Survive` learns in: :func:`make_env`'s env, or an SB3 VecEnv as it is (its
+    spaces checked by :func:`check_spaces`)."""
+    if is_vec_env(env):
+        check_spaces(env.observation_space, env.action_space)
+        return env
+    return make_env(env)
+
+
+def env_id_of(env: Any) -> str | None:
+    """The registered id of an env or of a VecEnv's first copy; None when it has none."""
+    if is_vec_env(env):
+        try:
+            spec = env.get_attr("spec", [0])[0]
+        except Exception:  # noqa: BLE001 - a VecEnv wrapper that cannot reach its copies' attributes
+            return None
+        return getattr(spec, "id", None)
+    return getattr(getattr(env, "spec", None), "id", None)
 
 
 EXTRAS = {"box2d": "box2d", "mujoco": "mujoco"}

@@ -54,6 +54,23 @@ class PlanningPolicy:
             actions = np.where(explore.reshape(-1, *([1] * (actions.ndim - 1))), random, actions)
         return actions.astype(self.actions.dtype), plans
 
+    def decide_each(
+        self,
+        models: Dynamics,
+        states: np.ndarray,
+        plans: list[np.ndarray | None],
+        rng: np.random.Generator,
+        epsilon: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`decide` for rows that each bring their own last plan, (1, plan_length, ...), or None
+        (a row whose episode has just begun): states (batch, obs_dim) -> actions, plans (batch, ...)."""
+        fresh = np.array([plan is None for plan in plans])
+        if fresh.all():
+            return self._planned(models, states, None, fresh, False, rng, epsilon)
+        blank = np.zeros((1, self.planner.plan_length, *self.actions.shape), self.actions.dtype)
+        previous = np.concatenate([blank if plan is None else plan for plan in plans])
+        return self._planned(models, states, previous, fresh, False, rng, epsilon)
+
     def predict(
         self,
         models: Dynamics,

@@ -1,0 +1,55 @@
+"""Learning from a Stable-Baselines3 VecEnv: ``Survive(make_vec_env(id, n_envs=n))`` steps every copy with
+one batched plan, and learns from each copy's episodes as it would from one env's."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive import Survive
+from tests.helpers import CORRIDOR
+
+env_util = pytest.importorskip("stable_baselines3.common.env_util")
+
+
+def test_a_vec_env_of_one_copy_learns_exactly_what_the_env_itself_does(tiny_config):
+    single = Survive("CartPole-v1", tiny_config, seed=3).learn(300)
+    vectorized = Survive(env_util.make_vec_env("CartPole-v1", n_envs=1), tiny_config, seed=3).learn(300)
+    assert (single.num_timesteps, single.episodes, single.failures) == (
+        vectorized.num_timesteps,
+        vectorized.episodes,
+        vectorized.failures,
+    )
+    for column in ("states", "actions", "next_states"):
+        np.testing.assert_array_equal(single.replay.view(column), vectorized.replay.view(column))
+    for mine, theirs in zip(single.models.danger.parameters(), vectorized.models.danger.parameters()):
+        assert torch.equal(mine, theirs)
+    assert vectorized.env_id == "CartPole-v1"
+
+
+def test_every_copy_is_learned_from_with_its_episodes_last_observation(tiny_config):
+    agent = Survive(env_util.make_vec_env("CartPole-v1", n_envs=3), tiny_config, seed=0).learn(301)
+    assert agent.num_timesteps == 303 and len(agent.replay) == 303  # whole steps of all three copies
+    states, next_states = agent.replay.view("states"), agent.replay.view("next_states")
+    past = lambda s: (np.abs(s[:, 0]) > 2.4) | (np.abs(s[:, 2]) > 0.2095)  # noqa: E731 - CartPole's failure
+    # a failure's last observation is stored as its next state (not the reset the VecEnv gives after it),
+    # and no transition starts from one
+    assert past(next_states).sum() == agent.failures > 0 and not past(states).any()
+
+
+def test_a_copy_cut_by_its_time_limit_has_survived(tiny_config):
+    agent = Survive(env_util.make_vec_env(CORRIDOR, n_envs=2), tiny_config, seed=0).learn(20)
+    assert agent.episodes == 4 and agent.failures == 0  # 5-step episodes, truncated, never terminated
+
+
+def test_callbacks_see_every_copy_once_per_step(tiny_config):
+    seen = []
+    agent = Survive(env_util.make_vec_env("CartPole-v1", n_envs=4), tiny_config, seed=0)
+    agent.learn(40, callback=lambda local, _: seen.append((local["dones"].shape, local["actions"].shape)))
+    assert seen == [((4,), (4,))] * 10
+
+
+def test_gymnasiums_vector_envs_are_refused_with_what_to_pass_instead(tiny_config):
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")] * 2)
+    with pytest.raises(ValueError, match="Stable-Baselines3's VecEnv, e.g. make_vec_env"):
+        Survive(envs, tiny_config)
