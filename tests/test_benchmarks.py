@@ -46,7 +46,7 @@ def write_variant(root, name, runs, budget=1000):
         results.save(run)
 
 
-@pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved", "speed", "amortized"])
+@pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved", "speed", "amortized", "vectorized"])
 def test_help(name):
     result = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "--seeds" in result.stdout and "--workers" in result.stdout
@@ -226,3 +226,17 @@ def test_speed_profiles_deciding_training_and_the_env_inside_learn_apart_from_ev
     assert inside <= profile["learn_s"] + 0.01 and profile["other_s"] >= -0.01  # evaluating is not counted in
     assert profile["gradient_steps"]["transition"] == 5 * profile["episodes"]
     assert profile["evaluation"]["episodes"] == 2 and profile["predict_ms"] > 0
+
+
+def test_vectorized_counts_an_unsolved_run_at_the_budget_and_at_its_runs_end():
+    vectorized = load("vectorized")
+
+    def row(solved_at, failures, steps=1000):
+        points = [{"steps": s, "failures": failures, "train_s": s / 100, "return_mean": 10.0} for s in (500, steps)]
+        solved = None if solved_at is None else {**points[0], "steps": solved_at, "failures": 2}
+        return {"points": points, "solved_at": solved, "steps": steps, "deciding_s": 1.0, "training_s": 2.0}
+
+    summary = vectorized.summary([row(500, 9), row(None, 7), row(None, 11)], budget=3000)
+    assert summary["solved"] == 1 and summary["lower_bound"]
+    assert summary["median_steps_to_solve"] == 3000 and summary["median_failures_before_solve"] == 7
+    assert summary["median_train_s_to_solve"] == 10.0 and summary["deciding_ms_per_step"] == 1.0
