@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from pathlib import Path
@@ -146,9 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     name = args.name or args.env.split(":")[-1].split("/")[-1].split("-")[0].lower()
     folder = RESULTS / f"speed_{name}"
     command = [
-        "--env", args.env, "--algos", f"survive,{args.baselines}", "--seeds", args.seeds, "--out", str(folder),
-        "--budget", str(args.budget), "--eval-episodes", str(args.eval_episodes), "--workers", str(args.workers),
-        "--no-report",
+        "--env", args.env, "--algos", f"survive,{args.baselines}", "--seeds", args.seeds,
+        "--out", os.path.relpath(folder), "--budget", str(args.budget), "--eval-episodes", str(args.eval_episodes),
+        "--workers", str(args.workers), "--no-report",
     ]  # fmt: skip
     changes = json.loads(args.survive_config)
     if changes:  # compare takes them as a file
