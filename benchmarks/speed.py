@@ -138,7 +138,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--profile-seed", type=int, default=100)
     parser.add_argument("--profile-steps", type=int, default=3_000)
     parser.add_argument("--name", help="results/speed_<name>.json (default: the env id, lower case)")
+    parser.add_argument(
+        "--profile-only",
+        action="store_true",
+        help="only the profile (part 2), printed as JSON: to compare two versions of the code in turns",
+    )
     args = parser.parse_args(argv)
+    if args.profile_only:
+        changes = json.loads(args.survive_config)
+        print(json.dumps(profile(args.env, changes, args.profile_seed, args.profile_steps, args.eval_episodes)))
+        return 0
 
     from survive.cli import main as survive_cli
     from survive.compare.versions import versions
