@@ -10,6 +10,7 @@ takes to update them.
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -343,6 +344,93 @@ def mutation() -> str:
     return "\n".join(lines)
 
 
+def speed() -> str:
+    """Survive and the baselines in one pool (speed_*.json from speed.py): seconds to solve, wall-clock,
+    their ratios, and where Survive's own seconds go."""
+    lines = []
+    for file in sorted(RESULTS.glob("speed_*.json")):
+        d = json.loads(file.read_text())
+        lines += [
+            f"{d['protocol']['env']}, seeds {d['protocol']['seeds']} ({file.name}):",
+            "",
+            "| algorithm | solved | training seconds to solve (median) | wall-clock per run (median) |",
+            "|---|---|---|---|",
+        ]
+        for algo, a in d["algos"].items():
+            bound = "≥ " if a["lower_bound"] else ""
+            lines.append(
+                f"| {algo} | {a['solved']}/{a['runs']} | {bound}{a['median_train_s_to_solve']:.1f} s "
+                f"| {a['median_wall_s']:.0f} s |"
+            )
+        fastest = d["ratios"]["train_s_to_solve_vs_fastest"]
+        walls = ", ".join(
+            f"{k[len('wall_s_vs_') :]} {v:.1f}×" for k, v in d["ratios"].items() if k.startswith("wall_s_vs_")
+        )
+        p = d["profile"]
+        where = ", ".join(
+            f"{label} {p[key]:.1f} s"
+            for label, key in (("deciding", "deciding_s"), ("training", "training_s"), ("env", "env_step_s"))
+        )
+        evaluation = f"one evaluation of {p['evaluation']['episodes']} episodes {p['evaluation']['seconds']:.1f} s"
+        lines += [
+            "",
+            f"Survive / {fastest['fastest']}, training seconds to solve: {fastest['value']:.1f}×; wall-clock per "
+            f"run, Survive / {walls}. Profile (seed {p['seed']}, {p['steps']} steps): {where}, other "
+            f"{p['other_s']:.1f} s; {evaluation}; predict {p['predict_ms']:.2f} ms.",
+            "",
+        ]  # fmt: skip
+    return "\n".join(lines).rstrip()
+
+
+def amortized() -> str:
+    """The amortized planner at each confidence (amortized_*.json from amortized.py)."""
+    lines = []
+    for file in sorted(RESULTS.glob("amortized_*.json")):
+        d = json.loads(file.read_text())
+        agree = [r["disagreement"]["agree_overall"] for r in d["runs"]]
+        lines += [
+            f"{d['protocol']['env']}, seeds {_seed_range(d['protocol']['seeds'])}, {d['protocol']['steps']:,} "
+            f"training steps ({file.name}); the policy agrees with the planner on {statistics.median(agree):.0%} "
+            "of a planned episode's states (median over seeds):",
+            "",
+            "| confidence | predict's state | median return | seeds at ≥ 475 | acts alone (median) "
+            "| evaluation seconds (median) |",
+            "|---|---|---|---|---|---|",
+        ]  # fmt: skip
+        for m in d["modes"]:
+            alone = "never (the planner alone)" if m["confidence"] >= 1.0 else f"{m['median_alone_share']:.0%}"
+            lines.append(
+                f"| {m['confidence']:.2f} | {'passed' if m['pass_state'] else 'dropped'} | {m['median_return']:.0f} "
+                f"| {m['seeds_at_475']}/{len(d['runs'])} | {alone} | {m['median_eval_s']:.1f} |"
+            )  # fmt: skip
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
+def vectorized() -> str:
+    """Learning from n copies of an env (vectorized_*.json from vectorized.py)."""
+    lines = []
+    for file in sorted(RESULTS.glob("vectorized_*.json")):
+        d = json.loads(file.read_text())
+        lines += [
+            f"{d['protocol']['env']}, seeds {_seed_range(d['protocol']['seeds'])}, budget {d['protocol']['budget']:,} "
+            f"steps of all copies together ({file.name}):",
+            "",
+            "| copies | solved | steps to solve | failures before solving | training seconds to solve "
+            "| deciding ms per step | training ms per step |",
+            "|---|---|---|---|---|---|---|",
+        ]  # fmt: skip
+        for n, s in d["n_envs"].items():
+            bound = "≥ " if s["lower_bound"] else ""
+            lines.append(
+                f"| {n} | {s['solved']}/{s['runs']} | {bound}{s['median_steps_to_solve']:,.0f} "
+                f"| {bound}{s['median_failures_before_solve']:.0f} | {bound}{s['median_train_s_to_solve']:.1f} "
+                f"| {s['deciding_ms_per_step']:.2f} | {s['training_ms_per_step']:.2f} |"
+            )
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
@@ -355,6 +443,9 @@ TABLES = {
     "screens": screens,
     "choice": choice,
     "mutation": mutation,
+    "speed": speed,
+    "amortized": amortized,
+    "vectorized": vectorized,
 }
 
 

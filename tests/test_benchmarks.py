@@ -240,3 +240,14 @@ def test_vectorized_counts_an_unsolved_run_at_the_budget_and_at_its_runs_end():
     assert summary["solved"] == 1 and summary["lower_bound"]
     assert summary["median_steps_to_solve"] == 3000 and summary["median_failures_before_solve"] == 7
     assert summary["median_train_s_to_solve"] == 10.0 and summary["deciding_ms_per_step"] == 1.0
+
+
+def test_the_speed_and_amortized_tables_render_their_committed_results(capsys):
+    tables = load("tables")
+    assert tables.main(["speed"]) == 0
+    printed = capsys.readouterr().out
+    assert "| survive | 5/5 | 11.1 s | 425 s |" in printed
+    assert "Survive / a2c, training seconds to solve: 5.2×" in printed
+    assert tables.main(["amortized"]) == 0
+    printed = capsys.readouterr().out
+    assert "| 0.75 | passed | 453 | 2/10 | 40% | 4.8 |" in printed and "| 1.00 | passed | 484 | 6/10 | never" in printed
