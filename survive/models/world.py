@@ -70,14 +70,16 @@ class SurvivalModels:
             else ConditionedTransitionModel(obs_dim, actions, c.transition_hidden, generator)
         )
         self.danger = DangerModel(obs_dim, c.danger_hidden, c.danger_prior, generator)
-        self.transition_optimizer = _adam(self.transition, c.transition_lr)
-        self.danger_optimizer = _adam(self.danger, c.danger_lr)
+        self.transition_optimizer = torch.optim.Adam(self.transition.parameters(), lr=c.transition_lr)
+        self.danger_optimizer = torch.optim.Adam(self.danger.parameters(), lr=c.danger_lr)
         # the paper's objective has no reward model: nothing of it is drawn or kept
         self.reward = RewardModel(obs_dim, actions, c.reward_hidden, generator) if c.objective == "reward" else None
-        self.reward_optimizer = None if self.reward is None else _adam(self.reward, c.reward_lr)
+        self.reward_optimizer = (
+            None if self.reward is None else torch.optim.Adam(self.reward.parameters(), lr=c.reward_lr)
+        )
         # the survival value, drawn last: a config without it draws the weights of earlier versions
         self.value = DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator) if c.survival_value else None
-        self.value_optimizer = None if self.value is None else _adam(self.value, c.value_lr)
+        self.value_optimizer = None if self.value is None else torch.optim.Adam(self.value.parameters(), lr=c.value_lr)
         self.policy, self.policy_optimizer, self.policy_generator = None, None, policy_generator
         if c.amortized:
             if actions.continuous:
@@ -85,7 +87,7 @@ class SurvivalModels:
             if policy_generator is None:
                 raise ValueError("amortized=True needs a policy_generator of its own")
             self.policy = AmortizedPolicy(obs_dim, actions.n_candidates, c.amortized_hidden, policy_generator)
-            self.policy_optimizer = _adam(self.policy, c.amortized_lr)
+            self.policy_optimizer = torch.optim.Adam(self.policy.parameters(), lr=c.amortized_lr)
         self.losses: Losses = {"transition_loss": None, "danger_loss": None}
         if self.reward is not None:
             self.losses["reward_loss"] = None
@@ -287,13 +289,6 @@ class SurvivalModels:
             elif unprefixed(weights, name):
                 raise ValueError(f"the weights hold a {name} model but the config lacks {needs}")
         self._snapshot = None
-
-
-def _adam(model: torch.nn.Module, lr: float) -> torch.optim.Adam:
-    """Adam over the model's parameters, its multi-tensor ('foreach') form: on the CPU the same arithmetic
-    as the per-parameter loop PyTorch picks there by default (the same weights, bit for bit: checked by
-    tools/fingerprint.py), in fewer operator calls, which is what a step of these small networks costs."""
-    return torch.optim.Adam(model.parameters(), lr=lr, foreach=True)
 
 
 def _fit(optimizer: torch.optim.Optimizer, steps: int, loss_fn: Callable[[], torch.Tensor]) -> float:
