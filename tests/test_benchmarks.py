@@ -251,3 +251,17 @@ def test_the_speed_and_amortized_tables_render_their_committed_results(capsys):
     assert tables.main(["amortized"]) == 0
     printed = capsys.readouterr().out
     assert "| 0.75 | passed | 453 | 2/10 | 40% | 4.8 |" in printed and "| 1.00 | passed | 484 | 6/10 | never" in printed
+
+
+def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeypatch, capsys):
+    ab = load("ab_speed")
+    monkeypatch.setattr(ab, "RESULTS", tmp_path)
+    same = Path(__file__).parents[1] / "survive" / "models" / "snapshot.py"
+    assert ab.main(["--old-snapshot", str(same), "--rounds", "1"]) == 0
+    written = json.loads((tmp_path / "ab_speed.json").read_text())
+    assert written["adam_weights_equal"]
+    assert set(written["ratios_new_to_old"]) == {"plan_1_row", "plan_20_rows", "adam_step"}
+    drifting = tmp_path / "drifting_snapshot.py"  # the same module, but its rollouts are off by a little
+    drifting.write_text(same.read_text().replace("step_to += last_bias[step]", "step_to += last_bias[step] * 1.001"))
+    with pytest.raises(SystemExit, match="rollouts differ: not the same results"):
+        ab.main(["--old-snapshot", str(drifting), "--rounds", "1"])
