@@ -34,7 +34,7 @@ from survive.envs import (
     make_learning_env,
 )
 from survive.episodes import Episode, check_observed_episode
-from survive.failure import EpisodeEnd, failure_predicate, failure_warning
+from survive.failure import EpisodeEnd, failure_event_predicate, failure_predicate, failure_warning
 from survive.labels import danger_labels
 from survive.logger import EpisodeLogger, tensorboard_run
 from survive.models.world import SurvivalModels
@@ -135,6 +135,7 @@ class Survive:
         self.obs_dim = int(np.prod(self.obs_shape))
         self.actions = action_set(action_space, grid=c.plan_box_sampling == "grid")  # int index or [-1, 1]^d
         self.is_failure = failure_predicate(c.failure)
+        self.is_failure_event = failure_event_predicate(c.failure_event)
         self.torch_rng = torch.Generator()  # the models' initial weights and minibatches
         self.policy_rng = torch.Generator()  # the amortized policy's (amortized): training draws the same without it
         self._seed_generators(self.seed)
@@ -271,6 +272,8 @@ class Survive:
                 end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
                 self._learn_from_episode(episode.states, end)
                 self._start_episode(env)
+            else:  # a failure the game goes on after (a life lost): learn from the states before it
+                self._judge_failure_event(episode, float(reward), info)
             if not callback.on_step(step_locals(next_state, taken, reward, terminated, truncated, info)):
                 break
 
@@ -307,14 +310,16 @@ class Survive:
                         episode.states, EpisodeEnd(last, float(rewards[i]), not truncated, truncated, infos[i])
                     )
                     episodes[i] = Episode([self._state(obs[i], f"VecEnv.step's reset of copy {i}")])
+                else:
+                    self._judge_failure_event(episode, float(rewards[i]), infos[i])
             terminated = np.array([bool(d) and not i.get("TimeLimit.truncated", False) for d, i in zip(dones, infos)])
             if not callback.on_step(batch_step_locals(obs, taken, rewards, terminated, dones & ~terminated, infos)):
                 break
 
     def _start_episode(self, env: gym.Env) -> None:
         self._episode = None  # a reset that fails leaves no episode in progress, not the last one's end state
-        obs, _ = env.reset(seed=self._reset_seed())
-        self._episode = Episode([self._state(obs, "env.reset")])
+        obs, info = env.reset(seed=self._reset_seed())
+        self._episode = Episode([self._state(obs, "env.reset")], info=info)
 
     def _start_episodes(self, env: Any) -> None:
         """Reset every copy of a VecEnv (SB3 seeds copy i with seed + i) and start an episode in each."""
@@ -344,20 +349,9 @@ class Survive:
         The config's failure predicate decides whether the episode failed; a termination that is not
         a failure (a landing) makes every state safe, a truncation leaves the head unlabelled.
         """
-        c = self.config
         failed = bool(self.is_failure(end))
-        horizon = c.reverse_horizon
-        if failed and c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
-            horizon = min(horizon, math.ceil(c.reverse_horizon_share * (len(states) - 1)))
-        labels, known = danger_labels(len(states), failed, horizon, c.gamma, safe_end=bool(end.terminated))
-        if failed and not c.keep_danger_memory:
-            self.danger_memory.clear()  # the paper's μ: only the last failed episode
-        self.danger_memory.add(np.stack(states), labels, known)
-        if self.replay.has_outcomes:  # what the survival value bootstraps from
-            self.replay.mark_end(FAILED if failed else ENDED_SAFELY if end.terminated else GOES_ON)
         self.episodes += 1
-        self.failures += int(failed)
-        losses = self.models.update(self.replay, self.danger_memory, len(states) - 1, self.choices)
+        losses = self._remember_and_train(states, failed, bool(end.terminated))
         shown = self.log_interval is not None and self.episodes % self.log_interval == 0
         self.logger.record(
             tensorboard=shown,
@@ -373,6 +367,31 @@ class Survive:
         )
         if self.verbose and shown:
             print(f"episode {self.episodes}: {len(states) - 1} steps, {'failed' if failed else 'survived'}")
+
+    def _judge_failure_event(self, episode: Episode, reward: float, info: dict[str, Any]) -> None:
+        """After a step that did not end the episode: where the config's failure event holds (a life
+        lost), learn from the states since the last cut as from a failed episode's, and go on from the
+        state after the event. The episode's info becomes this step's either way."""
+        before, episode.info = episode.info, info
+        if self.is_failure_event is None or not self.is_failure_event(before, reward, info):
+            return
+        self._remember_and_train(episode.states, failed=True, terminated=False)
+        episode.states = episode.states[-1:]
+
+    def _remember_and_train(self, states: list[np.ndarray], failed: bool, terminated: bool) -> dict[str, Any]:
+        """Label states s_0..s_T (Eq. 7), remember them, count a failure, train the models; their losses."""
+        c = self.config
+        horizon = c.reverse_horizon
+        if failed and c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
+            horizon = min(horizon, math.ceil(c.reverse_horizon_share * (len(states) - 1)))
+        labels, known = danger_labels(len(states), failed, horizon, c.gamma, safe_end=terminated)
+        if failed and not c.keep_danger_memory:
+            self.danger_memory.clear()  # the paper's μ: only the last failed episode
+        self.danger_memory.add(np.stack(states), labels, known)
+        if self.replay.has_outcomes:  # what the survival value bootstraps from
+            self.replay.mark_end(FAILED if failed else ENDED_SAFELY if terminated else GOES_ON)
+        self.failures += int(failed)
+        return self.models.update(self.replay, self.danger_memory, len(states) - 1, self.choices)
 
     def observe_episode(
         self,
@@ -392,6 +411,11 @@ class Survive:
         episode is remembered, labelled and trained on as :meth:`learn` does at an episode's end.
         An episode of :meth:`learn`'s own in progress is dropped (its next call starts a new one).
         """
+        if self.config.failure_event is not None:
+            raise ValueError(
+                f"observe_episode: failure_event={self.config.failure_event!r} is judged on every step's info, "
+                "and an observed episode brings only its last step's; learn from it with failure_event=None"
+            )
         states = flatten_observations(np.asarray(observations), self.obs_shape, "observe_episode")[0]
         actions = np.asarray(actions)
         needs_rewards = self.models.reward is not None

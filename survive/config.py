@@ -234,6 +234,13 @@ class SurviveConfig:
     termination whose last reward is negative, e.g. LunarLander's crash; 'never') or 'info:<key>',
     a failure when the last step's info[key] is true. Saved with the agent as this string."""
 
+    failure_event: str | None = None
+    """A failure inside an episode that goes on (a game's life lost, a point conceded), judged after every
+    step that does not end the episode: 'life_lost' (info['lives'] fell), 'negative_reward' (the step's
+    reward is negative) or 'info:<key>' (info[key] is true); survive.failure.FAILURE_EVENTS. Where it
+    holds, the states since the last cut are labelled, remembered and trained on as a failed episode's,
+    and play goes on. None (the default): failures only end episodes (failure). Saved as this string."""
+
     def __post_init__(self) -> None:
         _check_int(self, "reverse_horizon", 1)
         _check_real(self, "gamma", 0.0, 1.0, open_low=True, open_high=True)
@@ -283,12 +290,17 @@ class SurviveConfig:
             _check_real(self, "gradient_steps_per_env_step", 0.0, math.inf, open_low=True, open_high=True)
         if self.transition_model not in TRANSITION_KINDS:
             _fail("transition_model", self.transition_model, f"one of {', '.join(map(repr, TRANSITION_KINDS))}")
-        from survive.failure import check_failure
+        from survive.failure import check_failure, check_failure_event
 
         try:
             check_failure(self.failure)
         except ValueError as error:
             _fail("failure", self.failure, str(error))
+        if self.failure_event is not None:
+            try:
+                check_failure_event(self.failure_event)
+            except ValueError as error:
+                _fail("failure_event", self.failure_event, str(error))
         _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
         bools = ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap")
         for name in (*bools, "survival_value", "amortized"):

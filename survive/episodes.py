@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 
 @dataclass
 class Episode:
-    """The episode in progress in ``learn``: its states so far, (obs_dim,) float32 each from the reset's on,
-    and the planner's last plan, which warm-starts the next decision."""
+    """The episode in progress in ``learn``: its states so far, (obs_dim,) float32 each from the reset's on
+    (from the last failure event's, with ``failure_event``), the planner's last plan, which warm-starts the
+    next decision, and the info of its last step (or of its reset), which a failure event compares with."""
 
     states: list[np.ndarray] = field(default_factory=list)
     plan: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
 
 
 def check_observed_episode(

@@ -18,6 +18,16 @@ Names accepted by :class:`survive.SurviveConfig`'s ``failure``:
 
 :func:`register_failure` adds a named predicate of your own; an agent saved with it needs it
 registered again before loading.
+
+A game can also fail without ending: a life lost while others remain, a point conceded while the match
+goes on. ``failure_event`` (:data:`FAILURE_EVENTS`) names a predicate judged after every step that does
+not end the episode; where it holds, the states since the last such cut are labelled as a failed
+episode's (the reverse-horizon labels before the event), remembered and trained on, and play goes on,
+as Stable-Baselines3's Atari wrappers end an episode for the learner at a life loss:
+
+- ``"life_lost"``: ``info["lives"]`` fell (ALE's and MinAtar's lives counter);
+- ``"negative_reward"``: the step's reward is negative (Pong's point conceded);
+- ``"info:<key>"``: the step's ``info[key]`` is true.
 """
 
 from __future__ import annotations
@@ -70,6 +80,45 @@ def failure_predicate(name: str) -> FailurePredicate:
         key = name[len(INFO_PREFIX) :]
         return lambda end: bool(end.info.get(key, False))
     return FAILURES[name]
+
+
+EventPredicate = Callable[[dict[str, Any], float, dict[str, Any]], bool]
+"""``event(info before the step, reward, info after it) -> bool``: a failure inside the episode."""
+
+
+def _lives(info: dict[str, Any]) -> float:
+    if "lives" not in info:
+        raise ValueError(
+            "failure_event='life_lost' needs info['lives'] (ALE's and MinAtar's lives counter), but the step's "
+            f"info has keys {sorted(info)}; use 'negative_reward' or 'info:<key>' for this env"
+        )
+    return float(info["lives"])
+
+
+FAILURE_EVENTS: dict[str, EventPredicate] = {
+    # the first step after a reset that gave no info (a VecEnv's) has nothing to compare with: no event
+    "life_lost": lambda before, reward, info: _lives(info) < before.get("lives", -np.inf),
+    "negative_reward": lambda before, reward, info: reward < 0,
+}
+"""Named failure events, judged after every step that does not end the episode; ``info:<key>`` is
+handled by :func:`failure_event_predicate`."""
+
+
+def check_failure_event(name: str) -> None:
+    """Raise a ValueError that lists the accepted names unless ``name`` is one (or ``info:<key>``)."""
+    if not isinstance(name, str) or not (name in FAILURE_EVENTS or (name.startswith(INFO_PREFIX) and name[5:])):
+        raise ValueError(f"None, one of {', '.join(map(repr, FAILURE_EVENTS))} or 'info:<key>'")
+
+
+def failure_event_predicate(name: str | None) -> EventPredicate | None:
+    """The event predicate a name stands for (None for None: failures only end episodes)."""
+    if name is None:
+        return None
+    check_failure_event(name)
+    if name.startswith(INFO_PREFIX):
+        key = name[len(INFO_PREFIX) :]
+        return lambda before, reward, info: bool(info.get(key, False))
+    return FAILURE_EVENTS[name]
 
 
 def register_failure(name: str, predicate: FailurePredicate) -> None:

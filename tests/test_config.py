@@ -140,6 +140,7 @@ BOUNDS = {
     "amortized_gradient_steps": ([0], [-1]),
     "amortized_memory_size": ([1], [0]),
     "failure": (["terminated", "info:crashed"], ["crashed", "info:", 3]),
+    "failure_event": ([None, "life_lost", "negative_reward", "info:crashed"], ["lives", "info:", 3]),
 }
 
 
