@@ -236,7 +236,7 @@ class SurviveConfig:
 
     failure_event: str | None = None
     """A failure inside an episode that goes on (a game's life lost, a point conceded), judged after every
-    step that does not end the episode: 'life_lost' (info['lives'] fell), 'negative_reward' (the step's
+    step that does not end the episode: 'life_lost' (info['lives'] fell: ALE), 'negative_reward' (the step's
     reward is negative) or 'info:<key>' (info[key] is true); survive.failure.FAILURE_EVENTS. Where it
     holds, the states since the last cut are labelled, remembered and trained on as a failed episode's,
     and play goes on. None (the default): failures only end episodes (failure). Saved as this string."""

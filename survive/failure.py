@@ -25,7 +25,7 @@ not end the episode; where it holds, the states since the last such cut are labe
 episode's (the reverse-horizon labels before the event), remembered and trained on, and play goes on,
 as Stable-Baselines3's Atari wrappers end an episode for the learner at a life loss:
 
-- ``"life_lost"``: ``info["lives"]`` fell (ALE's and MinAtar's lives counter);
+- ``"life_lost"``: ``info["lives"]`` fell (ALE's lives counter; MinAtar's Gymnasium envs have none);
 - ``"negative_reward"``: the step's reward is negative (Pong's point conceded);
 - ``"info:<key>"``: the step's ``info[key]`` is true.
 """
@@ -63,6 +63,9 @@ TERMINATION_IS_NOT_ALWAYS_FAILURE: dict[str, str] = {
     "Acrobot": "termination is reaching the goal: survival is the wrong objective here",
     "MountainCar": "termination is reaching the goal: survival is the wrong objective here",
     "LunarLander": "landing terminates too: use failure='terminated_with_penalty'",
+    "Freeway": "the episode terminates on a timer, not on a failure: survival is the wrong objective here",
+    "Pong": "a game ends when either side reaches 21, won or lost: use failure='terminated_with_penalty' and "
+    "failure_event='negative_reward' (a point conceded)",
 }
 """Env id prefixes whose terminations include successes, and what to do about it (a warning only)."""
 
@@ -89,7 +92,7 @@ EventPredicate = Callable[[dict[str, Any], float, dict[str, Any]], bool]
 def _lives(info: dict[str, Any]) -> float:
     if "lives" not in info:
         raise ValueError(
-            "failure_event='life_lost' needs info['lives'] (ALE's and MinAtar's lives counter), but the step's "
+            "failure_event='life_lost' needs info['lives'] (ALE's lives counter), but the step's "
             f"info has keys {sorted(info)}; use 'negative_reward' or 'info:<key>' for this env"
         )
     return float(info["lives"])
