@@ -265,3 +265,8 @@ def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeyp
     drifting.write_text(same.read_text().replace("step_to += last_bias[step]", "step_to += last_bias[step] * 1.001"))
     with pytest.raises(SystemExit, match="rollouts differ: not the same results"):
         ab.main(["--old-snapshot", str(drifting), "--rounds", "1"])
+
+
+def test_the_vectorized_table_renders_its_committed_result(capsys):
+    assert load("tables").main(["vectorized"]) == 0
+    assert "| 4 | 10/10 | 630 | 5 | 6.4 | 2.37 | 8.51 |" in capsys.readouterr().out
