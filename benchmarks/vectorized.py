@@ -11,7 +11,7 @@ training over the run. n = 1 is the default agent on one env, step for step.
     python benchmarks/vectorized.py [--env CartPole-v1] [--n-envs 1,4,8] [--seeds 100-109] [--budget 3000]
         [--workers 2]
 
-Writes benchmarks/results/vectorized_<env>.json.
+Writes benchmarks/results/vectorized_<env>.json (--name: vectorized_<name>.json).
 """
 
 from __future__ import annotations
@@ -95,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--eval-every", type=int, default=250)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--name", help="results/vectorized_<name>.json (default: the env id)")
     args = parser.parse_args(argv)
     from survive.compare.versions import versions
 
@@ -117,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         "runs": rows,
         "versions": versions(),
     }
-    out = RESULTS / f"vectorized_{args.env.replace('/', '_').replace(':', '_')}.json"
+    name = args.name or args.env.replace("/", "_").replace(":", "_")
+    out = RESULTS / f"vectorized_{name}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     for n, s in result["n_envs"].items():
         bound = "≥ " if s["lower_bound"] else ""
