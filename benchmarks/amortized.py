@@ -111,9 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--confidences", default="1.0,0.95,0.9,0.75")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
+    from survive.compare.plan import parse_seeds
     from survive.compare.versions import versions
 
-    seeds = _seeds(args.seeds)
+    seeds = parse_seeds(args.seeds)
     confidences = [float(c) for c in args.confidences.split(",")]
     with ProcessPoolExecutor(args.workers) as pool:
         jobs = [(args.env, seed, args.steps, args.episodes, confidences) for seed in seeds]
@@ -153,15 +154,6 @@ def main(argv: list[str] | None = None) -> int:
             f"acts alone {m['median_alone_share']:.0%}, evaluation {m['median_eval_s']:.1f} s"
         )
     return 0
-
-
-def _seeds(text: str) -> list[int]:
-    if "-" in text:
-        low, high = (int(part) for part in text.split("-"))
-        return list(range(low, high + 1))
-    if "," in text:
-        return [int(part) for part in text.split(",")]
-    return list(range(int(text)))
 
 
 if __name__ == "__main__":

@@ -71,7 +71,7 @@ def run(variant: str, spec: dict[str, Any], env_id: str, seed: int, steps: int, 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="InvertedPendulum-v5")
-    parser.add_argument("--seeds", default="10", help="a count (10: seeds 0-9) or a comma-separated list")
+    parser.add_argument("--seeds", default="10", help="a count (10: seeds 0-9), a list (3,7) or a range (100-109)")
     parser.add_argument("--steps", type=int, default=2_000, help="training steps per run")
     parser.add_argument("--episodes", type=int, default=10, help="greedy stateless episodes after training")
     parser.add_argument("--workers", type=int, default=2)

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--algo", default="ppo")
-    parser.add_argument("--seeds", default="100,101,102", help="a count (10: seeds 0-9) or a comma-separated list")
+    parser.add_argument("--seeds", default="100,101,102", help="a count (10: seeds 0-9), a list or a range (100-109)")
     parser.add_argument("--steps", type=int, default=20_000, help="training steps of each run")
     parser.add_argument("--episodes", type=int, default=20, help="greedy episodes per evaluation")
     parser.add_argument("--penalty", type=float, default=0.0, help="the shield's penalty for a replaced action")

@@ -65,6 +65,19 @@ def algo_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def timed(function: Any, spent: dict[str, float], key: str) -> Any:
+    """``function``, adding the seconds each call takes to ``spent[key]``."""
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return function(*args, **kwargs)
+        finally:
+            spent[key] += time.perf_counter() - start
+
+    return wrapper
+
+
 def profile(env_id: str, config: dict[str, Any], seed: int, steps: int, episodes: int) -> dict[str, Any]:
     """Where one Survive run's seconds go: deciding, training, env steps (in learn) and an evaluation."""
     import gymnasium as gym
@@ -73,22 +86,11 @@ def profile(env_id: str, config: dict[str, Any], seed: int, steps: int, episodes
     from survive.evaluation import EVAL_SEED_OFFSET, evaluate
 
     spent = {"deciding_s": 0.0, "training_s": 0.0, "env_step_s": 0.0}
-
-    def timed(function: Any, key: str) -> Any:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            start = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[key] += time.perf_counter() - start
-
-        return wrapper
-
     env = gym.make(env_id)
-    env.step = timed(env.step, "env_step_s")  # type: ignore[method-assign]
+    env.step = timed(env.step, spent, "env_step_s")  # type: ignore[method-assign]
     agent = Survive(env, config=SurviveConfig(**config), seed=seed)
-    agent.policy.decide = timed(agent.policy.decide, "deciding_s")  # type: ignore[method-assign]
-    agent.models.update = timed(agent.models.update, "training_s")  # type: ignore[method-assign]
+    agent.policy.decide = timed(agent.policy.decide, spent, "deciding_s")  # type: ignore[method-assign]
+    agent.models.update = timed(agent.models.update, spent, "training_s")  # type: ignore[method-assign]
     start = time.perf_counter()
     agent.learn(steps)
     learn_s = time.perf_counter() - start

@@ -28,14 +28,6 @@ SOLVED_RETURN = {"CartPole-v1": 500.0, "InvertedPendulum-v5": 1000.0}
 """The return of an episode that lasted its whole time limit."""
 
 
-def parse_seeds(text: str) -> list[int]:
-    """'100-109' or '100,101' -> the seeds."""
-    if "-" in text:
-        first, last = (int(part) for part in text.split("-"))
-        return list(range(first, last + 1))
-    return [int(part) for part in text.split(",") if part]
-
-
 def run_seed(env_id: str, seed: int, checkpoints: list[int], episodes: int, config: dict[str, Any]) -> dict:
     """Train one agent to each checkpoint in turn and evaluate it there, both calling patterns."""
     from survive import Survive, SurviveConfig
@@ -85,6 +77,8 @@ def main() -> None:
     parser.add_argument("--config", default="{}", help="JSON SurviveConfig fields over the default")
     parser.add_argument("--name", default="default", help="names the results file")
     args = parser.parse_args()
+    from survive.compare.plan import parse_seeds
+
     seeds, checkpoints = parse_seeds(args.seeds), sorted(int(c) for c in args.checkpoints.split(","))
     config = json.loads(args.config)
     out_file = RESULTS / f"staying_solved_{args.env.replace('/', '_')}_{args.name}.json"

@@ -29,6 +29,7 @@ RESULTS = Path(__file__).parent / "results"
 
 def run(env_id: str, n_envs: int, seed: int, budget: int, eval_every: int, episodes: int) -> dict[str, Any]:
     """One agent on n copies, evaluated every ``eval_every`` steps until solved or ``budget``."""
+    from speed import timed  # benchmarks/, where this script runs from
     from stable_baselines3.common.env_util import make_vec_env
 
     from survive import Survive
@@ -38,19 +39,8 @@ def run(env_id: str, n_envs: int, seed: int, budget: int, eval_every: int, episo
     threshold = float(env_spec(env_id).reward_threshold)
     agent = Survive(make_vec_env(env_id, n_envs=n_envs), seed=seed)
     spent = {"deciding_s": 0.0, "training_s": 0.0}
-
-    def timed(function: Any, key: str) -> Any:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            start = time.perf_counter()
-            try:
-                return function(*args, **kwargs)
-            finally:
-                spent[key] += time.perf_counter() - start
-
-        return wrapper
-
-    agent.policy.decide_each = timed(agent.policy.decide_each, "deciding_s")  # type: ignore[method-assign]
-    agent.models.update = timed(agent.models.update, "training_s")  # type: ignore[method-assign]
+    agent.policy.decide_each = timed(agent.policy.decide_each, spent, "deciding_s")  # type: ignore[method-assign]
+    agent.models.update = timed(agent.models.update, spent, "training_s")  # type: ignore[method-assign]
     row: dict[str, Any] = {"n_envs": n_envs, "seed": seed, "points": [], "solved_at": None}
     train_s = 0.0
     while agent.num_timesteps < budget:
@@ -97,10 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--name", help="results/vectorized_<name>.json (default: the env id)")
     args = parser.parse_args(argv)
+    from survive.compare.plan import parse_seeds
     from survive.compare.versions import versions
 
     counts = [int(n) for n in args.n_envs.split(",")]
-    seeds = _seeds(args.seeds)
+    seeds = parse_seeds(args.seeds)
     jobs = [(args.env, n, seed, args.budget, args.eval_every, args.episodes) for n in counts for seed in seeds]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, *zip(*jobs)))
@@ -130,13 +121,6 @@ def main(argv: list[str] | None = None) -> int:
             f"training {s['training_ms_per_step']:.2f} ms"
         )
     return 0
-
-
-def _seeds(text: str) -> list[int]:
-    if "-" in text:
-        low, high = (int(part) for part in text.split("-"))
-        return list(range(low, high + 1))
-    return [int(part) for part in text.split(",") if part]
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ import numbers
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -43,6 +43,9 @@ from survive.policy import PlanningPolicy
 from survive.serialization import agent_state, load_agent, load_agent_state, save_agent
 from survive.threads import DEFAULT_THREADS, limit_blas, limit_threads
 
+if TYPE_CHECKING:  # Stable-Baselines3 is an extra: its VecEnv names a type, nothing is imported at run time
+    from stable_baselines3.common.vec_env import VecEnv
+
 PLANNING_FIELDS = frozenset(f.name for f in dataclasses.fields(SurviveConfig) if f.name.startswith("plan"))
 """The config fields :meth:`Survive.set_planning` may change: how decisions are made, not what is learned."""
 
@@ -52,7 +55,7 @@ class Survive:
 
     Args:
         env: an env id such as ``"CartPole-v1"``, a ``gymnasium.Env``, or a Stable-Baselines3 VecEnv
-            (``make_vec_env("CartPole-v1", n_envs=8)``: every copy is stepped with one batched plan): Box
+            (``make_vec_env("CartPole-v1", n_envs=4)``: every copy is stepped with one batched plan): Box
             observations of any shape and dtype (flattened to float32), Discrete or bounded Box actions.
             To build an agent without an env (to predict with, or to load into), use :meth:`from_spaces`.
         config: hyperparameters; ``SurviveConfig()`` when omitted.
@@ -74,7 +77,7 @@ class Survive:
 
     def __init__(
         self,
-        env: str | gym.Env,
+        env: str | gym.Env | VecEnv,
         config: SurviveConfig | None = None,
         seed: int | None = None,
         log_dir: str | Path | None = None,
@@ -84,7 +87,9 @@ class Survive:
         **overrides: Any,
     ) -> None:
         if env is None:
-            raise ValueError("Survive needs an env (an id or a gymnasium.Env); without one use Survive.from_spaces")
+            raise ValueError(
+                "Survive needs an env (an id, a gymnasium.Env or an SB3 VecEnv); without one use Survive.from_spaces"
+            )
         self.env: Any = make_learning_env(env)  # a gymnasium.Env or an SB3 VecEnv
         self.env_id = env if isinstance(env, str) else env_id_of(self.env)
         config = config or SurviveConfig()
@@ -169,7 +174,9 @@ class Survive:
         Exploration, the planner's samples, minibatches, ``predict``'s draws and its deterministic
         decisions follow ``seed`` as an agent made with it would from its start, and the env is reset from
         a seed drawn from them at its next episode (from ``seed`` itself if the agent has not learned yet);
-        the models keep their weights. Survive draws from no global generator (no ``np.random``,
+        the models keep their weights; with a VecEnv, whose copies reset themselves, the episodes in
+        progress are dropped and every copy is reset from it at the next ``learn``. Survive draws from no
+        global generator (no ``np.random``,
         ``random`` or ``torch.manual_seed``), so unlike SB3's none is seeded.
         """
         if seed is None:
@@ -178,6 +185,7 @@ class Survive:
         self._seed_generators(self.seed)
         self.policy = PlanningPolicy(self.config, self.actions, self._decision_key)
         self._env_seeded = False
+        self._episodes = None  # a VecEnv is reseeded only by a reset of every copy
 
     def get_parameters(self) -> dict[str, dict[str, Any]]:
         """SB3's: copies of the learned networks' and their optimizers' state dicts by name
@@ -265,15 +273,9 @@ class Survive:
             except ObservationError:
                 self._episode = None  # the env has moved past the last good state: continuing starts a new episode
                 raise
-            self.replay.add(state, action[0], next_state, float(reward))  # M <- M + <s_t, a_t, s_t+1>
-            episode.states.append(next_state)
-            self.num_timesteps += 1
-            if terminated or truncated:  # label the episode's states, remember them, train the models
-                end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
-                self._learn_from_episode(episode.states, end)
+            end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info)
+            if self._learn_from_step(episode, action[0], next_state, end):
                 self._start_episode(env)
-            else:  # a failure the game goes on after (a life lost): learn from the states before it
-                self._judge_failure_event(episode, float(reward), info)
             if not callback.on_step(step_locals(next_state, taken, reward, terminated, truncated, info)):
                 break
 
@@ -289,32 +291,41 @@ class Survive:
             actions, plans = self.policy.decide_each(
                 self.models.snapshot(), states, [e.plan for e in episodes], self.rng, self.epsilon
             )
+            if self.choices is not None:  # what the amortized policy learns: each plan's first action
+                self.choices.add(states, plans[:, 0])
             taken = self.actions.to_env(actions)
             obs, rewards, dones, infos = env.step(taken)
             for i, episode in enumerate(episodes):  # the copies' steps, in order
-                last = infos[i]["terminal_observation"] if dones[i] else obs[i]  # SB3 resets a finished copy
+                episode.plan = plans[i : i + 1]
+                # SB3 says truncation in the info (the rest of a done is a termination), and has already
+                # reset a finished copy: the episode's last observation is in the info
+                truncated = bool(dones[i]) and bool(infos[i].get("TimeLimit.truncated", False))
+                last = _terminal_observation(infos[i], i) if dones[i] else obs[i]
+                end = EpisodeEnd(last, float(rewards[i]), bool(dones[i]) and not truncated, truncated, infos[i])
                 try:
                     next_state = self._state(last, f"VecEnv.step (training step {self.num_timesteps + 1}, copy {i})")
+                    if self._learn_from_step(episode, actions[i], next_state, end):
+                        first = self._state(obs[i], f"VecEnv.step's reset of copy {i}")
+                        episodes[i] = Episode([first], info=_reset_info(env, i))
                 except ObservationError:
                     self._episodes = None  # the copies have moved on: continuing starts new episodes
                     raise
-                self.replay.add(states[i], actions[i], next_state, float(rewards[i]))
-                if self.choices is not None:
-                    self.choices.add(states[i][None], plans[i, :1])
-                episode.states.append(next_state)
-                episode.plan = plans[i : i + 1]
-                self.num_timesteps += 1
-                if dones[i]:  # SB3 says truncation in the info; the rest of a done is a termination
-                    truncated = bool(infos[i].get("TimeLimit.truncated", False))
-                    self._learn_from_episode(
-                        episode.states, EpisodeEnd(last, float(rewards[i]), not truncated, truncated, infos[i])
-                    )
-                    episodes[i] = Episode([self._state(obs[i], f"VecEnv.step's reset of copy {i}")])
-                else:
-                    self._judge_failure_event(episode, float(rewards[i]), infos[i])
-            terminated = np.array([bool(d) and not i.get("TimeLimit.truncated", False) for d, i in zip(dones, infos)])
-            if not callback.on_step(batch_step_locals(obs, taken, rewards, terminated, dones & ~terminated, infos)):
+            cut = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos]) & dones
+            if not callback.on_step(batch_step_locals(obs, taken, rewards, dones & ~cut, cut, infos)):
                 break
+
+    def _learn_from_step(self, episode: Episode, action: np.ndarray, next_state: np.ndarray, end: EpisodeEnd) -> bool:
+        """One step of an episode: the transition stored (M <- M + <s_t, a_t, s_t+1>), then, where it ended
+        the episode, its states labelled, remembered and trained on, else a failure event judged. True
+        when the episode ended."""
+        self.replay.add(episode.states[-1], action, next_state, end.reward)
+        episode.states.append(next_state)
+        self.num_timesteps += 1
+        if end.terminated or end.truncated:
+            self._learn_from_episode(episode.states, end, skip_first=episode.cut)
+            return True
+        self._judge_failure_event(episode, end.reward, end.info)  # a failure the game goes on after
+        return False
 
     def _start_episode(self, env: gym.Env) -> None:
         self._episode = None  # a reset that fails leaves no episode in progress, not the last one's end state
@@ -328,7 +339,7 @@ class Survive:
         if seed is not None:
             env.seed(seed)
         states = flatten_observations(env.reset(), self.obs_shape, "VecEnv.reset")[0]
-        self._episodes = [Episode([state]) for state in states]
+        self._episodes = [Episode([state], info=_reset_info(env, i)) for i, state in enumerate(states)]
 
     def _reset_seed(self) -> int | None:
         """The seed of the env's next reset: the agent's seed at the start, one drawn from it for an env
@@ -343,15 +354,16 @@ class Survive:
         """One observation as the models see it: (obs_dim,) float32 (an ObservationError if it is not one)."""
         return flatten_observations(obs, self.obs_shape, where)[0][0]
 
-    def _learn_from_episode(self, states: list[np.ndarray], end: EpisodeEnd) -> None:
+    def _learn_from_episode(self, states: list[np.ndarray], end: EpisodeEnd, skip_first: bool = False) -> None:
         """The end of an episode in Algorithm 1: label its states (Eq. 7), remember them, train the models.
 
         The config's failure predicate decides whether the episode failed; a termination that is not
         a failure (a landing) makes every state safe, a truncation leaves the head unlabelled.
+        ``skip_first``: the first state was labelled already (it ended the stretch before a failure event).
         """
         failed = bool(self.is_failure(end))
         self.episodes += 1
-        losses = self._remember_and_train(states, failed, bool(end.terminated))
+        losses = self._remember_and_train(states, failed, bool(end.terminated), skip_first)
         shown = self.log_interval is not None and self.episodes % self.log_interval == 0
         self.logger.record(
             tensorboard=shown,
@@ -375,16 +387,21 @@ class Survive:
         before, episode.info = episode.info, info
         if self.is_failure_event is None or not self.is_failure_event(before, reward, info):
             return
-        self._remember_and_train(episode.states, failed=True, terminated=False)
-        episode.states = episode.states[-1:]
+        self._remember_and_train(episode.states, failed=True, terminated=False, skip_first=episode.cut)
+        # the next stretch starts from the state the event led to, which is labelled once, here
+        episode.states, episode.cut = episode.states[-1:], True
 
-    def _remember_and_train(self, states: list[np.ndarray], failed: bool, terminated: bool) -> dict[str, Any]:
-        """Label states s_0..s_T (Eq. 7), remember them, count a failure, train the models; their losses."""
+    def _remember_and_train(
+        self, states: list[np.ndarray], failed: bool, terminated: bool, skip_first: bool = False
+    ) -> dict[str, Any]:
+        """Label states s_0..s_T (Eq. 7), remember them, count a failure, train the models; their losses.
+        ``skip_first``: s_0 ended the stretch before (a failure event) and keeps the label it got there."""
         c = self.config
         horizon = c.reverse_horizon
         if failed and c.reverse_horizon_share is not None:  # H_r no longer than a share of the episode
             horizon = min(horizon, math.ceil(c.reverse_horizon_share * (len(states) - 1)))
         labels, known = danger_labels(len(states), failed, horizon, c.gamma, safe_end=terminated)
+        known[0] &= not skip_first
         if failed and not c.keep_danger_memory:
             self.danger_memory.clear()  # the paper's μ: only the last failed episode
         self.danger_memory.add(np.stack(states), labels, known)
@@ -511,17 +528,17 @@ class Survive:
     def get_env(self) -> Any:
         return self.env
 
-    def set_env(self, env: Any) -> None:
+    def set_env(self, env: str | gym.Env | VecEnv) -> None:
         """Learn in ``env`` (an id, a ``gymnasium.Env`` or an SB3 VecEnv) from now on; its spaces must
         match the agent's."""
-        env = make_learning_env(env)
-        if env.observation_space.shape != self.observation_space.shape or env.action_space != self.action_space:
+        made: Any = make_learning_env(env)
+        if made.observation_space.shape != self.observation_space.shape or made.action_space != self.action_space:
             raise ValueError(
-                f"the env's spaces {env.observation_space}, {env.action_space} do not match the agent's "
+                f"the env's spaces {made.observation_space}, {made.action_space} do not match the agent's "
                 f"{self.observation_space}, {self.action_space}"
             )
-        self.env, self._episode, self._episodes, self._env_seeded = env, None, None, False
-        self.env_id = self.env_id or env_id_of(env)
+        self.env, self._episode, self._episodes, self._env_seeded = made, None, None, False
+        self.env_id = self.env_id or env_id_of(made)
 
     def state_dict(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
         """What a saved agent holds: tensors by group and JSON-ready metadata.
@@ -545,7 +562,23 @@ class Survive:
         return save_agent(self, Path(path))
 
     @classmethod
-    def load(cls, path: str | Path, env: str | gym.Env | None = None, open_env: bool = True) -> Survive:
+    def load(cls, path: str | Path, env: str | gym.Env | VecEnv | None = None, open_env: bool = True) -> Survive:
         """Read an agent written by :meth:`save`; ``env`` defaults to a new env of the saved id (none with
         ``open_env=False``: an agent that only predicts, or learns from others' episodes)."""
         return load_agent(cls, Path(path), env, open_env)
+
+
+def _terminal_observation(info: dict[str, Any], copy: int) -> Any:
+    """The last observation of a VecEnv copy's finished episode (SB3 has already reset the copy)."""
+    if "terminal_observation" not in info:
+        raise ValueError(
+            f"VecEnv.step: copy {copy} finished an episode but its info has no 'terminal_observation' (where "
+            f"Stable-Baselines3's VecEnvs put the episode's last observation); its keys: {sorted(info)}"
+        )
+    return info["terminal_observation"]
+
+
+def _reset_info(env: Any, copy: int) -> dict[str, Any]:
+    """The info of a VecEnv copy's last reset (SB3's ``reset_infos``; empty where the VecEnv keeps none)."""
+    infos = getattr(env, "reset_infos", None)
+    return dict(infos[copy]) if infos is not None and copy < len(infos) else {}

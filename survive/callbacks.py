@@ -5,8 +5,8 @@ than the loop's local variables, so that renaming a variable in ``learn`` breaks
 env every value holds one entry (n = 1); with an SB3 VecEnv of n copies, one per copy, and a callback is
 called once per step of all of them, as SB3 calls it:
 
-- ``new_obs``: (n, obs_dim) float32, the observation the step returned (with a VecEnv, what it returned:
-  a finished copy's first observation of its next episode);
+- ``new_obs``: (n, obs_dim) float32, the observation the step returned; with a VecEnv, what it
+  returned, (n, *obs_shape) in the env's dtype (a finished copy's first observation of its next episode);
 - ``actions``: (n,) int64 or (n, *action_shape) float, the action taken, as the env took it;
 - ``rewards``: (n,) float, the env's reward (Survive does not learn from it);
 - ``dones``: (n,) bool, terminated or truncated;

@@ -51,7 +51,7 @@ def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
             ) from error
     elif not isinstance(env, gym.Env):
         hint = (
-            " (a vectorized env: Survive learns from Stable-Baselines3's VecEnv, e.g. make_vec_env(id, n_envs=8), "
+            " (a vectorized env: Survive learns from Stable-Baselines3's VecEnv, e.g. make_vec_env(id, n_envs=4), "
             "not Gymnasium's vector envs)"
             if hasattr(env, "num_envs")
             else ""

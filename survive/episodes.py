@@ -12,11 +12,13 @@ import numpy as np
 class Episode:
     """The episode in progress in ``learn``: its states so far, (obs_dim,) float32 each from the reset's on
     (from the last failure event's, with ``failure_event``), the planner's last plan, which warm-starts the
-    next decision, and the info of its last step (or of its reset), which a failure event compares with."""
+    next decision, and the info of its last step (or of its reset), which a failure event compares with;
+    ``cut``: its first state ended the stretch before a failure event and was labelled there."""
 
     states: list[np.ndarray] = field(default_factory=list)
     plan: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    cut: bool = False
 
 
 def check_observed_episode(

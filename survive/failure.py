@@ -23,7 +23,11 @@ A game can also fail without ending: a life lost while others remain, a point co
 goes on. ``failure_event`` (:data:`FAILURE_EVENTS`) names a predicate judged after every step that does
 not end the episode; where it holds, the states since the last such cut are labelled as a failed
 episode's (the reverse-horizon labels before the event), remembered and trained on, and play goes on,
-as Stable-Baselines3's Atari wrappers end an episode for the learner at a life loss:
+as Stable-Baselines3's Atari wrappers end an episode for the learner at a life loss. The step that ends
+an episode is judged by ``failure`` alone: a life lost on the step a time limit cuts leaves that
+stretch's head unlabelled, as any truncation does.
+
+Events:
 
 - ``"life_lost"``: ``info["lives"]`` fell (ALE's lives counter; MinAtar's Gymnasium envs have none);
 - ``"negative_reward"``: the step's reward is negative (Pong's point conceded);

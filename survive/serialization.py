@@ -117,9 +117,10 @@ def load_agent_state(agent: Any, tensors: dict[str, dict[str, torch.Tensor]], me
     )
 
 
-def load_agent(cls: Any, path: Path, env: str | gym.Env | None, open_env: bool = True) -> Any:
-    """Read an agent folder written by :func:`save_agent` (``path`` may also be its agent.json); without
-    ``env``, one of the saved id is made unless ``open_env`` is False."""
+def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
+    """Read an agent folder written by :func:`save_agent` (``path`` may also be its agent.json) to learn in
+    ``env`` (an id, a gymnasium.Env or an SB3 VecEnv); without it, one of the saved id is made unless
+    ``open_env`` is False."""
     folder = path.parent if path.name == AGENT_JSON else path
     if not folder.is_dir():
         raise AgentFileError(f"{folder}: no saved agent here (expected a folder with {AGENT_JSON})")

@@ -91,11 +91,21 @@ def test_the_amortized_policy_is_saved_and_loaded(tmp_path, tiny_config):
     states = agent.replay.view("states")[:20]
     mine, theirs = (a.predict(states, deterministic=True)[0] for a in (agent, loaded))
     np.testing.assert_array_equal(mine, theirs)
-    agent.learn(60, reset_num_timesteps=False)
-    loaded.learn(60, reset_num_timesteps=False)
+    steps = {a: a.models.policy_optimizer.state_dict()["state"][0]["step"].item() for a in (agent, loaded)}
+    for a in (agent, loaded):  # the loaded agent's policy goes on learning from where it was
+        a.learn(300, reset_num_timesteps=False)
+    assert loaded.num_timesteps == agent.num_timesteps == 450  # (the loaded one started a new episode)
+    assert all(a.models.policy_optimizer.state_dict()["state"][0]["step"].item() > steps[a] for a in (agent, loaded))
     plain = Survive.from_spaces(agent.observation_space, agent.action_space, tiny_config)
     with pytest.raises(ValueError, match="policy model but the config lacks amortized=True"):
         plain.load_state_dict(*agent.state_dict())
+
+
+def test_an_untrained_policy_never_acts_alone(tiny_config):
+    agent = Survive("CartPole-v1", tiny_config.replace(amortized=True, plan_amortized_confidence=1e-9), seed=0)
+    assert agent.models.snapshot().policy_logits(np.zeros((1, 4), np.float32)) is None
+    agent.learn(40)  # an episode ends: the policy has trained, and acts (at this confidence, everywhere)
+    assert agent.models.snapshot().policy_logits(np.zeros((1, 4), np.float32)) is not None
 
 
 def test_box_actions_are_refused_with_a_clear_error(tiny_config):

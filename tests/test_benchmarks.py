@@ -170,7 +170,6 @@ def test_the_mutation_table_counts_what_was_run_and_scores_only_non_equivalent_m
 
 def test_staying_solved_counts_the_seeds_whose_checkpoints_keep_99_of_100_episodes_solved():
     staying = load("staying_solved")
-    assert staying.parse_seeds("100-103") == [100, 101, 102, 103] and staying.parse_seeds("5,7") == [5, 7]
 
     def run(seed, state, stateless):
         points = [

@@ -91,7 +91,8 @@ def test_parse_seeds_and_algos():
     assert parse_seeds("3,7,11") == [3, 7, 11]
     assert parse_seeds("0,3") == [0, 3] and parse_seeds("1") == [0] and parse_seeds("5,5,2") == [5, 2]
     assert parse_seeds("42,") == [42]  # one seed, as the help says
-    for bad in ("0", "x", "-1,2", ",", "2,x"):
+    assert parse_seeds("100-103") == [100, 101, 102, 103] and parse_seeds("7-7") == [7]
+    for bad in ("0", "x", "-1,2", ",", "2,x", "5-3", "1-2-3", "-3"):
         with pytest.raises(ValueError, match="--seeds"):
             parse_seeds(bad)
     assert [s.name for s in parse_algos("trpo, survive")] == ["trpo", "survive"]

@@ -46,9 +46,10 @@ def test_each_life_lost_labels_the_states_before_it_and_play_goes_on(event, tiny
     dangerous = agent.danger_memory.dangerous
     labels = dict(zip(dangerous.view("states")[:, 0], dangerous.view("labels")))
     assert labels[4.0] == 1.0 and labels[3.0] == 0.5
-    # each loss cuts the episode: the next one's states start after it, so no state is labelled twice
+    # each loss cuts the episode: the next stretch starts from the state the loss led to, which keeps the
+    # label it got as the last of its stretch, so no state is labelled twice, and none both ways
     safe = sorted(agent.danger_memory.safe.view("states")[:, 0].tolist())
-    assert safe == [0.0, 1.0, 2.0, 4.0, 5.0, 6.0, 8.0, 9.0, 10.0]
+    assert safe == [0.0, 1.0, 2.0, 5.0, 6.0, 9.0, 10.0] and not set(safe) & set(dangerous_states(agent))
     assert len(agent.replay) == 12  # every transition is stored, across the losses too
 
 

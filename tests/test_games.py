@@ -1,7 +1,5 @@
 """The games' registration (survive.games) and what Survive says about their failures."""
 
-import importlib.util
-
 import gymnasium as gym
 import pytest
 
@@ -9,10 +7,10 @@ from survive import Survive, games
 from survive.failure import failure_warning
 
 
-def test_installed_says_which_game_packages_are_here():
-    found = games.installed()
-    assert set(found) == set(games.PACKAGES)
-    assert all(found[name] == (importlib.util.find_spec(module) is not None) for name, module in games.PACKAGES.items())
+def test_installed_says_which_game_packages_are_here(monkeypatch):
+    assert set(games.installed()) == set(games.PACKAGES)
+    monkeypatch.setattr(games, "PACKAGES", {"here": "json", "not-here": "no_such_game_package"})
+    assert games.installed() == {"here": True, "not-here": False}
 
 
 @pytest.mark.parametrize(

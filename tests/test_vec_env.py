@@ -53,3 +53,56 @@ def test_gymnasiums_vector_envs_are_refused_with_what_to_pass_instead(tiny_confi
     envs = gym.vector.SyncVectorEnv([lambda: gym.make("CartPole-v1")] * 2)
     with pytest.raises(ValueError, match="Stable-Baselines3's VecEnv, e.g. make_vec_env"):
         Survive(envs, tiny_config)
+
+
+class FallsAtOnce(gym.Env):
+    """Terminates every second step; its ``bad_reset``-th reset returns a NaN observation."""
+
+    observation_space = gym.spaces.Box(-10.0, 10.0, (1,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, bad_reset=None):
+        self.resets, self.bad_reset = 0, bad_reset
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.resets, self.t = self.resets + 1, 0
+        return np.full(1, np.nan if self.resets == self.bad_reset else 0.0, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.full(1, float(self.t), np.float32), 0.0, self.t == 2, False, {}
+
+
+def test_a_bad_reset_of_a_copy_leaves_no_episode_to_go_on_from(tiny_config):
+    from survive.envs import ObservationError
+
+    vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
+    agent = Survive(vec_env.DummyVecEnv([lambda: FallsAtOnce(bad_reset=2)]), tiny_config, seed=0)
+    with pytest.raises(ObservationError, match="reset of copy 0"):
+        agent.learn(10)
+    stored = len(agent.replay)
+    agent.learn(4, reset_num_timesteps=False)  # every copy is reset: no step from the finished episode's end
+    assert agent.replay.view("states")[stored, 0] == 0.0
+
+
+def test_set_random_seed_resets_every_copy_from_the_new_seed(tiny_config, monkeypatch):
+    agent = Survive(env_util.make_vec_env("CartPole-v1", n_envs=2), tiny_config, seed=0).learn(20)
+    seeds = []
+    monkeypatch.setattr(agent.env, "seed", lambda seed=None: seeds.append(seed))
+    agent.set_random_seed(7)
+    agent.learn(4, reset_num_timesteps=False)
+    assert len(seeds) == 1 and seeds[0] is not None  # drawn from the new seed, as a single env's next reset is
+
+
+def test_a_vec_env_without_terminal_observations_is_refused_by_name(tiny_config):
+    vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
+
+    class Forgetful(vec_env.DummyVecEnv):
+        def step_wait(self):
+            obs, rewards, dones, infos = super().step_wait()
+            return obs, rewards, dones, [{k: v for k, v in i.items() if k != "terminal_observation"} for i in infos]
+
+    agent = Survive(Forgetful([FallsAtOnce]), tiny_config, seed=0)
+    with pytest.raises(ValueError, match="copy 0 finished an episode but its info has no 'terminal_observation'"):
+        agent.learn(4)

@@ -40,7 +40,7 @@ def add_compare_commands(commands: Any) -> None:
     compare.add_argument(
         "--seeds",
         default="10",
-        help="a count (10: seeds 0-9) or a comma-separated list (3,7,11; a single seed as a list: 42,)",
+        help="a count (10: seeds 0-9), a list (3,7,11; a single seed as a list: 42,) or a range (100-109)",
     )
     compare.add_argument("--out", type=Path, default=Path("runs/compare"), help="results folder (created or resumed)")
     compare.add_argument(

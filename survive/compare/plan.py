@@ -11,8 +11,14 @@ from survive.compare.task import RunTask
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"10"`` -> seeds 0..9; ``"3,7,11"`` -> those seeds; ``"42,"`` -> seed 42 alone."""
+    """``"10"`` -> seeds 0..9; ``"3,7,11"`` -> those seeds; ``"42,"`` -> seed 42 alone; ``"100-109"`` ->
+    seeds 100 to 109."""
     try:
+        if "-" in text:
+            first, last = (int(part) for part in text.split("-"))
+            if last < first:
+                raise ValueError
+            return list(range(first, last + 1))
         if "," not in text:
             count = int(text)
             if count < 1:
@@ -21,7 +27,8 @@ def parse_seeds(text: str) -> list[int]:
         seeds = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
         raise ValueError(
-            f"--seeds must be a count >= 1 (10: seeds 0-9) or a list (3,7,11; one seed: 42,), got {text!r}"
+            "--seeds must be a count >= 1 (10: seeds 0-9), a list (3,7,11; one seed: 42,) or a range "
+            f"(100-109), got {text!r}"
         ) from None
     if not seeds or min(seeds) < 0:
         raise ValueError(f"--seeds must list seeds >= 0, got {text!r}")

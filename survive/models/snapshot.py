@@ -29,7 +29,7 @@ from survive.models.transition import ConditionedTransitionModel, PerActionTrans
 from survive.planning import sigmoid
 
 # the ufunc np.clip calls, called directly: its Python wrappers cost more than the clip on a planner's
-# small arrays (7 µs against 3); where NumPy keeps it elsewhere, np.clip itself
+# small arrays (benchmarks/ab_speed.py); where NumPy keeps it elsewhere, np.clip itself
 _clip: Any = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", np.clip)
 
 STATE_CLIP_STDS = 100.0

@@ -199,7 +199,7 @@ class SurvivalModels:
                 clip=self.config.normalize,
                 reward=self.reward,
                 value=self.value,
-                policy=self.policy,
+                policy=self.policy if self.policy_optimizer and self.policy_optimizer.state else None,  # trained once
             )
         return self._snapshot
 
