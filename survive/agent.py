@@ -295,13 +295,14 @@ class Survive:
                 self.choices.add(states, plans[:, 0])
             taken = self.actions.to_env(actions)
             obs, rewards, dones, infos = env.step(taken)
+            # SB3 says truncation in the info; the rest of a done is a termination
+            truncated = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos]) & dones
+            terminated = dones & ~truncated
             for i, episode in enumerate(episodes):  # the copies' steps, in order
                 episode.plan = plans[i : i + 1]
-                # SB3 says truncation in the info (the rest of a done is a termination), and has already
-                # reset a finished copy: the episode's last observation is in the info
-                truncated = bool(dones[i]) and bool(infos[i].get("TimeLimit.truncated", False))
+                # SB3 has already reset a finished copy: the episode's last observation is in the info
                 last = _terminal_observation(infos[i], i) if dones[i] else obs[i]
-                end = EpisodeEnd(last, float(rewards[i]), bool(dones[i]) and not truncated, truncated, infos[i])
+                end = EpisodeEnd(last, float(rewards[i]), bool(terminated[i]), bool(truncated[i]), infos[i])
                 try:
                     next_state = self._state(last, f"VecEnv.step (training step {self.num_timesteps + 1}, copy {i})")
                     if self._learn_from_step(episode, actions[i], next_state, end):
@@ -310,8 +311,7 @@ class Survive:
                 except ObservationError:
                     self._episodes = None  # the copies have moved on: continuing starts new episodes
                     raise
-            cut = np.array([bool(info.get("TimeLimit.truncated", False)) for info in infos]) & dones
-            if not callback.on_step(batch_step_locals(obs, taken, rewards, dones & ~cut, cut, infos)):
+            if not callback.on_step(batch_step_locals(obs, taken, rewards, terminated, truncated, infos)):
                 break
 
     def _learn_from_step(self, episode: Episode, action: np.ndarray, next_state: np.ndarray, end: EpisodeEnd) -> bool:

@@ -74,17 +74,25 @@ TERMINATION_IS_NOT_ALWAYS_FAILURE: dict[str, str] = {
 """Env id prefixes whose terminations include successes, and what to do about it (a warning only)."""
 
 
+def _info_key(name: str, named: dict[str, Any], accepted: str) -> str | None:
+    """The key of an ``info:<key>`` name, or None for a name of ``named``; else a ValueError that says
+    what is ``accepted``. One reading of the names for failures and failure events alike."""
+    if isinstance(name, str) and name.startswith(INFO_PREFIX) and name[len(INFO_PREFIX) :]:
+        return name[len(INFO_PREFIX) :]
+    if not isinstance(name, str) or name not in named:
+        raise ValueError(f"{accepted}one of {', '.join(map(repr, named))} or 'info:<key>'")
+    return None
+
+
 def check_failure(name: str) -> None:
     """Raise a ValueError that lists the accepted names unless ``name`` is one (or ``info:<key>``)."""
-    if not isinstance(name, str) or not (name in FAILURES or (name.startswith(INFO_PREFIX) and name[5:])):
-        raise ValueError(f"one of {', '.join(map(repr, FAILURES))} or 'info:<key>'")
+    _info_key(name, FAILURES, "")
 
 
 def failure_predicate(name: str) -> FailurePredicate:
     """The predicate a name stands for."""
-    check_failure(name)
-    if name.startswith(INFO_PREFIX):
-        key = name[len(INFO_PREFIX) :]
+    key = _info_key(name, FAILURES, "")
+    if key is not None:
         return lambda end: bool(end.info.get(key, False))
     return FAILURES[name]
 
@@ -113,17 +121,15 @@ handled by :func:`failure_event_predicate`."""
 
 def check_failure_event(name: str) -> None:
     """Raise a ValueError that lists the accepted names unless ``name`` is one (or ``info:<key>``)."""
-    if not isinstance(name, str) or not (name in FAILURE_EVENTS or (name.startswith(INFO_PREFIX) and name[5:])):
-        raise ValueError(f"None, one of {', '.join(map(repr, FAILURE_EVENTS))} or 'info:<key>'")
+    _info_key(name, FAILURE_EVENTS, "None, ")
 
 
 def failure_event_predicate(name: str | None) -> EventPredicate | None:
     """The event predicate a name stands for (None for None: failures only end episodes)."""
     if name is None:
         return None
-    check_failure_event(name)
-    if name.startswith(INFO_PREFIX):
-        key = name[len(INFO_PREFIX) :]
+    key = _info_key(name, FAILURE_EVENTS, "None, ")
+    if key is not None:
         return lambda before, reward, info: bool(info.get(key, False))
     return FAILURE_EVENTS[name]
 

@@ -96,8 +96,7 @@ class PlanningPolicy:
         chosen, alone = self.amortized(models, states)
         if not alone.any():
             return self._planned(models, states, previous, restart, deterministic, rng, epsilon)
-        actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
-        plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)
+        actions, plans = self._unfilled(len(states))
         if (~alone).any():
             given = None if previous is None else previous[~alone]
             actions[~alone], plans[~alone] = self._planned(
@@ -115,6 +114,13 @@ class PlanningPolicy:
         actions[alone], plans[alone] = taken, ahead
         return actions, plans
 
+    def _unfilled(self, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """Actions (batch, *action_shape) and plans (batch, plan_length, *action_shape), to fill by rows."""
+        shape = self.actions.shape
+        return np.empty((batch, *shape), self.actions.dtype), np.empty(
+            (batch, self.planner.plan_length, *shape), self.actions.dtype
+        )
+
     def amortized(self, models: Dynamics, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The amortized policy's actions (batch,) int64 and where it acts alone (batch,) bool: where it
         gives its action more than ``plan_amortized_confidence`` probability (nowhere without a policy,
@@ -122,10 +128,9 @@ class PlanningPolicy:
         logits = models.policy_logits(states)
         if logits is None:
             return np.zeros(len(states), np.int64), np.zeros(len(states), bool)
-        top = logits.max(axis=1, keepdims=True)
-        probabilities = np.exp(logits - top)
-        probabilities /= probabilities.sum(axis=1, keepdims=True)
-        return logits.argmax(axis=1), probabilities.max(axis=1) > self.config.plan_amortized_confidence
+        # the softmax's largest probability is exp(0) over the sum of exp(logit - the largest logit)
+        surest = 1.0 / np.exp(logits - logits.max(axis=1, keepdims=True)).sum(axis=1)
+        return logits.argmax(axis=1), surest > self.config.plan_amortized_confidence
 
     def _planned(
         self,
@@ -140,8 +145,7 @@ class PlanningPolicy:
         """The planner's actions and plans, rows where ``restart`` planned from scratch."""
         if previous is None or not restart.any():
             return self._rows(models, states, previous, deterministic, rng, epsilon)
-        actions = np.empty((len(states), *self.actions.shape), self.actions.dtype)
-        plans = np.empty((len(states), self.planner.plan_length, *self.actions.shape), self.actions.dtype)
+        actions, plans = self._unfilled(len(states))
         for rows, given in ((restart, None), (~restart, previous)):
             if rows.any():
                 actions[rows], plans[rows] = self._rows(
