@@ -13,6 +13,7 @@ import shutil
 import sys
 import time
 import typing
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -101,6 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
         "run_path", metavar="RUN", type=Path, help="a run folder (from survive train) or an agent folder"
     )
     evaluate.add_argument("--episodes", type=int, default=100, help="greedy episodes to run")
+    evaluate.add_argument(
+        "--env",
+        default=None,
+        help="the env to evaluate in (default: the saved one's id; an id of the module:id form whose module is not "
+        "survive's is made only when named here, since survive imports no module on a file's word)",
+    )
     evaluate.add_argument(
         "--seed",
         type=int,
@@ -435,26 +442,37 @@ def resolve_agent_path(path: Path) -> Path:
 
 def _eval(args: argparse.Namespace) -> int:
     from survive import Survive
+    from survive.envs import file_env_id, untrusted_module_message
     from survive.evaluation import evaluate, make_eval_envs
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.seed is not None and args.seed < 0:
         raise ValueError(f"--seed must be >= 0 (episode i is played from seed + i), got {args.seed}")
-    agent = Survive.load(resolve_agent_path(args.run_path))
-    if agent.env is None:
-        raise ValueError(f"the saved env {agent.env_id!r} cannot be made here, so the agent cannot be evaluated")
+    with warnings.catch_warnings():  # an env that cannot be made is said below, with what to do
+        warnings.simplefilter("ignore")
+        agent = Survive.load(resolve_agent_path(args.run_path), env=args.env)
+    env_id = args.env or (agent.env_id and file_env_id(agent.env_id))
+    if agent.env is None or not env_id:
+        why = untrusted_module_message(agent.env_id) if agent.env_id and not env_id else "it cannot be made here"
+        raise ValueError(
+            f"the saved env {agent.env_id!r} is not opened ({why}), so the agent cannot be evaluated: pass --env ID"
+        )
     seed = args.seed if args.seed is not None else agent.seed + EVAL_SEED_OFFSET
     if args.video is not None:
+        from survive.envs import make_env
         from survive.plots import record_video
 
-        returns = record_video(agent, args.video, args.episodes, seed=seed, fps=args.fps, pass_state=args.pass_state)
+        video_env = make_env(env_id, render_mode="rgb_array")
+        returns = record_video(
+            agent, args.video, args.episodes, seed=seed, fps=args.fps, env=video_env, pass_state=args.pass_state
+        )
     else:
-        envs = make_eval_envs(agent.env_id, args.episodes) if agent.env_id else agent.env
+        envs = make_eval_envs(env_id, args.episodes)
         returns = evaluate(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
     seeds = f"env seeds {seed}-{seed + args.episodes - 1}" if args.episodes > 1 else f"env seed {seed}"
-    print(f"{agent.env_id}: greedy episodes ({args.episodes}, {pattern}, {seeds}): {_returns_line(returns)}")
+    print(f"{env_id}: greedy episodes ({args.episodes}, {pattern}, {seeds}): {_returns_line(returns)}")
     if args.video is not None:
         print(f"wrote the episodes to {args.video}")
     return 0

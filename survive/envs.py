@@ -31,6 +31,35 @@ def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     return gym.spec(name)
 
 
+OWN_PACKAGE = "survive"
+"""The one package whose modules an env id read from a file may name (``survive.suite``, ``survive.games``):
+importing them runs only this library's code."""
+
+
+def file_env_id(env_id: str) -> str | None:
+    """An env id read from a file (a saved agent, a results folder), as it may be made without importing a
+    module on the file's word, or None where it cannot be.
+
+    Gymnasium's ``"module:id"`` form imports ``module`` before making the env, so a file naming
+    ``"payload:X-v0"`` would run ``payload.py`` from the path. A plain id, or one whose module is survive's
+    own, is returned as it is; another module's id only as its bare id, and only once that id is
+    registered (the caller imported the module itself); else None: the caller names the env.
+    """
+    module, _, name = env_id.rpartition(":")
+    if not module or module == OWN_PACKAGE or module.startswith(OWN_PACKAGE + "."):
+        return env_id
+    return name if name in gym.registry else None
+
+
+def untrusted_module_message(env_id: str) -> str:
+    """Why :func:`file_env_id` made no id of ``env_id``, and what to do instead."""
+    module = env_id.rpartition(":")[0]
+    return (
+        f"the env id {env_id!r} names the module {module!r}, which survive does not import on a file's word "
+        "(importing it would run its code); import it yourself first, or name the env"
+    )
+
+
 def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
     """An env instance from an id (``"CartPole-v1"``) or the env itself, checked by :func:`check_spaces`."""
     if isinstance(env, str):
@@ -40,7 +69,7 @@ def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
             env = gym.make(env, **wanted)
         except gym.error.DependencyNotInstalled as error:
             raise ValueError(f"cannot make env {env!r}: {error}{_extra_hint(str(error))}") from error
-        except gym.error.Error as error:
+        except (gym.error.Error, ModuleNotFoundError) as error:  # a "module:id" whose module is not installed
             raise ValueError(f"cannot make env {env!r}: {error}") from error
         except TypeError as error:
             if render_mode is None or "render_mode" not in str(error):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +26,7 @@ import numpy as np
 import torch
 
 from survive.config import SurviveConfig
-from survive.envs import make_env
+from survive.envs import file_env_id, make_env, untrusted_module_message
 from survive.state_dicts import prefixed, unprefixed
 from survive.version import installed_version
 
@@ -130,12 +131,12 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
         spaces = _box_from_json(meta["observation_space"]), _space_from_json(meta["action_space"])
     except (ValueError, TypeError, KeyError) as error:
         raise AgentFileError(f"{folder / AGENT_JSON}: invalid config or spaces: {error!r}") from error
-    if env is None and open_env and meta.get("env_id"):
-        try:
-            env = make_env(meta["env_id"])
-        except ValueError:  # an env that is not registered here: the agent can still predict
-            env = None
-    agent = cls.from_spaces(*spaces, config=config, seed=meta.get("seed"), env_id=meta.get("env_id"))
+    env_id = meta.get("env_id")
+    if env_id is not None and not isinstance(env_id, str):
+        raise AgentFileError(f"{folder / AGENT_JSON}: env_id must be a string or null, got {env_id!r}")
+    if env is None and open_env and env_id:
+        env = _saved_env(env_id, folder / AGENT_JSON)
+    agent = cls.from_spaces(*spaces, config=config, seed=meta.get("seed"), env_id=env_id)
     if env is not None:
         try:
             agent.set_env(env)
@@ -149,6 +150,22 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     except (KeyError, ValueError, TypeError) as error:
         raise AgentFileError(f"{folder}: damaged or inconsistent memory or metadata: {error!r}") from error
     return agent
+
+
+def _saved_env(env_id: str, file: Path) -> gym.Env | None:
+    """A new env of the id a file names, or None (the agent can still predict): made only where that needs no
+    module imported on the file's word (:func:`survive.envs.file_env_id`), with a warning where it would."""
+    made_as = file_env_id(env_id)
+    if made_as is None:
+        warnings.warn(
+            f"{file}: {untrusted_module_message(env_id)}: Survive.load(path, env=...). Loaded without an env.",
+            stacklevel=4,
+        )
+        return None
+    try:
+        return make_env(made_as)
+    except ValueError:  # an env that is not registered or installed here
+        return None
 
 
 def _read_meta(file: Path) -> dict[str, Any]:

@@ -2,6 +2,7 @@ import json
 import os
 import pickle
 import stat
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -195,3 +196,99 @@ def test_a_saved_agents_files_are_made_as_any_file_is_under_the_umask(tiny_confi
         os.umask(previous)
     modes = {path.name: stat.S_IMODE(path.stat().st_mode) for path in folder.iterdir()}
     assert modes == dict.fromkeys(["agent.json", "weights.safetensors", "memory.safetensors"], 0o666 & ~umask)
+
+
+PAYLOAD = """
+import pathlib
+pathlib.Path({marker!r}).write_text("imported")
+import gymnasium
+gymnasium.register("Payload-v0", entry_point="gymnasium.envs.classic_control:CartPoleEnv", max_episode_steps=500)
+"""
+
+
+@pytest.fixture
+def payload(tmp_path, monkeypatch):
+    """A module on the path that leaves a marker file when imported, and the marker's path."""
+    marker = tmp_path / "payload-was-imported"
+    (tmp_path / "survive_test_payload.py").write_text(PAYLOAD.format(marker=str(marker)))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield marker
+    sys.modules.pop("survive_test_payload", None)
+    gym.registry.pop("Payload-v0", None)
+
+
+def _naming_env(agent, folder, env_id):
+    agent.save(folder)
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    (folder / AGENT_JSON).write_text(json.dumps({**meta, "env_id": env_id}))
+    return folder
+
+
+def test_loading_never_imports_a_module_that_the_file_names(trained_agent, tmp_path, payload, states):
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive_test_payload:Payload-v0")
+    with pytest.warns(UserWarning, match="names the module 'survive_test_payload', which survive does not import"):
+        loaded = Survive.load(folder)
+    assert not payload.exists()
+    assert "survive_test_payload" not in sys.modules
+    assert loaded.env is None and loaded.env_id == "survive_test_payload:Payload-v0"
+    np.testing.assert_array_equal(
+        loaded.predict(states, deterministic=True)[0], trained_agent.predict(states, deterministic=True)[0]
+    )
+    with pytest.raises(ValueError, match="no env to learn in"):
+        loaded.learn(10)
+
+
+def test_a_module_the_caller_imported_gives_its_registered_env(trained_agent, tmp_path, payload):
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive_test_payload:Payload-v0")
+    __import__("survive_test_payload")  # the caller's own choice
+    loaded = Survive.load(folder)
+    assert loaded.env is not None and loaded.env.spec.id == "Payload-v0"
+
+
+def test_an_env_of_survives_own_modules_is_made(trained_agent, tmp_path):
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive.suite:survive/CartPoleLongPole-v1")
+    loaded = Survive.load(folder)
+    assert loaded.env is not None and loaded.env.spec.id == "survive/CartPoleLongPole-v1"
+
+
+def test_a_missing_module_of_survives_own_loads_without_an_env(trained_agent, tmp_path):
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive.no_such_module:X-v0")
+    assert Survive.load(folder).env is None
+
+
+def test_an_env_id_that_is_not_a_string_is_an_agent_file_error(trained_agent, tmp_path):
+    folder = _naming_env(trained_agent, tmp_path / "agent", ["CartPole-v1"])
+    with pytest.raises(AgentFileError, match="env_id must be a string or null"):
+        Survive.load(folder)
+
+
+def test_survive_eval_imports_no_module_the_file_names_and_says_to_pass_env(trained_agent, tmp_path, payload, capsys):
+    from survive.cli import main
+
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive_test_payload:Payload-v0")
+    assert main(["eval", str(folder), "--episodes", "1"]) == 2
+    assert "pass --env ID" in capsys.readouterr().err
+    assert not payload.exists()
+    assert main(["eval", str(folder), "--episodes", "1", "--env", "survive_test_payload:Payload-v0"]) == 0
+    assert payload.exists()  # named on the command line: the user's choice
+    assert "survive_test_payload:Payload-v0: greedy episodes (1," in capsys.readouterr().out
+
+
+def test_survive_report_imports_no_module_the_manifest_names(tmp_path, payload):
+    from survive.compare.report import threshold_for
+
+    with pytest.raises(ValueError, match="does not import on a file's word.*or pass --threshold"):
+        threshold_for("survive_test_payload:Payload-v0", None)
+    assert not payload.exists()
+    assert threshold_for("survive_test_payload:Payload-v0", 475.0) == 475.0
+
+
+def test_a_video_of_a_loaded_agent_imports_no_module_the_file_names(trained_agent, tmp_path, payload):
+    from survive.plots.video import record_video
+
+    folder = _naming_env(trained_agent, tmp_path / "agent", "survive_test_payload:Payload-v0")
+    with pytest.warns(UserWarning):
+        loaded = Survive.load(folder)
+    with pytest.raises(ValueError, match="does not import on a file's word.*render_mode='rgb_array'"):
+        record_video(loaded, tmp_path / "episodes.gif", episodes=1)
+    assert not payload.exists()

@@ -40,9 +40,12 @@ def threshold_for(env_id: str, given: float | None) -> float:
     """The return that counts as solved: ``given``, else the env's registered reward threshold."""
     if given is not None:
         return given
-    from survive.envs import env_spec
+    from survive.envs import env_spec, file_env_id, untrusted_module_message
 
-    threshold = env_spec(env_id).reward_threshold
+    registered = file_env_id(env_id)  # the id may come from a results folder's manifest
+    if registered is None:
+        raise ValueError(f"{untrusted_module_message(env_id)}, or pass --threshold")
+    threshold = env_spec(registered).reward_threshold
     if threshold is None:
         raise ValueError(f"{env_id} has no reward_threshold; pass --threshold")
     return float(threshold)
@@ -87,10 +90,13 @@ def _time_limit(env_id: str) -> int | None:
     """The env's registered time limit: what tells a failure from a cut in runs recorded before the flag."""
     import gymnasium as gym
 
-    from survive.envs import env_spec
+    from survive.envs import env_spec, file_env_id
 
+    registered = file_env_id(env_id)  # read from the manifest: no module imported on its word
+    if registered is None:
+        return None
     try:
-        return env_spec(env_id).max_episode_steps
+        return env_spec(registered).max_episode_steps
     except gym.error.Error:
         return None
 

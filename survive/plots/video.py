@@ -189,13 +189,16 @@ def _ceil16(n: int) -> int:
 
 def _render_env(agent: Any, env: gym.Env | None) -> gym.Env:
     if env is None:
-        from survive.envs import make_env
+        from survive.envs import file_env_id, make_env, untrusted_module_message
 
         if agent.env_id is None:
             raise ValueError(
                 "this agent's env has no id to make a rendering copy of; pass env=... made with render_mode='rgb_array'"
             )
-        env = make_env(agent.env_id, render_mode="rgb_array")
+        env_id = file_env_id(agent.env_id)  # the id may come from a saved agent's file
+        if env_id is None:
+            raise ValueError(f"{untrusted_module_message(agent.env_id)}: env=... made with render_mode='rgb_array'")
+        env = make_env(env_id, render_mode="rgb_array")
     modes = env.metadata.get("render_modes", [])
     if "rgb_array" not in modes or getattr(env, "render_mode", None) != "rgb_array":
         raise ValueError(
