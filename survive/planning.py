@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
-from typing import Any, Generic, Literal, Protocol, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -357,37 +357,19 @@ def uniform(batch: int, horizon: int, n_actions: int) -> np.ndarray:
     return np.full((batch, horizon, n_actions), 1.0 / n_actions)
 
 
-def shifted(previous: np.ndarray, repeat_last: bool = True) -> np.ndarray:
+def shifted(previous: np.ndarray) -> np.ndarray:
     """The previous plan moved on by the step just acted on, for the warm start: (batch, horizon[, d]) ->
-    (batch, horizon[, d]), its last step repeated; with ``repeat_last=False``, (batch, horizon - 1[, d]).
-
-    :func:`join` writes the warm plan over the first steps of a sampled sequence, so without the repeat
-    that sequence's own random last step stays: the discrete shooting planner's warm start. The CEM and
-    box planners repeat the last step, so that their warm plan is a whole plan, the first round's best so
-    far. Each variant is kept as it was: either change moves seed-0 runs (shooting is the default).
-    """
-    moved = previous[:, 1:]
-    return np.concatenate([moved, previous[:, -1:]], axis=1) if repeat_last else moved
+    (batch, horizon[, d]), its last step repeated to fill the end (mbrl-lib's ``TrajectoryOptimizer``
+    rolls its plan the same way; it fills the end with the middle of the action bounds, which discrete
+    actions lack)."""
+    return np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
 
 
-Crowded = Literal["skip", "replace", "append"]
-"""Where a plan joins a round that has no random sample, only the candidates' forced first actions."""
-
-
-def join(drawn: np.ndarray, plan: np.ndarray, sampled: bool, crowded: Crowded) -> np.ndarray:
-    """A round's sequences (batch, n, horizon[, d]) with ``plan`` (batch, h <= horizon[, d]), the warm start
-    or the best so far, among them: written over the first h steps of the last sequence, a random sample.
-
-    Where the round has no random sample (not ``sampled``: it drew no more sequences than there are
-    candidate first actions, each forced into one), ``crowded`` says what happens: 'skip' leaves the plan
-    out (discrete shooting), 'replace' writes it over the last candidate's sequence all the same (discrete
-    CEM), 'append' adds it as one sequence more (box planners), so that every first action is still tried.
-    """
-    if sampled or crowded == "replace":
-        drawn[:, -1, : plan.shape[1]] = plan
-    elif crowded == "append":
-        drawn = np.concatenate([drawn, plan[:, None]], axis=1)
-    return drawn
+def join(drawn: np.ndarray, plan: np.ndarray) -> np.ndarray:
+    """A round's sequences (batch, n, horizon[, d]) with ``plan`` (batch, horizon[, d]), the warm start or
+    the best so far, as one sequence more: (batch, n + 1, horizon[, d]). Nothing drawn is replaced, so
+    every candidate first action and every random sample is still tried."""
+    return np.concatenate([drawn, plan[:, None]], axis=1)
 
 
 Fit = TypeVar("Fit")
@@ -493,20 +475,14 @@ class CrossEntropy(Generic[Fit]):
     Each of ``iterations`` rounds draws ``sequences`` sequences from the sampler's distribution, scores
     them, and refits the distribution to the ``elites`` best (a fraction ``smoothing`` of the way, as the
     sampler does it). The best sequence of any round is the result and joins the next round (elitism,
-    :func:`join`, with ``crowded``), so a round never loses the best so far. One round is random shooting.
+    :func:`join`), so a round never loses the best so far. One round is random shooting.
     """
 
     def __init__(
-        self,
-        sampler: Sampler[Fit],
-        sequences: int,
-        iterations: int = 1,
-        elites: int = 8,
-        smoothing: float = 0.7,
-        crowded: Crowded = "append",
+        self, sampler: Sampler[Fit], sequences: int, iterations: int = 1, elites: int = 8, smoothing: float = 0.7
     ) -> None:
         self.sampler, self.sequences, self.iterations = sampler, sequences, iterations
-        self.elites, self.smoothing, self.crowded = min(elites, sequences), smoothing, crowded
+        self.elites, self.smoothing = min(elites, sequences), smoothing
 
     def optimize(
         self,
@@ -525,14 +501,13 @@ class CrossEntropy(Generic[Fit]):
         joins the first round as the best so far joins the later ones (the warm start).
         """
         rows = np.arange(batch)
-        sampled = self.sequences > models.n_candidates  # a round draws random samples besides the forced ones
         fitted = self.sampler.start(models, batch, horizon)
         for iteration in range(self.iterations):
             drawn = self.sampler.draw(rng, models, fitted, (batch, self.sequences, horizon))
             if iteration == 0 and first is not None:
                 drawn = np.concatenate([first, drawn], axis=1)
             if best is not None:
-                drawn = join(drawn, best, sampled, self.crowded)
+                drawn = join(drawn, best)
             scores = score(drawn)
             best = drawn[rows, pick_least(scores, rng)]
             if iteration + 1 < self.iterations:
@@ -547,11 +522,11 @@ class SequencePlanner(Generic[Fit]):
     """Planning over action sequences (mbrl-lib's ``TrajectoryOptimizer``): the best one the ``optimizer``
     finds by the ``objective`` (default :class:`LeastDanger`), its first action taken.
 
-    With ``warm_start``, the previous plan moved on one step (:func:`shifted`, ``repeat_last``) joins the
-    first round, so a good plan found once is not lost to sampling (model-predictive control's warm
-    start); with ``greedy_rollouts``, so do the closed-loop :func:`greedy_continuations`, one per
-    candidate first action. Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d)
-    float32. Built by :func:`shooting_planner`, :func:`cem_planner` and :func:`box_planner`.
+    With ``warm_start``, the previous plan moved on one step (:func:`shifted`) joins the first round, so
+    a good plan found once is not lost to sampling (model-predictive control's warm start); with
+    ``greedy_rollouts``, so do the closed-loop :func:`greedy_continuations`, one per candidate first
+    action. Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d) float32. Built by
+    :func:`sequence_planner`.
     """
 
     def __init__(
@@ -561,61 +536,37 @@ class SequencePlanner(Generic[Fit]):
         objective: LeastDanger | None = None,
         warm_start: bool = True,
         greedy_rollouts: bool = False,
-        repeat_last: bool = True,
     ) -> None:
         self.optimizer, self.plan_length, self.objective = optimizer, horizon, objective or LeastDanger()
-        self.warm_start, self.greedy_rollouts, self.repeat_last = warm_start, greedy_rollouts, repeat_last
+        self.warm_start, self.greedy_rollouts = warm_start, greedy_rollouts
 
     def plan(
         self, models: Dynamics, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        warm = shifted(previous, self.repeat_last) if previous is not None and self.warm_start else None
+        warm = shifted(previous) if previous is not None and self.warm_start else None
         first = self.optimizer.sampler.greedy(models, states, self.plan_length) if self.greedy_rollouts else None
         score = partial(self.objective, models, states)
         best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm)
         return best[:, 0], best.astype(self.optimizer.sampler.dtype, copy=False)
 
 
-def shooting_planner(
-    horizon: int, sequences: int, persistence: float = 0.0, **planner: Any
-) -> SequencePlanner[np.ndarray]:
-    """Random shooting over discrete actions: one round of ``sequences`` uniform sequences of ``horizon``
-    steps. Its warm plan keeps the last step of the sample it is written over and joins only in place of a
-    random sample ('skip', see :func:`shifted` and :func:`join`). ``planner``: :class:`SequencePlanner`'s
-    keywords."""
-    optimizer = CrossEntropy(CategoricalSampler(persistence), sequences, crowded="skip")
-    return SequencePlanner(optimizer, horizon, repeat_last=False, **planner)
-
-
-def cem_planner(
-    horizon: int,
-    sequences: int,
-    iterations: int,
-    elites: int,
-    smoothing: float = 0.7,
-    persistence: float = 0.0,
-    **planner: Any,
-) -> SequencePlanner[np.ndarray]:
-    """The cross-entropy method over per-step categorical distributions of discrete actions; the best so
-    far (the warm plan first) takes the last drawn sequence's place ('replace', :func:`join`)."""
-    optimizer = CrossEntropy(CategoricalSampler(persistence), sequences, iterations, elites, smoothing, "replace")
-    return SequencePlanner(optimizer, horizon, **planner)
-
-
-def box_planner(
+def sequence_planner(
     horizon: int,
     sequences: int,
     iterations: int = 1,
     elites: int = 8,
     smoothing: float = 0.7,
     persistence: float = 0.0,
+    box: bool = False,
     grid: bool = False,
     **planner: Any,
-) -> SequencePlanner[BoxFit]:
-    """Planning over box actions in [-1, 1]^d (:class:`BoxSampler`): random shooting with one round, the
-    cross-entropy method with more; the best so far never takes a candidate's place ('append', :func:`join`)."""
-    optimizer = CrossEntropy(BoxSampler(persistence, grid), sequences, iterations, elites, smoothing, "append")
-    return SequencePlanner(optimizer, horizon, **planner)
+) -> SequencePlanner[Any]:
+    """Planning over sequences of ``horizon`` steps: random shooting with one round of ``sequences``, the
+    cross-entropy method with more (:class:`CrossEntropy`), over discrete actions (:class:`CategoricalSampler`)
+    or, with ``box``, box actions in [-1, 1]^d (:class:`BoxSampler`, ``grid``: its first round on the
+    grid {-1, 0, 1}^d). ``planner``: :class:`SequencePlanner`'s keywords."""
+    sampler: Sampler[Any] = BoxSampler(persistence, grid) if box else CategoricalSampler(persistence)
+    return SequencePlanner(CrossEntropy(sampler, sequences, iterations, elites, smoothing), horizon, **planner)
 
 
 class GreedyPlanner:
@@ -649,15 +600,16 @@ def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
         if c.objective == "reward"
         else LeastDanger(c.plan_score, c.plan_discount)
     )
-    planner: dict[str, Any] = dict(
+    return sequence_planner(
+        c.plan_horizon,
+        c.plan_sequences,
+        iterations=c.plan_iterations if c.planner == "cem" else 1,
+        elites=c.plan_elites,
+        smoothing=c.plan_smoothing,
         persistence=c.plan_persistence,
+        box=continuous,
+        grid=continuous and c.plan_box_sampling == "grid",
         objective=objective,
         warm_start=c.plan_warm_start,
         greedy_rollouts=c.plan_greedy_rollouts,
     )
-    if c.planner == "shooting" and not continuous:
-        return shooting_planner(c.plan_horizon, c.plan_sequences, **planner)
-    rounds = (c.plan_iterations if c.planner == "cem" else 1, c.plan_elites, c.plan_smoothing)
-    if continuous:
-        return box_planner(c.plan_horizon, c.plan_sequences, *rounds, grid=c.plan_box_sampling == "grid", **planner)
-    return cem_planner(c.plan_horizon, c.plan_sequences, *rounds, **planner)

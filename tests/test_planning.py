@@ -13,8 +13,6 @@ from survive.planning import (
     GreedyPlanner,
     LeastDanger,
     SequencePlanner,
-    box_planner,
-    cem_planner,
     danger_limit,
     foreseen_danger,
     greedy_continuations,
@@ -24,9 +22,9 @@ from survive.planning import (
     make_planner,
     pick_least,
     sample_sequences,
+    sequence_planner,
     sequence_scores,
     shifted,
-    shooting_planner,
     sigmoid,
     uniform,
 )
@@ -63,8 +61,8 @@ class Corridor(LineWorld):
 
 PLANNERS = [
     GreedyPlanner(),
-    shooting_planner(horizon=3, sequences=16),
-    cem_planner(horizon=3, sequences=16, iterations=2, elites=4),
+    sequence_planner(horizon=3, sequences=16),
+    sequence_planner(horizon=3, sequences=16, iterations=2, elites=4),
 ]
 
 
@@ -91,7 +89,7 @@ def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
 
 def test_shooting_tries_every_first_action_even_with_two_sequences():
     states = np.array([[3.0]], dtype=np.float32)
-    planner = shooting_planner(horizon=1, sequences=2)
+    planner = sequence_planner(horizon=1, sequences=2)
     actions = {int(planner.plan(LineWorld(), states, np.random.default_rng(s))[0][0]) for s in range(10)}
     assert actions == {0}
 
@@ -100,11 +98,11 @@ def test_warm_start_keeps_a_good_plan():
     # one sequence besides the forced first actions: the shifted previous plan must be among them
     states = np.array([[0.5]], dtype=np.float32)
     previous = np.zeros((1, 4), dtype=np.int64)  # all-left: the safest plan
-    for name, warm in (("shooting", shooting_planner(4, 3)), ("cem", cem_planner(4, 3, iterations=1, elites=1))):
+    for name, warm in (("shooting", sequence_planner(4, 3)), ("cem", sequence_planner(4, 3, iterations=1, elites=1))):
         _, plans = warm.plan(LineWorld(), states, np.random.default_rng(0), previous)
         assert plans[0, :3].tolist() == [0, 0, 0], name
     # without the warm start, three random sequences almost never find all-left
-    cold = shooting_planner(4, 3, warm_start=False)
+    cold = sequence_planner(4, 3, warm_start=False)
     found = [cold.plan(LineWorld(), states, np.random.default_rng(s), previous)[1][0, :3].tolist() for s in range(20)]
     assert found.count([0, 0, 0]) < 20
 
@@ -116,8 +114,10 @@ def test_cem_refines_towards_a_plan_that_random_sampling_misses():
     safe = lambda plan: sequence_scores(Corridor(), states, plan[None, None])[0, 0] < -5  # noqa: E731
     # the same number of rollouts for both: 4 rounds of 32 against 128 at once
     later = LeastDanger(discount=0.9)
-    shooting = shooting_planner(horizon=8, sequences=128, objective=later, warm_start=False)
-    cem = cem_planner(horizon=8, sequences=32, iterations=4, elites=4, smoothing=0.7, objective=later, warm_start=False)
+    shooting = sequence_planner(horizon=8, sequences=128, objective=later, warm_start=False)
+    cem = sequence_planner(
+        horizon=8, sequences=32, iterations=4, elites=4, smoothing=0.7, objective=later, warm_start=False
+    )
     found = {
         name: sum(safe(planner.plan(Corridor(), states, np.random.default_rng(s))[1][0]) for s in range(20))
         for name, planner in (("shooting", shooting), ("cem", cem))
@@ -188,10 +188,9 @@ def test_make_planner_follows_the_config():
     assert isinstance(make_planner(SurviveConfig(planner="greedy")), GreedyPlanner)
     cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4, plan_horizon=7, plan_elites=3))
     assert isinstance(cem, SequencePlanner) and cem.plan_length == 7
-    assert (cem.optimizer.iterations, cem.optimizer.elites, cem.optimizer.crowded) == (4, 3, "replace")
+    assert (cem.optimizer.iterations, cem.optimizer.elites) == (4, 3)
     shooting = make_planner(SurviveConfig(planner="shooting", plan_discount=0.9, plan_warm_start=False))
     assert isinstance(shooting.optimizer.sampler, CategoricalSampler) and shooting.optimizer.iterations == 1
-    assert (shooting.optimizer.crowded, shooting.repeat_last) == ("skip", False)
     assert type(shooting.objective) is LeastDanger and shooting.objective.discount == 0.9 and not shooting.warm_start
 
 
@@ -200,7 +199,7 @@ def test_make_planner_picks_the_continuous_planners():
     assert isinstance(greedy, GreedyPlanner) and greedy.box
     cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4), continuous=True)
     assert isinstance(cem, SequencePlanner) and isinstance(cem.optimizer.sampler, BoxSampler)
-    assert (cem.optimizer.iterations, cem.optimizer.crowded, cem.repeat_last) == (4, "append", True)
+    assert cem.optimizer.iterations == 4
     shooting = make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True)
     assert isinstance(shooting.optimizer.sampler, BoxSampler) and shooting.optimizer.iterations == 1
 
@@ -285,8 +284,8 @@ def test_greedy_continuations_follow_the_one_step_rule_after_each_first_action()
 def test_greedy_rollouts_find_the_plan_that_random_sequences_miss():
     # balancing for 12 steps needs the right push at every step: 1 random sequence in 4,096 does it
     states = np.array([[0.4]], dtype=np.float32)
-    plain = shooting_planner(horizon=12, sequences=16, warm_start=False)
-    closed = shooting_planner(horizon=12, sequences=16, warm_start=False, greedy_rollouts=True)
+    plain = sequence_planner(horizon=12, sequences=16, warm_start=False)
+    closed = sequence_planner(horizon=12, sequences=16, warm_start=False, greedy_rollouts=True)
     survives = lambda planner, s: survived(  # noqa: E731
         sequence_scores(Pendulum(), states, planner.plan(Pendulum(), states, np.random.default_rng(s))[1][:, None])
     )[0, 0]
@@ -299,8 +298,8 @@ def test_a_planner_acts_on_the_first_step_of_its_plan_when_the_plan_turns():
     states = np.zeros((1, 1), dtype=np.float32)
     later = LeastDanger(discount=0.9)
     planners = {
-        "cem": cem_planner(horizon=4, sequences=32, iterations=3, elites=4, objective=later, warm_start=False),
-        "shooting": shooting_planner(horizon=4, sequences=64, objective=later, warm_start=False),
+        "cem": sequence_planner(horizon=4, sequences=32, iterations=3, elites=4, objective=later, warm_start=False),
+        "shooting": sequence_planner(horizon=4, sequences=64, objective=later, warm_start=False),
     }
     for name, planner in planners.items():
         actions, plans = planner.plan(Corridor(), states, np.random.default_rng(0))
@@ -332,7 +331,7 @@ def test_a_draw_past_the_last_cumulative_probability_still_picks_the_last_action
 
 def test_cem_joins_the_greedy_continuations_in_its_first_round():
     states = np.array([[0.4]], dtype=np.float32)
-    cem = cem_planner(horizon=12, sequences=16, iterations=1, elites=4, warm_start=False, greedy_rollouts=True)
+    cem = sequence_planner(horizon=12, sequences=16, iterations=1, elites=4, warm_start=False, greedy_rollouts=True)
     plans = [cem.plan(Pendulum(), states, np.random.default_rng(s))[1] for s in range(10)]
     assert all(survived(sequence_scores(Pendulum(), states, plan[:, None]))[0, 0] for plan in plans)
 
@@ -346,14 +345,14 @@ class RightIsSafe(LineWorld):
 
 def test_cems_best_so_far_takes_a_random_samples_place_never_a_first_actions():
     # three sequences of one step: the two first actions and one random; the previous plan (left) is unsafe
-    cem = cem_planner(horizon=1, sequences=3, iterations=1, elites=1)
+    cem = sequence_planner(horizon=1, sequences=3, iterations=1, elites=1)
     states, previous = np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int64)
     chosen = [int(cem.plan(RightIsSafe(), states, np.random.default_rng(s), previous)[0][0]) for s in range(20)]
     assert chosen == [1] * 20
 
 
 def test_the_discrete_planners_defaults_are_the_configs():
-    config, shooting = SurviveConfig(), shooting_planner(horizon=5, sequences=64)
+    config, shooting = SurviveConfig(), sequence_planner(horizon=5, sequences=64)
     assert (shooting.objective.score, shooting.objective.discount, shooting.warm_start) == (
         config.plan_score,
         config.plan_discount,
@@ -362,7 +361,7 @@ def test_the_discrete_planners_defaults_are_the_configs():
 
 
 def test_the_continuous_planners_defaults_are_the_configs():
-    config, planner = SurviveConfig(), box_planner(horizon=5, sequences=64, iterations=2)
+    config, planner = SurviveConfig(), sequence_planner(horizon=5, sequences=64, iterations=2, box=True)
     assert (planner.optimizer.elites, planner.optimizer.smoothing, planner.warm_start) == (
         config.plan_elites,
         config.plan_smoothing,
@@ -373,28 +372,24 @@ def test_the_continuous_planners_defaults_are_the_configs():
 def test_shooting_is_one_round_of_the_cross_entropy_method():
     states = np.array([[0.3], [2.0]], dtype=np.float32)
     for seed in range(3):
-        shooting = shooting_planner(6, 16, persistence=0.5, warm_start=False, greedy_rollouts=True)
-        one_round = cem_planner(6, 16, iterations=1, elites=4, persistence=0.5, warm_start=False, greedy_rollouts=True)
+        shooting = sequence_planner(6, 16, persistence=0.5, warm_start=False, greedy_rollouts=True)
+        one_round = sequence_planner(
+            6, 16, iterations=1, elites=4, persistence=0.5, warm_start=False, greedy_rollouts=True
+        )
         np.testing.assert_array_equal(
             shooting.plan(Pendulum(), states, np.random.default_rng(seed))[1],
             one_round.plan(Pendulum(), states, np.random.default_rng(seed))[1],
         )
 
 
-def test_the_warm_plan_moves_on_one_step_and_joins_in_place_of_a_random_sample():
+def test_the_warm_plan_moves_on_one_step_and_joins_as_one_sequence_more():
     previous = np.array([[1, 2, 3]])
     assert shifted(previous).tolist() == [[2, 3, 3]]
-    assert shifted(previous, repeat_last=False).tolist() == [[2, 3]]
-    drawn = np.zeros((1, 3, 3), dtype=np.int64)  # the last row is a random sample's
-    assert join(drawn.copy(), shifted(previous, repeat_last=False), True, "skip")[0].tolist() == [[0] * 3] * 2 + [
-        [2, 3, 0]
-    ]
-    assert join(drawn.copy(), shifted(previous), True, "append")[0, -1].tolist() == [2, 3, 3]
-    # no random sample, every row a candidate's first action: each planner's own way
-    assert join(drawn.copy(), shifted(previous), False, "skip").tolist() == drawn.tolist()
-    assert join(drawn.copy(), shifted(previous), False, "replace")[0, -1].tolist() == [2, 3, 3]
-    appended = join(drawn.copy(), shifted(previous), False, "append")
-    assert appended.shape == (1, 4, 3) and appended[0, -1].tolist() == [2, 3, 3] and not appended[0, :3].any()
+    boxes = np.array([[[0.5, -1.0], [1.0, 0.0]]], np.float32)
+    assert shifted(boxes).tolist() == [[[1.0, 0.0], [1.0, 0.0]]]
+    drawn = np.zeros((1, 3, 3), dtype=np.int64)
+    joined = join(drawn, shifted(previous))
+    assert joined.shape == (1, 4, 3) and joined[0, -1].tolist() == [2, 3, 3] and not joined[0, :3].any()
 
 
 def test_foreseen_danger_reads_either_score_as_a_danger():
@@ -434,8 +429,8 @@ class Slide:
 
 BOX_PLANNERS = [
     GreedyPlanner(box=True),
-    box_planner(horizon=3, sequences=16),
-    box_planner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True),
+    sequence_planner(horizon=3, sequences=16, box=True),
+    sequence_planner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True, box=True),
 ]
 
 
@@ -449,7 +444,7 @@ def test_continuous_planners_push_away_from_danger(planner):
 
 
 def test_continuous_warm_start_keeps_the_previous_plan():
-    planner = box_planner(horizon=3, sequences=2)
+    planner = sequence_planner(horizon=3, sequences=2, box=True)
     previous = np.full((1, 3, 1), -1.0, np.float32)  # the best possible plan; two random samples rarely match it
     actions, plans = planner.plan(Slide(), np.array([[0.0]], np.float32), np.random.default_rng(0), previous)
     np.testing.assert_array_equal(plans[0, :2], previous[0, 1:])
@@ -474,7 +469,7 @@ TARGET_STATES = np.linspace(-0.3, 0.3, 20, dtype=np.float32)[:, None]
 
 def _cem_rounds(seed, smoothing=0.5, iterations=6):
     """The samples of each round of a continuous CEM on Target: (rounds) of (batch, drawn, 1, 1)."""
-    planner = box_planner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False)
+    planner = sequence_planner(1, 12, iterations=iterations, elites=3, smoothing=smoothing, warm_start=False, box=True)
     rounds = []
     sampler = planner.optimizer.sampler
     sample = sampler.draw
@@ -508,10 +503,10 @@ def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
             return np.where(states[:, 0] < -0.5, -10.0, 10.0)
 
     previous = np.ones((1, 1, 1), np.float32)
-    planner = box_planner(horizon=1, sequences=sequences)  # the three candidates, and one draw with 4
+    planner = sequence_planner(horizon=1, sequences=sequences, box=True)  # the three candidates, and one draw with 4
     for seed in range(10):
         actions, _ = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(seed), previous)
-        assert actions.tolist() == [[-1.0]], seed
+        assert actions[0, 0] < -0.5, seed  # the -1 candidate, or a random draw as safe
 
 
 def test_box_sampling_reaches_the_continuous_planner():
@@ -544,27 +539,29 @@ def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(mo
         return score(models, states, sequences, *args)
 
     monkeypatch.setattr(planning, "sequence_scores", spy)
-    cem = box_planner(horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True)
+    cem = sequence_planner(
+        horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True, box=True
+    )
     cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
-    assert scored == [3 + 8, 8, 8]  # the 3 candidates' greedy continuations, then the rounds' own samples
+    assert scored == [3 + 8, 8 + 1, 8 + 1]  # the 3 greedy continuations, the rounds' samples, the best so far
 
 
-def test_a_round_of_no_more_sequences_than_first_actions_leaves_discrete_shootings_warm_plan_out():
-    # one sequence for two first actions: the forced first action (0) is the round; the warm plan (right,
-    # right) would take its place, so shooting leaves it out rather than lose a forced first action
+def test_a_round_of_no_more_sequences_than_first_actions_keeps_them_all_beside_the_warm_plan():
+    # one sequence for two first actions: the forced first action (0) is the round, and the warm plan
+    # (right, right) joins it as one more rather than take its place; left is the safe one
     states = np.array([[0.0]], dtype=np.float32)
-    planner = shooting_planner(horizon=2, sequences=1)
-    for seed in range(5):
-        actions, _ = planner.plan(LineWorld(), states, np.random.default_rng(seed), np.array([[1, 1]]))
-        assert actions.tolist() == [0]
+    for planner in (sequence_planner(horizon=2, sequences=1), sequence_planner(horizon=2, sequences=1, iterations=2)):
+        for seed in range(5):
+            actions, _ = planner.plan(LineWorld(), states, np.random.default_rng(seed), np.array([[1, 1]]))
+            assert actions.tolist() == [0]
 
 
 def test_the_planner_builders_default_to_the_configs_cem_settings():
     import inspect
 
-    from survive.planning import CrossEntropy, box_planner
+    from survive.planning import CrossEntropy
 
     defaults = SurviveConfig()
-    for built in (CrossEntropy.__init__, cem_planner, box_planner):
+    for built in (CrossEntropy.__init__, sequence_planner):
         assert inspect.signature(built).parameters["smoothing"].default == defaults.plan_smoothing, built
-    assert inspect.signature(box_planner).parameters["elites"].default == defaults.plan_elites
+    assert inspect.signature(sequence_planner).parameters["elites"].default == defaults.plan_elites

@@ -114,12 +114,12 @@ class Cliff(LineWorld):
 
 @pytest.mark.parametrize("name", ["greedy", "shooting", "cem"])
 def test_every_planner_steers_by_the_value_where_the_plan_ends(name):
-    from survive.planning import GreedyPlanner, cem_planner, shooting_planner
+    from survive.planning import GreedyPlanner, sequence_planner
 
     planner = {
         "greedy": GreedyPlanner(),
-        "shooting": shooting_planner(horizon=3, sequences=16),
-        "cem": cem_planner(horizon=3, sequences=16, iterations=2, elites=4),
+        "shooting": sequence_planner(horizon=3, sequences=16),
+        "cem": sequence_planner(horizon=3, sequences=16, iterations=2, elites=4),
     }[name]
     states = np.full((1, 1), 0.5, np.float32)
 
