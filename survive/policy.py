@@ -18,16 +18,7 @@ import numpy as np
 from survive.actions import Actions
 from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
-from survive.planning import (
-    Dynamics,
-    foreseen_danger,
-    greedy_continuations,
-    make_planner,
-    one_step_scores,
-    sequence_scores,
-    shifted,
-    sigmoid,
-)
+from survive.planning import WorldModel, lookahead_scores, make_planner, shifted
 
 
 class PlanningPolicy:
@@ -38,7 +29,7 @@ class PlanningPolicy:
         self.planner = make_planner(config, continuous=actions.continuous)
 
     def decide(
-        self, models: Dynamics, states: np.ndarray, previous: np.ndarray | None, rng: Random, epsilon: float | None
+        self, models: WorldModel, states: np.ndarray, previous: np.ndarray | None, rng: Random, epsilon: float | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Plan, then (unless ``epsilon`` is None: deterministic) take a random action with probability ``epsilon``.
 
@@ -56,7 +47,7 @@ class PlanningPolicy:
 
     def decide_each(
         self,
-        models: Dynamics,
+        models: WorldModel,
         states: np.ndarray,
         plans: list[np.ndarray | None],
         rng: np.random.Generator,
@@ -73,7 +64,7 @@ class PlanningPolicy:
 
     def predict(
         self,
-        models: Dynamics,
+        models: WorldModel,
         states: np.ndarray,
         state: Any,
         episode_start: Any,
@@ -121,7 +112,7 @@ class PlanningPolicy:
             (batch, self.planner.plan_length, *shape), self.actions.dtype
         )
 
-    def amortized(self, models: Dynamics, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def amortized(self, models: WorldModel, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The amortized policy's actions (batch,) int64 and where it acts alone (batch,) bool: where it
         gives its action more than ``plan_amortized_confidence`` probability (nowhere without a policy,
         or at 1.0)."""
@@ -134,7 +125,7 @@ class PlanningPolicy:
 
     def _planned(
         self,
-        models: Dynamics,
+        models: WorldModel,
         states: np.ndarray,
         previous: np.ndarray | None,
         restart: np.ndarray,
@@ -155,7 +146,7 @@ class PlanningPolicy:
 
     def _rows(
         self,
-        models: Dynamics,
+        models: WorldModel,
         states: np.ndarray,
         previous: np.ndarray | None,
         deterministic: bool,
@@ -194,18 +185,16 @@ class PlanningPolicy:
             )
         return plans.astype(self.actions.dtype)
 
-    def planned_dangers(self, models: Dynamics, states: np.ndarray) -> np.ndarray:
+    def planned_dangers(self, models: WorldModel, states: np.ndarray) -> np.ndarray:
         """The danger foreseen after each candidate first action: (n, obs_dim) -> (n, n_candidates) float32.
 
         For each candidate action, the danger of its closed-loop rollout over the plan horizon (that
         action, then the one-step rule at every predicted state: the planner's greedy continuation),
-        scored as the planner scores (``plan_score``, ``plan_discount``): the worst discounted danger, or
-        the mean. With the one-step planner it is the danger of the predicted next state. The planner
-        also weighs random and warm-started sequences, so its action is usually, not always, the lowest.
+        scored as the planner scores its plans (``plan_score``, ``plan_discount``, the survival value at
+        the end); with the one-step planner, the one-step plan's. The planner also weighs random and
+        warm-started sequences, so its action is usually, not always, the lowest.
         """
-        c = self.config
-        if self.planner.plan_length == 1:  # the paper's rule (works without hidden layers: no rollout)
-            return sigmoid(one_step_scores(models, states).T).astype(np.float32)
-        sequences = greedy_continuations(models, states, self.planner.plan_length)
-        scores = sequence_scores(models, states, sequences, c.plan_score, c.plan_discount)
-        return foreseen_danger(scores, c.plan_score).astype(np.float32)
+        objective, horizon = self.planner.objective, self.planner.plan_length
+        arrivals = models.next_states_all(states)  # (n_candidates, n, obs_dim)
+        scores = lookahead_scores(models, arrivals.reshape(-1, arrivals.shape[-1]), horizon, objective)
+        return objective.danger(scores).reshape(arrivals.shape[:2]).T.astype(np.float32)

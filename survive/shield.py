@@ -30,7 +30,7 @@ import numpy as np
 from survive.agent import Survive
 from survive.config import SurviveConfig
 from survive.envs import flatten_observations
-from survive.planning import TIE_TOLERANCE, foreseen_danger, lookahead_scores
+from survive.planning import TIE_TOLERANCE, lookahead_scores
 from survive.threads import limit_blas
 
 SHIELD_JSON = "shield.json"
@@ -219,9 +219,8 @@ class DangerShield:
 
     def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
         """The foreseen danger in [0, 1] of arriving at each state: (n, obs_dim) -> (n,)."""
-        c = self.survive.config
-        scores = lookahead_scores(self.survive.models.snapshot(), arrivals, self.horizon, c.plan_score, c.plan_discount)
-        return foreseen_danger(scores, c.plan_score)
+        objective = self.survive.planner.objective  # the agent's plan score (plan_score, plan_discount)
+        return objective.danger(lookahead_scores(self.survive.models.snapshot(), arrivals, self.horizon, objective))
 
     def begin(self, stream: int, obs: Any) -> None:
         """An episode starts in ``stream`` at ``obs``."""

@@ -192,3 +192,11 @@ def progress_rows(folder):
     lines = (Path(folder) / "progress.csv").read_text().splitlines()
     header = lines[0].split(",")
     return [dict(zip(header, line.split(","))) for line in lines[1:]]
+
+
+def sequence_scores(models, states, sequences, score="max", discount=1.0):
+    """Open-loop sequences scored by the paper's objective with these settings, as the planners score them:
+    (batch, obs_dim), (batch, n, horizon[, d]) -> (batch, n)."""
+    from survive.planning import LeastDanger
+
+    return LeastDanger(score, discount)(models, states, sequences)

@@ -6,28 +6,27 @@ import pytest
 
 from survive import Survive
 from survive.config import SurviveConfig
+from survive.models.logits import log_danger, sigmoid
 from survive.planning import (
     BoxSampler,
     CategoricalSampler,
-    Dynamics,
     GreedyPlanner,
     LeastDanger,
     SequencePlanner,
+    WorldModel,
     danger_limit,
     foreseen_danger,
     greedy_continuations,
     join,
-    log_danger,
     lookahead_scores,
     make_planner,
     pick_least,
     sample_sequences,
     sequence_planner,
-    sequence_scores,
     shifted,
-    sigmoid,
     uniform,
 )
+from tests.helpers import sequence_scores
 
 
 class LineWorld:
@@ -67,7 +66,7 @@ PLANNERS = [
 
 
 def test_models_satisfy_the_protocol():
-    model: Dynamics = LineWorld()  # a structural type: the fake needs no base class
+    model: WorldModel = LineWorld()  # a structural type: the fake needs no base class
     assert model.n_candidates == 2
 
 
@@ -529,16 +528,16 @@ def test_continuous_persistence_repeats_the_whole_action_of_the_step_before():
 
 
 def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(monkeypatch):
-    from survive import planning
+    from survive.planning import LeastDanger
 
     scored = []
-    score = planning.sequence_scores
+    score = LeastDanger.__call__
 
-    def spy(models, states, sequences, *args):
+    def spy(self, models, states, sequences):
         scored.append(sequences.shape[1])
-        return score(models, states, sequences, *args)
+        return score(self, models, states, sequences)
 
-    monkeypatch.setattr(planning, "sequence_scores", spy)
+    monkeypatch.setattr(LeastDanger, "__call__", spy)
     cem = sequence_planner(
         horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True, box=True
     )

@@ -11,8 +11,8 @@ from survive.actions import action_set
 from survive.evaluation import evaluate
 from survive.models import RewardModel
 from survive.models.snapshot import RewardSnapshot
-from survive.planning import SafeReturn, sequence_scores
-from tests.helpers import BALANCE, LEDGE
+from survive.planning import SafeReturn
+from tests.helpers import BALANCE, LEDGE, sequence_scores
 
 
 class Steps:

@@ -8,9 +8,9 @@ import torch
 
 from survive import Survive, SurviveConfig
 from survive.actions import action_set
-from survive.planning import TIE_TOLERANCE, greedy_continuations, lookahead_scores, sequence_scores
+from survive.planning import TIE_TOLERANCE, LeastDanger, greedy_continuations, lookahead_scores
 from survive.shield import SHIELD_JSON, SurviveShield
-from tests.helpers import BALANCE, TINY
+from tests.helpers import BALANCE, TINY, sequence_scores
 
 
 class Recorder(gym.Wrapper):
@@ -95,11 +95,13 @@ def test_the_look_ahead_scores_a_candidates_arrival_as_the_planner_scores_its_cl
 ):
     models, horizon = look_ahead_models[value], 4
     arrivals = models.next_states_all(states)  # (n_actions, batch, obs_dim): where each candidate leads
-    got = np.stack([lookahead_scores(models, a, horizon, score, discount) for a in arrivals], axis=1)
-    expected = sequence_scores(models, states, greedy_continuations(models, states, horizon), score, discount)
+    got = np.stack([lookahead_scores(models, a, horizon, LeastDanger(score, discount)) for a in arrivals], axis=1)
+    expected = sequence_scores(
+        models, states, greedy_continuations(models, states, horizon, LeastDanger(score, discount)), score, discount
+    )
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
     # one step ahead: the arrival's danger, and the survival value's discounted danger beyond it
-    one_step = lookahead_scores(models, arrivals[0], 1, score, discount)
+    one_step = lookahead_scores(models, arrivals[0], 1, LeastDanger(score, discount))
     danger = 1 / (1 + np.exp(-models.danger_logits(arrivals[0]).astype(np.float64)))
     if not value:
         np.testing.assert_allclose(np.exp(one_step) if score == "max" else one_step, danger, rtol=1e-5)
@@ -182,7 +184,7 @@ def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env
         arrivals = models.next_states_all(state)[:, 0]
         if agent.actions.continuous:
             arrivals = np.concatenate([models.rollout(state, internal[:, None])[0], arrivals])
-        dangers = np.exp(lookahead_scores(models, arrivals, shield.horizon, c.plan_score, c.plan_discount))
+        dangers = np.exp(lookahead_scores(models, arrivals, shield.horizon, LeastDanger(c.plan_score, c.plan_discount)))
         own = dangers[0] if agent.actions.continuous else dangers[int(internal[0])]
         options = dangers[1:] if agent.actions.continuous else dangers
         assert report["danger"] == pytest.approx(own, rel=1e-4, abs=1e-6)

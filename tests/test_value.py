@@ -131,6 +131,30 @@ def test_every_planner_steers_by_the_value_where_the_plan_ends(name):
     assert any(ends(Cliff(value=False), seed) < 0.0 for seed in range(20))  # without it, all plans tie
 
 
+class Trade(LineWorld):
+    """Right leads to x = 1, of danger 0.5 but a safe future (V ~ 0); left to x = -1, of danger and value
+    0.27 each: the worst of the two prefers left, their mean right."""
+
+    def next_states_all(self, states):
+        return np.stack([np.full_like(states, -1.0), np.full_like(states, 1.0)])
+
+    def danger_logits(self, states):
+        return np.where(states[:, 0] > 0, 0.0, -1.0)
+
+    def value_logits(self, states):
+        return np.where(states[:, 0] > 0, -10.0, -1.0)
+
+
+@pytest.mark.parametrize("plan_score, chosen", [("max", 0), ("mean", 1), ("survival", 0)])
+def test_the_greedy_planner_scores_its_one_step_plans_by_the_plan_score(plan_score, chosen):
+    from survive.planning import make_planner
+
+    planner = make_planner(SurviveConfig(planner="greedy", plan_score=plan_score, survival_value=True))
+    for seed in range(5):
+        actions, _ = planner.plan(Trade(), np.zeros((3, 1), np.float32), np.random.default_rng(seed))
+        assert actions.tolist() == [chosen] * 3, seed
+
+
 def test_the_shield_looks_ahead_to_the_value_beyond_its_horizon():
     from survive.planning import foreseen_danger, lookahead_scores
 

@@ -5,7 +5,7 @@ this size PyTorch's per-operation overhead, not arithmetic, sets the latency. Th
 normalizers into the first and last layers and runs the same networks as a few NumPy matmuls; it is
 rebuilt whenever the models are trained (tests check it equals the PyTorch models).
 
-Both snapshots provide the planner's :class:`survive.planning.Dynamics`: ``n_candidates``,
+Both snapshots provide the planner's :class:`survive.planning.WorldModel`: ``n_candidates``,
 ``candidates`` (the action-conditioned model's action inputs; None for the per-action one),
 ``next_states_all`` over the candidate actions, ``rollout`` of int sequences (indices into the
 candidates) or, for the action-conditioned model, of internal float actions (batch, horizon, d),
@@ -22,11 +22,11 @@ import torch
 
 from survive.models.amortized import AmortizedPolicy
 from survive.models.danger import DangerModel
+from survive.models.logits import sigmoid
 from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
 from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
-from survive.planning import sigmoid
 
 # the ufunc np.clip calls, called directly: its Python wrappers cost more than the clip on a planner's
 # small arrays (benchmarks/ab_speed.py); where NumPy keeps it elsewhere, np.clip itself

@@ -1,0 +1,116 @@
+"""The planners, built once from the config (:func:`make_planner`): :class:`GreedyPlanner`, the paper's
+one-step rule, and :class:`SequencePlanner`, action sequences searched by the cross-entropy method."""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any, Generic
+
+import numpy as np
+
+from survive.batch_random import Random
+from survive.config import SurviveConfig
+from survive.planning.cem import CrossEntropy, shifted
+from survive.planning.samplers import BoxFit, BoxSampler, CategoricalSampler, Fit, Sampler
+from survive.planning.scores import LeastDanger, SafeReturn, pick_least
+from survive.planning.world_model import WorldModel, box_candidates
+
+
+class SequencePlanner(Generic[Fit]):
+    """Planning over action sequences (mbrl-lib's ``TrajectoryOptimizer``): the best one the ``optimizer``
+    finds by the ``objective`` (default :class:`LeastDanger`), its first action taken.
+
+    With ``warm_start``, the previous plan moved on one step (:func:`shifted`) joins the first round, so
+    a good plan found once is not lost to sampling (model-predictive control's warm start); with
+    ``greedy_rollouts``, so do the closed-loop :func:`greedy_continuations`, one per candidate first
+    action. Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d) float32. Built by
+    :func:`sequence_planner`.
+    """
+
+    def __init__(
+        self,
+        optimizer: CrossEntropy[Fit],
+        horizon: int,
+        objective: LeastDanger | None = None,
+        warm_start: bool = True,
+        greedy_rollouts: bool = False,
+    ) -> None:
+        self.optimizer, self.plan_length, self.objective = optimizer, horizon, objective or LeastDanger()
+        self.warm_start, self.greedy_rollouts = warm_start, greedy_rollouts
+
+    def plan(
+        self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        warm = shifted(previous) if previous is not None and self.warm_start else None
+        sampler = self.optimizer.sampler
+        first = sampler.greedy(models, states, self.plan_length, self.objective) if self.greedy_rollouts else None
+        score = partial(self.objective, models, states)
+        best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm)
+        return best[:, 0], best.astype(sampler.dtype, copy=False)
+
+
+def sequence_planner(
+    horizon: int,
+    sequences: int,
+    iterations: int = 1,
+    elites: int = 8,
+    smoothing: float = 0.7,
+    persistence: float = 0.0,
+    box: bool = False,
+    grid: bool = False,
+    **planner: Any,
+) -> SequencePlanner[Any]:
+    """Planning over sequences of ``horizon`` steps: random shooting with one round of ``sequences``, the
+    cross-entropy method with more (:class:`CrossEntropy`), over discrete actions (:class:`CategoricalSampler`)
+    or, with ``box``, box actions in [-1, 1]^d (:class:`BoxSampler`, ``grid``: its first round on the
+    grid {-1, 0, 1}^d). ``planner``: :class:`SequencePlanner`'s keywords."""
+    sampler: Sampler[Any] = BoxSampler(persistence, grid) if box else CategoricalSampler(persistence)
+    return SequencePlanner(CrossEntropy(sampler, sequences, iterations, elites, smoothing), horizon, **planner)
+
+
+class GreedyPlanner:
+    """The paper's rule: the candidate action whose predicted next state is least dangerous, each candidate
+    scored as a one-step plan by ``objective`` (:meth:`LeastDanger.rank_next`: with a survival value, the
+    plan score weighs the next state's danger and its value). Plans are (batch, 1) candidate indices or,
+    with ``box``, (batch, 1, d) internal box actions."""
+
+    plan_length = 1
+
+    def __init__(self, objective: LeastDanger | None = None, box: bool = False) -> None:
+        self.objective, self.box = objective or LeastDanger(), box
+
+    def plan(
+        self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        picked = pick_least(self.objective.rank_next(models, states)[0].T, rng)
+        actions = box_candidates(models)[picked] if self.box else picked
+        return actions, actions[:, None]
+
+
+Planner = GreedyPlanner | SequencePlanner[np.ndarray] | SequencePlanner[BoxFit]
+
+
+def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
+    """The planner that ``config.planner`` names, with the config's sizes, for discrete actions or
+    (``continuous``) the internal box actions of :mod:`survive.actions`."""
+    c = config
+    objective = (
+        SafeReturn(c.danger_threshold, c.reward_discount, c.plan_score, c.plan_discount)
+        if c.objective == "reward"
+        else LeastDanger(c.plan_score, c.plan_discount)
+    )
+    if c.planner == "greedy":
+        return GreedyPlanner(objective, box=continuous)
+    return sequence_planner(
+        c.plan_horizon,
+        c.plan_sequences,
+        iterations=c.plan_iterations if c.planner == "cem" else 1,
+        elites=c.plan_elites,
+        smoothing=c.plan_smoothing,
+        persistence=c.plan_persistence,
+        box=continuous,
+        grid=continuous and c.plan_box_sampling == "grid",
+        objective=objective,
+        warm_start=c.plan_warm_start,
+        greedy_rollouts=c.plan_greedy_rollouts,
+    )

@@ -1,0 +1,68 @@
+"""The paper's one-step rule followed through the models: closed-loop trajectories, and how dangerous it is
+to arrive at a state when the rule is what comes after.
+
+Open-loop random sequences rarely keep a fast unstable system alive for a long horizon, so their scores
+all saturate at "fails"; these follow a feedback rule through the models, so they can survive the horizon
+and tell the first actions apart (a rollout algorithm with the greedy rule as its base policy). At every
+step the rule takes the candidate that :meth:`LeastDanger.rank_next` ranks first, and the trajectories are
+scored by :meth:`LeastDanger.scores`, as every plan is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from survive.planning.scores import LeastDanger
+from survive.planning.world_model import WorldModel
+
+DEFAULT_OBJECTIVE = LeastDanger()
+"""The paper's: the worst danger along a trajectory, undiscounted."""
+
+
+def follow_rule(
+    models: WorldModel, states: np.ndarray, steps: int, objective: LeastDanger = DEFAULT_OBJECTIVE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The one-step rule followed from each state through the models for ``steps`` steps: (n, obs_dim) ->
+    the candidate taken at each step (steps, n) int64, the danger logit of the state it led to (steps, n)
+    float64, and the last state reached (n, obs_dim). With a survival value the rule also shuns states
+    the value says are doomed (it ranks one-step plans as ``objective`` scores them)."""
+    rows = np.arange(len(states))
+    actions = np.empty((steps, len(states)), dtype=np.int64)
+    logits = np.empty((steps, len(states)))
+    x = states
+    for step in range(steps):
+        ranks, following, step_logits = objective.rank_next(models, x)
+        actions[step] = ranks.argmin(axis=0)
+        logits[step], x = step_logits[actions[step], rows], following[actions[step], rows]
+    return actions, logits, x
+
+
+def greedy_continuations(
+    models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
+) -> np.ndarray:
+    """Closed-loop sequences: each first action, then the one-step rule at every predicted state.
+
+    states: (batch, obs_dim) -> (batch, n_candidates, horizon) int64 candidate indices.
+    """
+    batch, n_actions = len(states), models.n_candidates
+    rows = np.arange(batch * n_actions)
+    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
+    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
+    x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
+    sequences[:, 1:] = follow_rule(models, x, horizon - 1, objective)[0].T
+    return sequences.reshape(batch, n_actions, horizon)
+
+
+def lookahead_scores(
+    models: WorldModel, next_states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
+) -> np.ndarray:
+    """How dangerous it is to arrive at each state, looking ahead: (n, obs_dim) -> (n,), lower is safer.
+
+    The state's own danger, then the one-step rule followed from it through the models for the
+    ``horizon - 1`` steps after, scored by ``objective`` as a ``horizon``-step plan whose first step
+    leads into the state. For the state a candidate action leads to, this is that candidate's
+    :func:`greedy_continuations` score.
+    """
+    first = models.danger_logits(next_states)[None].astype(np.float64)
+    _, following, last = follow_rule(models, next_states, horizon - 1, objective)
+    return objective.scores(models, np.concatenate([first, following]), last)
