@@ -8,21 +8,14 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
-
-class TransitionBatch(NamedTuple):
-    """A minibatch of transitions <s, a, s'>: states (batch, obs_dim) float32, actions (batch,) int64 or
-    (batch, d) float32 (the agent's internal actions), next_states (batch, obs_dim) float32."""
-
-    states: torch.Tensor
-    actions: torch.Tensor
-    next_states: torch.Tensor
-
-
-class DangerBatch(NamedTuple):
-    """A minibatch of labelled states: states (batch, obs_dim) float32, labels (batch,) float32 in [0, 1]."""
-
-    states: torch.Tensor
-    labels: torch.Tensor
+from survive.models.batches import (
+    FAILED,
+    GOES_ON,
+    DangerBatch,
+    OutcomeBatch,
+    RewardBatch,
+    TransitionBatch,
+)
 
 
 class RingBuffer:
@@ -86,29 +79,6 @@ class RingBuffer:
         self.clear()
         if len(tensors[next(iter(self.columns))]):
             self.extend(**{name: tensors[name].numpy() for name in self.columns})
-
-
-class RewardBatch(NamedTuple):
-    """A minibatch of transitions with the reward each paid: TransitionBatch's fields, rewards (batch,) float32."""
-
-    states: torch.Tensor
-    actions: torch.Tensor
-    next_states: torch.Tensor
-    rewards: torch.Tensor
-
-
-class OutcomeBatch(NamedTuple):
-    """A minibatch for the survival value: states and next_states (batch, obs_dim) float32, outcomes
-    (batch,) int64 (:data:`GOES_ON`, :data:`FAILED` or :data:`ENDED_SAFELY`: what followed s')."""
-
-    states: torch.Tensor
-    next_states: torch.Tensor
-    outcomes: torch.Tensor
-
-
-GOES_ON, FAILED, ENDED_SAFELY = 0, 1, 2
-"""What a transition's s' was: a state the episode went on from (or was truncated at), a failure, or a
-termination that is no failure (a landing)."""
 
 
 class ReplayBuffer(RingBuffer):
@@ -253,3 +223,41 @@ class ChoiceMemory(RingBuffer):
         """A uniform minibatch with replacement: states (batch, obs_dim), choices (batch,)."""
         states, choices = self.sample_rows(batch_size, generator)
         return states, choices
+
+
+class Memories(NamedTuple):
+    """An agent's memories as the samplers its models train on (:class:`survive.models.batches.TrainingData`):
+    the replay buffer, the danger memory and (``amortized``) the planner's decisions."""
+
+    replay: ReplayBuffer
+    danger_memory: DangerMemory
+    choices: ChoiceMemory | None = None
+
+    def replay_column(self, name: str) -> np.ndarray:
+        return self.replay.view(name)
+
+    def transitions(self, batch_size: int, generator: torch.Generator) -> TransitionBatch:
+        return self.replay.sample(batch_size, generator)
+
+    def rewarded(self, batch_size: int, generator: torch.Generator) -> RewardBatch:
+        return self.replay.sample_rewarded(batch_size, generator)
+
+    @property
+    def labelled_ready(self) -> bool:
+        return self.danger_memory.ready
+
+    def labelled(self, batch_size: int, generator: torch.Generator) -> DangerBatch:
+        return self.danger_memory.sample(batch_size, generator)
+
+    def outcomes(self, batch_size: int, failure_share: float, generator: torch.Generator) -> OutcomeBatch:
+        return self.replay.sample_outcomes(batch_size, failure_share, generator)
+
+    def decision_states(self) -> np.ndarray:
+        if self.choices is None:
+            return np.zeros((0, self.replay.columns["states"].shape[1]), np.float32)
+        return self.choices.view("states")
+
+    def decisions(self, batch_size: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.choices is None:
+            raise ValueError("these memories keep no planner decisions (the agent needs amortized=True)")
+        return self.choices.sample(batch_size, generator)

@@ -5,8 +5,8 @@ than the loop's local variables, so that renaming a variable in ``learn`` breaks
 env every value holds one entry (n = 1); with an SB3 VecEnv of n copies, one per copy, and a callback is
 called once per step of all of them, as SB3 calls it:
 
-- ``new_obs``: (n, obs_dim) float32, the observation the step returned; with a VecEnv, what it
-  returned, (n, *obs_shape) in the env's dtype (a finished copy's first observation of its next episode);
+- ``new_obs``: (n, *obs_shape) in the env's dtype, what the step returned, as a VecEnv returns it (a
+  finished copy's first observation of its next episode; its last is ``infos[i]["terminal_observation"]``);
 - ``actions``: (n,) int64 or (n, *action_shape) float, the action taken, as the env took it;
 - ``rewards``: (n,) float, the env's reward (Survive does not learn from it);
 - ``dones``: (n,) bool, terminated or truncated;
@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from survive.evaluation import evaluate, make_eval_envs
+from survive.failure import EpisodeEnd
 
 
 class BaseCallback:
@@ -179,8 +180,12 @@ class EvalCallback(BaseCallback):
         return bool(self.stop_at_return is None or returns.mean() < self.stop_at_return)  # SB3: a plain bool
 
 
-def as_callback(callback: BaseCallback | Callable[..., Any] | list[Any] | None) -> BaseCallback:
-    """Whatever ``learn(callback=...)`` accepts, as one BaseCallback."""
+def as_callback(
+    callback: BaseCallback | Callable[..., Any] | list[Any] | None, progress_bar: bool = False
+) -> BaseCallback:
+    """Whatever ``learn(callback=...)`` accepts, as one BaseCallback; with ``progress_bar``, a progress bar after it."""
+    if progress_bar:
+        return CallbackList([as_callback(callback), ProgressBarCallback()])
     if callback is None:
         return BaseCallback()
     if isinstance(callback, BaseCallback):
@@ -192,33 +197,18 @@ def as_callback(callback: BaseCallback | Callable[..., Any] | list[Any] | None) 
     raise ValueError(f"callback must be a BaseCallback, a function, a list of them or None, got {callback!r}")
 
 
-def step_locals(
-    next_state: np.ndarray, action: np.ndarray, reward: Any, terminated: bool, truncated: bool, info: dict
-) -> dict[str, Any]:
-    """What a callback sees after a step (the module docstring lists the keys): next_state (obs_dim,),
-    action (1, ...) as the env took it."""
-    return batch_step_locals(
-        next_state[None], action, np.array([float(reward)]), np.array([terminated]), np.array([truncated]), [info]
-    )
-
-
-def batch_step_locals(
-    new_obs: np.ndarray,
-    actions: np.ndarray,
-    rewards: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-    infos: list[dict],
-) -> dict[str, Any]:
-    """:func:`step_locals` for every copy of a VecEnv: arrays of one row per copy (SB3's keys; ``new_obs``
-    is what the VecEnv returned, a finished copy's first observation of its next episode, as in SB3)."""
-    terminated, truncated = np.asarray(terminated, bool), np.asarray(truncated, bool)
+def step_locals(new_obs: np.ndarray, actions: np.ndarray, ends: list[EpisodeEnd]) -> dict[str, Any]:
+    """What a callback sees after a step of every copy of the env (the module docstring lists the keys): one
+    row per copy, in SB3's keys; ``new_obs`` is what the env returned, as a VecEnv returns it (for a finished
+    copy the first observation of its next episode), ``actions`` as the env took them, ``ends`` each copy's
+    step (:func:`survive.vec_env.copy_ends`)."""
+    terminated, truncated = np.array([e.terminated for e in ends]), np.array([e.truncated for e in ends])
     return {
         "new_obs": new_obs,
         "actions": actions,
-        "rewards": np.asarray(rewards, dtype=np.float64),
+        "rewards": np.array([e.reward for e in ends], dtype=np.float64),
         "dones": terminated | truncated,
         "terminated": terminated,
         "truncated": truncated,
-        "infos": list(infos),
+        "infos": [e.info for e in ends],
     }

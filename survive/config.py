@@ -315,6 +315,12 @@ class SurviveConfig:
         _check_int(self, "amortized_gradient_steps", 0)
         _check_int(self, "amortized_memory_size", 1)
 
+    def epsilon_at(self, step: int) -> float:
+        """The exploration probability after ``step`` training steps: epsilon_start falling linearly to
+        epsilon_end over epsilon_decay_steps."""
+        progress = min(1.0, step / self.epsilon_decay_steps) if self.epsilon_decay_steps else 1.0
+        return self.epsilon_start + progress * (self.epsilon_end - self.epsilon_start)
+
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:
         """The literal reading of the paper: one-step greedy action choice, Eq. 7's labels only (no
@@ -406,3 +412,7 @@ def field_docs(cls: type = SurviveConfig) -> dict[str, str]:
             if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant):
                 docs[node.target.id] = " ".join(str(after.value.value).split())
     return docs
+
+
+PLANNING_FIELDS = frozenset(f.name for f in dataclasses.fields(SurviveConfig) if f.name.startswith("plan"))
+"""The fields :meth:`survive.Survive.set_planning` may change: how decisions are made, not what is learned."""

@@ -141,6 +141,15 @@ def check_spaces(observation_space: gym.Space, action_space: gym.Space) -> None:
         )
 
 
+def check_same_spaces(env: Any, observation_space: gym.Space, action_space: gym.Space) -> None:
+    """A ValueError that names both unless ``env``'s spaces are these (observations compared by shape)."""
+    if env.observation_space.shape != observation_space.shape or env.action_space != action_space:
+        raise ValueError(
+            f"the env's spaces {env.observation_space}, {env.action_space} do not match the agent's "
+            f"{observation_space}, {action_space}"
+        )
+
+
 def flatten_observations(observations: np.ndarray, obs_shape: tuple[int, ...], where: str) -> tuple[np.ndarray, bool]:
     """Observations as a float32 (batch, obs_dim) copy (an env may reuse its observation buffer), and
     whether one observation (of shape ``obs_shape``, or flattened to (obs_dim,)) rather than a batch

@@ -7,6 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from survive.config import SurviveConfig
+from survive.envs import flatten_observations
+
 
 @dataclass
 class Episode:
@@ -22,18 +25,24 @@ class Episode:
 
 
 def check_observed_episode(
-    states: np.ndarray,
-    actions: np.ndarray,
+    config: SurviveConfig,
+    obs_shape: tuple[int, ...],
+    observations: Any,
+    actions: Any,
     terminated: bool,
     truncated: bool,
-    rewards: np.ndarray | None,
-    needs_rewards: bool,
-) -> np.ndarray:
-    """The per-step rewards (T,) float64 of an episode given to ``observe_episode`` (zeros when none are
-    given), or a ValueError that says what a finished episode must hold.
-
-    states: (T + 1, obs_dim); actions: (T, ...); ``needs_rewards``: the agent learns a reward model.
-    """
+    rewards: Any,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An episode given to ``observe_episode``, as the agent stores it: states (T + 1, obs_dim) float32,
+    actions (T, ...) as given, every step's reward (T,) float64 (zeros when none are given); or a
+    ValueError that says what a finished episode must hold for an agent of ``config``."""
+    if config.failure_event is not None:
+        raise ValueError(
+            f"observe_episode: failure_event={config.failure_event!r} is judged on every step's info, "
+            "and an observed episode brings only its last step's; learn from it with failure_event=None"
+        )
+    states = flatten_observations(np.asarray(observations), obs_shape, "observe_episode")[0]
+    actions = np.asarray(actions)
     if len(states) != len(actions) + 1 or len(actions) < 1:
         raise ValueError(
             f"observe_episode: an episode of T >= 1 steps has T + 1 observations and T actions, got "
@@ -41,11 +50,11 @@ def check_observed_episode(
         )
     if not (terminated or truncated):
         raise ValueError("observe_episode: a finished episode ends terminated or truncated; got neither")
-    if rewards is None and needs_rewards:
+    if rewards is None and config.objective == "reward":
         raise ValueError("observe_episode: objective='reward' learns from every step's reward; pass rewards=(T,)")
     step_rewards = np.zeros(len(actions)) if rewards is None else np.asarray(rewards, dtype=np.float64)
     if step_rewards.shape != (len(actions),) or not np.isfinite(step_rewards).all():
         raise ValueError(
             f"observe_episode: rewards must be {len(actions)} finite numbers, one per step, got {step_rewards!r}"
         )
-    return step_rewards
+    return states, actions, step_rewards

@@ -83,18 +83,18 @@ def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[st
         **prefixed("danger_dangerous", agent.danger_memory.dangerous.state_dict()),
         **prefixed("danger_safe", agent.danger_memory.safe.state_dict()),
         **moments,
-        "torch_rng": agent.torch_rng.get_state(),
+        "torch_rng": agent.random.torch.get_state(),
     }
     if agent.choices is not None:
         memory.update(prefixed("choices", agent.choices.state_dict()))
-        memory["policy_rng"] = agent.policy_rng.get_state()
+        memory["policy_rng"] = agent.random.policy.get_state()
     meta: dict[str, Any] = {
         "seed": agent.seed,
         "num_timesteps": agent.num_timesteps,
         "episodes": agent.episodes,
         "failures": agent.failures,
-        "numpy_rng": agent.rng.bit_generator.state,
-        "predict_rng": agent.predict_rng.bit_generator.state,
+        "numpy_rng": agent.random.training.bit_generator.state,
+        "predict_rng": agent.random.predict.bit_generator.state,
         "optimizer_steps": steps,
     }
     return {"weights": weights, "memory": memory}, meta
@@ -107,12 +107,12 @@ def load_agent_state(agent: Any, tensors: dict[str, dict[str, torch.Tensor]], me
     agent.replay.load_state_dict(unprefixed(memory, "replay"))
     agent.danger_memory.dangerous.load_state_dict(unprefixed(memory, "danger_dangerous"))
     agent.danger_memory.safe.load_state_dict(unprefixed(memory, "danger_safe"))
-    agent.torch_rng.set_state(memory["torch_rng"])
+    agent.random.torch.set_state(memory["torch_rng"])
     if agent.choices is not None:
         agent.choices.load_state_dict(unprefixed(memory, "choices"))
-        agent.policy_rng.set_state(memory["policy_rng"])
-    agent.rng.bit_generator.state = meta["numpy_rng"]
-    agent.predict_rng.bit_generator.state = meta["predict_rng"]
+        agent.random.policy.set_state(memory["policy_rng"])
+    agent.random.training.bit_generator.state = meta["numpy_rng"]
+    agent.random.predict.bit_generator.state = meta["predict_rng"]
     agent.num_timesteps, agent.episodes, agent.failures = (
         int(meta[k]) for k in ("num_timesteps", "episodes", "failures")
     )

@@ -358,8 +358,8 @@ def test_state_dict_round_trip_in_memory(trained_agent, tiny_config, states):
     assert copy.num_timesteps == trained_agent.num_timesteps and copy.failures == trained_agent.failures
     np.testing.assert_array_equal(copy.danger(states), trained_agent.danger(states))
     np.testing.assert_array_equal(copy.danger_memory.labelled()[0], trained_agent.danger_memory.labelled()[0])
-    assert copy.rng.bit_generator.state == trained_agent.rng.bit_generator.state
-    assert copy.predict_rng.bit_generator.state == trained_agent.predict_rng.bit_generator.state
+    assert copy.random.training.bit_generator.state == trained_agent.random.training.bit_generator.state
+    assert copy.random.predict.bit_generator.state == trained_agent.random.predict.bit_generator.state
     del tensors["memory"]["torch_rng"]
     with pytest.raises(KeyError):
         copy.load_state_dict(tensors, json_ready)
@@ -440,7 +440,7 @@ def test_gradient_steps_follow_the_episode_length(ratio, expected, tiny_config):
         before = (
             agent.models.transition_optimizer.state_dict()["state"].get(0, {}).get("step", torch.tensor(0.0)).item()
         )
-        agent.models.update(agent.replay, agent.danger_memory, length)
+        agent.models.update(agent.experience.memories, length)
         steps.append(int(agent.models.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
     assert steps == expected
 
@@ -456,7 +456,8 @@ def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, danger
     )  # fmt: skip
     agent = Survive(GridWorld(), config=config, seed=0)
     start = np.zeros(agent.obs_dim, np.float32)
-    agent._learn_from_episode([start] * 4, EpisodeEnd(start, -1.0, True, False, {}))  # an episode of 3 steps
+    experience = agent.experience
+    experience.remember(experience.stretch([start] * 4, EpisodeEnd(start, -1.0, True, False, {})))  # 3 steps
     # the head is min(H_r, ceil(share * 3)) + 1 states; the rest of the episode is safe
     assert len(agent.danger_memory.dangerous) == dangerous
     assert len(agent.danger_memory.dangerous) + len(agent.danger_memory.safe) == 4
@@ -531,7 +532,7 @@ def _given_a_new_env(agent):
     original = env.reset
     env.reset = lambda seed=None, options=None: given.append(seed) or original(seed=seed, options=options)
     agent.set_env(env)
-    return given, int(copy.deepcopy(agent.rng).integers(2**31))
+    return given, int(copy.deepcopy(agent.random.training).integers(2**31))
 
 
 def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_config):
@@ -645,7 +646,8 @@ def test_set_planning_changes_how_a_trained_agent_decides_and_nothing_it_learned
     trained_agent.set_planning(planner="greedy")
     actions, greedy_plans = trained_agent.predict(states, deterministic=True)
     assert plans.shape[1] == trained_agent.config.plan_horizon != 1 and greedy_plans.shape == (len(states), 1)
-    assert trained_agent.config.planner == trained_agent.models.config.planner == "greedy"
+    assert trained_agent.config.planner == "greedy"
+    assert trained_agent.models.config.planner == "shooting"  # the models keep the config they learn with
     best = trained_agent.planned_dangers(states).argmin(axis=1)
     np.testing.assert_array_equal(actions, best)  # the one-step rule, without ties in these states
     assert all(torch.equal(v, trained_agent.models.danger.state_dict()[k]) for k, v in weights.items())

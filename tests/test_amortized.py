@@ -87,7 +87,7 @@ def test_the_amortized_policy_is_saved_and_loaded(tmp_path, tiny_config):
     for key, tensor in agent.models.policy.state_dict().items():
         assert torch.equal(tensor, loaded.models.policy.state_dict()[key]), key
     np.testing.assert_array_equal(agent.choices.view("choices"), loaded.choices.view("choices"))
-    assert torch.equal(agent.policy_rng.get_state(), loaded.policy_rng.get_state())
+    assert torch.equal(agent.random.policy.get_state(), loaded.random.policy.get_state())
     states = agent.replay.view("states")[:20]
     mine, theirs = (a.predict(states, deterministic=True)[0] for a in (agent, loaded))
     np.testing.assert_array_equal(mine, theirs)

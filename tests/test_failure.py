@@ -70,7 +70,7 @@ def test_the_failure_rule_is_saved_with_the_agent(tmp_path, tiny_config):
     agent = Survive(GridWorld(land=True), config=tiny_config.replace(failure="terminated_with_penalty"), seed=0)
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent", env=GridWorld(land=True))
-    assert loaded.config.failure == "terminated_with_penalty" and not loaded.is_failure(end(reward=1.0))
+    assert loaded.config.failure == "terminated_with_penalty" and not loaded.experience.is_failure(end(reward=1.0))
 
 
 def test_envs_that_terminate_on_success_warn(tiny_config):

@@ -186,7 +186,8 @@ def test_the_models_train_at_least_one_step_after_any_episode_and_fit_every_norm
 
     from survive import SurviveConfig
     from survive.actions import action_set
-    from survive.buffers import FAILED, DangerMemory, ReplayBuffer
+    from survive.buffers import DangerMemory, Memories, ReplayBuffer
+    from survive.models.batches import FAILED
     from survive.models.world import SurvivalModels
 
     config = SurviveConfig(survival_value=True, objective="reward", gradient_steps_per_env_step=0.5)
@@ -197,7 +198,7 @@ def test_the_models_train_at_least_one_step_after_any_episode_and_fit_every_norm
     for _ in range(20):
         replay.add(rng.normal(3.0, 2.0, 2).astype(np.float32), 1, rng.normal(3.0, 2.0, 2).astype(np.float32), 1.0)
     replay.mark_end(FAILED)
-    losses = models.update(replay, DangerMemory(100, 2), 4)
+    losses = models.update(Memories(replay, DangerMemory(100, 2)), 4)
     assert losses["reward_loss"] is not None and losses["value_loss"] is not None
     mean = torch.from_numpy(replay.view("states")).mean(dim=0)
     for normalizer in (models.danger.normalizer, models.value.normalizer, models.reward.state_normalizer):

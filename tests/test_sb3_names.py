@@ -77,9 +77,9 @@ def test_set_random_seed_makes_what_follows_as_the_seed_makes_it_the_models_weig
     # the env is reset from the new seed, as an agent made with it would reset it
     fresh = Survive("CartPole-v1", config=config, seed=0).learn(1)
     np.testing.assert_array_equal(first.replay.view("states")[0], fresh.replay.view("states")[0])
-    state = first.rng.bit_generator.state
+    state = first.random.training.bit_generator.state
     first.set_random_seed(None)  # as SB3's: nothing changes
-    assert first.rng.bit_generator.state == state and first.seed == 0
+    assert first.random.training.bit_generator.state == state and first.seed == 0
 
 
 @pytest.mark.parametrize("objective", ["survival", "reward", "value"])

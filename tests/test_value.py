@@ -8,7 +8,8 @@ import torch
 
 from survive import Survive, SurviveConfig
 from survive.actions import action_set
-from survive.buffers import ENDED_SAFELY, FAILED, GOES_ON, DangerMemory, ReplayBuffer
+from survive.buffers import DangerMemory, Memories, ReplayBuffer
+from survive.models.batches import ENDED_SAFELY, FAILED, GOES_ON
 from survive.models.world import SurvivalModels
 from tests.test_planning import LineWorld
 
@@ -38,7 +39,7 @@ def test_the_value_is_the_discounted_probability_of_failing_beyond_one_step():
     models, replay = chain_models(value_gradient_steps=150, danger_batch_size=64)
     memory = DangerMemory(100, 1)  # empty: only the value trains
     for _ in range(6):  # each training refreshes the bootstrap's copy: one more step of the chain each time
-        losses = models.update(replay, memory, 3)
+        losses = models.update(Memories(replay, memory), 3)
     assert losses["value_loss"] is not None and losses["danger_loss"] is None
     with torch.no_grad():
         value = models.value(torch.tensor([[0.0], [1.0], [5.0]])).numpy()

@@ -18,10 +18,10 @@ import numpy as np
 import torch
 
 from survive.actions import Actions
-from survive.buffers import ENDED_SAFELY, FAILED, ChoiceMemory, DangerMemory, OutcomeBatch, ReplayBuffer
 from survive.config import SurviveConfig
 from survive.labels import bootstrap_labels
 from survive.models.amortized import AmortizedPolicy
+from survive.models.batches import ENDED_SAFELY, FAILED, OutcomeBatch, TrainingData
 from survive.models.danger import DangerModel
 from survive.models.reward import RewardModel
 from survive.models.snapshot import Snapshot, snapshot
@@ -97,24 +97,18 @@ class SurvivalModels:
             self.losses["policy_loss"] = None
         self._snapshot: Snapshot | None = None
 
-    def update(
-        self,
-        replay: ReplayBuffer,
-        danger_memory: DangerMemory,
-        episode_steps: int,
-        choices: ChoiceMemory | None = None,
-    ) -> Losses:
+    def update(self, data: TrainingData, episode_steps: int) -> Losses:
         """Train on the memories after an episode of ``episode_steps`` steps; returns :attr:`losses`.
 
         The normalizers are refitted to the replay buffer first (``normalize``); the transition models
-        learn from the replay buffer, the danger map from the danger memory once it holds both kinds
-        of state, the reward model from the replay buffer's rewards, the amortized policy (last) from
-        the planner's decisions in ``choices``.
+        learn from its transitions, the danger map from the labelled states once there are both kinds,
+        the reward model from the transitions' rewards, the survival value from what followed them, the
+        amortized policy (last) from the planner's decisions.
         """
         c = self.config
         self._snapshot = None
         if c.normalize:
-            states, next_states = (torch.from_numpy(replay.view(k)) for k in ("states", "next_states"))
+            states, next_states = (torch.from_numpy(data.replay_column(k)) for k in ("states", "next_states"))
             self.transition.fit_normalizers(states, next_states)
             for model in (self.danger, self.value):  # both map states alone
                 if model is not None:
@@ -123,22 +117,22 @@ class SurvivalModels:
             self.losses["transition_loss"] = _fit(
                 self.transition_optimizer,
                 self.gradient_steps(c.transition_gradient_steps, episode_steps),
-                lambda: self.transition.loss(*replay.sample(c.transition_batch_size, self.generator)),
+                lambda: self.transition.loss(*data.transitions(c.transition_batch_size, self.generator)),
             )
-        if danger_memory.ready and c.danger_gradient_steps:
+        if data.labelled_ready and c.danger_gradient_steps:
             self.losses["danger_loss"] = _fit(
                 self.danger_optimizer,
                 self.gradient_steps(c.danger_gradient_steps, episode_steps),
-                lambda: self.danger_loss(*danger_memory.sample(c.danger_batch_size, self.generator)),
+                lambda: self.danger_loss(*data.labelled(c.danger_batch_size, self.generator)),
             )
         reward, optimizer = self.reward, self.reward_optimizer
         if reward is not None and optimizer is not None and c.transition_gradient_steps:
             if c.normalize:  # trained beside the transition models, with their sizes
-                reward.fit_normalizers(*(torch.from_numpy(replay.view(k)) for k in ("states", "rewards")))
+                reward.fit_normalizers(*(torch.from_numpy(data.replay_column(k)) for k in ("states", "rewards")))
             self.losses["reward_loss"] = _fit(
                 optimizer,
                 self.gradient_steps(c.transition_gradient_steps, episode_steps),
-                lambda: reward.loss(*replay.sample_rewarded(c.transition_batch_size, self.generator)),
+                lambda: reward.loss(*data.rewarded(c.transition_batch_size, self.generator)),
             )
         value, optimizer = self.value, self.value_optimizer
         if value is not None and optimizer is not None and c.value_gradient_steps:
@@ -147,19 +141,20 @@ class SurvivalModels:
                 optimizer,
                 self.gradient_steps(c.value_gradient_steps, episode_steps),
                 lambda: self.value_loss(
-                    target, replay.sample_outcomes(c.danger_batch_size, c.value_failure_share, self.generator)
+                    target, data.outcomes(c.danger_batch_size, c.value_failure_share, self.generator)
                 ),
             )
         policy, optimizer = self.policy, self.policy_optimizer
-        if policy is not None and optimizer is not None and choices and c.amortized_gradient_steps:
+        chosen = data.decision_states() if policy is not None and c.amortized_gradient_steps else None
+        if policy is not None and optimizer is not None and chosen is not None and len(chosen):
             if c.normalize:
-                policy.normalizer.fit(torch.from_numpy(choices.view("states")))
+                policy.normalizer.fit(torch.from_numpy(chosen))
             generator = self.policy_generator
             assert generator is not None  # the constructor refuses amortized without one
             self.losses["policy_loss"] = _fit(
                 optimizer,
                 self.gradient_steps(c.amortized_gradient_steps, episode_steps),
-                lambda: policy.loss(*choices.sample(c.transition_batch_size, generator)),
+                lambda: policy.loss(*data.decisions(c.transition_batch_size, generator)),
             )
         return dict(self.losses)
 

@@ -99,7 +99,7 @@ def record_video(
                 done = bool(terminated or truncated)
                 end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), step_info)
                 ended = "terminated" if terminated else "truncated"
-                status = f"{ended} ({'a failure' if agent.is_failure(end) else 'not a failure'})"
+                status = f"{ended} ({'a failure' if agent.experience.is_failure(end) else 'not a failure'})"
             header = f"{name}   episode {episode + 1}/{episodes}   {status} after {step} steps"
             details = tuple(
                 _describe(d, v) for d, v in zip(info.dims, np.asarray(obs, dtype=np.float32).reshape(-1).tolist())
