@@ -33,7 +33,7 @@ test-slow: install
 
 # Mutation testing of the core modules (not in CI: minutes to an hour per module here; resumable).
 # make mutate MODULES=labels,compare.stats
-MODULES ?= labels,buffers,evaluation,planning.scores,planning.rule,planning.samplers,planning.cem,planning.planners,callbacks,serialization,agent,compare.stats,compare.report,compare.summary,compare.results,compare.plan,shield,models.world,policy,episodes,state_dicts
+MODULES ?= labels,buffers,evaluation,planning.scores,planning.rule,planning.samplers,planning.cem,planning.planners,callbacks,serialization,agent,compare.stats,compare.report,compare.summary,compare.results,compare.runs,shield,models.world,policy,episodes,state_dicts
 mutate: install
 	$(BIN)/python -m pip install --quiet -e ".[mutation]"
 	$(BIN)/python tools/mutation.py --modules $(MODULES)

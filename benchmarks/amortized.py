@@ -111,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--confidences", default="1.0,0.95,0.9,0.75")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
-    from survive.compare.plan import parse_seeds
+    from survive.compare.runs import parse_seeds
     from survive.compare.versions import versions
 
     seeds = parse_seeds(args.seeds)

@@ -64,8 +64,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from survive import SurviveConfig
     from survive.compare.algos import ALGOS
-    from survive.compare.plan import parse_seeds
     from survive.compare.runner import run_comparison
+    from survive.compare.runs import parse_seeds
     from survive.envs import env_spec
 
     seeds = parse_seeds(args.seeds)

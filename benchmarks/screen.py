@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     variants = BOX_ACTIONS if not args.variant else dict(_variant(text) for text in args.variant)
 
-    from survive.compare.plan import parse_seeds
+    from survive.compare.runs import parse_seeds
     from survive.compare.versions import versions
 
     seeds = parse_seeds(args.seeds)

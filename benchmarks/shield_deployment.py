@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import torch
 
-    from survive.compare.plan import parse_seeds
+    from survive.compare.runs import parse_seeds
     from survive.compare.versions import versions
 
     torch.set_num_threads(1)

@@ -77,7 +77,7 @@ def main() -> None:
     parser.add_argument("--config", default="{}", help="JSON SurviveConfig fields over the default")
     parser.add_argument("--name", default="default", help="names the results file")
     args = parser.parse_args()
-    from survive.compare.plan import parse_seeds
+    from survive.compare.runs import parse_seeds
 
     seeds, checkpoints = parse_seeds(args.seeds), sorted(int(c) for c in args.checkpoints.split(","))
     config = json.loads(args.config)

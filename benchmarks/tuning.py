@@ -103,8 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     import gymnasium as gym
 
     from survive.compare.algos import ALGOS
-    from survive.compare.plan import parse_seeds
     from survive.compare.runner import run_comparison
+    from survive.compare.runs import parse_seeds
 
     variants = {**VARIANTS, **_read_variants(args.variants_file)}
     names = [n.strip() for n in args.only.split(",") if n.strip()] or list(variants)

@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--name", help="results/vectorized_<name>.json (default: the env id)")
     args = parser.parse_args(argv)
-    from survive.compare.plan import parse_seeds
+    from survive.compare.runs import parse_seeds
     from survive.compare.versions import versions
 
     counts = [int(n) for n in args.n_envs.split(",")]

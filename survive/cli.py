@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from survive.cli_help import HelpFormatter
-from survive.config import PRESETS, SurviveConfig, field_docs
+from survive.config import PRESETS, SurviveConfig, accepts, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
 
 
@@ -47,6 +47,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    for add_command in (_add_train_command, _add_eval_command, _add_dangermap_command, _add_plot_command):
+        add_command(commands)
+    from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5
+
+    add_compare_commands(commands)
+    return parser
+
+
+def _add_train_command(commands: Any) -> None:
+    """``survive train``: train an agent: the run folder's agent, config, log and summary."""
     train = commands.add_parser(
         "train",
         help="train an agent and save it with its config and log",
@@ -92,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_options(config_group)
     train.set_defaults(run=_train)
 
+
+def _add_eval_command(commands: Any) -> None:
+    """``survive eval``: evaluate a saved agent greedily."""
     evaluate = commands.add_parser(
         "eval",
         help="evaluate a saved run greedily",
@@ -131,6 +144,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--fps", type=int, default=None, help="video frames per second (default: the env's)")
     evaluate.set_defaults(run=_eval)
 
+
+def _add_dangermap_command(commands: Any) -> None:
+    """``survive dangermap``: draw the learned danger map."""
     dangermap = commands.add_parser(
         "dangermap",
         help="draw the learned danger map (the paper's figures 6 and 7)",
@@ -196,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dangermap.set_defaults(run=_dangermap)
 
+
+def _add_plot_command(commands: Any) -> None:
+    """``survive plot``: draw a run's training curves."""
     plot = commands.add_parser(
         "plot",
         help="draw a run's training curves to an image",
@@ -216,11 +235,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.set_defaults(run=_plot)
 
-    from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5
-
-    add_compare_commands(commands)
-    return parser
-
 
 def _add_config_options(group: argparse._ArgumentGroup) -> None:
     docs, defaults = field_docs(SurviveConfig), SurviveConfig()
@@ -229,7 +243,8 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
         flag, hint = "--" + field.name.replace("_", "-"), hints[field.name]
         default = getattr(defaults, field.name)
         # unset options are absent from the namespace (SUPPRESS), so the help shows the config's default, not None
-        help_text = f"{docs.get(field.name, '')} (default: {default})"
+        accepted = accepts(field.name)
+        help_text = f"{docs.get(field.name, '')} ({accepted.describe() + '; ' if accepted else ''}default: {default})"
         kwargs: dict[str, Any] = {"default": argparse.SUPPRESS, "help": help_text}
         if hint is bool:
             kwargs["action"] = argparse.BooleanOptionalAction

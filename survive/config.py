@@ -11,6 +11,7 @@ import ast
 import dataclasses
 import inspect
 import math
+import typing
 from dataclasses import dataclass
 from functools import cache
 from typing import Any, Literal, get_args
@@ -29,17 +30,81 @@ PRESETS: tuple[str, ...] = ("default", "paper")
 """Names accepted by :meth:`SurviveConfig.preset` (and the CLI's ``--preset``)."""
 
 
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _fail(name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"SurviveConfig.{name}={value!r} is invalid: expected {allowed}")
+
+
+@dataclass(frozen=True)
+class Accepts:
+    """The values a field accepts, stated once: ``SurviveConfig`` checks them and the CLI's help shows them.
+
+    kind: 'integer' (>= ``low``), 'number' (in the interval ``bounds`` from ``low`` to ``high``: '()',
+    '(]', '[)' or '[]'), 'choice' (one of ``choices``), 'bool' or 'widths' (a tuple of positive
+    integers); ``optional``: None too.
+    """
+
+    kind: str
+    low: float = 0.0
+    high: float = 1.0
+    bounds: str = "[]"
+    choices: tuple[str, ...] = ()
+    optional: bool = False
+
+    def holds(self, value: Any) -> bool:
+        if value is None:
+            return self.optional
+        if self.kind == "integer":
+            return _is_int(value) and value >= self.low
+        if self.kind == "number":
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                return False
+            above = value > self.low if self.bounds[0] == "(" else value >= self.low
+            return above and (value < self.high if self.bounds[1] == ")" else value <= self.high)
+        if self.kind == "choice":
+            return value in self.choices
+        if self.kind == "bool":
+            return isinstance(value, bool)
+        return isinstance(value, tuple) and all(_is_int(w) and w >= 1 for w in value)  # widths
+
+    def describe(self) -> str:
+        """What is accepted, in words: "an integer >= 1", "a number in (0.0, 1.0]", ..."""
+        text = {
+            "integer": f"an integer >= {self.low:g}",
+            "number": f"a number in {self.bounds[0]}{self.low}, {self.high}{self.bounds[1]}",
+            "choice": f"one of {', '.join(map(repr, self.choices))}",
+            "bool": "True or False",
+            "widths": "a tuple of positive integers, e.g. (64, 64)",
+        }[self.kind]
+        return f"None or {text}" if self.optional else text
+
+
+def _integer(default: int, low: int) -> Any:
+    """A field of integers >= ``low``."""
+    return dataclasses.field(default=default, metadata={"accepts": Accepts("integer", low=low)})
+
+
+def _real(default: float | None, bounds: str, high: float = 1.0, optional: bool = False) -> Any:
+    """A field of finite numbers between 0 and ``high``, ends open or closed as ``bounds`` says."""
+    return dataclasses.field(
+        default=default, metadata={"accepts": Accepts("number", 0.0, high, bounds, optional=optional)}
+    )
+
+
 @dataclass(frozen=True)
 class SurviveConfig:
     """Hyperparameters of :class:`survive.Survive` (paper section 4, Algorithm 1)."""
 
-    reverse_horizon: int = 10
+    reverse_horizon: int = _integer(10, low=1)
     """H_r: how many states before a termination share its danger (paper Eq. 7)."""
 
-    gamma: float = 0.95
+    gamma: float = _real(0.95, "()")
     """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
 
-    reverse_horizon_share: float | None = None
+    reverse_horizon_share: float | None = _real(None, "(]", optional=True)
     """None: a failed episode's dangerous head reaches back reverse_horizon steps before the failure. A
     share s in (0, 1]: in an episode of T steps it reaches back at most ceil(s * T) steps (ceil(s * T) + 1
     states, the failure's own included), so that a short early episode, which failed because the agent
@@ -51,19 +116,19 @@ class SurviveConfig:
     and takes the first action of the safest; 'cem' refines the sequences' per-step action
     distributions over plan_iterations rounds (the cross-entropy method)."""
 
-    plan_horizon: int = 30
+    plan_horizon: int = _integer(30, low=1)
     """Steps each sampled action sequence is rolled out through the transition models ('shooting', 'cem')."""
 
-    plan_sequences: int = 32
+    plan_sequences: int = _integer(32, low=1)
     """Action sequences sampled per decision ('shooting'), or per round ('cem')."""
 
-    plan_iterations: int = 3
+    plan_iterations: int = _integer(3, low=1)
     """Rounds of refinement per decision ('cem')."""
 
-    plan_elites: int = 8
+    plan_elites: int = _integer(8, low=1)
     """Safest sequences of a round that the next round's distributions move towards ('cem')."""
 
-    plan_smoothing: float = 0.7
+    plan_smoothing: float = _real(0.7, "(]")
     """Fraction of the way each round's distributions move towards the elites' frequencies ('cem')."""
 
     plan_box_sampling: BoxSampling = "grid"
@@ -78,11 +143,11 @@ class SurviveConfig:
     end where there is one: unlike 'max' it does not saturate when every sequence fails, so a failure
     in 9 steps still beats one in 5."""
 
-    plan_discount: float = 1.0
+    plan_discount: float = _real(1.0, "(]")
     """Weight discount**t of the danger predicted t steps ahead: below 1, a far, uncertain failure
     counts less than a near one, and of two failing sequences the later failure is preferred."""
 
-    plan_persistence: float = 0.7
+    plan_persistence: float = _real(0.7, "[)")
     """Probability that a sampled action repeats the previous one in a sequence."""
 
     plan_greedy_rollouts: bool = True
@@ -95,7 +160,7 @@ class SurviveConfig:
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
     is passed back, and always in training)."""
 
-    plan_amortized_confidence: float = 0.9
+    plan_amortized_confidence: float = _real(0.9, "(]")
     """amortized: predict takes the policy network's action alone in the states where it gives that
     action more than this probability; the planner decides everywhere else (1.0: never alone)."""
 
@@ -105,28 +170,28 @@ class SurviveConfig:
     r(s, a, s') learns what the env pays) among the sequences whose predicted danger, scored as
     plan_score scores it, stays at or below danger_threshold; where none does, the least dangerous."""
 
-    danger_threshold: float = 0.5
+    danger_threshold: float = _real(0.5, "(]")
     """objective='reward': the most danger a plan may be predicted to reach and still be chosen for
     its return (danger labels are gamma**(steps to the failure), so 0.5 rules out a failure foreseen
     within about 13 steps at gamma = 0.95)."""
 
-    reward_discount: float = 0.99
+    reward_discount: float = _real(0.99, "(]")
     """objective='reward': the predicted reward t steps ahead counts reward_discount**t in a plan's return."""
 
     reward_hidden: tuple[int, ...] = (64,)
     """objective='reward': hidden layer widths of the reward model (trained beside the transition
     models, with their batch size and gradient steps)."""
 
-    reward_lr: float = 1e-3
+    reward_lr: float = _real(1e-3, "(]")
     """objective='reward': Adam learning rate of the reward model."""
 
-    epsilon_start: float = 0.1
+    epsilon_start: float = _real(0.1, "[]")
     """Probability of a uniformly random action at the first training step."""
 
-    epsilon_end: float = 0.0
+    epsilon_end: float = _real(0.0, "[]")
     """Probability of a random action once the schedule has decayed."""
 
-    epsilon_decay_steps: int = 1_000
+    epsilon_decay_steps: int = _integer(1_000, low=0)
     """Training steps over which epsilon falls linearly from epsilon_start to epsilon_end."""
 
     transition_model: TransitionKind = "auto"
@@ -140,33 +205,33 @@ class SurviveConfig:
     danger_hidden: tuple[int, ...] = (64,)
     """Hidden layer widths of the danger model."""
 
-    transition_lr: float = 1e-3
+    transition_lr: float = _real(1e-3, "(]")
     """Adam learning rate of the transition models."""
 
-    danger_lr: float = 1e-3
+    danger_lr: float = _real(1e-3, "(]")
     """Adam learning rate of the danger model."""
 
-    transition_batch_size: int = 128
+    transition_batch_size: int = _integer(128, low=1)
     """Transitions per gradient step of the transition models."""
 
-    danger_batch_size: int = 128
+    danger_batch_size: int = _integer(128, low=2)
     """Labelled states per gradient step of the danger model, half dangerous and half safe."""
 
-    transition_gradient_steps: int = 200
+    transition_gradient_steps: int = _integer(200, low=0)
     """Gradient steps of the transition models after each episode."""
 
-    danger_gradient_steps: int = 200
+    danger_gradient_steps: int = _integer(200, low=0)
     """Gradient steps of the danger model after each episode that has taught it something."""
 
-    gradient_steps_per_env_step: float | None = None
+    gradient_steps_per_env_step: float | None = _real(None, "()", high=math.inf, optional=True)
     """None: each model takes its full gradient steps after every episode. A number r: after an
     episode of n steps each takes ceil(r * n) gradient steps, at most transition_gradient_steps and
     danger_gradient_steps, so that many short early episodes do not dominate the wall-clock."""
 
-    buffer_size: int = 100_000
+    buffer_size: int = _integer(100_000, low=1)
     """Capacity of the replay buffer of <s, a, s'> transitions (oldest overwritten first)."""
 
-    danger_memory_size: int = 20_000
+    danger_memory_size: int = _integer(20_000, low=1)
     """Capacity of each of the dangerous (head) and safe (tail) state memories."""
 
     keep_danger_memory: bool = True
@@ -178,7 +243,7 @@ class SurviveConfig:
     normalize: bool = True
     """Normalize model inputs and transition targets by the replay buffer's statistics."""
 
-    danger_prior: float = 0.02
+    danger_prior: float = _real(0.02, "()")
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 
     survival_value: bool = False
@@ -187,22 +252,19 @@ class SurviveConfig:
     reverse_horizon cut), by temporal differences on every stored transition, against a copy of itself
     refreshed at each training. Each plan's last predicted state is scored by it beside the danger map
     (and the shield's look-ahead too), so a plan sees the failures that lie beyond its horizon. Off by
-    default: chosen on five envs' tuning seeds, it failed the held-out check on InvertedPendulum-v5
-    (benchmarks/README.md, round 8, second part)."""
+    default (what it costs and gains on each env: benchmarks/README.md)."""
 
     value_hidden: tuple[int, ...] = (64,)
     """survival_value: hidden layer widths of the value network."""
 
-    value_lr: float = 1e-3
+    value_lr: float = _real(1e-3, "(]")
     """survival_value: Adam learning rate of the value network."""
 
-    value_gradient_steps: int = 50
+    value_gradient_steps: int = _integer(50, low=0)
     """survival_value: gradient steps of the value network after each episode (gradient_steps_per_env_step
-    limits them as it limits the others). 50, not the other models' 200: with 200 the value lost Hopper-v5
-    seeds that it stands on with 50 (screens of 50, 100 and 200 on five envs, benchmarks/README.md,
-    round 8); on InvertedPendulum-v5, 200 failed least."""
+    limits them as it limits the others); fewer than the other models' (benchmarks/README.md says why)."""
 
-    value_failure_share: float = 0.25
+    value_failure_share: float = _real(0.25, "[)")
     """survival_value: the share of each minibatch (danger_batch_size) drawn from the transitions that
     ended in a failure, so that rare failures are not forgotten among the many safe steps (Recovery RL's
     balanced batches; Lipton et al.'s "Sisyphean curse")."""
@@ -217,14 +279,14 @@ class SurviveConfig:
     amortized_hidden: tuple[int, ...] = (64,)
     """amortized: hidden layer widths of the policy network."""
 
-    amortized_lr: float = 1e-3
+    amortized_lr: float = _real(1e-3, "(]")
     """amortized: Adam learning rate of the policy network."""
 
-    amortized_gradient_steps: int = 50
+    amortized_gradient_steps: int = _integer(50, low=0)
     """amortized: gradient steps of the policy network after each episode (gradient_steps_per_env_step
     limits them as it limits the others)."""
 
-    amortized_memory_size: int = 5_000
+    amortized_memory_size: int = _integer(5_000, low=1)
     """amortized: the planner's most recent decisions (state, action) the policy learns from; older
     ones were made with older models."""
 
@@ -242,78 +304,32 @@ class SurviveConfig:
     and play goes on. None (the default): failures only end episodes (failure). Saved as this string."""
 
     def __post_init__(self) -> None:
-        _check_int(self, "reverse_horizon", 1)
-        _check_real(self, "gamma", 0.0, 1.0, open_low=True, open_high=True)
-        if self.reverse_horizon_share is not None:
-            _check_real(self, "reverse_horizon_share", 0.0, 1.0, open_low=True)
-        if self.planner not in PLANNERS:
-            _fail("planner", self.planner, f"one of {', '.join(map(repr, PLANNERS))}")
-        if self.plan_box_sampling not in BOX_SAMPLINGS:
-            _fail("plan_box_sampling", self.plan_box_sampling, f"one of {', '.join(map(repr, BOX_SAMPLINGS))}")
-        if self.plan_score not in PLAN_SCORES:
-            _fail("plan_score", self.plan_score, f"one of {', '.join(map(repr, PLAN_SCORES))}")
-        if self.objective not in OBJECTIVES:
-            _fail("objective", self.objective, f"one of {', '.join(map(repr, OBJECTIVES))}")
+        hints = _hints()
+        for f in dataclasses.fields(self):  # each field's own range: its metadata, or what its type allows
+            value = getattr(self, f.name)
+            accepts = f.metadata.get("accepts") or _accepts_of_type(hints[f.name])
+            if accepts is not None and not accepts.holds(value):
+                _fail(f.name, value, accepts.describe())
+        # what one field asks of another
         if self.objective == "reward" and self.planner == "greedy":
             _fail("planner", self.planner, "'shooting' or 'cem' with objective='reward' (it plans a return)")
-        _check_real(self, "danger_threshold", 0.0, 1.0, open_low=True)
-        _check_real(self, "reward_discount", 0.0, 1.0, open_low=True)
-        _check_real(self, "reward_lr", 0.0, 1.0, open_low=True)
-        _check_int(self, "plan_horizon", 1)
-        _check_int(self, "plan_sequences", 1)
-        _check_int(self, "plan_iterations", 1)
-        _check_int(self, "plan_elites", 1)
-        _check_real(self, "plan_smoothing", 0.0, 1.0, open_low=True)
-        _check_real(self, "plan_discount", 0.0, 1.0, open_low=True)
-        _check_real(self, "plan_persistence", 0.0, 1.0, open_high=True)
-        _check_real(self, "epsilon_start", 0.0, 1.0)
-        _check_real(self, "epsilon_end", 0.0, 1.0)
-        _check_int(self, "epsilon_decay_steps", 0)
-        for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden", "amortized_hidden"):
-            widths = getattr(self, name)
-            if not isinstance(widths, tuple) or not all(_is_int(w) and w >= 1 for w in widths):
-                _fail(name, widths, "a tuple of positive integers, e.g. (64, 64)")
         if self.planner != "greedy" and not self.transition_hidden:
             _fail(
                 "transition_hidden",
                 (),
                 f"at least one hidden layer with planner={self.planner!r} (its fast rollouts need one)",
             )
-        _check_real(self, "transition_lr", 0.0, 1.0, open_low=True)
-        _check_real(self, "danger_lr", 0.0, 1.0, open_low=True)
-        for name in ("transition_batch_size", "buffer_size"):
-            _check_int(self, name, 1)
-        _check_int(self, "danger_batch_size", 2)
-        _check_int(self, "transition_gradient_steps", 0)
-        _check_int(self, "danger_gradient_steps", 0)
-        if self.gradient_steps_per_env_step is not None:
-            _check_real(self, "gradient_steps_per_env_step", 0.0, math.inf, open_low=True, open_high=True)
-        if self.transition_model not in TRANSITION_KINDS:
-            _fail("transition_model", self.transition_model, f"one of {', '.join(map(repr, TRANSITION_KINDS))}")
+        if self.danger_memory_size < self.reverse_horizon + 1:  # a failure's whole head must fit
+            _fail("danger_memory_size", self.danger_memory_size, f"an integer >= {self.reverse_horizon + 1}")
         from survive.failure import check_failure, check_failure_event
 
-        try:
-            check_failure(self.failure)
-        except ValueError as error:
-            _fail("failure", self.failure, str(error))
-        if self.failure_event is not None:
-            try:
-                check_failure_event(self.failure_event)
-            except ValueError as error:
-                _fail("failure_event", self.failure_event, str(error))
-        _check_int(self, "danger_memory_size", self.reverse_horizon + 1)
-        bools = ("keep_danger_memory", "normalize", "plan_warm_start", "plan_greedy_rollouts", "danger_bootstrap")
-        for name in (*bools, "survival_value", "amortized"):
-            if not isinstance(getattr(self, name), bool):
-                _fail(name, getattr(self, name), "True or False")
-        _check_real(self, "danger_prior", 0.0, 1.0, open_low=True, open_high=True)
-        _check_real(self, "value_lr", 0.0, 1.0, open_low=True)
-        _check_int(self, "value_gradient_steps", 0)
-        _check_real(self, "value_failure_share", 0.0, 1.0, open_high=True)
-        _check_real(self, "plan_amortized_confidence", 0.0, 1.0, open_low=True)
-        _check_real(self, "amortized_lr", 0.0, 1.0, open_low=True)
-        _check_int(self, "amortized_gradient_steps", 0)
-        _check_int(self, "amortized_memory_size", 1)
+        for name, check in (("failure", check_failure), ("failure_event", check_failure_event)):
+            value = getattr(self, name)
+            if value is not None or name == "failure":
+                try:
+                    check(value)
+                except ValueError as error:
+                    _fail(name, value, str(error))
 
     def epsilon_at(self, step: int) -> float:
         """The exploration probability after ``step`` training steps: epsilon_start falling linearly to
@@ -370,35 +386,26 @@ def _jsonable(value: Any) -> Any:
     return list(value) if isinstance(value, tuple) else value
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+def _accepts_of_type(hint: Any) -> Accepts | None:
+    """What a field accepts by its type alone: a Literal's values, a bool, widths (tuple[int, ...])."""
+    if typing.get_origin(hint) is Literal:
+        return Accepts("choice", choices=get_args(hint))
+    if hint is bool:
+        return Accepts("bool")
+    if typing.get_origin(hint) is tuple:
+        return Accepts("widths")
+    return None  # str and str | None: checked by what they name (failure, failure_event)
 
 
-def _fail(name: str, value: Any, allowed: str) -> None:
-    raise ValueError(f"SurviveConfig.{name}={value!r} is invalid: expected {allowed}")
+@cache
+def _hints() -> dict[str, Any]:
+    return typing.get_type_hints(SurviveConfig)
 
 
-def _check_int(config: SurviveConfig, name: str, low: int) -> None:
-    value = getattr(config, name)
-    if not _is_int(value) or value < low:
-        _fail(name, value, f"an integer >= {low}")
-
-
-def _check_real(
-    config: SurviveConfig,
-    name: str,
-    low: float,
-    high: float,
-    open_low: bool = False,
-    open_high: bool = False,
-) -> None:
-    value = getattr(config, name)
-    left, right = "(" if open_low else "[", ")" if open_high else "]"
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if ok:
-        ok = (value > low if open_low else value >= low) and (value < high if open_high else value <= high)
-    if not ok:
-        _fail(name, value, f"a number in {left}{low}, {high}{right}")
+def accepts(name: str) -> Accepts | None:
+    """What the field ``name`` accepts (:class:`Accepts`; None for a name checked by what it names)."""
+    f = next(f for f in dataclasses.fields(SurviveConfig) if f.name == name)
+    return f.metadata.get("accepts") or _accepts_of_type(_hints()[name])
 
 
 @cache
@@ -414,5 +421,24 @@ def field_docs(cls: type = SurviveConfig) -> dict[str, str]:
     return docs
 
 
-PLANNING_FIELDS = frozenset(f.name for f in dataclasses.fields(SurviveConfig) if f.name.startswith("plan"))
-"""The fields :meth:`survive.Survive.set_planning` may change: how decisions are made, not what is learned."""
+PLANNING_FIELDS = frozenset(
+    {
+        "planner",
+        "plan_horizon",
+        "plan_sequences",
+        "plan_iterations",
+        "plan_elites",
+        "plan_smoothing",
+        "plan_box_sampling",
+        "plan_score",
+        "plan_discount",
+        "plan_persistence",
+        "plan_greedy_rollouts",
+        "plan_warm_start",
+        "plan_amortized_confidence",
+        "danger_threshold",
+        "reward_discount",
+    }
+)
+"""The fields that say how decisions are made, not what is learned: :meth:`survive.Survive.set_planning`
+may change them, and the models never read them."""

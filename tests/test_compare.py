@@ -13,9 +13,9 @@ import pytest
 from survive.cli import main
 from survive.compare import algos as algos_module
 from survive.compare.algos import ALGOS, AlgoSpec, parse_algos
-from survive.compare.plan import parse_seeds, plan_tasks
 from survive.compare.recorder import CurveRecorder
 from survive.compare.results import EVAL_PROTOCOL, ResultsDir
+from survive.compare.runs import parse_seeds, runs_to_make
 from survive.compare.schedule import eval_schedule
 from survive.compare.stats import (
     UNSOLVED,
@@ -292,7 +292,7 @@ def _train_corridor(agent, env, recorder, budget, horizon):
 def test_a_new_algorithm_is_one_entry(monkeypatch):
     spec = AlgoSpec("corridor", "tests", _build_corridor, _train_corridor, untuned={"n_timesteps": 12})
     monkeypatch.setitem(algos_module.ALGOS, "corridor", spec)
-    (task,) = plan_tasks(CORRIDOR, [spec], [3], None, 5, 2, EVAL_SEED_OFFSET, eval_stateless=True)
+    (task,) = runs_to_make(CORRIDOR, [spec], [3], None, 5, 2, EVAL_SEED_OFFSET, eval_stateless=True)
     assert task.budget == 12 and task.schedule == (5, 10, 12) and task.eval_seed == 3 + EVAL_SEED_OFFSET
     result = run_task(task)
     assert result["status"] == "ok", result.get("traceback")
@@ -454,11 +454,11 @@ def test_local_processes(tmp_path, tiny_survive):
 
 def test_budget_caps_each_algorithms_own_budget():
     specs = parse_algos("survive,ppo,dqn,a2c,trpo")
-    tasks = plan_tasks("CartPole-v1", specs, [0], 100_000, None, 20, EVAL_SEED_OFFSET, {"survive": {"config": TINY}})
+    tasks = runs_to_make("CartPole-v1", specs, [0], 100_000, None, 20, EVAL_SEED_OFFSET, {"survive": {"config": TINY}})
     budgets = {t.algo: t.budget for t in tasks}
     # the zoo's DQN budget (50k) and Survive's (20k) are below the cap; A2C's 500k is cut to it
     assert budgets == {"survive": 20_000, "ppo": 100_000, "dqn": 50_000, "a2c": 100_000, "trpo": 100_000}
-    acrobot = plan_tasks("Acrobot-v1", parse_algos("ppo"), [0], 3_000, None, 20, EVAL_SEED_OFFSET)
+    acrobot = runs_to_make("Acrobot-v1", parse_algos("ppo"), [0], 3_000, None, 20, EVAL_SEED_OFFSET)
     assert acrobot[0].budget == 3_000
     # overrides reach their algorithm only, and the evaluation env is seeded apart from training
     by_algo = {t.algo: t for t in tasks}
@@ -593,7 +593,7 @@ def test_a_capped_baseline_run_is_the_start_of_the_zoos_run_not_a_compressed_cop
         seen.update(budget=budget, horizon=horizon, remaining=agent._current_progress_remaining)
 
     monkeypatch.setitem(ALGOS, "a2c", dataclasses.replace(spec, train=spy))
-    (task,) = plan_tasks("CartPole-v1", [ALGOS["a2c"]], [3], 200, 100, 1, EVAL_SEED_OFFSET)
+    (task,) = runs_to_make("CartPole-v1", [ALGOS["a2c"]], [3], 200, 100, 1, EVAL_SEED_OFFSET)
     assert task.eval_seed == 3 + EVAL_SEED_OFFSET  # evaluation is seeded apart from training
     result = run_task(task)
     assert result["status"] == "ok", result["error"]
@@ -663,7 +663,7 @@ def test_statistics_at_their_boundaries():
 
 
 def test_each_algorithm_trains_for_its_zoo_budget_when_nothing_caps_it():
-    tasks = plan_tasks("CartPole-v1", parse_algos("survive,ppo,dqn,a2c,trpo"), [0], None, None, 20, EVAL_SEED_OFFSET)
+    tasks = runs_to_make("CartPole-v1", parse_algos("survive,ppo,dqn,a2c,trpo"), [0], None, None, 20, EVAL_SEED_OFFSET)
     budgets = {t.algo: t.budget for t in tasks}
     assert budgets == {"survive": 20_000, "ppo": 100_000, "dqn": 50_000, "a2c": 500_000, "trpo": 100_000}
 
@@ -841,7 +841,7 @@ def test_the_ray_backend_joins_the_given_cluster_or_starts_one_of_workers_cpus(t
     monkeypatch.setitem(sys.modules, "ray", fake)
     spec = AlgoSpec("corridor", "tests", _build_corridor, _train_corridor, untuned={"n_timesteps": 6})
     monkeypatch.setitem(algos_module.ALGOS, "corridor", spec)
-    tasks = plan_tasks(CORRIDOR, [spec], [0, 1], None, 3, 1, EVAL_SEED_OFFSET)
+    tasks = runs_to_make(CORRIDOR, [spec], [0, 1], None, 3, 1, EVAL_SEED_OFFSET)
     results = ResultsDir(tmp_path)
     results.open({"env": CORRIDOR, "algos": ["corridor"], "seeds": [0, 1]})
     done = run_all(tasks, results, workers=3, backend="ray", ray_address=address, progress=False)
@@ -856,10 +856,10 @@ def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_it
     ppo = parse_algos("ppo")
     for budget, episodes, option in ((0, 1, "--budget"), (1, 0, "--eval-episodes"), (-5, 1, "--budget")):
         with pytest.raises(ValueError, match=f"^{option} must be >= 1, got {min(budget, episodes)}$"):
-            plan_tasks("CartPole-v1", ppo, [0], budget, None, episodes, EVAL_SEED_OFFSET)
-    (task,) = plan_tasks("CartPole-v1", ppo, [0], 1, None, 1, EVAL_SEED_OFFSET)
+            runs_to_make("CartPole-v1", ppo, [0], budget, None, episodes, EVAL_SEED_OFFSET)
+    (task,) = runs_to_make("CartPole-v1", ppo, [0], 1, None, 1, EVAL_SEED_OFFSET)
     assert task.budget == 1 and task.eval_episodes == 1
-    tasks = plan_tasks("CartPole-v1", ppo, [3, 16, 10_000], 300, 100, 2, EVAL_SEED_OFFSET)
+    tasks = runs_to_make("CartPole-v1", ppo, [3, 16, 10_000], 300, 100, 2, EVAL_SEED_OFFSET)
     assert [t.eval_seed for t in tasks] == [3 + EVAL_SEED_OFFSET, 16 + EVAL_SEED_OFFSET, 10_000 + EVAL_SEED_OFFSET]
     assert [t.schedule for t in tasks] == [(100, 200, 300)] * 3 and [t.seed for t in tasks] == [3, 16, 10_000]
 

@@ -1,4 +1,5 @@
 import dataclasses
+import re
 
 import pytest
 
@@ -165,3 +166,18 @@ def test_a_transition_model_without_hidden_layers_is_only_for_the_greedy_planner
     for planner in ("shooting", "cem"):
         with pytest.raises(ValueError, match=f"planner='{planner}'"):
             SurviveConfig(planner=planner, transition_hidden=())
+
+
+def test_the_help_states_each_range_from_the_same_place_as_the_check():
+    from survive.cli import build_parser
+    from survive.config import accepts
+
+    train = build_parser()._subparsers._group_actions[0].choices["train"]  # type: ignore[union-attr]
+    helps = {action.dest.removeprefix("config_"): action.help for action in train._actions}
+    for field in dataclasses.fields(SurviveConfig):
+        accepted = accepts(field.name)
+        if accepted is None:  # failure names: checked by what they name
+            continue
+        assert f"({accepted.describe()}; default: " in helps[field.name], field.name
+        with pytest.raises(ValueError, match=f"expected {re.escape(accepted.describe())}"):
+            SurviveConfig(**{field.name: "not a value"})

@@ -151,3 +151,34 @@ def test_a_cycle_is_named_module_by_module():
     graph = {"a": {"b"}, "b": {"c"}, "c": {"a", "d"}, "d": set(), "e": {"e"}, "f": {"d"}}
     assert cycles(graph) == [["a", "b", "c", "a"], ["e", "e"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+LAYERS = [
+    # foundations: no learned model in them
+    {"_format", "actions", "batch_random", "cli_help", "config", "envs", "episodes", "evaluation", "failure", "games",
+     "labels", "logger", "seeding", "signals", "state_dicts", "suite", "threads", "version"},
+    {"models"},  # the networks, what they train on (models.batches) and their NumPy snapshot
+    {"buffers", "planning"},  # the memories that feed the models, and the planners that use them
+    {"callbacks", "experience", "policy", "serialization", "vec_env"},  # the agent's parts
+    {"agent"},
+    {"cli", "compare", "plots", "shield", "vec_shield", "survive"},  # built on the agent
+]  # fmt: skip
+"""survive's modules from the bottom layer up, by their first name under survive (``models`` is every
+``survive.models.*``): a module imports only modules of its own layer or of those below."""
+
+
+def layer_of(module: str) -> int:
+    top = module.split(".")[1] if "." in module else module
+    found = [rank for rank, layer in enumerate(LAYERS) if top in layer]
+    assert found, f"{module} is in no layer of LAYERS: put it in one"
+    return found[0]
+
+
+def test_no_module_imports_one_that_stands_above_it():
+    upward = sorted(
+        f"{module} (layer {layer_of(module)}) imports {other} (layer {layer_of(other)})"
+        for module, imported in import_graph().items()
+        for other in imported
+        if layer_of(other) > layer_of(module)
+    )
+    assert not upward, "imports that reach up a layer:\n" + "\n".join(upward)

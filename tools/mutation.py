@@ -79,7 +79,7 @@ MODULES: dict[str, list[str]] = {
     "compare.report": ["tests/test_compare.py"],
     "compare.summary": ["tests/test_compare.py"],
     "compare.results": ["tests/test_compare.py"],
-    "compare.plan": ["tests/test_compare.py"],
+    "compare.runs": ["tests/test_compare.py"],
     "shield": ["tests/test_shield.py", "tests/test_value.py"],
     "models.world": [
         "tests/test_value.py",

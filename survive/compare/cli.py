@@ -122,10 +122,10 @@ def _add_report_options(parser: argparse.ArgumentParser) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from survive.compare.algos import DEFAULT_ALGOS, action_kind, check_supported, parse_algos
-    from survive.compare.plan import parse_seeds
     from survive.compare.report import threshold_for
     from survive.compare.results import ResultsDir
     from survive.compare.runner import run_comparison
+    from survive.compare.runs import parse_seeds
     from survive.config import SurviveConfig
 
     _check_env(args.env)

@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from survive.compare.algos import REWARD_AWARE, AlgoSpec
-from survive.compare.plan import plan_tasks
 from survive.compare.results import EVAL_PROTOCOL, ResultsDir
+from survive.compare.runs import runs_to_make
 from survive.compare.schedule import AUTO
 from survive.compare.task import RunTask, failed_result, run_task
 from survive.evaluation import EVAL_SEED_OFFSET
@@ -45,7 +45,7 @@ def run_comparison(
 ) -> tuple[ResultsDir, list[dict[str, Any]]]:
     """Run every (algorithm, seed) of a comparison into the results folder ``out``, resuming it.
 
-    Settings as for :func:`survive.compare.plan.plan_tasks` (``eval_every=None``: the default schedule);
+    Settings as for :func:`survive.compare.runs.runs_to_make` (``eval_every=None``: the default schedule);
     survive_config: Survive's SurviveConfig as a dict (:meth:`SurviveConfig.to_dict`); keep_agents: save
     every run's final agent in ``out/agents/``; command: how to rerun it, noted in the folder's manifest;
     stop_at_return: end each run once solved (benchmarks of steps-to-solve), None to train every budget.
@@ -66,7 +66,7 @@ def run_comparison(
             SurviveConfig.from_dict(overrides[REWARD_AWARE]["config"])
         except ValueError as error:
             raise ValueError(f"{REWARD_AWARE} needs a Survive config that plans a return: {error}") from None
-    tasks = plan_tasks(
+    tasks = runs_to_make(
         env_id,
         algos,
         seeds,

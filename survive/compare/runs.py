@@ -35,7 +35,7 @@ def parse_seeds(text: str) -> list[int]:
     return list(dict.fromkeys(seeds))
 
 
-def plan_tasks(
+def runs_to_make(
     env_id: str,
     algos: list[AlgoSpec],
     seeds: list[int],
