@@ -64,9 +64,9 @@ def test_help_documents_every_option_with_default(capsys):
     text = capsys.readouterr().out
     for flag in ("--reverse-horizon", "--gamma", "--planner", "--epsilon-decay-steps", "--steps", "--seed"):
         assert flag in text
-    assert "H_r: how many states" in text and "(default: 10)" in text
     flat = " ".join(text.split())
-    assert "(default: 0.95) (default: None)" not in flat and "(default: 0.95)" in flat  # the config's, only
+    assert "H_r: how many states" in flat and "(an integer >= 1; default: 10)" in flat
+    assert "(default: 0.95) (default: None)" not in flat and "; default: 0.95)" in flat  # the config's, only
     assert "--objective {survival,reward}" in flat
 
 
