@@ -381,14 +381,17 @@ def test_shooting_is_one_round_of_the_cross_entropy_method():
         )
 
 
-def test_the_warm_plan_moves_on_one_step_and_joins_as_one_sequence_more():
+def test_the_warm_plan_moves_on_one_step_and_takes_a_random_samples_place():
     previous = np.array([[1, 2, 3]])
     assert shifted(previous).tolist() == [[2, 3, 3]]
     boxes = np.array([[[0.5, -1.0], [1.0, 0.0]]], np.float32)
     assert shifted(boxes).tolist() == [[[1.0, 0.0], [1.0, 0.0]]]
-    drawn = np.zeros((1, 3, 3), dtype=np.int64)
-    joined = join(drawn, shifted(previous))
-    assert joined.shape == (1, 4, 3) and joined[0, -1].tolist() == [2, 3, 3] and not joined[0, :3].any()
+    drawn = np.zeros((1, 3, 3), dtype=np.int64)  # two forced first actions, then one random sample
+    joined = join(drawn.copy(), shifted(previous), forced=2)
+    assert joined.shape == (1, 3, 3) and joined[0, -1].tolist() == [2, 3, 3] and not joined[0, :2].any()
+    # no random sample, every row a forced first action: the plan joins as one more
+    crowded = join(drawn.copy(), shifted(previous), forced=3)
+    assert crowded.shape == (1, 4, 3) and crowded[0, -1].tolist() == [2, 3, 3] and not crowded[0, :3].any()
 
 
 def test_foreseen_danger_reads_either_score_as_a_danger():
@@ -505,7 +508,7 @@ def test_the_warm_plan_joins_every_candidate_never_takes_one_s_place(sequences):
     planner = sequence_planner(horizon=1, sequences=sequences, box=True)  # the three candidates, and one draw with 4
     for seed in range(10):
         actions, _ = planner.plan(OnlyBack(), np.zeros((1, 1), np.float32), np.random.default_rng(seed), previous)
-        assert actions[0, 0] < -0.5, seed  # the -1 candidate, or a random draw as safe
+        assert actions.tolist() == [[-1.0]], seed
 
 
 def test_box_sampling_reaches_the_continuous_planner():
@@ -542,7 +545,7 @@ def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(mo
         horizon=3, sequences=8, iterations=3, elites=2, warm_start=False, greedy_rollouts=True, box=True
     )
     cem.plan(Slide(), np.zeros((2, 1), np.float32), np.random.default_rng(0))
-    assert scored == [3 + 8, 8 + 1, 8 + 1]  # the 3 greedy continuations, the rounds' samples, the best so far
+    assert scored == [3 + 8, 8, 8]  # the 3 greedy continuations, then the rounds' samples (the best among them)
 
 
 def test_a_round_of_no_more_sequences_than_first_actions_keeps_them_all_beside_the_warm_plan():

@@ -22,10 +22,14 @@ def shifted(previous: np.ndarray) -> np.ndarray:
     return np.concatenate([previous[:, 1:], previous[:, -1:]], axis=1)
 
 
-def join(drawn: np.ndarray, plan: np.ndarray) -> np.ndarray:
+def join(drawn: np.ndarray, plan: np.ndarray, forced: int) -> np.ndarray:
     """A round's sequences (batch, n, horizon[, d]) with ``plan`` (batch, horizon[, d]), the warm start or
-    the best so far, as one sequence more: (batch, n + 1, horizon[, d]). Nothing drawn is replaced, so
-    every candidate first action and every random sample is still tried."""
+    the best so far, among them: in place of the last random sample, so a round scores as many sequences
+    as it draws; where the round drew none (its n sequences are the ``forced`` first actions, one each),
+    as one sequence more, so that no first action goes untried."""
+    if drawn.shape[1] > forced:
+        drawn[:, -1] = plan
+        return drawn
     return np.concatenate([drawn, plan[:, None]], axis=1)
 
 
@@ -64,10 +68,10 @@ class CrossEntropy(Generic[Fit]):
         fitted = self.sampler.start(models, batch, horizon)
         for iteration in range(self.iterations):
             drawn = self.sampler.draw(rng, models, fitted, (batch, self.sequences, horizon))
+            if best is not None:
+                drawn = join(drawn, best, models.n_candidates)
             if iteration == 0 and first is not None:
                 drawn = np.concatenate([first, drawn], axis=1)
-            if best is not None:
-                drawn = join(drawn, best)
             scores = score(drawn)
             best = drawn[rows, pick_least(scores, rng)]
             if iteration + 1 < self.iterations:
