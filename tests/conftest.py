@@ -1,3 +1,5 @@
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -16,10 +18,19 @@ def tiny_config() -> SurviveConfig:
     return SurviveConfig(**TINY)
 
 
+@pytest.fixture(scope="module")
+def _trained_once() -> Survive:
+    """An agent that has seen a few failures (enough for every memory and model to be in use), trained once
+    per test module."""
+    torch.set_num_threads(1)
+    return Survive("CartPole-v1", config=SurviveConfig(**TINY), seed=3).learn(300)
+
+
 @pytest.fixture
-def trained_agent(tiny_config) -> Survive:
-    """An agent that has seen a few failures (enough for every memory and model to be in use)."""
-    return Survive("CartPole-v1", config=tiny_config, seed=3).learn(300)
+def trained_agent(_trained_once) -> Survive:
+    """A copy of the module's trained agent, so that a test may change it (learn, set_planning, reseed)
+    and the next test still gets the agent as it was trained."""
+    return copy.deepcopy(_trained_once)
 
 
 @pytest.fixture

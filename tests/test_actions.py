@@ -15,18 +15,23 @@ def test_box_actions_scale_to_the_bounds_and_offer_grid_or_axis_candidates():
     )
     assert actions.to_env(np.array([[1.0, 0.0]])).dtype == np.float32
     # up to 3 dimensions the candidates are the grid {-1, 0, 1}^d, no push first
-    assert actions.n_candidates == 9 and (actions.candidates[0] == 0).all()
+    assert actions.n_candidates == 9
+    assert (actions.candidates[0] == 0).all()
     assert {tuple(c) for c in actions.candidates.tolist()} == {(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)}
     wide = BoxActions(gym.spaces.Box(-1, 1, (6,), np.float32))  # past that: no push, then each axis both ways
     np.testing.assert_array_equal(wide.candidates, np.concatenate([np.zeros((1, 6)), np.eye(6), -np.eye(6)]))
     assert wide.candidate_labels()[:3] == ["0", "+a0", "+a1"]
     draws = actions.random(np.random.default_rng(0), 1000)
-    assert draws.shape == (1000, 2) and draws.min() >= -1 and draws.max() <= 1 and draws.min() < -0.99
+    assert draws.shape == (1000, 2)
+    assert draws.min() >= -1
+    assert draws.max() <= 1
+    assert draws.min() < -0.99
 
 
 def test_discrete_actions_keep_the_space_start():
     actions = action_set(gym.spaces.Discrete(3, start=-1))
-    assert isinstance(actions, DiscreteActions) and actions.to_env(np.array([0]))[0] == -1
+    assert isinstance(actions, DiscreteActions)
+    assert actions.to_env(np.array([0]))[0] == -1
     np.testing.assert_array_equal(actions.encode(torch.tensor([2, 0])), [[0, 0, 1], [1, 0, 0]])
 
 

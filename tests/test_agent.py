@@ -11,7 +11,9 @@ from tests.helpers import BALANCE, CORRIDOR, TINY, Glitch, progress_rows
 def test_learn_returns_self_and_counts_steps(tiny_config):
     agent = Survive("CartPole-v1", config=tiny_config, seed=0)
     assert agent.learn(np.int64(120)) is agent
-    assert agent.num_timesteps == 120 and agent.episodes >= 1 and agent.failures >= 1
+    assert agent.num_timesteps == 120
+    assert agent.episodes >= 1
+    assert agent.failures >= 1
     agent.learn(30, reset_num_timesteps=False)
     assert agent.num_timesteps == 150
     agent.learn(10)
@@ -29,22 +31,27 @@ def test_continuing_learn_keeps_the_episode_in_progress(tiny_config):
     agent = Survive(Counting(gym.make(CORRIDOR)), config=tiny_config, seed=0)
     agent.learn(3)
     agent.learn(2, reset_num_timesteps=False)  # steps 4 and 5 of the same 5-step episode
-    assert Counting.resets == 2 and agent.episodes == 1  # one reset to start, one after the episode ended
+    assert Counting.resets == 2
+    assert agent.episodes == 1
     agent.learn(2)  # a fresh count starts a new episode
     assert Counting.resets == 3
 
 
 def test_keyword_overrides_and_env_instance():
     agent = Survive(gym.make("CartPole-v1"), seed=0, reverse_horizon=7, **{k: v for k, v in TINY.items()})
-    assert agent.config.reverse_horizon == 7 and agent.env_id == "CartPole-v1"
+    assert agent.config.reverse_horizon == 7
+    assert agent.env_id == "CartPole-v1"
 
 
 def test_predict_single_and_batch(trained_agent, states):
     action, plans = trained_agent.predict(states[0], deterministic=True)
-    assert np.ndim(action) == 0 and trained_agent.action_space.contains(int(action))
-    assert plans.shape == (1, trained_agent.config.plan_horizon) and plans[0, 0] == action
+    assert np.ndim(action) == 0
+    assert trained_agent.action_space.contains(int(action))
+    assert plans.shape == (1, trained_agent.config.plan_horizon)
+    assert plans[0, 0] == action
     actions, plans = trained_agent.predict(states, deterministic=True)
-    assert actions.shape == (32,) and set(actions.tolist()) <= {0, 1}
+    assert actions.shape == (32,)
+    assert set(actions.tolist()) <= {0, 1}
     # the plans go back in as SB3's recurrent state; a finished episode's plan is dropped
     again, _ = trained_agent.predict(states, state=plans, episode_start=np.ones(32, bool), deterministic=True)
     assert again.shape == (32,)
@@ -82,10 +89,12 @@ def test_a_batch_of_box_decisions_equals_the_same_decisions_one_by_one(tiny_conf
 
 def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(trained_agent, states, tiny_config):
     planned = trained_agent.planned_dangers(states)
-    assert planned.shape == (32, 2) and ((planned >= 0) & (planned <= 1)).all()
+    assert planned.shape == (32, 2)
+    assert ((planned >= 0) & (planned <= 1)).all()
     one_step = trained_agent.danger(trained_agent.predict_next_states(states).reshape(-1, 4)).reshape(2, 32).T
     # the worst danger along a rollout includes its first state's, and looks further
-    assert (planned >= one_step - 1e-6).all() and (planned > one_step + 1e-3).any()
+    assert (planned >= one_step - 1e-6).all()
+    assert (planned > one_step + 1e-3).any()
     greedy = Survive.from_spaces(
         trained_agent.observation_space, trained_agent.action_space, trained_agent.config.replace(planner="greedy")
     )
@@ -98,7 +107,8 @@ def test_planned_dangers_are_what_the_planner_foresees_after_each_first_action(t
 
 def test_danger_shape_and_range(trained_agent, states):
     danger = trained_agent.danger(states)
-    assert danger.shape == (32,) and danger.dtype == np.float32
+    assert danger.shape == (32,)
+    assert danger.dtype == np.float32
     assert ((danger >= 0) & (danger <= 1)).all()
     assert trained_agent.danger(states[0]) == pytest.approx(danger[0])
 
@@ -119,7 +129,8 @@ def test_failures_teach_danger(trained_agent):
 def test_truncation_is_never_danger(tiny_config):
     env = gym.wrappers.TimeLimit(gym.make("CartPole-v1").unwrapped, max_episode_steps=5)
     agent = Survive(env, config=tiny_config.replace(reverse_horizon=2), seed=0).learn(50)
-    assert agent.failures == 0 and len(agent.danger_memory.dangerous) == 0
+    assert agent.failures == 0
+    assert len(agent.danger_memory.dangerous) == 0
     # each 5-step episode has 6 states; the last reverse_horizon + 1 = 3 are unknown, 3 are safe
     assert len(agent.danger_memory.safe) == 10 * 3
 
@@ -128,7 +139,8 @@ def test_models_learn_from_episodes_cut_by_a_time_limit_too(tiny_config):
     agent = Survive(CORRIDOR, config=tiny_config, seed=0)  # never fails, cut at 5 steps
     before = {k: v.clone() for k, v in agent.models.transition.state_dict().items()}
     agent.learn(20)
-    assert agent.failures == 0 and agent.episodes == 4
+    assert agent.failures == 0
+    assert agent.episodes == 4
     after = agent.models.transition.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before)
 
@@ -142,7 +154,8 @@ def test_evaluate_policy_from_stable_baselines3(trained_agent):
     from stable_baselines3.common.evaluation import evaluate_policy
 
     mean, std = evaluate_policy(trained_agent, gym.make("CartPole-v1"), n_eval_episodes=2)
-    assert mean > 0 and std >= 0
+    assert mean > 0
+    assert std >= 0
 
 
 def test_callback_can_stop_learning_and_sees_steps(tiny_config):
@@ -190,7 +203,8 @@ def test_the_log_holds_both_losses_after_a_failure(tmp_path, tiny_config):
     agent = Survive("CartPole-v1", config=tiny_config, seed=0, log_dir=tmp_path).learn(100)
     log = read_progress(tmp_path)
     assert agent.failures >= 1
-    assert np.isfinite(log["transition_loss"][-1]) and np.isfinite(log["danger_loss"][-1])
+    assert np.isfinite(log["transition_loss"][-1])
+    assert np.isfinite(log["danger_loss"][-1])
 
 
 def test_unsupported_spaces_are_explained():
@@ -237,7 +251,8 @@ def test_a_nan_observation_stops_learn_naming_its_step_and_entry_and_the_next_le
         ValueError, match=r"env.step \(training step 60\): observation contains nan at \(flattened\) index \(0, 2\)"
     ):
         agent.learn(100)
-    assert agent.num_timesteps == 59 and agent.episodes >= 1  # what was learned is still there
+    assert agent.num_timesteps == 59
+    assert agent.episodes >= 1
     agent.save(tmp_path / "agent")
     resets, stored = env.resets, len(agent.replay)
     agent.learn(3, reset_num_timesteps=False)
@@ -355,7 +370,8 @@ def test_state_dict_round_trip_in_memory(trained_agent, tiny_config, states):
     json_ready = __import__("json").loads(__import__("json").dumps(meta))
     copy = Survive.from_spaces(trained_agent.observation_space, trained_agent.action_space, config=tiny_config, seed=9)
     copy.load_state_dict(tensors, json_ready)
-    assert copy.num_timesteps == trained_agent.num_timesteps and copy.failures == trained_agent.failures
+    assert copy.num_timesteps == trained_agent.num_timesteps
+    assert copy.failures == trained_agent.failures
     np.testing.assert_array_equal(copy.danger(states), trained_agent.danger(states))
     np.testing.assert_array_equal(copy.danger_memory.labelled()[0], trained_agent.danger_memory.labelled()[0])
     assert copy.random.training.bit_generator.state == trained_agent.random.training.bit_generator.state
@@ -373,7 +389,8 @@ def test_learn_runs_on_its_own_torch_threads_one_unless_told_and_restores_the_se
     try:
         agent = Survive("CartPole-v1", config=tiny_config, seed=0, **given)
         agent.learn(5, callback=lambda *_: seen.append(torch.get_num_threads()))
-        assert set(seen) == {inside} and torch.get_num_threads() == 2
+        assert set(seen) == {inside}
+        assert torch.get_num_threads() == 2
     finally:
         torch.set_num_threads(1)
 
@@ -384,7 +401,8 @@ def test_callback_locals_follow_sb3_keys(tiny_config):
     Survive(env, config=tiny_config, seed=0).learn(60, callback=lambda locals_, _: seen.append(locals_))
     assert {"new_obs", "actions", "rewards", "dones", "terminated", "truncated", "infos"} <= set(seen[0])
     ends = [s for s in seen if s["dones"][0]]
-    assert ends and all("episode" in s["infos"][0] for s in ends)
+    assert ends
+    assert all("episode" in s["infos"][0] for s in ends)
     assert all(s["new_obs"].shape == (1, 4) for s in seen)
 
 
@@ -416,13 +434,16 @@ def test_grid_and_bool_observations_are_flattened_and_cast(tiny_config):
     from tests.helpers import GridWorld
 
     agent = Survive(GridWorld(), config=tiny_config.replace(reverse_horizon=1), seed=0).learn(30)
-    assert agent.obs_shape == (2, 3) and agent.obs_dim == 6  # the shape is kept, the models see 6 floats
-    assert agent.replay.view("states").dtype == np.float32 and agent.replay.view("states").max() == 1.0
+    assert agent.obs_shape == (2, 3)
+    assert agent.obs_dim == 6
+    assert agent.replay.view("states").dtype == np.float32
+    assert agent.replay.view("states").max() == 1.0
     grid = GridWorld().reset()[0]
     action, _ = agent.predict(grid, deterministic=True)
     assert np.ndim(action) == 0
     assert agent.predict(np.stack([grid, grid, grid]), deterministic=True)[0].shape == (3,)
-    assert np.ndim(agent.danger(grid)) == 0 and agent.danger(np.stack([grid, grid])).shape == (2,)
+    assert np.ndim(agent.danger(grid)) == 0
+    assert agent.danger(np.stack([grid, grid])).shape == (2,)
     # flattened states (as the plots make them) are the same states
     assert agent.danger(grid.reshape(-1)) == agent.danger(grid)
     with pytest.raises(ValueError, match=r"shape \(2, 3\) or a batch \(n, 2, 3\), got shape \(5,\)"):
@@ -476,7 +497,8 @@ def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent
             after = blas.info()[0]["num_threads"]
     finally:
         del trained_agent.planner.plan
-    assert seen == [1] and after == 2
+    assert seen == [1]
+    assert after == 2
 
 
 def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own_numbers(tmp_path, tiny_config):
@@ -492,10 +514,13 @@ def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own
     seen = []
     agent = Survive(Shifted(gym.make("CartPole-v1")), config=tiny_config, seed=0)
     agent.learn(60, callback=lambda local, _: seen.append(int(local["actions"][0])) or True)
-    assert set(seen) <= {5, 6} and set(np.unique(agent.replay.view("actions"))) <= {0, 1}  # internal: 0 and 1
+    assert set(seen) <= {5, 6}
+    assert set(np.unique(agent.replay.view("actions"))) <= {0, 1}
     states = np.zeros((3, 4), np.float32)
     actions, plans = agent.predict(states, deterministic=True)
-    assert set(actions.tolist()) <= {5, 6} and plans.min() >= 0 and plans.max() <= 1
+    assert set(actions.tolist()) <= {5, 6}
+    assert plans.min() >= 0
+    assert plans.max() <= 1
     again, _ = agent.predict(states, state=plans, episode_start=np.array([True, False, False]), deterministic=True)
     assert set(again.tolist()) <= {5, 6}
     with pytest.raises(ValueError, match="one bool per observation"):
@@ -513,7 +538,8 @@ def test_the_log_and_verbose_lines_give_each_episodes_length_and_whether_it_fail
     ends = [int(r["timesteps"]) for r in rows]
     assert [int(r["length"]) for r in rows] == [b - a for a, b in zip([0, *ends], ends)]  # steps since the last end
     failed = [r["failed"] == "1" for r in rows]
-    assert any(failed) and not all(failed)
+    assert any(failed)
+    assert not all(failed)
     printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode ")]
     expected = [
         f"episode {i + 1}: {r['length']} steps, {'failed' if f else 'survived'}"
@@ -539,7 +565,9 @@ def test_an_env_given_later_is_seeded_once_from_the_agents_own_generator(tiny_co
     agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(20)
     given, expected = _given_a_new_env(agent)  # expected: its next draw, over every seed an env takes
     agent.learn(40, reset_num_timesteps=False)
-    assert given[0] == expected and expected > 1 and all(s is None for s in given[1:])  # once, then it runs on
+    assert given[0] == expected
+    assert expected > 1
+    assert all(s is None for s in given[1:])
 
 
 def test_box_actions_are_planned_on_the_grid_only_when_asked(tiny_config):
@@ -554,14 +582,16 @@ def test_gradient_steps_per_env_step_follow_each_episodes_length_in_learn(tmp_pa
     agent.logger.flush()
     lengths = [int(row["length"]) for row in progress_rows(tmp_path)]
     steps = agent.models.transition_optimizer.state_dict()["state"][0]["step"].item()
-    assert len(lengths) >= 3 and steps == sum(-(-length // 2) for length in lengths)  # ceil(0.5 * length) each
+    assert len(lengths) >= 3
+    assert steps == sum(-(-length // 2) for length in lengths)
 
 
 def test_a_box_plan_passed_back_is_accepted_and_one_outside_the_box_is_refused(tiny_config):
     agent = Survive("Pendulum-v1", config=tiny_config, seed=0).learn(30)
     obs = np.zeros(3, np.float32)
     _, plan = agent.predict(obs, deterministic=True)
-    assert plan.shape == (1, agent.planner.plan_length, 1) and np.all(np.abs(plan) <= 1)
+    assert plan.shape == (1, agent.planner.plan_length, 1)
+    assert np.all(np.abs(plan) <= 1)
     edge = np.where(plan >= 0, 1.0, -1.0).astype(plan.dtype)  # on the bounds themselves
     agent.predict(obs, state=edge, deterministic=True)
     for bad in (plan * 0 + 1.5, plan * np.nan):
@@ -606,7 +636,8 @@ def test_learn_is_quiet_by_default_and_warns_only_when_no_episode_can_fail(tiny_
         warnings.simplefilter("error")  # the default failure ('terminated') on CartPole: nothing to warn about
         Survive("CartPole-v1", config=tiny_config, seed=0).learn(30)
     captured = capsys.readouterr()
-    assert captured.err == "" and captured.out == ""  # no progress bar unless asked
+    assert captured.err == ""
+    assert captured.out == ""
 
 
 def test_the_agent_explores_on_the_grid_unless_told_otherwise(tiny_config):
@@ -623,7 +654,8 @@ def test_the_agent_explores_on_the_grid_unless_told_otherwise(tiny_config):
 def test_a_mujoco_task_with_native_continuous_actions_trains_and_predicts(tiny_config):
     pytest.importorskip("mujoco")
     agent = Survive("InvertedPendulum-v5", config=tiny_config, seed=0).learn(60)
-    assert agent.failures >= 1 and agent.replay.view("actions").shape == (60, 1)
+    assert agent.failures >= 1
+    assert agent.replay.view("actions").shape == (60, 1)
     action, _ = agent.predict(agent.env.reset(seed=1)[0], deterministic=True)
     assert agent.action_space.contains(action)
 
@@ -645,7 +677,8 @@ def test_set_planning_changes_how_a_trained_agent_decides_and_nothing_it_learned
     _, plans = trained_agent.predict(states, deterministic=True)
     trained_agent.set_planning(planner="greedy")
     actions, greedy_plans = trained_agent.predict(states, deterministic=True)
-    assert plans.shape[1] == trained_agent.config.plan_horizon != 1 and greedy_plans.shape == (len(states), 1)
+    assert plans.shape[1] == trained_agent.config.plan_horizon != 1
+    assert greedy_plans.shape == (len(states), 1)
     assert trained_agent.config.planner == "greedy"
     assert trained_agent.models.config.planner == "shooting"  # the models keep the config they learn with
     best = trained_agent.planned_dangers(states).argmin(axis=1)

@@ -18,7 +18,8 @@ def test_training_is_the_same_with_the_amortized_policy_or_without_it(tiny_confi
         mine, theirs = getattr(plain.models, name).state_dict(), getattr(amortized.models, name).state_dict()
         assert all(torch.equal(mine[k], theirs[k]) for k in mine), name
     np.testing.assert_array_equal(plain.replay.view("actions"), amortized.replay.view("actions"))
-    assert amortized.models.losses["policy_loss"] is not None and "policy_loss" not in plain.models.losses
+    assert amortized.models.losses["policy_loss"] is not None
+    assert "policy_loss" not in plain.models.losses
 
 
 def test_the_policy_learns_the_planners_choices(tiny_config):
@@ -52,9 +53,11 @@ def test_predict_acts_alone_only_where_the_policy_is_confident(tiny_config):
     # left agrees and is taken alone; at x > 0 the policy (0.6 right) is unsure: the planner goes left
     states = np.array([[-3.0], [2.0], [-1.0]], np.float32)
     chosen, alone = policy.amortized(Sure(), states)
-    assert alone.tolist() == [True, False, True] and chosen.tolist() == [0, 1, 0]
+    assert alone.tolist() == [True, False, True]
+    assert chosen.tolist() == [0, 1, 0]
     actions, plans = policy.predict(Sure(), states, None, None, True, np.random.default_rng(0), 0.0)
-    assert actions.tolist() == [0, 0, 0] and plans.shape == (3, 1)
+    assert actions.tolist() == [0, 0, 0]
+    assert plans.shape == (3, 1)
 
     class Contrary(Sure):  # a confident policy that goes right, against the planner
         def policy_logits(self, states):

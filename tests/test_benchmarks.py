@@ -49,7 +49,9 @@ def write_variant(root, name, runs, budget=1000):
 @pytest.mark.parametrize("name", ["tuning", "sample_efficiency", "staying_solved", "speed", "amortized", "vectorized"])
 def test_help(name):
     result = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--help"], capture_output=True, text=True)
-    assert result.returncode == 0 and "--seeds" in result.stdout and "--workers" in result.stdout
+    assert result.returncode == 0
+    assert "--seeds" in result.stdout
+    assert "--workers" in result.stdout
 
 
 def test_tuning_pairs_variants_with_the_baseline_by_seed(tmp_path):
@@ -62,7 +64,8 @@ def test_tuning_pairs_variants_with_the_baseline_by_seed(tmp_path):
     write_variant(tmp_path, "fast", fast)
     summary = tuning.summarize(tmp_path, {tuning.BASELINE: {}, "fast": {"plan_horizon": 5}}, reps=200)
     default, variant = summary["variants"][tuning.BASELINE], summary["variants"]["fast"]
-    assert variant["definition"] == {"plan_horizon": 5} and variant["config"] == {"name": "fast"}
+    assert variant["definition"] == {"plan_horizon": 5}
+    assert variant["config"] == {"name": "fast"}
     assert default["patterns"]["state_passed"]["steps_to_solve"] == [500, None, 250]
     assert default["patterns"]["state_passed"]["solved"] == 2
     # the unsolved seed counts at the budget, which makes the median a lower bound
@@ -72,7 +75,8 @@ def test_tuning_pairs_variants_with_the_baseline_by_seed(tmp_path):
     assert variant["patterns"]["stateless"]["steps_to_solve"] == [250, None, 250, 250]
     assert "vs_baseline" not in default
     paired = variant["vs_baseline"]["state_passed"]
-    assert paired["seeds"] == [0, 1, 2] and (paired["wins"], paired["ties"], paired["losses"]) == (2, 0, 1)
+    assert paired["seeds"] == [0, 1, 2]
+    assert (paired["wins"], paired["ties"], paired["losses"]) == (2, 0, 1)
     # differences per seed: 250 - 500, 750 - 1000 (at the budget), 500 - 250
     assert paired["mean_difference"]["value"] == pytest.approx((-250 - 250 + 250) / 3)
     assert paired["median_difference"]["value"] == -250
@@ -84,7 +88,8 @@ def test_tuning_pairs_variants_with_the_baseline_by_seed(tmp_path):
 def test_tuning_variants(tmp_path):
     tuning = load("tuning")
     paper = tuning.config_of({"preset": "paper", "gamma": 0.8})
-    assert paper["planner"] == "greedy" and paper["gamma"] == 0.8
+    assert paper["planner"] == "greedy"
+    assert paper["gamma"] == 0.8
     assert tuning.config_of({})["planner"] == "shooting"
     with pytest.raises(ValueError, match="gamma"):
         tuning.config_of({"gamma": 2.0})
@@ -114,12 +119,18 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
     )
     summary = sample_efficiency.summarize(runs, args, tmp_path / "agents", {})
     passed, stateless = summary["patterns"]["state_passed"], summary["patterns"]["stateless"]
-    assert passed["steps_to_solve"] == [750, None] and stateless["steps_to_solve"] == [1000, 250]
-    assert passed["failures_before_solve"] == [2, 3] and stateless["failures_before_solve"] == [3, 1]
-    assert passed["train_s_to_solve"] == [7.5, None] and passed["median_train_s_to_solve"] == 7.5
-    assert passed["solved"] == 1 and passed["median_steps_to_solve"]["lower_bound"] is True
-    assert stateless["solved"] == 2 and stateless["median_steps_to_solve"]["lower_bound"] is False
-    assert summary["failures"] == [3, 3] and summary["episodes"] == [4, 4]
+    assert passed["steps_to_solve"] == [750, None]
+    assert stateless["steps_to_solve"] == [1000, 250]
+    assert passed["failures_before_solve"] == [2, 3]
+    assert stateless["failures_before_solve"] == [3, 1]
+    assert passed["train_s_to_solve"] == [7.5, None]
+    assert passed["median_train_s_to_solve"] == 7.5
+    assert passed["solved"] == 1
+    assert passed["median_steps_to_solve"]["lower_bound"] is True
+    assert stateless["solved"] == 2
+    assert stateless["median_steps_to_solve"]["lower_bound"] is False
+    assert summary["failures"] == [3, 3]
+    assert summary["episodes"] == [4, 4]
     assert summary["predict_ms"] == {"median": None, "per_seed": [None, None]}  # no agents were kept
 
 
@@ -127,7 +138,8 @@ def test_tables_render_the_committed_results(capsys):
     tables = load("tables")
     assert tables.main(["planners"]) == 0
     printed = capsys.readouterr().out
-    assert "| `shooting_64x30` |" in printed and "predict ms" in printed
+    assert "| `shooting_64x30` |" in printed
+    assert "predict ms" in printed
     assert tables.main(["suite"]) == 0
     assert "| CartPole-v1 (475) | default | 0-19 | 3,000 | 18/20 / 19/20 |" in capsys.readouterr().out
     assert tables.main(["choice"]) == 0
@@ -137,8 +149,10 @@ def test_tables_render_the_committed_results(capsys):
     assert tables.main(["comparisons"]) == 0
     printed = capsys.readouterr().out
     failures, steps = printed.split("`compare_cartpole`")[1].split("**Steps and time to solve**")[:2]
-    assert "| survive | 10 | 10/10 | 6.0 [4.0, 8.0] |" in failures and "| ppo | 10 | 10/10 | 136.5" in failures
-    assert "| survive | 1,455 [540, 2,440] |" in steps and "P(" not in steps  # the next section is left out
+    assert "| survive | 10 | 10/10 | 6.0 [4.0, 8.0] |" in failures
+    assert "| ppo | 10 | 10/10 | 136.5" in failures
+    assert "| survive | 1,455 [540, 2,440] |" in steps
+    assert "P(" not in steps
     assert "| dqn+shield | 10 | 10/10 | 7.5 [6.0, 10.0] |" in printed.split("`shield_cartpole`")[1]
     assert "| sac+shield | 2 | 0/2 |" in printed.split("`shield_hopper`")[1]
     assert tables.main(["shield"]) == 0
@@ -181,9 +195,12 @@ def test_staying_solved_counts_the_seeds_whose_checkpoints_keep_99_of_100_episod
 
     runs = [run(1, (50, 99), (40, 100)), run(2, (100, 98), (100, 99)), run(3, (100, 100), (10, 70))]
     summary = staying.summary(runs, [3000, 20000], 100)
-    assert summary["20000"]["seeds_at_99pct_state"] == 2 and summary["20000"]["seeds_at_99pct_stateless"] == 2
-    assert summary["3000"]["seeds_at_99pct_state"] == 2 and summary["3000"]["min_solved_episodes_stateless"] == 10
-    assert summary["20000"]["median_failures"] == 2.0 and summary["20000"]["median_return_state"] == 495.0
+    assert summary["20000"]["seeds_at_99pct_state"] == 2
+    assert summary["20000"]["seeds_at_99pct_stateless"] == 2
+    assert summary["3000"]["seeds_at_99pct_state"] == 2
+    assert summary["3000"]["min_solved_episodes_stateless"] == 10
+    assert summary["20000"]["median_failures"] == 2.0
+    assert summary["20000"]["median_return_state"] == 495.0
 
 
 def test_predict_latency_times_the_agents_in_turn_and_refuses_a_word_it_cannot_read(tmp_path, monkeypatch, capsys):
@@ -198,7 +215,8 @@ def test_predict_latency_times_the_agents_in_turn_and_refuses_a_word_it_cannot_r
     monkeypatch.setattr(latency, "predict_ms", lambda folder, seed, env: fake[folder] + seed)
     assert latency.main(["--agents", f"a={folders[0]}", f"b={folders[1]}", "--rounds", "2", "--name", "t"]) == 0
     written = json.loads((tmp_path / "results" / "predict_latency_t.json").read_text())
-    assert written["ms"] == {"a": [2.0, 3.0], "b": [3.0, 4.0]} and written["ratio_to_first"] == {"b": [1.5, 1.333]}
+    assert written["ms"] == {"a": [2.0, 3.0], "b": [3.0, 4.0]}
+    assert written["ratio_to_first"] == {"b": [1.5, 1.333]}
     with pytest.raises(SystemExit, match="--agents takes label=folder words, got 'nowhere'"):
         latency.main(["--agents", "nowhere"])
     with pytest.raises(SystemExit, match="no agent folder at /nonexistent"):
@@ -212,8 +230,10 @@ def test_speed_takes_each_runs_training_seconds_to_its_solving_evaluation_and_bo
     assert speed.run_summary(solved, 475.0) == expected
     rows = [{**speed.run_summary(r, 475.0), "budget": 1000, "train_s_at_budget": 10.0} for r in (solved, unsolved)]
     summary = speed.algo_summary(rows)
-    assert summary["solved"] == 1 and summary["lower_bound"]
-    assert summary["median_train_s_to_solve"] == 7.5 and summary["median_steps_to_solve"] == 750
+    assert summary["solved"] == 1
+    assert summary["lower_bound"]
+    assert summary["median_train_s_to_solve"] == 7.5
+    assert summary["median_steps_to_solve"] == 750
 
 
 def test_speed_profiles_deciding_training_and_the_env_inside_learn_apart_from_evaluating():
@@ -222,9 +242,11 @@ def test_speed_profiles_deciding_training_and_the_env_inside_learn_apart_from_ev
     profile = load("speed").profile("CartPole-v1", TINY, 0, 80, 2)
     inside = profile["deciding_s"] + profile["training_s"] + profile["env_step_s"]
     assert all(profile[k] > 0 for k in ("deciding_s", "training_s", "env_step_s"))
-    assert inside <= profile["learn_s"] + 0.01 and profile["other_s"] >= -0.01  # evaluating is not counted in
+    assert inside <= profile["learn_s"] + 0.01
+    assert profile["other_s"] >= -0.01
     assert profile["gradient_steps"]["transition"] == 5 * profile["episodes"]
-    assert profile["evaluation"]["episodes"] == 2 and profile["predict_ms"] > 0
+    assert profile["evaluation"]["episodes"] == 2
+    assert profile["predict_ms"] > 0
 
 
 def test_vectorized_counts_an_unsolved_run_at_the_budget_and_at_its_runs_end():
@@ -236,9 +258,12 @@ def test_vectorized_counts_an_unsolved_run_at_the_budget_and_at_its_runs_end():
         return {"points": points, "solved_at": solved, "steps": steps, "deciding_s": 1.0, "training_s": 2.0}
 
     summary = vectorized.summary([row(500, 9), row(None, 7), row(None, 11)], budget=3000)
-    assert summary["solved"] == 1 and summary["lower_bound"]
-    assert summary["median_steps_to_solve"] == 3000 and summary["median_failures_before_solve"] == 7
-    assert summary["median_train_s_to_solve"] == 10.0 and summary["deciding_ms_per_step"] == 1.0
+    assert summary["solved"] == 1
+    assert summary["lower_bound"]
+    assert summary["median_steps_to_solve"] == 3000
+    assert summary["median_failures_before_solve"] == 7
+    assert summary["median_train_s_to_solve"] == 10.0
+    assert summary["deciding_ms_per_step"] == 1.0
 
 
 def test_the_speed_and_amortized_tables_render_their_committed_results(capsys):
@@ -249,7 +274,8 @@ def test_the_speed_and_amortized_tables_render_their_committed_results(capsys):
     assert "Survive / a2c, training seconds to solve: 5.2×" in printed
     assert tables.main(["amortized"]) == 0
     printed = capsys.readouterr().out
-    assert "| 0.75 | passed | 453 | 2/10 | 40% | 4.8 |" in printed and "| 1.00 | passed | 484 | 6/10 | never" in printed
+    assert "| 0.75 | passed | 453 | 2/10 | 40% | 4.8 |" in printed
+    assert "| 1.00 | passed | 484 | 6/10 | never" in printed
 
 
 def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeypatch, capsys):

@@ -37,7 +37,9 @@ def test_sample_is_reproducible_and_rejects_empty():
     buffer.extend(states=np.arange(20.0).reshape(10, 2), actions=np.arange(10), next_states=np.zeros((10, 2)))
     a = buffer.sample(8, torch.Generator().manual_seed(1))
     b = buffer.sample(8, torch.Generator().manual_seed(1))
-    assert torch.equal(a.actions, b.actions) and a.states.shape == (8, 2) and a.actions.dtype == torch.int64
+    assert torch.equal(a.actions, b.actions)
+    assert a.states.shape == (8, 2)
+    assert a.actions.dtype == torch.int64
 
 
 def test_danger_memory_splits_dangerous_and_safe_and_samples_balanced():
@@ -48,9 +50,11 @@ def test_danger_memory_splits_dangerous_and_safe_and_samples_balanced():
     memory.add(states, labels, known)
     assert (len(memory.dangerous), len(memory.safe)) == (2, 7)
     all_states, all_labels = memory.labelled()
-    assert all_states[:2, 0].tolist() == [7.0, 8.0] and np.allclose(all_labels, [0.5, 0.7] + [0.0] * 7)
+    assert all_states[:2, 0].tolist() == [7.0, 8.0]
+    assert np.allclose(all_labels, [0.5, 0.7] + [0.0] * 7)
     batch_states, batch_labels = memory.sample(10, torch.Generator().manual_seed(0))
-    assert (batch_labels[:5] > 0).all() and (batch_labels[5:] == 0).all()
+    assert (batch_labels[:5] > 0).all()
+    assert (batch_labels[5:] == 0).all()
     assert set(batch_states[:5, 0].tolist()) <= {7.0, 8.0}
 
 
@@ -80,7 +84,9 @@ def test_a_danger_batch_is_half_dangerous_and_the_rest_safe(batch_size):
     memory.add(np.arange(8, dtype=np.float32)[:, None], labels, np.ones(8, bool))
     _, batch_labels = memory.sample(batch_size, torch.Generator().manual_seed(0))
     half = batch_size // 2
-    assert len(batch_labels) == batch_size and (batch_labels[:half] > 0).all() and (batch_labels[half:] == 0).all()
+    assert len(batch_labels) == batch_size
+    assert (batch_labels[:half] > 0).all()
+    assert (batch_labels[half:] == 0).all()
 
 
 def test_the_danger_memory_is_ready_once_it_holds_one_dangerous_and_one_safe_state():
@@ -96,4 +102,5 @@ def test_a_saved_buffer_with_a_column_this_version_does_not_use_still_loads():
     old.extend(states=np.ones((3, 2)), actions=np.arange(3), next_states=np.zeros((3, 2)))
     buffer = ReplayBuffer(5, 2)
     buffer.load_state_dict({**old.state_dict(), "rewards": torch.zeros(3)})
-    assert len(buffer) == 3 and buffer.view("actions").tolist() == [0, 1, 2]
+    assert len(buffer) == 3
+    assert buffer.view("actions").tolist() == [0, 1, 2]

@@ -18,13 +18,20 @@ def test_train_then_eval(tmp_path, capsys):
     )
     assert code == 0
     printed = capsys.readouterr().out
-    assert "episodes" in printed and "failures" in printed and "greedy evaluation over 2 episodes" in printed
-    assert "state passed back" in printed and "state dropped" in printed
+    assert "episodes" in printed
+    assert "failures" in printed
+    assert "greedy evaluation over 2 episodes" in printed
+    assert "state passed back" in printed
+    assert "state dropped" in printed
     assert {p.name for p in out.iterdir()} >= {"agent", "config.json", "progress.csv", "summary.json"}
     config = json.loads((out / "config.json").read_text())
-    assert config["reverse_horizon"] == 7 and config["normalize"] is False and config["plan_sequences"] == 16
+    assert config["reverse_horizon"] == 7
+    assert config["normalize"] is False
+    assert config["plan_sequences"] == 16
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["timesteps"] == 200 and summary["eval_episodes"] == 2 and summary["eval_seed"] == 10_001
+    assert summary["timesteps"] == 200
+    assert summary["eval_episodes"] == 2
+    assert summary["eval_seed"] == 10_001
     assert {"eval_return_mean", "eval_return_mean_stateless"} <= set(summary)
 
     for target in (out, out / "agent"):
@@ -35,7 +42,8 @@ def test_train_then_eval(tmp_path, capsys):
         assert f"return {summary['eval_return_mean']:.1f}" in printed
     assert main(["eval", str(out), "--episodes", "2", "--no-pass-state"]) == 0
     printed = capsys.readouterr().out
-    assert "stateless" in printed and f"return {summary['eval_return_mean_stateless']:.1f}" in printed
+    assert "stateless" in printed
+    assert f"return {summary['eval_return_mean_stateless']:.1f}" in printed
 
 
 def test_paper_preset_from_cli(tmp_path):
@@ -65,8 +73,10 @@ def test_help_documents_every_option_with_default(capsys):
     for flag in ("--reverse-horizon", "--gamma", "--planner", "--epsilon-decay-steps", "--steps", "--seed"):
         assert flag in text
     flat = " ".join(text.split())
-    assert "H_r: how many states" in flat and "(an integer >= 1; default: 10)" in flat
-    assert "(default: 0.95) (default: None)" not in flat and "; default: 0.95)" in flat  # the config's, only
+    assert "H_r: how many states" in flat
+    assert "(an integer >= 1; default: 10)" in flat
+    assert "(default: 0.95) (default: None)" not in flat
+    assert "; default: 0.95)" in flat
     assert "--objective {survival,reward}" in flat
 
 
@@ -94,7 +104,8 @@ def test_entry_point_runs_for_real(tmp_path):
     assert result.returncode == 0, result.stderr
     assert (out / "agent" / "agent.json").is_file()
     help_text = subprocess.run([sys.executable, "-m", "survive.cli", "--help"], capture_output=True, text=True)
-    assert "train" in help_text.stdout and "eval" in help_text.stdout
+    assert "train" in help_text.stdout
+    assert "eval" in help_text.stdout
 
 
 def test_help_does_not_import_torch():
@@ -114,4 +125,5 @@ def test_every_option_says_its_default_once(command, capsys):
     assert not twice, twice
     flat = " ".join(text.split())
     if command == "train":
-        assert "(default: CartPole-v1; with --resume, the saved agent's)" in flat and "(default: 0)" in flat
+        assert "(default: CartPole-v1; with --resume, the saved agent's)" in flat
+        assert "(default: 0)" in flat

@@ -21,7 +21,9 @@ def assert_non_blank_png(path):
     import matplotlib.image
 
     pixels = matplotlib.image.imread(path)
-    assert pixels.shape[0] > 100 and pixels.shape[1] > 100 and pixels.std() > 0.01, f"{path} is blank"
+    assert pixels.shape[0] > 100, f"{path} is too small"
+    assert pixels.shape[1] > 100, f"{path} is too small"
+    assert pixels.std() > 0.01, f"{path} is blank"
 
 
 def test_dangermap_writes_both_figures(run, tmp_path, capsys):
@@ -64,7 +66,8 @@ def test_dangermap_defaults_to_the_run_folder_and_takes_an_agent_folder(run):
 def test_dangermap_bad_options_are_clear_errors(run, tmp_path, capsys, flags, message):
     assert main(["dangermap", str(run), "--out", str(tmp_path), "--resolution", "4", *flags]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("survive dangermap: error: ") and message in err
+    assert err.startswith("survive dangermap: error: ")
+    assert message in err
 
 
 def test_dangermap_and_plot_through_the_entry_point(run, tmp_path):
@@ -79,7 +82,8 @@ def test_dangermap_and_plot_through_the_entry_point(run, tmp_path):
         [sys.executable, "-m", "survive.cli", "dangermap", str(run), "--axes", "7", "1"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
-    assert result.returncode == 2 and "survive dangermap: error: axes [7, 1]" in result.stderr
+    assert result.returncode == 2
+    assert "survive dangermap: error: axes [7, 1]" in result.stderr
 
 
 def test_plot_draws_the_training_curves(run, tmp_path, capsys):
@@ -99,10 +103,12 @@ def test_eval_records_a_video(run, tmp_path, capsys):
     video = tmp_path / "episodes.gif"
     assert main(["eval", str(run), "--episodes", "1", "--video", str(video), "--fps", "20"]) == 0
     printed = capsys.readouterr().out
-    assert "greedy episodes (1, state passed back" in printed and f"wrote the episodes to {video}" in printed
+    assert "greedy episodes (1, state passed back" in printed
+    assert f"wrote the episodes to {video}" in printed
     from PIL import Image
 
     with Image.open(video) as gif:
-        assert gif.n_frames > 1 and gif.info["duration"] == 50
+        assert gif.n_frames > 1
+        assert gif.info["duration"] == 50
     assert main(["eval", str(run), "--episodes", "1", "--video", str(tmp_path / "episodes.avi")]) == 2
     assert "video must be a .gif or .mp4 file" in capsys.readouterr().err

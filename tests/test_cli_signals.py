@@ -44,9 +44,11 @@ def test_sigterm_to_train_saves_the_agent_at_once_and_the_run_resumes(tmp_path):
     finally:
         process.kill()
     assert process.returncode == 143, err
-    assert "terminated at step" in err and "Traceback" not in err
+    assert "terminated at step" in err
+    assert "Traceback" not in err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "terminated" and "eval_return_mean" not in summary  # no evaluation after SIGTERM
+    assert summary["status"] == "terminated"
+    assert "eval_return_mean" not in summary
     steps = Survive.load(out / "agent").num_timesteps
     assert steps == summary["timesteps"] > 0
     assert main(["train", "--steps", "20", "--eval-episodes", "1", "--no-progress", "--out", str(out), "--resume"]) == 0
@@ -85,7 +87,8 @@ def test_a_second_ctrl_c_while_the_agent_is_saved_waits_for_the_save_then_ends_t
     assert code == 130
     assert Survive.load(out / "agent").num_timesteps == 50  # written whole
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and "eval_return_mean" not in summary  # ended without evaluating
+    assert summary["status"] == "interrupted"
+    assert "eval_return_mean" not in summary
 
 
 def test_after_one_ctrl_c_train_evaluates_and_says_a_second_one_skips_it(tmp_path, monkeypatch, capsys):
@@ -94,7 +97,8 @@ def test_after_one_ctrl_c_train_evaluates_and_says_a_second_one_skips_it(tmp_pat
     assert main([*TRAIN, "--steps", "5000", "--out", str(out), *TINY_FLAGS]) == 130
     assert "evaluating it over 2 episodes (Ctrl-C again to skip)" in capsys.readouterr().err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and "eval_return_mean" in summary
+    assert summary["status"] == "interrupted"
+    assert "eval_return_mean" in summary
 
 
 def test_ctrl_c_during_the_final_evaluation_ends_train_with_the_agent_saved(tmp_path, monkeypatch, capsys):
@@ -132,5 +136,7 @@ def test_ctrl_c_in_a_terminal_stops_compare_and_its_workers_cleanly(tmp_path):
         except ProcessLookupError:
             pass
     assert process.returncode == 130, err
-    assert "interrupted" in err and "rerun the same command to resume" in err
-    assert "leaked semaphore" not in err and "Traceback" not in err, err
+    assert "interrupted" in err
+    assert "rerun the same command to resume" in err
+    assert "leaked semaphore" not in err, err
+    assert "Traceback" not in err, err

@@ -77,9 +77,11 @@ def test_eval_schedule():
     assert eval_schedule(300, 100) == [100, 200, 300]
     assert eval_schedule(350, 100) == [100, 200, 300, 350]
     default = np.array(eval_schedule(100_000))
-    assert default[:4].tolist() == [250, 270, 290, 310] and default[-1] == 100_000
+    assert default[:4].tolist() == [250, 270, 290, 310]
+    assert default[-1] == 100_000
     gaps = np.diff(default) / default[:-1]
-    assert gaps.max() <= 0.10 and gaps[:-1].min() >= 0.06  # every algorithm resolved to within 10%
+    assert gaps.max() <= 0.10
+    assert gaps[:-1].min() >= 0.06
     assert 55 <= len(default) <= 75  # and not thousands of evaluations
     assert eval_schedule(200) == [200]
     with pytest.raises(ValueError):
@@ -89,9 +91,12 @@ def test_eval_schedule():
 def test_parse_seeds_and_algos():
     assert parse_seeds("3") == [0, 1, 2]
     assert parse_seeds("3,7,11") == [3, 7, 11]
-    assert parse_seeds("0,3") == [0, 3] and parse_seeds("1") == [0] and parse_seeds("5,5,2") == [5, 2]
+    assert parse_seeds("0,3") == [0, 3]
+    assert parse_seeds("1") == [0]
+    assert parse_seeds("5,5,2") == [5, 2]
     assert parse_seeds("42,") == [42]  # one seed, as the help says
-    assert parse_seeds("100-103") == [100, 101, 102, 103] and parse_seeds("7-7") == [7]
+    assert parse_seeds("100-103") == [100, 101, 102, 103]
+    assert parse_seeds("7-7") == [7]
     for bad in ("0", "x", "-1,2", ",", "2,x", "5-3", "1-2-3", "-3"):
         with pytest.raises(ValueError, match="--seeds"):
             parse_seeds(bad)
@@ -102,13 +107,20 @@ def test_parse_seeds_and_algos():
 
 def test_zoo_hyperparameters_reach_the_baselines():
     ppo, env = ALGOS["ppo"].build("CartPole-v1", 0, ALGOS["ppo"].hyperparams("CartPole-v1"))
-    assert env.num_envs == 8 and ppo.n_steps == 32 and ppo.n_epochs == 20 and ppo.gamma == 0.98
-    assert ppo.learning_rate(1.0) == pytest.approx(1e-3) and ppo.learning_rate(0.5) == pytest.approx(5e-4)
+    assert env.num_envs == 8
+    assert ppo.n_steps == 32
+    assert ppo.n_epochs == 20
+    assert ppo.gamma == 0.98
+    assert ppo.learning_rate(1.0) == pytest.approx(1e-3)
+    assert ppo.learning_rate(0.5) == pytest.approx(5e-4)
     dqn, _ = ALGOS["dqn"].build("CartPole-v1", 0, ALGOS["dqn"].hyperparams("CartPole-v1"))
-    assert dqn.train_freq.frequency == 256 and dqn.gradient_steps == 128 and dqn.learning_starts == 1000
+    assert dqn.train_freq.frequency == 256
+    assert dqn.gradient_steps == 128
+    assert dqn.learning_starts == 1000
     assert ALGOS["a2c"].default_budget("CartPole-v1") == 500_000
     trpo, env = ALGOS["trpo"].build("CartPole-v1", 0, ALGOS["trpo"].hyperparams("CartPole-v1"))
-    assert env.num_envs == 2 and trpo.n_critic_updates == 20
+    assert env.num_envs == 2
+    assert trpo.n_critic_updates == 20
     assert ALGOS["ppo"].hyperparams("Acrobot-v1")["source"] == "stable-baselines3 defaults"  # not in the zoo table
     assert ALGOS["ppo"].default_budget("Acrobot-v1") is None
 
@@ -167,7 +179,8 @@ def test_stable_solve_needs_a_second_new_evaluation_at_the_threshold():
 
     # 480 at 100 is not confirmed (300 next); 490 at 300 is "confirmed" at 400 only by a reused evaluation
     points = [point(100, 480), point(200, 300), point(300, 490), point(400, 490, True), point(500, 100)]
-    assert stable_steps_to_solve(points, 475) == UNSOLVED and steps_to_solve(points, 475) == 100
+    assert stable_steps_to_solve(points, 475) == UNSOLVED
+    assert steps_to_solve(points, 475) == 100
     points.append(point(600, 500))
     points.append(point(700, 499))
     assert stable_steps_to_solve(points, 475) == 600
@@ -183,13 +196,16 @@ def test_the_fingerprint_follows_an_sb3_policy_update():
     before = policy_fingerprint(model)
     assert before == policy_fingerprint(model)  # reading it changes nothing
     model.learn(64)
-    assert policy_fingerprint(model) != before and policy_fingerprint(object()) is None
+    assert policy_fingerprint(model) != before
+    assert policy_fingerprint(object()) is None
 
 
 def test_failures_before_count_terminated_episodes_up_to_a_step():
     episodes = [(20, 20.0, 20, True), (520, 500.0, 500, False), (530, 10.0, 10, True), (900, 370.0, 370, True)]
-    assert failures_before(episodes, 530) == 2 and failures_before(episodes, 529) == 1
-    assert failures_before(episodes, UNSOLVED) == 3 and failures_before(episodes, 10) == 0
+    assert failures_before(episodes, 530) == 2
+    assert failures_before(episodes, 529) == 1
+    assert failures_before(episodes, UNSOLVED) == 3
+    assert failures_before(episodes, 10) == 0
     # an entry without the flag (recorded before it): shorter than the time limit is a failure
     legacy = [episode[:3] for episode in episodes]
     assert failures_before(legacy, UNSOLVED, max_episode_steps=500) == 3
@@ -203,7 +219,9 @@ def test_paired_difference_keeps_seeds_paired():
     estimate = paired_difference(x, y, reps=200)
     assert (estimate.value, estimate.low, estimate.high) == pytest.approx((-100.0, -100.0, -100.0))
     mixed = paired_difference(np.array([0.0, 10.0, 0.0, 10.0]), np.zeros(4), "median", reps=500)
-    assert mixed.value == 5.0 and mixed.low == 0.0 and mixed.high == 10.0
+    assert mixed.value == 5.0
+    assert mixed.low == 0.0
+    assert mixed.high == 10.0
     with pytest.raises(ValueError, match="finite"):
         paired_difference(np.array([UNSOLVED]), np.array([1.0]))
     with pytest.raises(ValueError, match="one length"):
@@ -243,11 +261,14 @@ def test_recorder_evaluates_again_only_when_what_predict_reads_has_changed(monke
     recorder.record(agent, 1)
     agent.learn(3, reset_num_timesteps=False)  # a few steps, no episode ends: the models are unchanged
     recorder.record(agent, 2)
-    assert len(calls) == 1 and recorder.points[1]["eval_reused"] and not recorder.points[0]["eval_reused"]
+    assert len(calls) == 1
+    assert recorder.points[1]["eval_reused"]
+    assert not recorder.points[0]["eval_reused"]
     assert recorder.points[1]["eval_return_mean"] == recorder.points[0]["eval_return_mean"]
     agent.learn(60, reset_num_timesteps=False)  # episodes end, the models are trained
     recorder.record(agent, 3)
-    assert len(calls) == 2 and not recorder.points[2]["eval_reused"]
+    assert len(calls) == 2
+    assert not recorder.points[2]["eval_reused"]
     # an agent whose state is unknown (no torch policy) is evaluated at every point
     other = CurveRecorder(gym.make(CORRIDOR), [1, 2], n_eval_episodes=2, eval_seed=0)
     other.record(StateReader(), 1)
@@ -259,18 +280,24 @@ def test_recorder_can_also_evaluate_with_the_state_dropped():
     recorder = CurveRecorder(gym.make(CORRIDOR), [1], n_eval_episodes=2, eval_seed=0, stateless=True)
     assert not recorder.on_step(StateReader(), 1, {"infos": [{}]})
     (point,) = recorder.points
-    assert point["eval_return_mean"] == 4.0 and point["eval_return_std"] == 0.0
-    assert point["eval_return_mean_stateless"] == 0.0 and point["eval_return_std_stateless"] == 0.0
+    assert point["eval_return_mean"] == 4.0
+    assert point["eval_return_std"] == 0.0
+    assert point["eval_return_mean_stateless"] == 0.0
+    assert point["eval_return_std_stateless"] == 0.0
 
 
 def test_recorder_stops_once_every_recorded_pattern_is_solved():
     # the state-passed return (4) reaches 4 from the first point; stopping also waits for the stateless one (0)
     solved = CurveRecorder(gym.make(CORRIDOR), [1, 2, 3], n_eval_episodes=1, eval_seed=0, stop_at_return=4.0)
     assert not solved.on_step(StateReader(), 1, {"infos": [{}]})
-    assert solved.done and solved.stopped_early and len(solved.points) == 1
+    assert solved.done
+    assert solved.stopped_early
+    assert len(solved.points) == 1
     both = CurveRecorder(gym.make(CORRIDOR), [1, 2], n_eval_episodes=1, eval_seed=0, stateless=True, stop_at_return=4)
     assert both.on_step(StateReader(), 1, {"infos": [{}]})  # stateless 0 < 4: go on
-    assert not both.on_step(StateReader(), 2, {"infos": [{}]}) and not both.stopped_early and len(both.points) == 2
+    assert not both.on_step(StateReader(), 2, {"infos": [{}]})
+    assert not both.stopped_early
+    assert len(both.points) == 2
 
 
 def _build_corridor(env_id, seed, hyperparams):
@@ -293,10 +320,13 @@ def test_a_new_algorithm_is_one_entry(monkeypatch):
     spec = AlgoSpec("corridor", "tests", _build_corridor, _train_corridor, untuned={"n_timesteps": 12})
     monkeypatch.setitem(algos_module.ALGOS, "corridor", spec)
     (task,) = runs_to_make(CORRIDOR, [spec], [3], None, 5, 2, EVAL_SEED_OFFSET, eval_stateless=True)
-    assert task.budget == 12 and task.schedule == (5, 10, 12) and task.eval_seed == 3 + EVAL_SEED_OFFSET
+    assert task.budget == 12
+    assert task.schedule == (5, 10, 12)
+    assert task.eval_seed == 3 + EVAL_SEED_OFFSET
     result = run_task(task)
     assert result["status"] == "ok", result.get("traceback")
-    assert result["num_timesteps"] == 12 and [p["timesteps"] for p in result["points"]] == [5, 10, 12]
+    assert result["num_timesteps"] == 12
+    assert [p["timesteps"] for p in result["points"]] == [5, 10, 12]
     assert all(p["eval_return_mean"] == 4.0 and p["eval_return_mean_stateless"] == 0.0 for p in result["points"])
     # the agent's own training episodes, from RecordEpisodeStatistics' info: time-limit cuts, not failures
     assert result["train_episodes"] == [(5, 0.0, 5, False), (10, 0.0, 5, False)]
@@ -313,7 +343,8 @@ def test_curve_matrix_aligns_on_the_schedule():
         {"points": [{"target_timesteps": 100, "eval_return_mean": 3.0}]},
     ]
     grid, values = curve_matrix(runs)
-    assert grid.tolist() == [100] and values.tolist() == [[1.0], [3.0]]
+    assert grid.tolist() == [100]
+    assert values.tolist() == [[1.0], [3.0]]
 
 
 @pytest.mark.compare
@@ -329,13 +360,18 @@ def test_compare_writes_results_report_and_resumes(tmp_path, tiny_survive, capsy
     assert all(int(r["timesteps"]) >= int(r["target_timesteps"]) for r in table)
     for name in ("survive__seed0", "survive__seed1", "ppo__seed0", "ppo__seed1"):
         run = json.loads((out / "runs" / f"{name}.json").read_text())
-        assert run["status"] == "ok" and run["versions"]["stable-baselines3"] and run["hyperparams"]
-        assert run["num_timesteps"] >= 300 and run["train_episodes"]
+        assert run["status"] == "ok"
+        assert run["versions"]["stable-baselines3"]
+        assert run["hyperparams"]
+        assert run["num_timesteps"] >= 300
+        assert run["train_episodes"]
     figures = ("learning_curves.png", "learning_curves.svg", "failures.png", "failures_vs_return.png")
     for figure in (*figures, "sample_efficiency.png", "report.md"):
         assert (out / figure).stat().st_size > 0, figure
     report = (out / "report.md").read_text()
-    assert "| survive | 2 |" in report and "| ppo | 2 |" in report and "P(fewer steps to solve)" in report
+    assert "| survive | 2 |" in report
+    assert "| ppo | 2 |" in report
+    assert "P(fewer steps to solve)" in report
     assert "survive compare --env CartPole-v1 --algos survive,ppo" in report
 
     stamps = {p.name: p.stat().st_mtime_ns for p in (out / "runs").iterdir()}
@@ -349,7 +385,8 @@ def test_compare_writes_results_report_and_resumes(tmp_path, tiny_survive, capsy
     args = compare_args(out, tiny_survive)
     args[args.index("--budget") : args.index("--budget")] = ["--env", "Acrobot-v1"]
     assert main(args) == 2
-    assert "other settings" in capsys.readouterr().err and rows(out) == table
+    assert "other settings" in capsys.readouterr().err
+    assert rows(out) == table
     assert main(["report", str(out), "--reps", "50", "--x-scale", "linear"]) == 0
 
 
@@ -358,17 +395,22 @@ def test_eval_stateless_is_recorded_and_is_a_setting_of_the_folder(tmp_path, tin
     out = tmp_path / "compare"
     assert main(compare_args(out, tiny_survive, "survive", "1", "--eval-stateless", "--no-report")) == 0
     manifest = json.loads((out / "compare.json").read_text())
-    assert manifest["eval_stateless"] is True and "--eval-stateless" in manifest["commands"][0]
+    assert manifest["eval_stateless"] is True
+    assert "--eval-stateless" in manifest["commands"][0]
     run = json.loads((out / "runs" / "survive__seed0.json").read_text())
-    assert run["eval_stateless"] is True and len(run["points"]) == 3
+    assert run["eval_stateless"] is True
+    assert len(run["points"]) == 3
     for point in run["points"]:
-        assert 0 < point["eval_return_mean_stateless"] <= 500 and point["eval_return_std_stateless"] >= 0
+        assert 0 < point["eval_return_mean_stateless"] <= 500
+        assert point["eval_return_std_stateless"] >= 0
     table = rows(out)
-    assert len(table) == 3 and all(r["eval_return_mean_stateless"] != "" for r in table)
+    assert len(table) == 3
+    assert all(r["eval_return_mean_stateless"] != "" for r in table)
     # resuming without it would mix two protocols in one folder: refused, nothing changed
     capsys.readouterr()
     assert main(compare_args(out, tiny_survive, "survive", "1", "--no-report")) == 2
-    assert "eval_stateless: True there, False asked" in capsys.readouterr().err and rows(out) == table
+    assert "eval_stateless: True there, False asked" in capsys.readouterr().err
+    assert rows(out) == table
 
 
 def test_a_folder_from_before_eval_stateless_resumes_without_it(tmp_path):
@@ -418,7 +460,9 @@ def test_a_run_that_raises_is_recorded_and_the_others_finish(tmp_path, tiny_surv
     out = tmp_path / "compare"
     assert main(compare_args(out, tiny_survive, "broken,ppo", "1")) == 1
     failed = json.loads((out / "runs" / "broken__seed0.json").read_text())
-    assert failed["status"] == "error" and "breaks on purpose" in failed["error"] and "Traceback" in failed["traceback"]
+    assert failed["status"] == "error"
+    assert "breaks on purpose" in failed["error"]
+    assert "Traceback" in failed["traceback"]
     assert {r["algo"] for r in rows(out)} == {"ppo"}
     assert "broken__seed0" in (out / "report.md").read_text()
     assert "failed" in capsys.readouterr().err
@@ -432,12 +476,14 @@ def test_survive_runs_through_its_callbacks_and_keeps_its_agent(tmp_path):
     task = RunTask("survive", 0, "CartPole-v1", 200, (100, 200), 1, EVAL_SEED_OFFSET, hyperparams, True, str(tmp_path))
     result = run_task(task)
     assert result["status"] == "ok", result.get("traceback")
-    assert [p["timesteps"] for p in result["points"]] == [100, 200] and result["num_timesteps"] == 200
+    assert [p["timesteps"] for p in result["points"]] == [100, 200]
+    assert result["num_timesteps"] == 200
     assert all("eval_return_mean_stateless" in p for p in result["points"])
     agent = Survive.load(tmp_path / "survive__seed0")
     episodes = result["train_episodes"]
     # every episode the agent finished is there, with its end step, its length and whether it failed
-    assert agent.num_timesteps == 200 and len(episodes) == agent.episodes > 0
+    assert agent.num_timesteps == 200
+    assert len(episodes) == agent.episodes > 0
     assert sum(terminated for *_, terminated in episodes) == agent.failures > 0
     assert [length for _, _, length, _ in episodes] == list(np.diff([0] + [t for t, *_ in episodes]))
     assert all(reward == length for _, reward, length, _ in episodes)  # CartPole: 1 per step
@@ -463,7 +509,8 @@ def test_budget_caps_each_algorithms_own_budget():
     # overrides reach their algorithm only, and the evaluation env is seeded apart from training
     by_algo = {t.algo: t for t in tasks}
     assert by_algo["survive"].hyperparams == {"config": TINY, "n_timesteps": 20_000}
-    assert "config" not in by_algo["ppo"].hyperparams and by_algo["ppo"].hyperparams["n_steps"] == 32
+    assert "config" not in by_algo["ppo"].hyperparams
+    assert by_algo["ppo"].hyperparams["n_steps"] == 32
     assert all(t.eval_seed == EVAL_SEED_OFFSET and not t.eval_stateless for t in tasks)
 
 
@@ -471,8 +518,10 @@ def test_algorithms_that_cannot_act_in_the_env_are_refused_before_anything_runs(
     from survive.compare.algos import DEFAULT_ALGOS, action_kind
 
     out = tmp_path / "compare"
-    assert action_kind("Pendulum-v1") == "box" and action_kind("CartPole-v1") == "discrete"
-    assert "sac" in DEFAULT_ALGOS["box"] and "dqn" not in DEFAULT_ALGOS["box"]
+    assert action_kind("Pendulum-v1") == "box"
+    assert action_kind("CartPole-v1") == "discrete"
+    assert "sac" in DEFAULT_ALGOS["box"]
+    assert "dqn" not in DEFAULT_ALGOS["box"]
     assert main(compare_args(out, tiny_survive, "survive,dqn", "1", "--env", "Pendulum-v1")) == 2
     assert (
         "dqn cannot act in Pendulum-v1's box action space; "
@@ -500,7 +549,8 @@ def test_stop_when_solved_ends_each_run_at_the_threshold(tmp_path, tiny_survive,
     assert [r["algo"] for r in runs] == ["ppo", "survive"]
     assert all(r["stopped_early"] and len(r["points"]) == 1 for r in runs)  # solved at the first evaluation
     manifest = json.loads((out / "compare.json").read_text())
-    assert manifest["stop_at_return"] == 0.0 and "--stop-when-solved" in manifest["commands"][-1]
+    assert manifest["stop_at_return"] == 0.0
+    assert "--stop-when-solved" in manifest["commands"][-1]
     assert "Every run stopped at its first evaluation reaching 0" in (out / "report.md").read_text()
 
 
@@ -510,12 +560,15 @@ def test_stop_when_solved_stops_at_the_given_threshold_and_the_report_judges_by_
     args = compare_args(out, tiny_survive, "survive", "1", "--env", CORRIDOR, "--stop-when-solved", "--threshold=-1e9")
     assert main(args) == 0
     (run,) = [json.loads(f.read_text()) for f in (out / "runs").glob("*.json")]
-    assert run["stopped_early"] and len(run["points"]) == 1
+    assert run["stopped_early"]
+    assert len(run["points"]) == 1
     manifest = json.loads((out / "compare.json").read_text())
-    assert manifest["stop_at_return"] == -1e9 and "--threshold=-1000000000.0" in manifest["commands"][-1]
+    assert manifest["stop_at_return"] == -1e9
+    assert "--threshold=-1000000000.0" in manifest["commands"][-1]
     assert main(["report", str(out), "--reps", "50"]) == 0  # no --threshold: the one the runs stopped at
     text = (out / "report.md").read_text()
-    assert "mean greedy return over 2 episodes reaches -1e+09" in text and "| survive | 1 | 1/1 |" in text
+    assert "mean greedy return over 2 episodes reaches -1e+09" in text
+    assert "| survive | 1 | 1/1 |" in text
 
 
 def _made_up_run(algo, seed, returns, failure_steps, budget=750):
@@ -547,13 +600,17 @@ def test_the_report_counts_failures_and_solves_of_a_folder_whose_answers_are_kno
     text = report.read_text()
     assert "| survive | 3 | 2/3 | ≥ 2.0 [" in text  # failures before solving [3, 1, ≥2]: median ≥ 2
     assert "| ppo | 3 | 3/3 | 100.0 [100.0, 100.0] | 100.0 [100.0, 100.0] | 100.0 [100.0, 100.0] |" in text
-    assert "| survive | ≥ 500 [" in text and "| 1/3, ≥ 750 |" in text  # stable: only seed 0, at 500
-    assert "| ppo | 750 [750, 750] |" in text and "| 0/3, ≥ 750 |" in text  # solved at the last point only
+    assert "| survive | ≥ 500 [" in text
+    assert "| 1/3, ≥ 750 |" in text
+    assert "| ppo | 750 [750, 750] |" in text
+    assert "| 0/3, ≥ 750 |" in text
     # failures before solving: survive beats ppo on its two solved seeds, loses on the unsolved one: 6/9
     assert "| ppo | 0.67 [" in text
     # failures per 1,000 steps: survive's [4, 1, 2] in 750 steps, ppo's 100; seconds of training to solve
-    assert "| 2.67 |" in text and "| 133.33 |" in text
-    assert "| ≥ 5.0 s |" in text and "| 7.5 s |" in text  # survive: 5.0, 2.5 and its unsolved run's whole 7.5
+    assert "| 2.67 |" in text
+    assert "| 133.33 |" in text
+    assert "| ≥ 5.0 s |" in text
+    assert "| 7.5 s |" in text
     assert text.index("## Failures while learning") < text.index("## Steps and time to solve")
     first = text
     make_report(tmp_path, reps=200)
@@ -574,7 +631,8 @@ def test_the_report_sets_each_shielded_baseline_against_the_same_baseline_alone(
     text = make_report(tmp_path, reps=200).read_text()
     section = text.split("## What the shield changes")[1].split("##")[0]
     assert "| ppo+shield | 100.0 / 1.0 = 100.0× | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |" in section
-    assert "dqn+shield" not in section and "Probability that Survive" not in text  # no survive here
+    assert "dqn+shield" not in section
+    assert "Probability that Survive" not in text
     results.save(_made_up_run("ppo", 0, (100, 100, 100), range(5, 505, 5)))  # one plain run never solves
     assert "| ppo+shield | 100.0 / 1.0 = ≥ 100.0× |" in make_report(tmp_path, reps=200).read_text()
     for seed in range(3):  # no shielded run fails: no finite ratio
@@ -597,7 +655,8 @@ def test_a_capped_baseline_run_is_the_start_of_the_zoos_run_not_a_compressed_cop
     assert task.eval_seed == 3 + EVAL_SEED_OFFSET  # evaluation is seeded apart from training
     result = run_task(task)
     assert result["status"] == "ok", result["error"]
-    assert seen["budget"] == 200 and seen["horizon"] == 500_000  # the zoo's A2C budget for CartPole
+    assert seen["budget"] == 200
+    assert seen["horizon"] == 500_000
     # SB3's schedules have moved 200 steps into a 500,000-step run, not to the end of a 200-step one
     assert seen["remaining"] > 0.99
 
@@ -644,7 +703,8 @@ def test_the_survive_preset_reaches_the_runs(tmp_path):
 def test_statistics_at_their_boundaries():
     # reaching the threshold exactly counts as solved, for both measures
     points = [{"timesteps": 100, "eval_return_mean": 475.0}, {"timesteps": 200, "eval_return_mean": 475.0}]
-    assert steps_to_solve(points, 475) == 100 and stable_steps_to_solve(points, 475) == 100
+    assert steps_to_solve(points, 475) == 100
+    assert stable_steps_to_solve(points, 475) == 100
     # IQM and median per column of a (runs, points) matrix
     values = np.array([[1.0, 10.0], [2.0, 20.0], [3.0, 30.0], [4.0, 40.0], [100.0, 1000.0]])
     iqm = interval_estimates(values, "iqm", reps=50)
@@ -678,7 +738,8 @@ def test_each_algorithm_trains_for_its_zoo_budget_when_nothing_caps_it():
 def test_compare_refuses_counts_below_one_before_writing(tmp_path, capsys, extra, message):
     out = tmp_path / "out"
     assert main(["compare", "--algos", "survive", "--seeds", "1", "--no-progress", "--out", str(out), *extra]) == 2
-    assert message in capsys.readouterr().err and not out.exists()
+    assert message in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_compare_refuses_an_invalid_survive_config_before_writing(tmp_path, capsys):
@@ -687,7 +748,8 @@ def test_compare_refuses_an_invalid_survive_config_before_writing(tmp_path, caps
     out = tmp_path / "out"
     args = ["compare", "--algos", "survive", "--seeds", "1", "--survive-config", str(config), "--out", str(out)]
     assert main(args) == 2
-    assert "SurviveConfig.gamma=2" in capsys.readouterr().err and not out.exists()
+    assert "SurviveConfig.gamma=2" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_statistics_defaults_and_shapes_are_pinned():
@@ -701,7 +763,8 @@ def test_statistics_defaults_and_shapes_are_pinned():
     assert interval_estimates(values) != interval_estimates(values, "iqm", reps=2_000, seed=1)
     fewer = probability_fewer(x, y)
     assert fewer == probability_fewer(x, y, reps=2_000, seed=0)
-    assert fewer != probability_fewer(x, y, reps=2_001) and fewer != probability_fewer(x, y, seed=1)
+    assert fewer != probability_fewer(x, y, reps=2_001)
+    assert fewer != probability_fewer(x, y, seed=1)
     assert paired_difference(x, y) == paired_difference(x, y, "mean", reps=2_000, seed=0)
     assert paired_difference(x, y) != paired_difference(x, y, "mean", reps=2_001, seed=0)
     assert paired_difference(x, y) != paired_difference(x, y, "mean", reps=2_000, seed=1)
@@ -763,7 +826,8 @@ def test_a_stopped_comparison_keeps_each_run_saved_as_it_finished_and_resumes(
     assert signal.getsignal(signal.SIGTERM) is handler_before  # the CLI puts the test process's handlers back
     assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
     err = capsys.readouterr().err
-    assert f"{word}: 1 finished runs are saved" in err and "rerun the same command to resume" in err
+    assert f"{word}: 1 finished runs are saved" in err
+    assert "rerun the same command to resume" in err
     first = out / "runs" / "fake__seed0.json"
     assert json.loads(first.read_text())["status"] == "ok"  # saved when it finished, before the stop
     assert not (out / "runs" / "fake__seed1.json").exists()
@@ -771,7 +835,8 @@ def test_a_stopped_comparison_keeps_each_run_saved_as_it_finished_and_resumes(
     _stopped_on_seed_1.armed = False
     assert main(command) == 0
     assert "1 of 2 runs already finished" in capsys.readouterr().err
-    assert first.stat().st_mtime_ns == stamp and {r["seed"] for r in rows(out)} == {"0", "1"}
+    assert first.stat().st_mtime_ns == stamp
+    assert {r["seed"] for r in rows(out)} == {"0", "1"}
 
 
 def test_compare_runs_on_every_cpu_unless_told_and_passes_the_backend_on(tmp_path, monkeypatch):
@@ -787,9 +852,13 @@ def test_compare_runs_on_every_cpu_unless_told_and_passes_the_backend_on(tmp_pat
     monkeypatch.setattr(os, "cpu_count", lambda: 7)  # the default is read when the parser is built
     base = ["compare", "--algos", "ppo", "--seeds", "1", "--no-progress", "--no-report", "--out", str(tmp_path / "c")]
     assert main(base) == 0
-    assert seen["workers"] == 7 and seen["backend"] == "local" and seen["ray_address"] is None
+    assert seen["workers"] == 7
+    assert seen["backend"] == "local"
+    assert seen["ray_address"] is None
     assert main([*base, "--workers", "3", "--backend", "ray", "--ray-address", "ray://head:10001"]) == 0
-    assert seen["workers"] == 3 and seen["backend"] == "ray" and seen["ray_address"] == "ray://head:10001"
+    assert seen["workers"] == 3
+    assert seen["backend"] == "ray"
+    assert seen["ray_address"] == "ray://head:10001"
 
 
 class Ref:
@@ -846,10 +915,12 @@ def test_the_ray_backend_joins_the_given_cluster_or_starts_one_of_workers_cpus(t
     results.open({"env": CORRIDOR, "algos": ["corridor"], "seeds": [0, 1]})
     done = run_all(tasks, results, workers=3, backend="ray", ray_address=address, progress=False)
     assert sorted(r["name"] for r in done) == ["corridor__seed0", "corridor__seed1"]
-    assert all(r["status"] == "ok" for r in done) and results.finished() == {"corridor__seed0", "corridor__seed1"}
+    assert all(r["status"] == "ok" for r in done)
+    assert results.finished() == {"corridor__seed0", "corridor__seed1"}
     (kwargs,) = fake.inits
     assert {k: v for k, v in kwargs.items() if k in ("num_cpus", "address")} == started
-    assert fake.shut_down and not fake.cancelled  # it started Ray, so it stops it; nothing was left to cancel
+    assert fake.shut_down
+    assert not fake.cancelled
 
 
 def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_its_training():
@@ -858,10 +929,12 @@ def test_a_plan_refuses_counts_below_one_and_seeds_each_evaluation_apart_from_it
         with pytest.raises(ValueError, match=f"^{option} must be >= 1, got {min(budget, episodes)}$"):
             runs_to_make("CartPole-v1", ppo, [0], budget, None, episodes, EVAL_SEED_OFFSET)
     (task,) = runs_to_make("CartPole-v1", ppo, [0], 1, None, 1, EVAL_SEED_OFFSET)
-    assert task.budget == 1 and task.eval_episodes == 1
+    assert task.budget == 1
+    assert task.eval_episodes == 1
     tasks = runs_to_make("CartPole-v1", ppo, [3, 16, 10_000], 300, 100, 2, EVAL_SEED_OFFSET)
     assert [t.eval_seed for t in tasks] == [3 + EVAL_SEED_OFFSET, 16 + EVAL_SEED_OFFSET, 10_000 + EVAL_SEED_OFFSET]
-    assert [t.schedule for t in tasks] == [(100, 200, 300)] * 3 and [t.seed for t in tasks] == [3, 16, 10_000]
+    assert [t.schedule for t in tasks] == [(100, 200, 300)] * 3
+    assert [t.seed for t in tasks] == [3, 16, 10_000]
 
 
 def test_an_old_run_without_terminated_flags_counts_only_episodes_cut_short_as_failures():
@@ -884,14 +957,14 @@ def test_a_results_folder_merges_what_each_command_adds_and_keeps_its_json_stand
     results.open({**settings, "algos": ["ppo", "survive"], "seeds": [17, 1], "commands": ["first"]})
     results.open({**settings, "algos": ["dqn", "ppo"], "seeds": [2, 1], "commands": ["second"]})
     manifest = results.manifest()
-    assert manifest["algos"] == ["ppo", "survive", "dqn"] and manifest["seeds"] == [1, 2, 17]
+    assert manifest["algos"] == ["ppo", "survive", "dqn"]
+    assert manifest["seeds"] == [1, 2, 17]
     assert manifest["commands"] == ["first", "second"]
     results.save(_run("ppo", 1, points=((100, float("nan")), (200, float("inf")))))
     results.save({**_run("dqn", 0, status="error"), "error": "boom"})
     results.save(_run("ppo", 0))
-    assert (
-        results.agents_path == tmp_path / "agents" and results.run_path("a__seed1") == tmp_path / "runs/a__seed1.json"
-    )
+    assert results.agents_path == tmp_path / "agents"
+    assert results.run_path("a__seed1") == tmp_path / "runs/a__seed1.json"
     text = (tmp_path / "runs" / "ppo__seed1.json").read_text()
     assert text.startswith('{\n "name": "ppo__seed1",\n')  # one key per line: committed results diff readably
     parsed = json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in a results JSON"))
@@ -900,7 +973,8 @@ def test_a_results_folder_merges_what_each_command_adds_and_keeps_its_json_stand
     assert results.finished() == {"ppo__seed0", "ppo__seed1"}  # the failed run is retried, not skipped
     table = rows(tmp_path)
     assert [(r["seed"], r["timesteps"]) for r in table] == [("0", "100"), ("1", "100"), ("1", "200")]
-    assert all(r["algo"] == "ppo" for r in table) and table[1]["eval_return_mean"] == ""  # NaN: an empty cell
+    assert all(r["algo"] == "ppo" for r in table)
+    assert table[1]["eval_return_mean"] == ""
 
 
 def test_the_csv_is_rebuilt_from_the_run_files_when_a_comparison_opens(tmp_path):
@@ -959,8 +1033,10 @@ def test_the_report_follows_the_comparisons_order_and_shows_failed_and_missing_r
     assert text.index("| survive | 3 |") < text.index("| ppo | 1 (+1 failed) |")  # --algos order, not sorted
     assert "| dqn |" not in text  # asked for, but no run: no row
     # failures before solving [3, 1, >= 6]: median 3, IQM (no trim with 3 runs) 10/3, both lower bounds
-    assert "| survive | 3 | 2/3 | ≥ 3.0 [" in text and "] | ≥ 3.3 [" in text
-    assert "- `ppo__seed1`: RuntimeError: made up" in text and "## Probability that Survive does better" in text
+    assert "| survive | 3 | 2/3 | ≥ 3.0 [" in text
+    assert "] | ≥ 3.3 [" in text
+    assert "- `ppo__seed1`: RuntimeError: made up" in text
+    assert "## Probability that Survive does better" in text
     assert "| 360.0 [" in text  # final return: the IQM (mean of 3) of the last points, 490, 490 and 100
 
     alone = tmp_path / "alone"
@@ -981,7 +1057,8 @@ def test_the_comparisons_reward_aware_survive_is_its_survive_config_with_the_rew
     assert all(run["status"] == "ok" and run["num_timesteps"] >= 300 for run in runs)
     rewarded = next(run for run in runs if run["algo"] == "survive+reward")
     agent = ALGOS["survive+reward"].build("CartPole-v1", 0, rewarded["hyperparams"])[0]
-    assert agent.config.objective == "reward" and agent.models.reward is not None
+    assert agent.config.objective == "reward"
+    assert agent.models.reward is not None
 
 
 def test_the_reward_aware_survive_refuses_a_config_that_cannot_plan_a_return_before_any_run(tmp_path, capsys):

@@ -43,7 +43,9 @@ def test_invalid_values_name_field_value_and_range(field, value, allowed):
     with pytest.raises(ValueError) as error:
         SurviveConfig(**{field: value})
     message = str(error.value)
-    assert field in message and repr(value) in message and allowed in message
+    assert field in message
+    assert repr(value) in message
+    assert allowed in message
 
 
 def test_shooting_needs_a_hidden_transition_layer():
@@ -56,7 +58,9 @@ def test_shooting_needs_a_hidden_transition_layer():
 def test_presets():
     assert SurviveConfig.preset("default") == SurviveConfig()
     paper = SurviveConfig.preset("paper", gamma=0.8)
-    assert paper.planner == "greedy" and not paper.plan_greedy_rollouts and paper.gamma == 0.8
+    assert paper.planner == "greedy"
+    assert not paper.plan_greedy_rollouts
+    assert paper.gamma == 0.8
     with pytest.raises(ValueError, match="unknown preset 'fancy'.*'default', 'paper'"):
         SurviveConfig.preset("fancy")
     assert SurviveConfig(planner="greedy", transition_hidden=()).transition_hidden == ()
@@ -64,14 +68,17 @@ def test_presets():
 
 def test_paper_preset_is_one_step_and_forgetful():
     paper = SurviveConfig.paper()
-    assert paper.planner == "greedy" and not paper.keep_danger_memory and not paper.normalize
+    assert paper.planner == "greedy"
+    assert not paper.keep_danger_memory
+    assert not paper.normalize
     assert SurviveConfig.paper(gamma=0.5).gamma == 0.5
     # the literal reading, field by field; everything the paper does not give keeps the default
     literal = dict(planner="greedy", plan_greedy_rollouts=False, keep_danger_memory=False, normalize=False,
                    danger_bootstrap=False, gamma=0.9, reverse_horizon=10, survival_value=False)  # fmt: skip
     default = SurviveConfig().to_dict()
     assert paper.to_dict() == {**default, **literal}
-    assert SurviveConfig.preset("paper") == paper and SurviveConfig.preset("default") == SurviveConfig()
+    assert SurviveConfig.preset("paper") == paper
+    assert SurviveConfig.preset("default") == SurviveConfig()
 
 
 def test_dict_round_trip_and_unknown_keys():

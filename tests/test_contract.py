@@ -43,7 +43,9 @@ def in_space(agent, actions):
 def test_learn_returns_the_agent_after_its_steps_and_its_failures(kind, planner, tiny_config):
     agent = make(kind, planner, tiny_config)
     assert agent.learn(STEPS) is agent  # every action it took was in the space: Balance asserts it
-    assert agent.num_timesteps == STEPS and agent.episodes >= 1 and agent.failures >= 1
+    assert agent.num_timesteps == STEPS
+    assert agent.episodes >= 1
+    assert agent.failures >= 1
     # 'auto' picks a network per action for a Discrete space, one conditioned on the action for a Box
     expected = PerActionTransitionModel if kind == "discrete" else ConditionedTransitionModel
     assert isinstance(agent.models.transition, expected)
@@ -53,9 +55,11 @@ def test_learn_returns_the_agent_after_its_steps_and_its_failures(kind, planner,
 @pytest.mark.parametrize("deterministic", [True, False], ids=["deterministic", "stochastic"])
 def test_predict_gives_one_observation_an_action_of_the_space_and_its_plan(agent, planner, deterministic):
     action, plans = agent.predict(OBSERVATIONS[0], deterministic=deterministic)
-    assert agent.action_space.contains(action) and np.asarray(action).dtype == agent.action_space.dtype
+    assert agent.action_space.contains(action)
+    assert np.asarray(action).dtype == agent.action_space.dtype
     length = 1 if planner == "greedy" else agent.config.plan_horizon
-    assert agent.planner.plan_length == length and plans.shape == (1, length, *agent.actions.shape)
+    assert agent.planner.plan_length == length
+    assert plans.shape == (1, length, *agent.actions.shape)
     if deterministic:  # the action is the first step of the plan, in the env's units
         np.testing.assert_array_equal(agent.actions.to_env(plans[:, 0])[0], action)
 
@@ -69,7 +73,8 @@ def test_predict_gives_a_batch_actions_of_the_space_with_the_state_passed_back_o
         actions, new_plans = agent.predict(
             OBSERVATIONS, state=state, episode_start=episode_start, deterministic=deterministic
         )
-        assert actions.shape == (n, *agent.action_space.shape) and in_space(agent, actions)
+        assert actions.shape == (n, *agent.action_space.shape)
+        assert in_space(agent, actions)
         assert new_plans.shape == (n, agent.planner.plan_length, *agent.actions.shape)
         if deterministic:  # a batch gets the actions its rows get one by one; a restarted row drops its plan
             starts = np.zeros(n, bool) if episode_start is None else episode_start
@@ -85,8 +90,10 @@ def test_predict_gives_a_batch_actions_of_the_space_with_the_state_passed_back_o
 
 def test_save_and_load_give_back_the_same_agent_which_learns_on_as_it_would_have(agent, kind, tmp_path):
     loaded = Survive.load(agent.save(tmp_path / "agent"))
-    assert loaded.config == agent.config and loaded.num_timesteps == agent.num_timesteps
-    assert loaded.action_space == agent.action_space and loaded.observation_space == agent.observation_space
+    assert loaded.config == agent.config
+    assert loaded.num_timesteps == agent.num_timesteps
+    assert loaded.action_space == agent.action_space
+    assert loaded.observation_space == agent.observation_space
     (tensors, meta), (loaded_tensors, loaded_meta) = agent.state_dict(), loaded.state_dict()
     for group in ("weights", "memory"):  # the models, the optimizers' moments, the memories
         assert tensors[group].keys() == loaded_tensors[group].keys()

@@ -52,13 +52,15 @@ def my_module(tmp_path, monkeypatch):
 
 def test_an_env_whose_constructor_takes_no_render_mode_trains_through_the_library_and_the_cli(my_module, tmp_path):
     agent = Survive(f"{my_module}:MyEnv-v0", config=SurviveConfig(**TINY), seed=0).learn(30)
-    assert agent.num_timesteps == 30 and agent.episodes > 0
+    assert agent.num_timesteps == 30
+    assert agent.episodes > 0
     out = tmp_path / "run"
     assert main(["train", "--env", f"{my_module}:MyEnv-v0", "--steps", "30", "--eval-episodes", "1"] + [
         "--no-progress", "--out", str(out), *TINY_FLAGS,
     ]) == 0  # fmt: skip
     loaded = Survive.load(out / "agent")
-    assert loaded.env_id == "mymodule:MyEnv-v0" and loaded.env is not None  # made again to go on learning
+    assert loaded.env_id == "mymodule:MyEnv-v0"
+    assert loaded.env is not None
 
 
 def test_asking_such_an_env_for_frames_says_it_cannot_render(my_module):
@@ -81,4 +83,5 @@ def test_an_env_of_a_missing_dependency_names_survives_extra():
 def test_an_action_space_survive_cannot_take_gets_advice_about_actions_not_observations(space):
     with pytest.raises(ValueError, match="Discrete or a bounded Box action space") as error:
         Survive.from_spaces(gym.spaces.Box(-1, 1, (2,), np.float32), space)
-    assert "FlattenObservation" not in str(error.value) and "gymnasium.ActionWrapper" in str(error.value)
+    assert "FlattenObservation" not in str(error.value)
+    assert "gymnasium.ActionWrapper" in str(error.value)

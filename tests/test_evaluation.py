@@ -103,7 +103,8 @@ def test_the_progress_bar_counts_every_finished_episode_once(monkeypatch, batche
     envs = make_eval_envs("CartPole-v1", 6) if batched else gym.make("CartPole-v1")
     returns = evaluate(StateReader(), envs, 6, seed=0, progress=True)
     assert len(set(returns.tolist())) > 1  # the episodes end at different steps, some while others go on
-    assert sum(updates) == 6 and all(n >= 1 for n in updates)
+    assert sum(updates) == 6
+    assert all(n >= 1 for n in updates)
 
 
 def test_one_episode_is_enough_and_the_evaluation_seeds_sit_10000_past_training():
@@ -126,7 +127,9 @@ def test_no_progress_bar_unless_asked_and_none_left_behind_when_asked(capsys, ba
     assert capsys.readouterr().err == ""  # the default is quiet
     evaluate(StateReader(), envs(), 3, seed=0, progress=True)
     err = capsys.readouterr().err
-    assert "Evaluating" in err and "\n" not in err and err.endswith("\r")  # shown while it runs, then cleared
+    assert "Evaluating" in err
+    assert "\n" not in err
+    assert err.endswith("\r")
 
 
 def test_an_unknown_env_id_for_evaluation_envs_is_a_clear_error():
@@ -138,7 +141,8 @@ def test_a_batched_evaluation_of_hundreds_of_episodes_compares_its_counts_by_val
     # 300 is past the small ints CPython keeps one object of: counts compared by identity would go wrong
     updates = counted_updates(monkeypatch)
     returns = evaluate(StateReader(), make_eval_envs(CORRIDOR, 300), 300, seed=0, progress=True)
-    assert returns.shape == (300,) and (returns == 4.0).all()
+    assert returns.shape == (300,)
+    assert (returns == 4.0).all()
     assert updates == [300]  # all end at the fifth step; nothing is counted before
 
 
@@ -161,4 +165,5 @@ def test_an_env_id_is_evaluated_batched_on_envs_made_and_closed_for_it(trained_a
     monkeypatch.setattr(survive.evaluation, "make_eval_envs", make)
     by_id = evaluate(trained_agent, "CartPole-v1", 4, seed=3)
     np.testing.assert_array_equal(by_id, evaluate(trained_agent, make_eval_envs("CartPole-v1", 4), 4, seed=3))
-    assert len(made) == 4 and all(env.closed for env in made)
+    assert len(made) == 4
+    assert all(env.closed for env in made)

@@ -14,12 +14,14 @@ def end(reward=0.0, terminated=True, truncated=False, info=None):
 
 
 def test_named_predicates():
-    assert failure_predicate("terminated")(end()) and not failure_predicate("terminated")(end(terminated=False))
+    assert failure_predicate("terminated")(end())
+    assert not failure_predicate("terminated")(end(terminated=False))
     assert failure_predicate("terminated_with_penalty")(end(reward=-100.0))
     assert not failure_predicate("terminated_with_penalty")(end(reward=100.0))  # a landing
     assert not failure_predicate("never")(end())
     crashed = failure_predicate("info:crashed")
-    assert crashed(end(info={"crashed": True}, terminated=False, truncated=True)) and not crashed(end())
+    assert crashed(end(info={"crashed": True}, terminated=False, truncated=True))
+    assert not crashed(end())
 
 
 def test_unknown_failure_names_are_refused_with_the_accepted_ones():
@@ -70,7 +72,8 @@ def test_the_failure_rule_is_saved_with_the_agent(tmp_path, tiny_config):
     agent = Survive(GridWorld(land=True), config=tiny_config.replace(failure="terminated_with_penalty"), seed=0)
     agent.save(tmp_path / "agent")
     loaded = Survive.load(tmp_path / "agent", env=GridWorld(land=True))
-    assert loaded.config.failure == "terminated_with_penalty" and not loaded.experience.is_failure(end(reward=1.0))
+    assert loaded.config.failure == "terminated_with_penalty"
+    assert not loaded.experience.is_failure(end(reward=1.0))
 
 
 def test_envs_that_terminate_on_success_warn(tiny_config):

@@ -40,29 +40,35 @@ def dangerous_states(agent):
 def test_each_life_lost_labels_the_states_before_it_and_play_goes_on(event, tiny_config):
     config = tiny_config.replace(failure_event=event, reverse_horizon=1, gamma=0.5)
     agent = Survive(LIVES, config, seed=0).learn(12)  # one game: two lives lost, then the third ends it
-    assert agent.episodes == 1 and agent.failures == 3 and agent.num_timesteps == 12
+    assert agent.episodes == 1
+    assert agent.failures == 3
+    assert agent.num_timesteps == 12
     # with H_r = 1 the last two states before each loss are dangerous: the loss's own state (1) and the one before (0.5)
     assert dangerous_states(agent) == [3.0, 4.0, 7.0, 8.0, 11.0, 12.0]
     dangerous = agent.danger_memory.dangerous
     labels = dict(zip(dangerous.view("states")[:, 0], dangerous.view("labels")))
-    assert labels[4.0] == 1.0 and labels[3.0] == 0.5
+    assert labels[4.0] == 1.0
+    assert labels[3.0] == 0.5
     # each loss cuts the episode: the next stretch starts from the state the loss led to, which keeps the
     # label it got as the last of its stretch, so no state is labelled twice, and none both ways
     safe = sorted(agent.danger_memory.safe.view("states")[:, 0].tolist())
-    assert safe == [0.0, 1.0, 2.0, 5.0, 6.0, 9.0, 10.0] and not set(safe) & set(dangerous_states(agent))
+    assert safe == [0.0, 1.0, 2.0, 5.0, 6.0, 9.0, 10.0]
+    assert not set(safe) & set(dangerous_states(agent))
     assert len(agent.replay) == 12  # every transition is stored, across the losses too
 
 
 def test_without_a_failure_event_only_the_game_over_is_a_failure(tiny_config):
     agent = Survive(LIVES, tiny_config.replace(reverse_horizon=1), seed=0).learn(12)
-    assert agent.failures == 1 and dangerous_states(agent) == [11.0, 12.0]
+    assert agent.failures == 1
+    assert dangerous_states(agent) == [11.0, 12.0]
 
 
 def test_a_vec_env_judges_each_copys_events(tiny_config):
     env_util = pytest.importorskip("stable_baselines3.common.env_util")
     config = tiny_config.replace(failure_event="negative_reward", reverse_horizon=1)
     agent = Survive(env_util.make_vec_env(LIVES, n_envs=2), config, seed=0).learn(24)
-    assert agent.episodes == 2 and agent.failures == 6
+    assert agent.episodes == 2
+    assert agent.failures == 6
 
 
 def test_life_lost_on_an_env_without_lives_says_what_it_needs(tiny_config):

@@ -32,4 +32,5 @@ def test_minatar_breakout_is_made_by_its_id_and_learned_from(tiny_config):
     env = gym.make("survive.games:MinAtar/Breakout-v1")
     assert env.observation_space.shape == (10, 10, 4)
     agent = Survive(env, tiny_config, seed=0).learn(60)  # the ball passes the paddle within a few steps
-    assert agent.failures >= 1 and agent.obs_dim == 400
+    assert agent.failures >= 1
+    assert agent.obs_dim == 400

@@ -29,7 +29,8 @@ def test_empty_episode_is_rejected_and_a_one_state_episode_is_its_own_failure():
     with pytest.raises(ValueError, match="at least one state"):
         danger_labels(0, True, 3, 0.9)
     labels, known = danger_labels(1, True, 3, 0.9)  # the boundary: s_0 is also the failed s_T
-    assert labels.tolist() == [1.0] and known.tolist() == [True]
+    assert labels.tolist() == [1.0]
+    assert known.tolist() == [True]
 
 
 def test_bootstrap_raises_labels_only_where_every_action_is_dangerous():
@@ -42,7 +43,8 @@ def test_bootstrap_raises_labels_only_where_every_action_is_dangerous():
 def test_an_episode_that_ended_without_failure_is_safe_throughout():
     # a landing (safe_end): every state is known and safe, the head included
     labels, known = danger_labels(10, failed=False, reverse_horizon=3, gamma=0.5, safe_end=True)
-    assert known.all() and (labels == 0).all()
+    assert known.all()
+    assert (labels == 0).all()
     # a failure's labels do not depend on safe_end
     failed = danger_labels(10, failed=True, reverse_horizon=3, gamma=0.5, safe_end=True)
     np.testing.assert_array_equal(failed[0], danger_labels(10, True, 3, 0.5)[0])

@@ -47,7 +47,9 @@ def test_stacked_members_are_independent():
     x2 = x.clone()
     x2[1] += 1.0  # changing member 1's input leaves the others alone
     out2 = net(x2)
-    assert torch.equal(out[0], out2[0]) and torch.equal(out[2], out2[2]) and not torch.equal(out[1], out2[1])
+    assert torch.equal(out[0], out2[0])
+    assert torch.equal(out[2], out2[2])
+    assert not torch.equal(out[1], out2[1])
 
 
 def test_transition_model_learns_per_action_deltas():
@@ -111,7 +113,8 @@ def test_rollouts_of_a_diverging_model_stay_finite():
         transition.networks.weights[-1][:, 0, :] = 3.0  # delta grows with the state
     danger = DangerModel(2, (8,), 0.1, torch.Generator().manual_seed(1))
     clipped = PerActionSnapshot(transition, danger).rollout(np.ones((3, 2), np.float32), np.zeros((3, 200), np.int64))
-    assert np.isfinite(clipped).all() and np.isfinite(PerActionSnapshot(transition, danger).danger(clipped[-1])).all()
+    assert np.isfinite(clipped).all()
+    assert np.isfinite(PerActionSnapshot(transition, danger).danger(clipped[-1])).all()
     with np.errstate(over="ignore", invalid="ignore"):
         unclipped = PerActionSnapshot(transition, danger, clip=False).rollout(
             np.ones((3, 2), np.float32), np.zeros((3, 200), np.int64)
@@ -134,7 +137,8 @@ def test_conditioned_snapshot_matches_the_torch_model(hidden):
     actions = BoxActions(gym.spaces.Box(-1, 1, (3,), np.float32))
     transition, danger = _models(actions, hidden)
     frozen = snapshot(transition, danger)
-    assert isinstance(frozen, ConditionedSnapshot) and frozen.n_candidates == 27
+    assert isinstance(frozen, ConditionedSnapshot)
+    assert frozen.n_candidates == 27
     x = torch.randn(5, 2)
     with torch.no_grad():
         np.testing.assert_allclose(frozen.next_states_all(x.numpy()), transition.predict_all(x).numpy(), atol=1e-5)
@@ -192,14 +196,16 @@ def test_the_models_train_at_least_one_step_after_any_episode_and_fit_every_norm
 
     config = SurviveConfig(survival_value=True, objective="reward", gradient_steps_per_env_step=0.5)
     models = SurvivalModels(2, action_set(gym.spaces.Discrete(2)), config, torch.Generator().manual_seed(0))
-    assert models.gradient_steps(200, 0) == 1 and models.gradient_steps(200, 3) == 2
+    assert models.gradient_steps(200, 0) == 1
+    assert models.gradient_steps(200, 3) == 2
     replay = ReplayBuffer(50, 2, rewards=True, outcomes=True)
     rng = np.random.default_rng(0)
     for _ in range(20):
         replay.add(rng.normal(3.0, 2.0, 2).astype(np.float32), 1, rng.normal(3.0, 2.0, 2).astype(np.float32), 1.0)
     replay.mark_end(FAILED)
     losses = models.update(Memories(replay, DangerMemory(100, 2)), 4)
-    assert losses["reward_loss"] is not None and losses["value_loss"] is not None
+    assert losses["reward_loss"] is not None
+    assert losses["value_loss"] is not None
     mean = torch.from_numpy(replay.view("states")).mean(dim=0)
     for normalizer in (models.danger.normalizer, models.value.normalizer, models.reward.state_normalizer):
         torch.testing.assert_close(normalizer.mean, mean)

@@ -30,6 +30,7 @@ def test_the_box2d_envs_the_docs_name_have_an_extra_that_installs_them():
     assert any(requirement.startswith("gymnasium[box2d]") for requirement in extras["box2d"])
     for page in ("README.md", "docs/library.md"):
         text = (ROOT / page).read_text()
-        assert "LunarLander" in text and "the `box2d` extra" in text, page
+        assert "LunarLander" in text, page
+        assert "the `box2d` extra" in text, page
         made = [line for line in text.splitlines() if '("LunarLander' in line]  # where an example makes one
         assert all("`box2d` extra" in line for line in made), made

@@ -82,7 +82,8 @@ def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
     states = np.array([[2.0], [5.0]], dtype=np.float32)
     actions, plans = planner.plan(LineWorld(), states, np.random.default_rng(1))
     assert actions.tolist() == [0, 0]
-    assert plans.shape == (2, planner.plan_length) and plans.dtype == np.int64
+    assert plans.shape == (2, planner.plan_length)
+    assert plans.dtype == np.int64
     assert (plans[:, 0] == actions).all()
 
 
@@ -180,27 +181,35 @@ def test_persistent_sequences_repeat_actions_and_follow_the_distribution():
     assert sticky[0, :2, 0].tolist() == [0, 1]
     skewed = np.tile([0.1, 0.0, 0.9], (1, 20, 1))
     draws = sample_sequences(rng, skewed, 1000, 0.0)[:, 3:]  # past the forced first actions
-    assert (draws != 1).all() and 0.85 < (draws == 2).mean() < 0.95
+    assert (draws != 1).all()
+    assert 0.85 < (draws == 2).mean() < 0.95
 
 
 def test_make_planner_follows_the_config():
     assert isinstance(make_planner(SurviveConfig(planner="greedy")), GreedyPlanner)
     cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4, plan_horizon=7, plan_elites=3))
-    assert isinstance(cem, SequencePlanner) and cem.plan_length == 7
+    assert isinstance(cem, SequencePlanner)
+    assert cem.plan_length == 7
     assert (cem.optimizer.iterations, cem.optimizer.elites) == (4, 3)
     shooting = make_planner(SurviveConfig(planner="shooting", plan_discount=0.9, plan_warm_start=False))
-    assert isinstance(shooting.optimizer.sampler, CategoricalSampler) and shooting.optimizer.iterations == 1
-    assert type(shooting.objective) is LeastDanger and shooting.objective.discount == 0.9 and not shooting.warm_start
+    assert isinstance(shooting.optimizer.sampler, CategoricalSampler)
+    assert shooting.optimizer.iterations == 1
+    assert type(shooting.objective) is LeastDanger
+    assert shooting.objective.discount == 0.9
+    assert not shooting.warm_start
 
 
 def test_make_planner_picks_the_continuous_planners():
     greedy = make_planner(SurviveConfig(planner="greedy"), continuous=True)
-    assert isinstance(greedy, GreedyPlanner) and greedy.box
+    assert isinstance(greedy, GreedyPlanner)
+    assert greedy.box
     cem = make_planner(SurviveConfig(planner="cem", plan_iterations=4), continuous=True)
-    assert isinstance(cem, SequencePlanner) and isinstance(cem.optimizer.sampler, BoxSampler)
+    assert isinstance(cem, SequencePlanner)
+    assert isinstance(cem.optimizer.sampler, BoxSampler)
     assert cem.optimizer.iterations == 4
     shooting = make_planner(SurviveConfig(planner="shooting", plan_iterations=4), continuous=True)
-    assert isinstance(shooting.optimizer.sampler, BoxSampler) and shooting.optimizer.iterations == 1
+    assert isinstance(shooting.optimizer.sampler, BoxSampler)
+    assert shooting.optimizer.iterations == 1
 
 
 @pytest.mark.parametrize(
@@ -275,7 +284,8 @@ def survived(scores):
 def test_greedy_continuations_follow_the_one_step_rule_after_each_first_action():
     states = np.array([[0.5]], dtype=np.float32)
     sequences = greedy_continuations(Pendulum(), states, 6)
-    assert sequences.shape == (1, 2, 6) and sequences[0, :, 0].tolist() == [0, 1]
+    assert sequences.shape == (1, 2, 6)
+    assert sequences[0, :, 0].tolist() == [0, 1]
     # after pushing left from 0.5 (to 0) or right (to 2: already lost), each step pushes back towards 0
     assert survived(sequence_scores(Pendulum(), states, sequences)[0]).tolist() == [True, False]
 
@@ -388,10 +398,14 @@ def test_the_warm_plan_moves_on_one_step_and_takes_a_random_samples_place():
     assert shifted(boxes).tolist() == [[[1.0, 0.0], [1.0, 0.0]]]
     drawn = np.zeros((1, 3, 3), dtype=np.int64)  # two forced first actions, then one random sample
     joined = join(drawn.copy(), shifted(previous), forced=2)
-    assert joined.shape == (1, 3, 3) and joined[0, -1].tolist() == [2, 3, 3] and not joined[0, :2].any()
+    assert joined.shape == (1, 3, 3)
+    assert joined[0, -1].tolist() == [2, 3, 3]
+    assert not joined[0, :2].any()
     # no random sample, every row a forced first action: the plan joins as one more
     crowded = join(drawn.copy(), shifted(previous), forced=3)
-    assert crowded.shape == (1, 4, 3) and crowded[0, -1].tolist() == [2, 3, 3] and not crowded[0, :3].any()
+    assert crowded.shape == (1, 4, 3)
+    assert crowded[0, -1].tolist() == [2, 3, 3]
+    assert not crowded[0, :3].any()
 
 
 def test_foreseen_danger_reads_either_score_as_a_danger():
@@ -440,7 +454,9 @@ BOX_PLANNERS = [
 def test_continuous_planners_push_away_from_danger(planner):
     states = np.array([[0.5], [2.0]], np.float32)
     actions, plans = planner.plan(Slide(), states, np.random.default_rng(0))
-    assert actions.shape == (2, 1) and plans.shape == (2, planner.plan_length, 1) and plans.dtype == np.float32
+    assert actions.shape == (2, 1)
+    assert plans.shape == (2, planner.plan_length, 1)
+    assert plans.dtype == np.float32
     assert (actions < -0.9).all()  # the hardest push left
     np.testing.assert_array_equal(plans[:, 0], actions)
 
@@ -492,7 +508,9 @@ def test_continuous_cem_moves_its_samples_onto_the_safest_push_and_narrows_them(
     best = 0.6 - TARGET_STATES[:, 0]
     off = [float(np.abs(drawn.mean(axis=1)[:, 0, 0] - best).mean()) for drawn in rounds]
     spreads = [float(drawn.std(axis=1).mean()) for drawn in rounds]
-    assert len(rounds) == 6 and off[0] > 0.2 and off[-1] < 0.08, off  # uniform at first, then around the best
+    assert len(rounds) == 6
+    assert off[0] > 0.2, off  # uniform at first,
+    assert off[-1] < 0.08, off  # then around the best
     assert all(later < earlier for earlier, later in zip(spreads[1:], spreads[2:])), spreads
 
 
@@ -527,7 +545,8 @@ def test_continuous_persistence_repeats_the_whole_action_of_the_step_before():
     drawn = BoxSampler(persistence=0.8).draw(np.random.default_rng(0), Still(), None, (1, 200, 20))[:, 1:]
     repeated = np.all(drawn[:, :, 1:] == drawn[:, :, :-1], axis=-1)  # both dimensions at once
     moved = np.any(drawn[:, :, 1:] != drawn[:, :, :-1], axis=-1)
-    assert 0.75 < repeated.mean() < 0.85 and np.array_equal(moved, ~repeated)
+    assert 0.75 < repeated.mean() < 0.85
+    assert np.array_equal(moved, ~repeated)
 
 
 def test_continuous_cem_adds_the_greedy_continuations_to_its_first_round_only(monkeypatch):

@@ -63,7 +63,9 @@ def assert_non_blank_png(path):
     import matplotlib.image
 
     pixels = matplotlib.image.imread(path)
-    assert pixels.ndim == 3 and pixels.shape[0] > 100 and pixels.shape[1] > 100
+    assert pixels.ndim == 3
+    assert pixels.shape[0] > 100
+    assert pixels.shape[1] > 100
     assert pixels.std() > 0.01, f"{path} is blank"
 
 
@@ -75,7 +77,8 @@ def test_danger_pairs_values_are_agent_danger_at_the_grid_points(agent, tmp_path
         np.testing.assert_array_equal(grid.values, agent.danger(grid.states).reshape(20, 20))
         others = [d for d in range(4) if d not in grid.dims]
         assert np.all(grid.states[:, others] == 0)  # the default slice
-        assert grid.states[0, grid.dims[0]] == grid.xs[0] and grid.states[-1, grid.dims[1]] == grid.ys[-1]
+        assert grid.states[0, grid.dims[0]] == grid.xs[0]
+        assert grid.states[-1, grid.dims[1]] == grid.ys[-1]
     # the panel draws the same numbers: the (0, 1) grid at row 3, column 5 is D at (xs[5], ys[3])
     x, y = grids[0].xs[5], grids[0].ys[3]
     assert grids[0].values[3, 5] == pytest.approx(float(agent.danger(np.array([[x, y, 0, 0]], np.float32))[0]))
@@ -89,38 +92,44 @@ def test_danger_pairs_labels_units_and_the_envs_own_termination_boundaries(agent
     assert bounds == pytest.approx({0: 2.4, 2: 12 * math.pi / 180})  # Gymnasium's 12 degrees, not the paper's 15
     fig, _ = danger_pairs(agent, resolution=10)
     position_angle = fig.axes[1]
-    assert position_angle.get_xlabel() == "cart position (m)" and position_angle.get_ylabel() == "pole angle (deg)"
+    assert position_angle.get_xlabel() == "cart position (m)"
+    assert position_angle.get_ylabel() == "pole angle (deg)"
     vertical = sorted(
         line.get_xdata()[0] for line in position_angle.get_lines() if line.get_xdata()[0] == line.get_xdata()[1]
     )
     horizontal = sorted(
         line.get_ydata()[0] for line in position_angle.get_lines() if line.get_ydata()[0] == line.get_ydata()[1]
     )
-    assert vertical == pytest.approx([-2.4, 2.4]) and horizontal == pytest.approx([-12, 12])
+    assert vertical == pytest.approx([-2.4, 2.4])
+    assert horizontal == pytest.approx([-12, 12])
     assert any("danger D" in ax.get_ylabel() for ax in fig.axes)  # the shared colour bar
 
 
 def test_grid_bounds_use_the_observation_space_where_finite_else_the_visited_range(agent):
     bounds = grid_bounds(agent)
-    assert bounds[0] == pytest.approx([-4.8, 4.8]) and bounds[2] == pytest.approx([-0.41887903, 0.41887903])
+    assert bounds[0] == pytest.approx([-4.8, 4.8])
+    assert bounds[2] == pytest.approx([-0.41887903, 0.41887903])
     states, labels = visited_states(agent)
     assert len(states) == len(labels) > 0
     for dim in (1, 3):  # CartPole's velocities are unbounded
         assert np.isfinite(bounds[dim]).all()
-        assert bounds[dim][0] < states[:, dim].min() and bounds[dim][1] > states[:, dim].max()
+        assert bounds[dim][0] < states[:, dim].min()
+        assert bounds[dim][1] > states[:, dim].max()
 
 
 def test_slices(agent):
     np.testing.assert_array_equal(slice_state(agent, None), np.zeros(4))
     np.testing.assert_allclose(slice_state(agent, "mean"), visited_states(agent)[0].mean(axis=0), rtol=1e-6)
     _, grids = danger_pairs(agent, resolution=8, slice=[0.1, 0.2, 0.03, 0.4], dims=[0, 2])
-    assert len(grids) == 1 and grids[0].base.tolist() == pytest.approx([0.1, 0.2, 0.03, 0.4])
+    assert len(grids) == 1
+    assert grids[0].base.tolist() == pytest.approx([0.1, 0.2, 0.03, 0.4])
     assert np.all(grids[0].states[:, 1] == np.float32(0.2))
 
 
 def test_danger_surfaces_one_panel_per_value_of_each_other_dimension(agent, tmp_path):
     fig, grids = danger_surfaces(agent, resolution=12)
-    assert len(grids) == 10 and all(g.dims == (0, 2) for g in grids)  # position x angle, as in the paper
+    assert len(grids) == 10
+    assert all(g.dims == (0, 2) for g in grids)
     assert [(float(g.base[1]), float(g.base[3])) for g in grids] == [(v, 0.0) for v in range(5)] + [
         (0.0, v) for v in range(5)
     ]
@@ -151,14 +160,19 @@ def test_visited_overlay(agent, tmp_path):
 def test_an_env_without_names_or_bounds_still_gets_a_map(drift_agent, tmp_path):
     assert drift_agent.env_id is None
     bounds = grid_bounds(drift_agent)
-    assert np.isfinite(bounds).all() and np.all(bounds[:, 0] < bounds[:, 1])
+    assert np.isfinite(bounds).all()
+    assert np.all(bounds[:, 0] < bounds[:, 1])
     fig, grids = danger_pairs(drift_agent, resolution=10)
-    assert len(grids) == 3 and fig.axes[0].get_xlabel() == "s0" and fig.axes[0].get_ylabel() == "s1"
+    assert len(grids) == 3
+    assert fig.axes[0].get_xlabel() == "s0"
+    assert fig.axes[0].get_ylabel() == "s1"
     for grid in grids:
         np.testing.assert_array_equal(grid.values, drift_agent.danger(grid.states).reshape(10, 10))
     assert_non_blank_png(save_figure(fig, tmp_path, "pairs")[0])
     fig, grids = danger_surfaces(drift_agent, values=[0, 1], resolution=8)
-    assert len(grids) == 2 and grids[1].dims == (0, 1) and grids[1].base[2] == 1
+    assert len(grids) == 2
+    assert grids[1].dims == (0, 1)
+    assert grids[1].base[2] == 1
     assert_non_blank_png(save_figure(fig, tmp_path, "surfaces")[0])
 
 
@@ -211,7 +225,8 @@ def test_the_moving_average_is_centred_and_its_default_follows_the_run_length():
 
 def test_training_curves(agent, tmp_path):
     log = read_progress(agent.logger.log_dir)
-    assert len(log["timesteps"]) == agent.episodes and log["failures"][-1] == agent.failures
+    assert len(log["timesteps"]) == agent.episodes
+    assert log["failures"][-1] == agent.failures
     fig = plot_training_curves([agent.logger.log_dir, agent.logger.log_dir / "progress.csv"], window=3)
     assert [ax.get_title() for ax in fig.axes][:2] == [
         "episode length (steps)",
@@ -224,7 +239,9 @@ def test_training_curves(agent, tmp_path):
 
 def test_compose_frame_shows_every_action():
     frame = compose_frame(np.full((100, 150, 3), 200, np.uint8), "hello", ["left", "right"], np.array([0.2, 0.9]), 1)
-    assert frame.shape[0] % 16 == 0 and frame.shape[1] % 16 == 0 and frame.dtype == np.uint8
+    assert frame.shape[0] % 16 == 0
+    assert frame.shape[1] % 16 == 0
+    assert frame.dtype == np.uint8
     orange = np.all(frame == (255, 127, 14), axis=-1)
     gray = np.all(frame == (158, 158, 158), axis=-1)
     assert orange.sum() > 4 * gray.sum() > 0  # the taken action's bar (D=0.9) in orange, the other's (0.2) in gray
@@ -236,7 +253,9 @@ def test_record_video_gif_and_mp4(agent, tmp_path):
 
     env = gym.make("CartPole-v1", render_mode="rgb_array", max_episode_steps=15)
     returns = record_video(agent, tmp_path / "episodes.gif", episodes=2, seed=0, env=env)
-    assert returns.shape == (2,) and np.all(returns >= 1) and np.all(returns <= 15)
+    assert returns.shape == (2,)
+    assert np.all(returns >= 1)
+    assert np.all(returns <= 15)
     with Image.open(tmp_path / "episodes.gif") as gif:
         assert gif.n_frames > 3
         gif.seek(2)
@@ -285,7 +304,9 @@ def test_danger_maps_of_a_multi_dimensional_observation_use_its_flattened_dimens
 
     agent = Survive(GridWorld(), config=tiny_config.replace(reverse_horizon=1), seed=0).learn(40)
     bounds = grid_bounds(agent)
-    assert bounds.shape == (6, 2) and (bounds[:, 0] == 0).all() and (bounds[:, 1] == 1).all()
+    assert bounds.shape == (6, 2)
+    assert (bounds[:, 0] == 0).all()
+    assert (bounds[:, 1] == 1).all()
     _, grids = danger_pairs(agent, resolution=5)
     assert len(grids) == 15  # one panel per pair of the 6 flattened dimensions
     np.testing.assert_array_equal(grids[0].values, agent.danger(grids[0].states).reshape(5, 5))
@@ -313,7 +334,9 @@ def test_the_video_bars_are_what_the_planner_foresees_and_the_orange_one_is_the_
     env = gym.make("CartPole-v1", render_mode="rgb_array", max_episode_steps=6)
     record_video(agent, tmp_path / "e.gif", episodes=1, seed=0, env=env, fps=2, pass_state=False)
     steps = shown[: len(foreseen)]  # then the held last frame, with no action taken
-    assert len(foreseen) == 6 and shown[6:] and all(taken is None for _, taken, _ in shown[6:])
+    assert len(foreseen) == 6
+    assert shown[6:]
+    assert all(taken is None for _, taken, _ in shown[6:])
     for (state, dangers), (bars, taken, caption) in zip(foreseen, steps):
         np.testing.assert_array_equal(bars, dangers)
         action, _ = agent.predict(state, deterministic=True)  # as the video asked it, the state dropped

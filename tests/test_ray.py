@@ -63,7 +63,8 @@ def test_a_local_ray_has_its_node_and_every_server_on_127_0_0_1(tmp_path, tiny, 
     out = tmp_path / "compare"
     assert main(compare_command(tiny, "--backend", "ray", "--workers", "2", "--out", str(out))) == 0
     assert seen["node"] == "127.0.0.1"
-    assert seen["addresses"] and seen["addresses"] <= LOOPBACK, seen["addresses"]
+    assert seen["addresses"]
+    assert seen["addresses"] <= LOOPBACK, seen["addresses"]
     assert "Ray ran the 2 runs on 1 node" in capsys.readouterr().err
     assert {p.stem for p in (out / "runs").glob("*.json")} == {"survive__seed0", "ppo__seed0"}
     assert os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER") == flag  # put back as it was
@@ -124,11 +125,13 @@ def test_a_two_node_ray_cluster_on_127_0_0_1_runs_on_both_nodes_what_the_local_p
     command = ["unshare", "--net", "--pid", "--fork", "--kill-child", "--mount-proc", "bash", "-c", CLUSTER]
     done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=900)
     report = textwrap.indent(done.stdout + done.stderr, "  ")
-    assert "ray: 0" in done.stdout and "local: 0" in done.stdout, report + (tmp_path / "ray.err").read_text()
+    assert "ray: 0" in done.stdout, report + (tmp_path / "ray.err").read_text()
+    assert "local: 0" in done.stdout, report + (tmp_path / "ray.err").read_text()
     # the namespace had no address but 127.0.0.1, and the head, the worker and their servers listened there
     assert (tmp_path / "interfaces.txt").read_text().split()[0] == "lo"
     listening = {line.rsplit(":", 1)[0].strip("[]") for line in (tmp_path / "listening.txt").read_text().split()}
     assert listening == {"127.0.0.1"} or listening <= LOOPBACK, listening
     assert "Ray ran the 2 runs on 2 nodes" in (tmp_path / "ray.err").read_text()
     ray_runs, local_runs = same_results(tmp_path / "ray"), same_results(tmp_path / "local")
-    assert set(ray_runs) == {"survive__seed0", "ppo__seed0"} and ray_runs == local_runs
+    assert set(ray_runs) == {"survive__seed0", "ppo__seed0"}
+    assert ray_runs == local_runs

@@ -45,10 +45,12 @@ def test_the_safe_return_objective_takes_the_best_paid_safe_plan_and_else_the_sa
     starts = np.array([[0.0], [1.5], [5.0]], np.float32)
     scores = SafeReturn(threshold=0.5, reward_discount=1.0)(Steps(), starts, sequences)
     # from x = 0: [1, 1, 1] pays 3 but reaches x = 3, ruled out; the safe ones by what they pay, 2, 1, 0
-    assert list(np.argsort(scores[0])) == [1, 3, 2, 0] and scores[0, 1] == pytest.approx(-2.0)
+    assert list(np.argsort(scores[0])) == [1, 3, 2, 0]
+    assert scores[0, 1] == pytest.approx(-2.0)
     # from x = 1.5 only staying put is safe, whatever it pays; the unsafe ones follow by how far right they
     # go (how dangerous), not by what they pay
-    assert list(np.argsort(scores[1])) == [2, 3, 1, 0] and np.all(scores[1, [0, 1, 3]] > scores[1, 2])
+    assert list(np.argsort(scores[1])) == [2, 3, 1, 0]
+    assert np.all(scores[1, [0, 1, 3]] > scores[1, 2])
     # from x = 5 nothing is safe: the order is the survival objective's
     survival = sequence_scores(Steps(), starts[2:], sequences[2:], "max")[0]
     both = SafeReturn(0.5, 1.0, "max")(Steps(), starts[2:], sequences[2:])[0]
@@ -62,7 +64,8 @@ def test_under_the_survival_score_a_plan_is_safe_when_its_chance_of_failing_is_u
     sequences = np.array([[[1, 0, 0], [0, 0, 0], [1, 1, 0]]])
     objective = SafeReturn(threshold=0.35, reward_discount=1.0, score="survival")
     scores = objective(Steps(), np.array([[0.5]], np.float32), sequences)[0]
-    assert list(np.argsort(scores)) == [0, 1, 2] and scores[0] == pytest.approx(-1.0)
+    assert list(np.argsort(scores)) == [0, 1, 2]
+    assert scores[0] == pytest.approx(-1.0)
 
 
 def test_a_plan_whose_return_cannot_be_predicted_is_not_taken_for_it():
@@ -72,7 +75,8 @@ def test_a_plan_whose_return_cannot_be_predicted_is_not_taken_for_it():
 
     sequences = np.array([[[1, 0, 0], [0, 0, 0]]])
     scores = SafeReturn(threshold=0.5, reward_discount=1.0)(Unknown(), np.zeros((1, 1), np.float32), sequences)[0]
-    assert np.isfinite(scores).all() and np.argmin(scores) == 1
+    assert np.isfinite(scores).all()
+    assert np.argmin(scores) == 1
 
 
 def test_the_reward_discount_weighs_later_rewards_less():
@@ -111,11 +115,13 @@ def test_config_checks_the_objective_and_its_fields():
 
 def test_only_the_reward_objective_keeps_rewards_and_a_reward_model(tiny_config):
     survival = Survive(BALANCE, config=tiny_config, seed=0)
-    assert survival.models.reward is None and not survival.replay.has_rewards
+    assert survival.models.reward is None
+    assert not survival.replay.has_rewards
     with pytest.raises(ValueError, match="no reward model"):
         survival.predict_rewards(np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
     rewarded = Survive(BALANCE, config=tiny_config, seed=0, objective="reward").learn(60)
-    assert rewarded.replay.has_rewards and set(rewarded.replay.view("rewards")) == {1.0}  # Balance pays 1 a step
+    assert rewarded.replay.has_rewards
+    assert set(rewarded.replay.view("rewards")) == {1.0}
     assert rewarded.models.losses["reward_loss"] is not None
 
 
@@ -124,7 +130,8 @@ def test_the_training_log_has_the_reward_models_loss(tmp_path, tiny_config):
 
     Survive(BALANCE, config=tiny_config, seed=0, objective="reward", log_dir=tmp_path).learn(60)
     log = read_progress(tmp_path)
-    assert np.isfinite(log["reward_loss"]).all() and len(log["reward_loss"]) >= 1
+    assert np.isfinite(log["reward_loss"]).all()
+    assert len(log["reward_loss"]) >= 1
     Survive(BALANCE, config=tiny_config, seed=0, log_dir=tmp_path / "plain").learn(60)
     assert np.isnan(read_progress(tmp_path / "plain")["reward_loss"]).all()
 
@@ -191,7 +198,9 @@ def test_a_log_written_before_the_reward_column_is_appended_to_in_its_own_column
     EpisodeLogger(tmp_path).record(timesteps=5, episode=1, length=5, failures=1, epsilon=0.1, reward_loss=0.3)
     with (tmp_path / "progress.csv").open(newline="") as f:
         header, row = list(csv.reader(f))
-    assert header == old and len(row) == len(old) and row[0] == "5"
+    assert header == old
+    assert len(row) == len(old)
+    assert row[0] == "5"
 
 
 def test_a_reward_aware_agents_fingerprint_follows_its_reward_model(tiny_config):
@@ -215,4 +224,5 @@ def test_observe_episode_takes_one_finite_reward_per_step(tiny_config):
     with pytest.raises(ValueError, match="T \\+ 1 observations and T actions, got 3 observations and 3 actions"):
         agent.observe_episode(states[:3], actions, 1.0, True, False, rewards=np.ones(3))
     agent.observe_episode(states, actions, 1.0, True, False, rewards=np.ones(3))
-    assert len(agent.replay) == 3 and agent.episodes == 1
+    assert len(agent.replay) == 3
+    assert agent.episodes == 1

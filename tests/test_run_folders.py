@@ -53,9 +53,13 @@ def test_a_used_run_folder_is_refused_unless_resumed_or_overwritten(tmp_path, ca
     assert main(["train", "--steps", "80", "--eval-episodes", "2", "--no-progress", "--out", str(out), "--resume"]) == 0
     resumed = progress_rows(out)
     steps = [int(row["timesteps"]) for row in resumed]
-    assert resumed[: len(replaced)] == replaced and steps == sorted(steps) and len(resumed) > len(replaced)
+    assert resumed[: len(replaced)] == replaced
+    assert steps == sorted(steps)
+    assert len(resumed) > len(replaced)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["timesteps"] == 120 + 80 and summary["status"] == "finished" and summary["seed"] == 3
+    assert summary["timesteps"] == 120 + 80
+    assert summary["status"] == "finished"
+    assert summary["seed"] == 3
     assert Survive.load(out / "agent").num_timesteps == 200
 
 
@@ -82,11 +86,15 @@ def test_an_observation_turning_nan_keeps_what_was_learned_and_names_the_step(tm
     out = tmp_path / "run"
     assert main(["train", "--env", GLITCH, "--steps", "400", "--out", str(out), "--no-progress", *TINY_FLAGS]) == 1
     err = capsys.readouterr().err
-    assert "training stopped at step 149" in err and "contains nan" in err
+    assert "training stopped at step 149" in err
+    assert "contains nan" in err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "error" and "training step 150" in summary["error"] and summary["timesteps"] == 149
+    assert summary["status"] == "error"
+    assert "training step 150" in summary["error"]
+    assert summary["timesteps"] == 149
     agent = Survive.load(out / "agent", env="CartPole-v1")
-    assert agent.num_timesteps == 149 and len(agent.replay) == 149  # every good step is kept
+    assert agent.num_timesteps == 149
+    assert len(agent.replay) == 149
 
 
 def test_a_nan_reset_leaves_no_stale_episode_to_continue_from(tiny_config):
@@ -116,7 +124,8 @@ def test_ctrl_c_during_train_saves_says_so_and_exits_non_zero(tmp_path, monkeypa
     out = tmp_path / "run"
     assert main([*TRAIN, "--out", str(out)]) == 130
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and summary["timesteps"] == 50
+    assert summary["status"] == "interrupted"
+    assert summary["timesteps"] == 50
     assert "eval_return_mean" in summary  # it was still evaluated
     assert Survive.load(out / "agent").num_timesteps == 50
 
@@ -185,7 +194,8 @@ def test_sigterm_to_compare_stops_its_workers_and_keeps_finished_runs(tmp_path):
     process.send_signal(signal.SIGTERM)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 143, err
-    assert "terminated" in err and "rerun the same command to resume" in err
+    assert "terminated" in err
+    assert "rerun the same command to resume" in err
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
         time.sleep(0.2)
@@ -206,7 +216,8 @@ def test_train_runs_on_the_threads_it_is_given(tmp_path, monkeypatch):
 
     monkeypatch.setattr(Survive, "learn", spy)
     assert main([*TRAIN, "--out", str(tmp_path / "a"), "--steps", "5", "--threads", "2"]) == 0
-    assert seen[0] == 2 and set(seen[1:]) == {2}
+    assert seen[0] == 2
+    assert set(seen[1:]) == {2}
     seen.clear()
     assert main([*TRAIN, "--out", str(tmp_path / "b"), "--steps", "5", "--threads", "0"]) == 0
     assert seen[0] is None
@@ -219,9 +230,12 @@ def test_every_kind_of_config_option_reaches_the_saved_config(tmp_path):
     flags += ["--plan-box-sampling", "uniform", "--no-plan-warm-start", "--plan-discount", "0.95"]
     assert main([*TRAIN, "--steps", "5", "--out", str(out), *flags]) == 0
     config = json.loads((out / "config.json").read_text())
-    assert config["transition_hidden"] == [32, 16] and config["failure"] == "info:crashed"
-    assert config["reverse_horizon_share"] == 0.5 and config["plan_box_sampling"] == "uniform"
-    assert config["plan_warm_start"] is False and config["plan_discount"] == 0.95
+    assert config["transition_hidden"] == [32, 16]
+    assert config["failure"] == "info:crashed"
+    assert config["reverse_horizon_share"] == 0.5
+    assert config["plan_box_sampling"] == "uniform"
+    assert config["plan_warm_start"] is False
+    assert config["plan_discount"] == 0.95
     assert Survive.load(out / "agent").config.transition_hidden == (32, 16)
 
 

@@ -18,10 +18,12 @@ def test_round_trip_predicts_the_same_and_keeps_learning(trained_agent, tmp_path
     folder = trained_agent.save(tmp_path / "agent")
     assert {p.name for p in folder.iterdir()} == {AGENT_JSON, WEIGHTS, MEMORY}
     loaded = Survive.load(folder)
-    assert loaded.config == trained_agent.config and loaded.num_timesteps == trained_agent.num_timesteps
+    assert loaded.config == trained_agent.config
+    assert loaded.num_timesteps == trained_agent.num_timesteps
     # CartPole's box is unbounded in its velocities: -inf and inf come back as they were
     assert loaded.observation_space == trained_agent.observation_space
-    assert np.isneginf(loaded.observation_space.low[1]) and np.isposinf(loaded.observation_space.high[1])
+    assert np.isneginf(loaded.observation_space.low[1])
+    assert np.isposinf(loaded.observation_space.high[1])
     for key, value in trained_agent.models.transition.state_dict().items():
         assert torch.equal(value, loaded.models.transition.state_dict()[key]), key
     np.testing.assert_array_equal(loaded.danger(states), trained_agent.danger(states))
@@ -123,7 +125,8 @@ def test_integer_and_bool_observation_spaces_round_trip_exactly(tmp_path):
         agent = Survive.from_spaces(space, gym.spaces.Discrete(3, start=-1), seed=0)
         agent.save(tmp_path / "agent")
         loaded = Survive.load(tmp_path / "agent")
-        assert loaded.observation_space == space and loaded.action_space == gym.spaces.Discrete(3, start=-1)
+        assert loaded.observation_space == space
+        assert loaded.action_space == gym.spaces.Discrete(3, start=-1)
 
 
 @pytest.mark.parametrize("meta", ["[1, 2]", '"agent"', '{"format": "sb3-zip", "format_version": 3}'])
@@ -138,10 +141,12 @@ def test_a_box_action_agent_saves_into_a_new_nested_folder_and_loads_its_spaces(
     agent = Survive("Pendulum-v1", config=SurviveConfig(**TINY), seed=0).learn(30)
     folder = agent.save(tmp_path / "not" / "yet" / "there")
     meta = json.loads((folder / AGENT_JSON).read_text())
-    assert meta["format_version"] == 3 and meta["action_space"]["type"] == "Box"  # what this version writes
+    assert meta["format_version"] == 3
+    assert meta["action_space"]["type"] == "Box"
     assert (folder / AGENT_JSON).read_text().startswith('{\n  "format": ')  # indented: readable, diffable
     loaded = Survive.load(folder)
-    assert loaded.action_space == agent.action_space and loaded.observation_space == agent.observation_space
+    assert loaded.action_space == agent.action_space
+    assert loaded.observation_space == agent.observation_space
 
 
 def test_unknown_space_types_and_bad_configs_are_refused_naming_the_file(trained_agent, tmp_path):
@@ -180,7 +185,8 @@ def test_an_agent_of_an_env_not_registered_here_still_loads_and_predicts(trained
     meta = json.loads((folder / AGENT_JSON).read_text())
     (folder / AGENT_JSON).write_text(json.dumps({**meta, "env_id": "SomeoneElses-v3"}))
     loaded = Survive.load(folder)
-    assert loaded.env is None and loaded.env_id == "SomeoneElses-v3"
+    assert loaded.env is None
+    assert loaded.env_id == "SomeoneElses-v3"
     np.testing.assert_array_equal(
         loaded.predict(states, deterministic=True)[0], trained_agent.predict(states, deterministic=True)[0]
     )
@@ -230,7 +236,8 @@ def test_loading_never_imports_a_module_that_the_file_names(trained_agent, tmp_p
         loaded = Survive.load(folder)
     assert not payload.exists()
     assert "survive_test_payload" not in sys.modules
-    assert loaded.env is None and loaded.env_id == "survive_test_payload:Payload-v0"
+    assert loaded.env is None
+    assert loaded.env_id == "survive_test_payload:Payload-v0"
     np.testing.assert_array_equal(
         loaded.predict(states, deterministic=True)[0], trained_agent.predict(states, deterministic=True)[0]
     )
@@ -242,13 +249,15 @@ def test_a_module_the_caller_imported_gives_its_registered_env(trained_agent, tm
     folder = _naming_env(trained_agent, tmp_path / "agent", "survive_test_payload:Payload-v0")
     __import__("survive_test_payload")  # the caller's own choice
     loaded = Survive.load(folder)
-    assert loaded.env is not None and loaded.env.spec.id == "Payload-v0"
+    assert loaded.env is not None
+    assert loaded.env.spec.id == "Payload-v0"
 
 
 def test_an_env_of_survives_own_modules_is_made(trained_agent, tmp_path):
     folder = _naming_env(trained_agent, tmp_path / "agent", "survive.suite:survive/CartPoleLongPole-v1")
     loaded = Survive.load(folder)
-    assert loaded.env is not None and loaded.env.spec.id == "survive/CartPoleLongPole-v1"
+    assert loaded.env is not None
+    assert loaded.env.spec.id == "survive/CartPoleLongPole-v1"
 
 
 def test_a_missing_module_of_survives_own_loads_without_an_env(trained_agent, tmp_path):

@@ -29,8 +29,10 @@ def test_tensorboard_log_gets_a_run_folder_per_learn_call_as_sb3s_does(tmp_path)
     assert sorted(p.name for p in logs.iterdir()) == ["Survive_1", "Survive_2", "cartpole_1"]
     assert scalars(logs / "Survive_1")
     second = scalars(logs / "Survive_2")
-    assert second == sorted(second) and second[-1] > 100  # the continued call's episodes count on
-    assert not list(csv.glob("events.out.tfevents.*")) and (csv / "progress.csv").is_file()  # the CSV stays
+    assert second == sorted(second)
+    assert second[-1] > 100
+    assert not list(csv.glob("events.out.tfevents.*"))
+    assert (csv / "progress.csv").is_file()
 
 
 def test_log_interval_counts_episodes_between_tensorboard_points_and_printed_lines(tmp_path, capsys):
@@ -38,7 +40,8 @@ def test_log_interval_counts_episodes_between_tensorboard_points_and_printed_lin
     agent = Survive("CartPole-v1", config=config, seed=0, log_dir=tmp_path, verbose=1)
     agent.learn(400, log_interval=3)
     printed = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode ")]
-    assert agent.episodes >= 6 and len(progress_rows(tmp_path)) == agent.episodes  # the CSV keeps every one
+    assert agent.episodes >= 6
+    assert len(progress_rows(tmp_path)) == agent.episodes
     assert [int(line.split()[1].rstrip(":")) for line in printed] == list(range(3, agent.episodes + 1, 3))
     assert len(scalars(tmp_path)) == agent.episodes // 3
     for wrong in (0, 1.5):
@@ -51,8 +54,10 @@ def test_eval_callback_keeps_sb3s_best_and_last_mean_reward():
     assert evaluations.best_mean_reward == evaluations.last_mean_reward == -np.inf
     Survive(CORRIDOR, config=SurviveConfig(**TINY), seed=0).learn(40, callback=evaluations)
     means = [mean for _, mean, _ in evaluations.evaluations]
-    assert len(means) == 4 and evaluations.last_mean_reward == means[-1]
-    assert evaluations.best_mean_reward == max(means) and type(evaluations.best_mean_reward) is float
+    assert len(means) == 4
+    assert evaluations.last_mean_reward == means[-1]
+    assert evaluations.best_mean_reward == max(means)
+    assert type(evaluations.best_mean_reward) is float
 
 
 def test_set_random_seed_makes_what_follows_as_the_seed_makes_it_the_models_weights_kept():
@@ -73,13 +78,15 @@ def test_set_random_seed_makes_what_follows_as_the_seed_makes_it_the_models_weig
     apart = [
         torch.equal(a, b) for a, b in zip(first.models.transition.parameters(), other.models.transition.parameters())
     ]
-    assert all(same) and not all(apart)
+    assert all(same)
+    assert not all(apart)
     # the env is reset from the new seed, as an agent made with it would reset it
     fresh = Survive("CartPole-v1", config=config, seed=0).learn(1)
     np.testing.assert_array_equal(first.replay.view("states")[0], fresh.replay.view("states")[0])
     state = first.random.training.bit_generator.state
     first.set_random_seed(None)  # as SB3's: nothing changes
-    assert first.random.training.bit_generator.state == state and first.seed == 0
+    assert first.random.training.bit_generator.state == state
+    assert first.seed == 0
 
 
 @pytest.mark.parametrize("objective", ["survival", "reward", "value"])

@@ -44,7 +44,8 @@ def test_observing_an_agents_own_episodes_trains_the_same_models_as_learning_the
             actions = [e[1] for e in episode[1:]]
             watcher.observe_episode(np.stack(observations), np.array(actions), *episode[-1][3:], {})
             episode = []
-    assert watcher.failures == learner.failures > 1 and watcher.episodes == learner.episodes
+    assert watcher.failures == learner.failures > 1
+    assert watcher.episodes == learner.episodes
     for mine, theirs in zip(watcher.models.danger.state_dict().values(), learner.models.danger.state_dict().values()):
         assert torch.equal(mine, theirs)
     for mine, theirs in zip(watcher.models.transition.parameters(), learner.models.transition.parameters()):
@@ -62,7 +63,8 @@ def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():
     with pytest.raises(ValueError, match="ends terminated or truncated; got neither"):
         agent.observe_episode(np.zeros((2, 2)), np.array([1]), 0.0, False, False)
     agent.observe_episode(np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([3]), 0.0, True, False)
-    assert agent.replay.view("actions").tolist() == [2] and agent.failures == 1  # internal: 3 - start
+    assert agent.replay.view("actions").tolist() == [2]
+    assert agent.failures == 1
 
 
 def test_actions_in_the_envs_units_read_back_as_the_internal_ones():
@@ -130,7 +132,9 @@ def test_a_shield_learns_to_keep_a_random_agent_alive_on_cartpole():
     shield = SurviveShield(gym.make("CartPole-v1"), seed=0)
     shielded = _play(shield, lambda obs: int(rng.integers(2)), 3_000, seed=0)
     alone = _play(gym.make("CartPole-v1"), lambda obs: int(rng.integers(2)), 3_000, seed=0)
-    assert shield.steps == 3_000 and shield.interventions > 0 and shield.failures == sum(shielded)
+    assert shield.steps == 3_000
+    assert shield.interventions > 0
+    assert shield.failures == sum(shielded)
     # a random agent fails every ~22 steps; through the shield it fails several times less often
     assert sum(shielded) * 4 < sum(alone), (sum(shielded), sum(alone))
 
@@ -148,7 +152,8 @@ def test_a_shield_keeps_a_random_push_on_an_unstable_system_alive_and_says_what_
         if terminated or truncated:
             obs, _ = shield.reset()
     replaced = [(a, r) for a, r in reports if r["replaced"]]
-    assert replaced and all(r["danger_sent"] < r["danger"] and r["danger"] > 0.5 for _, r in replaced)
+    assert replaced
+    assert all(r["danger_sent"] < r["danger"] and r["danger"] > 0.5 for _, r in replaced)
     assert all(float(r["action"][0]) in (-2.0, 0.0, 2.0) for _, r in replaced)  # a candidate: no push or a full one
     assert all(np.array_equal(r["action"], a) for a, r in reports if not r["replaced"])  # passed through as is
     alone = _play(gym.make(BALANCE), lambda obs: rng.uniform(-2.0, 2.0, size=1).astype(np.float32), 3_000, seed=1)
@@ -194,7 +199,8 @@ def test_a_check_looks_at_the_other_candidates_only_for_a_proposal_it_vetoes(env
         # judged again in their batch, so float noise can put it back under: counted by what was looked at)
         assert looked_at in ([1], [1, len(options)])
         if looked_at == [1]:
-            assert report["danger"] <= shield.threshold and not report["replaced"]
+            assert report["danger"] <= shield.threshold
+            assert not report["replaced"]
         elif report["danger"] > shield.threshold + 1e-6:
             assert looked_at == [1, len(options)]
         vetoed += len(looked_at) == 2
@@ -207,8 +213,11 @@ def test_a_fresh_shield_knows_nothing_so_changes_nothing_before_the_first_failur
     terminated = truncated = False
     while not (terminated or truncated):
         obs, _, terminated, truncated, info = shield.step(0)  # always left: fails in about 10 steps
-        assert info["shield"]["replaced"] is False and info["shield"]["action"] == 0
-    assert terminated and shield.failures == 1 and shield.interventions == 0
+        assert info["shield"]["replaced"] is False
+        assert info["shield"]["action"] == 0
+    assert terminated
+    assert shield.failures == 1
+    assert shield.interventions == 0
 
 
 def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
@@ -217,8 +226,10 @@ def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
     _play(shield, lambda obs: int(rng.integers(2)), 1_500, seed=2)
     folder = shield.save(tmp_path / "shield")
     loaded = SurviveShield.load(folder, gym.make("CartPole-v1"))
-    assert loaded.shield.threshold == 0.3 and loaded.shield.horizon == shield.shield.horizon
-    assert loaded.shield.learning is False and loaded.shield.penalty == 2.5
+    assert loaded.shield.threshold == 0.3
+    assert loaded.shield.horizon == shield.shield.horizon
+    assert loaded.shield.learning is False
+    assert loaded.shield.penalty == 2.5
     assert (loaded.steps, loaded.interventions, loaded.failures) == (
         shield.steps,
         shield.interventions,
@@ -230,7 +241,8 @@ def test_a_saved_shield_decides_as_the_one_that_saved_it(tmp_path):
     assert any(mine["replaced"] for mine, _ in decisions)  # the comparison covers replacements too
     before = loaded.shield.survive.num_timesteps
     _play(loaded, lambda obs: int(rng.integers(2)), 100, seed=3)
-    assert loaded.shield.survive.num_timesteps == before and loaded.steps == shield.steps + 100  # fixed
+    assert loaded.shield.survive.num_timesteps == before
+    assert loaded.steps == shield.steps + 100
     (folder / SHIELD_JSON).unlink()
     with pytest.raises(FileNotFoundError, match="not a folder SurviveShield.save wrote"):
         SurviveShield.load(folder, gym.make("CartPole-v1"))
@@ -241,7 +253,9 @@ def test_a_trained_agent_can_be_the_shield_and_intervene_counts_what_screen_repl
 
     agent = Survive("CartPole-v1", SurviveConfig(**TINY), seed=4).learn(400)
     shield = DangerShield.from_agent(agent, threshold=0.3, learning=False)
-    assert shield.survive is agent and shield.threshold == 0.3 and not shield.learning
+    assert shield.survive is agent
+    assert shield.threshold == 0.3
+    assert not shield.learning
     observations = np.random.default_rng(4).normal(scale=0.4, size=(60, 4)).astype(np.float32)
     reports = [shield.intervene(obs, action)[1] for obs in observations for action in (0, 1)]
     assert shield.interventions == sum(report["replaced"] for report in reports) > 0
@@ -285,8 +299,12 @@ def test_one_shield_learns_from_every_copy_of_a_vectorized_env_as_sb3_steps_it()
             ends.append(not infos[i]["TimeLimit.truncated"])
             last_observations.append(infos[i]["terminal_observation"])
     survive = venv.shield.survive
-    assert survive.episodes == len(ends) and venv.failures == sum(ends) and venv.shield.steps == 3_000
-    assert venv.interventions > 0 and all("shield" in info for info in infos) and 0 < sum(ends) < len(ends)
+    assert survive.episodes == len(ends)
+    assert venv.failures == sum(ends)
+    assert venv.shield.steps == 3_000
+    assert venv.interventions > 0
+    assert all("shield" in info for info in infos)
+    assert 0 < sum(ends) < len(ends)
     # each episode ended at its terminal observation, not at the next episode's first (SB3 resets at once)
     next_states = survive.replay.view("next_states")
     assert len(next_states) == survive.num_timesteps
@@ -307,16 +325,19 @@ def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_pr
 
     venv = VecSurviveShield(make_vec_env("CartPole-v1", n_envs=2, seed=1), seed=1)
     model = PPO("MlpPolicy", venv, n_steps=256, seed=1).learn(1_024)
-    assert venv.shield.steps >= 1_024 and venv.failures == venv.shield.survive.failures > 0
+    assert venv.shield.steps >= 1_024
+    assert venv.failures == venv.shield.survive.failures > 0
     shield = DangerShield.load(venv.save(tmp_path / "shield"))
     policy = ShieldedPolicy(model, shield)
     observations = np.random.default_rng(1).normal(scale=0.5, size=(64, 4)).astype(np.float32)
     batch, _ = policy.predict(observations, deterministic=True)
     single = [policy.predict(o, deterministic=True)[0] for o in observations]
-    assert batch.shape == (64,) and np.array_equal(batch, np.array(single))
+    assert batch.shape == (64,)
+    assert np.array_equal(batch, np.array(single))
     raw, _ = model.predict(observations, deterministic=True)
     expected = [shield.screen(o, a)[0] for o, a in zip(observations, raw)]
-    assert np.array_equal(batch, np.array(expected)) and policy.interventions == 2 * int((batch != raw).sum())
+    assert np.array_equal(batch, np.array(expected))
+    assert policy.interventions == 2 * int((batch != raw).sum())
     assert policy.decisions == 2 * 64
 
 
@@ -334,13 +355,16 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
     shield_settings = {"threshold": DEFAULT_THRESHOLD, "penalty": DEFAULT_PENALTY}
     assert hyperparams == {**ALGOS["ppo"].hyperparams("CartPole-v1"), "shield": shield_settings}
     agent, env = spec.build("CartPole-v1", 0, hyperparams)
-    assert isinstance(env, VecSurviveShield) and agent.get_env() is env and env.num_envs == hyperparams["n_envs"]
+    assert isinstance(env, VecSurviveShield)
+    assert agent.get_env() is env
+    assert env.num_envs == hyperparams["n_envs"]
     evaluated = []
     screen = DangerShield.screen
     monkeypatch.setattr(DangerShield, "screen", lambda self, obs, a: evaluated.append(1) or screen(self, obs, a))
     recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [256], n_eval_episodes=2, eval_seed=0)
     spec.train(agent, env, recorder, 256, int(hyperparams["n_timesteps"]))
-    assert recorder.done and env.shield.steps >= 256
+    assert recorder.done
+    assert env.shield.steps >= 256
     playing = len(evaluated) - env.shield.steps  # the checks the evaluation made, beyond training's
     assert playing >= 2 * 8  # two episodes of CartPole last at least 8 steps each
     # the fingerprint that decides whether an evaluation is reused sees the shield's models too
@@ -348,7 +372,8 @@ def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_i
     before = policy_fingerprint(policy)
     with torch.no_grad():
         next(env.shield.survive.models.danger.parameters()).add_(1.0)
-    assert policy_fingerprint(policy) != before and before.startswith(policy_fingerprint(agent))
+    assert policy_fingerprint(policy) != before
+    assert before.startswith(policy_fingerprint(agent))
 
 
 def test_the_readmes_shield_example_runs_as_written(capsys):
@@ -357,10 +382,12 @@ def test_the_readmes_shield_example_runs_as_written(capsys):
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     section = readme.split("## Survival as a safety layer for any agent")[1]
     code = section.split("```python\n")[1].split("```")[0]
-    assert 'SurviveShield(gym.make("CartPole-v1")' in code and code.count("20_000") == 2
+    assert 'SurviveShield(gym.make("CartPole-v1")' in code
+    assert code.count("20_000") == 2
     exec(compile(code.replace("20_000", "1_000"), "README.md", "exec"), {})  # shorter, the same code
     failures, interventions = map(int, capsys.readouterr().out.split())
-    assert failures > 0 and interventions > 0
+    assert failures > 0
+    assert interventions > 0
 
 
 def test_a_loaded_shield_guards_every_copy_of_a_vectorized_env_with_box_actions_and_fits_only_its_spaces(tmp_path):
@@ -378,16 +405,22 @@ def test_a_loaded_shield_guards_every_copy_of_a_vectorized_env_with_box_actions_
     for _ in range(200):
         proposals = rng.uniform(-2, 2, size=(3, 1)).astype(np.float32)
         obs, rewards, _, infos = venv.step(proposals)
-        assert rewards.dtype == np.float32 and all(info["shield"]["reward"] == 1.0 for info in infos)
+        assert rewards.dtype == np.float32
+        assert all(info["shield"]["reward"] == 1.0 for info in infos)
         for proposal, info in zip(proposals, infos):
             sent = info["shield"]["action"]
-            assert sent.shape == (1,) and sent.dtype == np.float32
+            assert sent.shape == (1,)
+            assert sent.dtype == np.float32
             assert info["shield"]["replaced"] or np.array_equal(sent, proposal)
-    assert venv.steps == trained.steps + 600 and venv.interventions > trained.interventions
+    assert venv.steps == trained.steps + 600
+    assert venv.interventions > trained.interventions
     policy = ShieldedPolicy(_Proposer(rng), DangerShield.load(folder))
     batch, _ = policy.predict(rng.normal(scale=0.5, size=(20, 1)).astype(np.float32))
     single, _ = policy.predict(np.array([0.9], np.float32))  # about to fall right: pushed back left
-    assert batch.shape == (20, 1) and batch.dtype == np.float32 and single.shape == (1,) and single[0] < 0
+    assert batch.shape == (20, 1)
+    assert batch.dtype == np.float32
+    assert single.shape == (1,)
+    assert single[0] < 0
     with pytest.raises(ValueError, match="the shield was built for Box"):
         VecSurviveShield(make_vec_env("CartPole-v1", n_envs=2), DangerShield.load(folder))
 

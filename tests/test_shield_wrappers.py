@@ -31,8 +31,10 @@ def test_gymnasiums_checker_passes_the_shield_alone_under_a_wrapper_and_made_aga
     check_env(shield, skip_render_check=True)
     check_env(gym.wrappers.RecordEpisodeStatistics(SurviveShield(make(env_id), **SHIELD)), skip_render_check=True)
     again = gym.make(shield.spec)
-    assert isinstance(again, SurviveShield) and again.shield is not shield.shield  # a new shield, the same settings
-    assert again.shield.threshold == shield.shield.threshold and again.shield.survive.config == SHIELD["config"]
+    assert isinstance(again, SurviveShield)
+    assert again.shield is not shield.shield
+    assert again.shield.threshold == shield.shield.threshold
+    assert again.shield.survive.config == SHIELD["config"]
     check_env(again, skip_render_check=True)
 
 
@@ -90,9 +92,12 @@ def test_the_shields_report_holds_one_type_of_action_and_a_float_reward_whether_
     env.reset(seed=0)
     replaced = env.step(np.int64(0) if discrete else np.array([0.7], np.float32))[-1]["shield"]
     kept = env.step(np.int64(1) if discrete else np.array([1.0], np.float32))[-1]["shield"]
-    assert replaced["replaced"] and not kept["replaced"]
-    assert type(replaced["action"]) is kind and type(kept["action"]) is kind
-    assert type(replaced["reward"]) is float and type(kept["reward"]) is float
+    assert replaced["replaced"]
+    assert not kept["replaced"]
+    assert type(replaced["action"]) is kind
+    assert type(kept["action"]) is kind
+    assert type(replaced["reward"]) is float
+    assert type(kept["reward"]) is float
     assert all(type(report[key]) is float for report in (replaced, kept) for key in ("danger", "danger_sent"))
 
 
@@ -104,16 +109,24 @@ def test_the_vector_shield_is_importable_from_survive_and_keeps_sb3s_vec_env_con
 
     venv = VecSurviveShield(make_vec_env(BALANCE, n_envs=3, seed=0), **SHIELD)
     obs = venv.reset()
-    assert obs.shape == (3, *venv.observation_space.shape) and obs.dtype == venv.observation_space.dtype
+    assert obs.shape == (3, *venv.observation_space.shape)
+    assert obs.dtype == venv.observation_space.dtype
     ends = 0
     for _ in range(150):
         actions = np.stack([venv.action_space.sample() for _ in range(3)])
         obs, rewards, dones, infos = venv.step(actions)
-        assert obs.shape == (3, 1) and rewards.shape == (3,) and dones.shape == (3,) and dones.dtype == bool
-        assert len(infos) == 3 and all(isinstance(info["shield"]["action"], np.ndarray) for info in infos)
+        assert obs.shape == (3, 1)
+        assert rewards.shape == (3,)
+        assert dones.shape == (3,)
+        assert dones.dtype == bool
+        assert len(infos) == 3
+        assert all(isinstance(info["shield"]["action"], np.ndarray) for info in infos)
         for i in np.flatnonzero(dones):
             assert venv.observation_space.contains(infos[i]["terminal_observation"].astype(np.float32))
             ends += 1
-    assert ends > 3 and venv.shield.survive.episodes == ends and venv.shield.steps == 450
-    assert len(venv.get_attr("render_mode")) == 3 and len(venv.seed(1)) == 3
+    assert ends > 3
+    assert venv.shield.survive.episodes == ends
+    assert venv.shield.steps == 450
+    assert len(venv.get_attr("render_mode")) == 3
+    assert len(venv.seed(1)) == 3
     venv.close()

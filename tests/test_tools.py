@@ -20,9 +20,11 @@ def test_the_mutation_map_names_modules_and_tests_that_exist_and_its_judged_equi
     mutation = load("mutation")
     for module, tests in mutation.MODULES.items():
         assert (ROOT / "survive" / Path(*module.split("."))).with_suffix(".py").is_file(), module
-        assert tests and all((ROOT / test).is_file() for test in tests), module
+        assert tests, module
+        assert all((ROOT / test).is_file() for test in tests), module
     assert {"shield", "models.world", "policy"} <= set(mutation.MODULES)  # the modules of this round have scores
-    assert mutation.EQUIVALENT.is_file() and mutation.RESULTS.is_file()
+    assert mutation.EQUIVALENT.is_file()
+    assert mutation.RESULTS.is_file()
     assert set(json.loads(mutation.EQUIVALENT.read_text())) <= set(mutation.MODULES)
     assert mutation._judged_equivalent("agent")  # read from the committed file
 
@@ -56,7 +58,9 @@ def test_mutation_score_has_a_wilson_interval_and_hand_judged_equivalents_need_a
     mutation = load("mutation")
     assert mutation._score(0, 0) == (None, None, None)
     score, low, high = mutation._score(90, 100)
-    assert score == 0.9 and low == pytest.approx(0.826, abs=1e-3) and high == pytest.approx(0.945, abs=1e-3)
+    assert score == 0.9
+    assert low == pytest.approx(0.826, abs=1e-3)
+    assert high == pytest.approx(0.945, abs=1e-3)
     assert mutation._score(10, 10)[1:] == (pytest.approx(0.722, abs=1e-3), 1.0)
     judged = tmp_path / "equivalent.json"
     judged.write_text(json.dumps({"agent": [{"before": "a <= 1", "after": "a == 1", "why": "a >= 1 always"}]}))

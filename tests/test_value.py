@@ -40,7 +40,8 @@ def test_the_value_is_the_discounted_probability_of_failing_beyond_one_step():
     memory = DangerMemory(100, 1)  # empty: only the value trains
     for _ in range(6):  # each training refreshes the bootstrap's copy: one more step of the chain each time
         losses = models.update(Memories(replay, memory), 3)
-    assert losses["value_loss"] is not None and losses["danger_loss"] is None
+    assert losses["value_loss"] is not None
+    assert losses["danger_loss"] is None
     with torch.no_grad():
         value = models.value(torch.tensor([[0.0], [1.0], [5.0]])).numpy()
     # one step before the failure: gamma; two steps: gamma ** 2, which the 1-step labels never reach
@@ -52,7 +53,8 @@ def test_a_batch_draws_its_failure_share_from_the_transitions_into_a_failure():
     _, replay = chain_models()
     batch = replay.sample_outcomes(40, 0.25, torch.Generator().manual_seed(1))
     assert (batch.outcomes[:10] == FAILED).all()  # round(0.25 * 40) rows, drawn from the failures
-    assert batch.states.shape == (40, 1) and batch.next_states.shape == (40, 1)
+    assert batch.states.shape == (40, 1)
+    assert batch.next_states.shape == (40, 1)
     none_failed = ReplayBuffer(10, 1, outcomes=True)
     none_failed.add(np.zeros(1, np.float32), 0, np.zeros(1, np.float32))
     assert (none_failed.sample_outcomes(8, 0.5, torch.Generator()).outcomes == GOES_ON).all()
@@ -88,12 +90,14 @@ def test_the_survival_value_is_saved_and_loaded(tmp_path, tiny_config):
 
 
 def test_the_value_is_off_by_default_and_in_the_paper_preset():
-    assert not SurviveConfig().survival_value and not SurviveConfig.paper().survival_value
+    assert not SurviveConfig().survival_value
+    assert not SurviveConfig.paper().survival_value
 
 
 def test_without_the_value_nothing_of_it_is_built_or_kept(tiny_config):
     agent = Survive("CartPole-v1", tiny_config.replace(survival_value=False), seed=0)
-    assert agent.models.value is None and not agent.replay.has_outcomes
+    assert agent.models.value is None
+    assert not agent.replay.has_outcomes
     assert "value_loss" not in agent.models.losses
 
 
@@ -162,7 +166,8 @@ def test_the_shield_looks_ahead_to_the_value_beyond_its_horizon():
     arrivals = np.array([[-2.5], [1.5]], np.float32)  # from -2.5 no rule gets back right of 0 in two steps
     for horizon in (1, 3):
         danger = foreseen_danger(lookahead_scores(Cliff(), arrivals, horizon), "max")
-        assert danger[0] > 0.99 and danger[1] < 0.01, horizon
+        assert danger[0] > 0.99, horizon
+        assert danger[1] < 0.01, horizon
         assert (foreseen_danger(lookahead_scores(Cliff(value=False), arrivals, horizon), "max") < 0.01).all()
 
 

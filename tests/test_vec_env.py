@@ -29,17 +29,20 @@ def test_a_vec_env_of_one_copy_learns_exactly_what_the_env_itself_does(tiny_conf
 
 def test_every_copy_is_learned_from_with_its_episodes_last_observation(tiny_config):
     agent = Survive(env_util.make_vec_env("CartPole-v1", n_envs=3), tiny_config, seed=0).learn(301)
-    assert agent.num_timesteps == 303 and len(agent.replay) == 303  # whole steps of all three copies
+    assert agent.num_timesteps == 303
+    assert len(agent.replay) == 303
     states, next_states = agent.replay.view("states"), agent.replay.view("next_states")
     past = lambda s: (np.abs(s[:, 0]) > 2.4) | (np.abs(s[:, 2]) > 0.2095)  # noqa: E731 - CartPole's failure
     # a failure's last observation is stored as its next state (not the reset the VecEnv gives after it),
     # and no transition starts from one
-    assert past(next_states).sum() == agent.failures > 0 and not past(states).any()
+    assert past(next_states).sum() == agent.failures > 0
+    assert not past(states).any()
 
 
 def test_a_copy_cut_by_its_time_limit_has_survived(tiny_config):
     agent = Survive(env_util.make_vec_env(CORRIDOR, n_envs=2), tiny_config, seed=0).learn(20)
-    assert agent.episodes == 4 and agent.failures == 0  # 5-step episodes, truncated, never terminated
+    assert agent.episodes == 4
+    assert agent.failures == 0
 
 
 def test_callbacks_see_every_copy_once_per_step(tiny_config):
@@ -92,7 +95,8 @@ def test_set_random_seed_resets_every_copy_from_the_new_seed(tiny_config, monkey
     monkeypatch.setattr(agent.env, "seed", lambda seed=None: seeds.append(seed))
     agent.set_random_seed(7)
     agent.learn(4, reset_num_timesteps=False)
-    assert len(seeds) == 1 and seeds[0] is not None  # drawn from the new seed, as a single env's next reset is
+    assert len(seeds) == 1
+    assert seeds[0] is not None
 
 
 def test_a_vec_env_without_terminal_observations_is_refused_by_name(tiny_config):
