@@ -1,7 +1,7 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
     python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|comparisons|screens
-                                 |shield|mutation|choice ...]
+                                 |shield|mutation|choice|warm_start ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -431,6 +431,63 @@ def vectorized() -> str:
     return "\n".join(lines).rstrip()
 
 
+WARM_START = [
+    # env, the code, its sample_efficiency.py summaries in results/warm_start_check/
+    ("CartPole-v1", "round 9's variants", ["before_cartpole", "before_cartpole_410"]),
+    ("CartPole-v1", "one rule: the plan in a random sample's place (taken)", ["after_cartpole_replace"]),
+    ("CartPole-v1", "one rule: the plan as one sequence more (rejected)", ["after_cartpole"]),
+    ("InvertedPendulum-v5", "round 9's, and the rule taken (bit for bit)", ["before_pendulum", "before_pendulum_410"]),
+    ("InvertedPendulum-v5", "one rule: the plan as one more (rejected)", ["after_pendulum", "after_pendulum_410"]),
+]  # fmt: skip
+"""The paired check of the one warm-start rule (issue 29): each row's runs, in seed order."""
+
+
+def _runs_by_seed(names: list[str]) -> dict[int, dict[str, tuple[float | None, int]]]:
+    """seed -> pattern -> (steps to solve or None, failures before solving) over the summaries ``names``."""
+    seeds: dict[int, dict[str, tuple[float | None, int]]] = {}
+    for name in names:
+        d = json.loads((RESULTS / "warm_start_check" / f"{name}.json").read_text())
+        for i, seed in enumerate(d["protocol"]["seeds"]):
+            seeds[seed] = {
+                pattern: (p["steps_to_solve"][i], p["failures_before_solve"][i]) for pattern, p in d["patterns"].items()
+            }
+    return dict(sorted(seeds.items()))
+
+
+def warm_start() -> str:
+    """The one warm-start rule against round 9's variants, paired by seed (results/warm_start_check/)."""
+    lines = [
+        "Seeds 400-419 (409 where said), never used before; `sample_efficiency.py`'s protocol (3,000 steps for "
+        "CartPole-v1, 2,000 for InvertedPendulum-v5, evaluations of 20 episodes every 250 steps); unsolved "
+        "seeds count at the budget and their failures over the whole run, so medians with one are bounds.",
+        "",
+        "| env | code | seeds | solved, state passed / dropped | failures before solving, median (passed / dropped) "
+        "| steps to solve, median (passed / dropped) |",
+        "|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for env, code, names in WARM_START:
+        try:
+            runs = _runs_by_seed(names)
+        except FileNotFoundError:
+            continue
+        cells = []
+        for pattern in ("state_passed", "stateless"):
+            steps = [r[pattern][0] for r in runs.values()]
+            budget = 3000 if env == "CartPole-v1" else 2000
+            cells.append(
+                (
+                    sum(s is not None for s in steps),
+                    statistics.median(r[pattern][1] for r in runs.values()),
+                    statistics.median(budget if s is None else s for s in steps),
+                )
+            )
+        lines.append(
+            f"| {env} | {code} | {_seed_range(list(runs))} | {cells[0][0]}/{len(runs)} / {cells[1][0]}/{len(runs)} "
+            f"| {cells[0][1]:g} / {cells[1][1]:g} | {cells[0][2]:,.0f} / {cells[1][2]:,.0f} |"
+        )
+    return "\n".join(lines)
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
@@ -446,6 +503,7 @@ TABLES = {
     "speed": speed,
     "amortized": amortized,
     "vectorized": vectorized,
+    "warm_start": warm_start,
 }
 
 

@@ -90,6 +90,21 @@ MODULES: dict[str, list[str]] = {
     "policy": ["tests/test_contract.py", "tests/test_agent.py", "tests/test_planning.py"],
     "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py", "tests/test_reward_aware.py"],
     "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
+    "experience": [
+        "tests/test_agent.py",
+        "tests/test_failure.py",
+        "tests/test_failure_events.py",
+        "tests/test_value.py",
+        "tests/test_vec_env.py",
+    ],
+    "vec_env": [
+        "tests/test_vec_env.py",
+        "tests/test_agent.py",
+        "tests/test_failure_events.py",
+        "tests/test_callbacks.py",
+    ],
+    "seeding": ["tests/test_sb3_names.py", "tests/test_agent.py", "tests/test_contract.py", "tests/test_save_load.py"],
+    "config": ["tests/test_config.py", "tests/test_cli.py"],
 }
 """Core module (under survive/) -> the test files that run against each of its mutants (the learning
 test is left out: 100 s a mutant, and what it checks end to end the faster tests check in parts)."""
