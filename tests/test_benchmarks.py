@@ -149,9 +149,9 @@ def test_tables_render_the_committed_results(capsys):
     assert tables.main(["comparisons"]) == 0
     printed = capsys.readouterr().out
     failures, steps = printed.split("`compare_cartpole`")[1].split("**Steps and time to solve**")[:2]
-    assert "| survive | 10 | 10/10 | 6.0 [4.0, 8.0] |" in failures
+    assert "| survive | 10 | 10/10 | 4.0 [4.0, 7.5] |" in failures
     assert "| ppo | 10 | 10/10 | 136.5" in failures
-    assert "| survive | 1,455 [540, 2,440] |" in steps
+    assert "| survive | 620 [270, 2,670] |" in steps
     assert "P(" not in steps
     assert "| dqn+shield | 10 | 10/10 | 7.5 [6.0, 10.0] |" in printed.split("`shield_cartpole`")[1]
     assert "| sac+shield | 2 | 0/2 |" in printed.split("`shield_hopper`")[1]
@@ -159,6 +159,12 @@ def test_tables_render_the_committed_results(capsys):
     printed = capsys.readouterr().out
     assert "| CartPole-v1, ppo | 1 | 3 | 20,000 | 188 / 27 | 349.1 | 478.7 | 500.0 | 1.7% |" in printed
     assert "| CartPole-v1 | 2 | 30 |" in printed  # the latency of a check
+    assert tables.main(["warm_start"]) == 0
+    printed = capsys.readouterr().out
+    assert "| CartPole-v1 | round 9's variants | 400-419 | 14/20 / 15/20 | 6.5 / 6 | 1,500 / 1,000 |" in printed
+    assert (
+        "| CartPole-v1 | one rule: the plan in a random sample's place (taken) | 400-419 | 18/20 / 19/20 |" in printed
+    )
     assert tables.main(["nonsense"]) == 2
 
 

@@ -9,18 +9,17 @@ RUN = ROOT / "benchmarks" / "results" / "cartpole_seed0"
 
 
 def test_the_demos_figures_in_the_readme_and_the_danger_map_page_are_the_committed_runs():
-    evaluation = json.loads((RUN / "eval.json").read_text())
     summary = json.loads((RUN / "summary.json").read_text())
-    assert evaluation["eval_return_mean"] == sum(evaluation["returns"]) / len(evaluation["returns"])
-    assert evaluation["eval_return_mean_stateless"] == sum(evaluation["returns_stateless"]) / 20
-    passed, dropped = f"{evaluation['eval_return_mean']:.1f}", f"{evaluation['eval_return_mean_stateless']:.1f}"
+    assert summary["eval_episodes"] == 20
+    passed, dropped = f"{summary['eval_return_mean']:.1f}", f"{summary['eval_return_mean_stateless']:.1f}"
     readme = " ".join((ROOT / "README.md").read_text().split())
     demo = readme.split("## Install and the demo")[1].split("##")[0]
-    assert f"averages {passed} with the state passed back and {dropped} without (`eval.json` there)" in demo
+    assert f"averages {passed} with the state passed back and {dropped} without (`summary.json` there)" in demo
     assert f"fails {summary['failures']} times in {summary['episodes']} episodes" in demo
     page = " ".join((ROOT / "docs" / "danger-maps.md").read_text().split())
     page = page.split("## The demo agent's map")[1].split("##")[0]
     assert f"averages {passed} over 20 greedy episodes with the state passed back and {dropped} without" in page
+    assert f"failed {summary['failures']} times in {summary['episodes']} episodes" in page
     # no other figure of the demo's returns: the old protocol's are quoted only beside the file that has them
     for text in (demo, page):
         others = set(re.findall(r"\b\d{3}(?:\.\d)?\b(?! steps)", text)) - {passed, dropped, "000"}
