@@ -57,6 +57,22 @@ def test_the_safe_return_objective_takes_the_best_paid_safe_plan_and_else_the_sa
     assert list(np.argsort(both)) == list(np.argsort(survival)) == [2, 3, 1, 0]
 
 
+def test_the_safe_return_objective_reads_the_survival_value_where_each_plan_ends():
+    class Doomed(Steps):
+        """x = 2, reached only by the paid plan, is safe itself but doomed beyond it (the value says so)."""
+
+        def danger_logits(self, states):
+            return np.full(len(states), -10.0)
+
+        def value_logits(self, states):
+            return np.where(states[:, 0] >= 2.0, 10.0, -10.0)
+
+    sequences = np.array([[[1, 1], [1, 0], [0, 0]]])  # ends at x = 2, 1 and 0 from x = 0
+    scores = SafeReturn(threshold=0.5, reward_discount=1.0)(Doomed(), np.zeros((1, 1), np.float32), sequences)[0]
+    assert list(np.argsort(scores)) == [1, 2, 0]  # the best paid plan whose end the value calls safe
+    assert scores[1] == pytest.approx(-1.0)
+
+
 def test_under_the_survival_score_a_plan_is_safe_when_its_chance_of_failing_is_under_the_threshold():
     # from x = 0.5, one step right (x = 1.5 three times, logits -2) fails with chance 1 - (1 - sigmoid(-2))**3
     # = 0.317, under the threshold 0.35 though its score, -log(1 - 0.317) = 0.381, is over it; two steps

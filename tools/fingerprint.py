@@ -8,6 +8,8 @@ back, and stochastic). Run it before and after a change and compare:
     python tools/fingerprint.py --out /tmp/before.json
     # ... change the code ...
     python tools/fingerprint.py --out /tmp/after.json --compare /tmp/before.json
+
+tools/fingerprint.json is the committed baseline of this project's machine (round 10, issue 29).
 """
 
 from __future__ import annotations
