@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any, NamedTuple
 
@@ -18,15 +19,39 @@ from survive.models.batches import (
 )
 
 
+def physical_memory() -> int | None:
+    """This machine's physical memory in bytes (None where the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _check_fits(capacity: int, columns: Mapping[str, tuple[tuple[int, ...], Any]], sized_by: str) -> None:
+    """A ValueError, before anything is allocated, where ``capacity`` rows of ``columns`` cannot fit in this
+    machine's memory at all (a saved agent's edited ``buffer_size`` of 10**12 would ask for 14.6 TiB)."""
+    row = sum(int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize for shape, dtype in columns.values())
+    need, have = capacity * row, physical_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"{sized_by}={capacity:,} rows of {row} bytes need {need / 2**30:,.1f} GiB, more than this machine's "
+            f"{have / 2**30:,.1f} GiB of memory; a smaller {sized_by} keeps fewer of the oldest rows"
+        )
+
+
 class RingBuffer:
     """Fixed-capacity arrays that overwrite their oldest rows first.
 
     Args:
-        capacity: rows kept.
+        capacity: rows kept, preallocated (so memory stays flat as it fills).
         columns: name -> (row shape, dtype), e.g. {"states": ((4,), np.float32)}.
+        sized_by: the setting that gives the capacity, for the error when it cannot fit in this machine.
     """
 
-    def __init__(self, capacity: int, columns: Mapping[str, tuple[tuple[int, ...], Any]]) -> None:
+    def __init__(
+        self, capacity: int, columns: Mapping[str, tuple[tuple[int, ...], Any]], sized_by: str = "capacity"
+    ) -> None:
+        _check_fits(capacity, columns, sized_by)
         self.capacity = capacity
         self.columns = {name: np.zeros((capacity, *shape), dtype=dtype) for name, (shape, dtype) in columns.items()}
         self.cursor = 0  # next row to write
@@ -104,7 +129,7 @@ class ReplayBuffer(RingBuffer):
             columns["rewards"] = ((), np.float32)
         if outcomes:
             columns["outcomes"] = ((), np.int64)
-        super().__init__(capacity, columns)
+        super().__init__(capacity, columns, sized_by="buffer_size")
 
     @property
     def has_rewards(self) -> bool:
@@ -169,8 +194,8 @@ class DangerMemory:
 
     def __init__(self, capacity: int, obs_dim: int) -> None:
         columns = {"states": ((obs_dim,), np.float32), "labels": ((), np.float32)}
-        self.dangerous = RingBuffer(capacity, columns)
-        self.safe = RingBuffer(capacity, columns)
+        self.dangerous = RingBuffer(capacity, columns, sized_by="danger_memory_size")
+        self.safe = RingBuffer(capacity, columns, sized_by="danger_memory_size")
 
     def add(self, states: np.ndarray, labels: np.ndarray, known: np.ndarray) -> None:
         """Store one episode's known states: labels > 0 are dangerous, labels == 0 safe.
@@ -213,7 +238,8 @@ class ChoiceMemory(RingBuffer):
     float32 and the candidate index the planner chose there (before any exploration replaced it)."""
 
     def __init__(self, capacity: int, obs_dim: int) -> None:
-        super().__init__(capacity, {"states": ((obs_dim,), np.float32), "choices": ((), np.int64)})
+        columns = {"states": ((obs_dim,), np.float32), "choices": ((), np.int64)}
+        super().__init__(capacity, columns, sized_by="amortized_memory_size")
 
     def add(self, states: np.ndarray, choices: np.ndarray) -> None:
         """Store decisions: states (n, obs_dim), choices (n,) candidate indices."""

@@ -165,8 +165,11 @@ def flatten_observations(observations: np.ndarray, obs_shape: tuple[int, ...], w
             f"{where}: expected an observation of shape {shape} or a batch (n, {', '.join(map(str, shape))}), "
             f"got shape {array.shape}"
         )
-    if not (np.issubdtype(array.dtype, np.number) or array.dtype == np.bool_):
-        raise ObservationError(f"{where}: expected numbers or bools, got an array of dtype {array.dtype}")
+    real = np.issubdtype(array.dtype, np.number) and not np.issubdtype(array.dtype, np.complexfloating)
+    if not (real or array.dtype == np.bool_):  # complex numbers would lose their imaginary part
+        raise ObservationError(f"{where}: expected real numbers or bools, got an array of dtype {array.dtype}")
+    if not single and len(array) == 0:
+        raise ObservationError(f"{where}: got an empty batch of shape {array.shape}; give at least one observation")
     batch = np.array(array, dtype=np.float32).reshape(1 if single else len(array), -1)
     if not np.isfinite(batch).all():
         bad = np.argwhere(~np.isfinite(batch))[0]

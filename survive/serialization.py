@@ -134,9 +134,13 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     env_id = meta.get("env_id")
     if env_id is not None and not isinstance(env_id, str):
         raise AgentFileError(f"{folder / AGENT_JSON}: env_id must be a string or null, got {env_id!r}")
+    _check_widths(config, folder / WEIGHTS)  # before any network is built
     if env is None and open_env and env_id:
         env = _saved_env(env_id, folder / AGENT_JSON)
-    agent = cls.from_spaces(*spaces, config=config, seed=meta.get("seed"), env_id=env_id)
+    try:
+        agent = cls.from_spaces(*spaces, config=config, seed=meta["seed"], env_id=env_id)
+    except ValueError as error:  # a memory that cannot fit this machine, spaces the agent cannot take
+        raise AgentFileError(f"{folder / AGENT_JSON}: {error}") from error
     if env is not None:
         try:
             agent.set_env(env)
@@ -197,7 +201,36 @@ def _read_meta(file: Path) -> dict[str, Any]:
     missing = [k for k in required if k not in meta]
     if missing:
         raise AgentFileError(f"{file}: missing fields {missing}")
+    for key in ("seed", "num_timesteps", "episodes", "failures"):
+        if not isinstance(meta[key], int) or isinstance(meta[key], bool) or meta[key] < 0:
+            raise AgentFileError(f"{file}: {key} must be an integer >= 0, got {meta[key]!r}")
+    for key in ("config", "observation_space", "action_space", "numpy_rng", "predict_rng", "optimizer_steps"):
+        if not isinstance(meta[key], dict):
+            raise AgentFileError(
+                f"{file}: {key} must be a JSON object, got {type(meta[key]).__name__} {meta[key]!r:.60}"
+            )
     return meta
+
+
+def _check_widths(config: SurviveConfig, weights: Path) -> None:
+    """An AgentFileError where a network width of ``config`` cannot be in ``weights``: a layer of width w has
+    w biases at least, so no width can pass the numbers the file holds (read from its header only)."""
+    from safetensors import SafetensorError, safe_open
+
+    if not weights.is_file():
+        return  # said by the read that follows, with the other files
+    try:
+        with safe_open(str(weights), framework="pt") as tensors:
+            held = sum(math.prod(tensors.get_slice(key).get_shape()) for key in tensors.keys())  # noqa: SIM118
+    except (SafetensorError, OSError, ValueError):
+        return  # a damaged file: said by the read that follows
+    for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden", "amortized_hidden"):
+        widths = getattr(config, name)
+        if widths and max(widths) > held:
+            raise AgentFileError(
+                f"{weights.parent / AGENT_JSON}: config {name}={widths} cannot match {weights.name}, which holds "
+                f"{held:,} numbers in all; the file was edited or is of another agent"
+            )
 
 
 def _read_tensors(file: Path) -> dict[str, torch.Tensor]:

@@ -1,6 +1,7 @@
 import json
 import os
 import pickle
+import re
 import stat
 import sys
 
@@ -170,8 +171,9 @@ def test_damaged_metadata_and_unknown_types_are_refused_with_what_was_wrong(trai
     folder = trained_agent.save(tmp_path / "agent")
     meta = json.loads((folder / AGENT_JSON).read_text())
     for change, message in (
-        ({"num_timesteps": [120]}, "damaged or inconsistent memory or metadata: TypeError"),
-        ({"numpy_rng": "lost"}, "damaged or inconsistent memory or metadata"),
+        ({"num_timesteps": [120]}, r"num_timesteps must be an integer >= 0, got \[120\]"),
+        ({"numpy_rng": "lost"}, "numpy_rng must be a JSON object, got str 'lost'"),
+        ({"numpy_rng": {"bit_generator": "lost"}}, "damaged or inconsistent memory or metadata"),
         ({"action_space": {"type": "MultiBinary", "n": 3}}, "unknown space type 'MultiBinary'"),
         ({"action_space": {"type": "Tuple"}}, "unknown space type 'Tuple'"),
     ):
@@ -301,3 +303,53 @@ def test_a_video_of_a_loaded_agent_imports_no_module_the_file_names(trained_agen
     with pytest.raises(ValueError, match="does not import on a file's word.*render_mode='rgb_array'"):
         record_video(loaded, tmp_path / "episodes.gif", episodes=1)
     assert not payload.exists()
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"seed": "abc"}, "seed must be an integer >= 0, got 'abc'"),
+        ({"num_timesteps": -3}, "num_timesteps must be an integer >= 0"),
+        ({"episodes": True}, "episodes must be an integer >= 0"),
+        ({"config": []}, "config must be a JSON object, got list"),
+        ({"numpy_rng": "state"}, "numpy_rng must be a JSON object"),
+    ],
+)
+def test_fields_of_the_wrong_kind_are_an_agent_file_error_that_names_them(trained_agent, tmp_path, change, message):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    (folder / AGENT_JSON).write_text(json.dumps({**meta, **change}))
+    with pytest.raises(AgentFileError, match=re.escape(message)):
+        Survive.load(folder)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"buffer_size": 10**12}, "buffer_size=1,000,000,000,000 rows of 40 bytes need"),
+        ({"danger_memory_size": 10**12}, "danger_memory_size=1,000,000,000,000 rows"),
+        ({"transition_hidden": [10**8]}, "transition_hidden=(100000000,) cannot match weights.safetensors"),
+        ({"danger_hidden": [64, 10**7]}, "danger_hidden=(64, 10000000) cannot match"),
+    ],
+)
+def test_sizes_the_file_cannot_hold_are_refused_before_anything_is_allocated(
+    trained_agent, tmp_path, monkeypatch, change, message
+):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    (folder / AGENT_JSON).write_text(json.dumps({**meta, "config": {**meta["config"], **change}}))
+    allocated = []
+    real_zeros = np.zeros
+    monkeypatch.setattr(np, "zeros", lambda shape, *a, **k: allocated.append(shape) or real_zeros(shape, *a, **k))
+    with pytest.raises(AgentFileError, match=re.escape(message)):
+        Survive.load(folder)
+    assert not [shape for shape in allocated if np.prod(shape) > 10**7], allocated
+
+
+def test_an_empty_batch_and_complex_observations_are_refused_by_name(trained_agent):
+    from survive.envs import ObservationError
+
+    with pytest.raises(ObservationError, match=r"predict: got an empty batch of shape \(0, 4\)"):
+        trained_agent.predict(np.zeros((0, 4), np.float32))
+    with pytest.raises(ObservationError, match="expected real numbers or bools, got an array of dtype complex128"):
+        trained_agent.predict(np.zeros(4) + 1j)

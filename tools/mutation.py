@@ -92,6 +92,7 @@ MODULES: dict[str, list[str]] = {
     "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
     "experience": [
         "tests/test_agent.py",
+        "tests/test_amortized.py",
         "tests/test_failure.py",
         "tests/test_failure_events.py",
         "tests/test_value.py",
