@@ -106,6 +106,7 @@ MODULES: dict[str, list[str]] = {
     ],
     "seeding": ["tests/test_sb3_names.py", "tests/test_agent.py", "tests/test_contract.py", "tests/test_save_load.py"],
     "config": ["tests/test_config.py", "tests/test_cli.py"],
+    "envs": ["tests/test_envs.py", "tests/test_save_load.py", "tests/test_agent.py", "tests/test_vec_env.py"],
 }
 """Core module (under survive/) -> the test files that run against each of its mutants (the learning
 test is left out: 100 s a mutant, and what it checks end to end the faster tests check in parts)."""
