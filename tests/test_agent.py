@@ -4,7 +4,6 @@ import pytest
 import torch
 
 from survive import BaseCallback, EvalCallback, Survive, SurviveConfig
-from survive.failure import EpisodeEnd
 from tests.helpers import BALANCE, CORRIDOR, TINY, Glitch, progress_rows
 
 
@@ -464,24 +463,6 @@ def test_gradient_steps_follow_the_episode_length(ratio, expected, tiny_config):
         agent.models.update(agent.experience.memories, length)
         steps.append(int(agent.models.transition_optimizer.state_dict()["state"][0]["step"].item() - before))
     assert steps == expected
-
-
-@pytest.mark.parametrize("share, dangerous", [(None, 4), (0.5, 3), (1.0, 4)])
-def test_reverse_horizon_share_shortens_the_head_of_short_episodes(share, dangerous):
-    # with H_r = 10 every state of a short failed episode is in the head, unless a share limits it
-    from tests.helpers import GridWorld
-
-    config = SurviveConfig(
-        reverse_horizon=10, reverse_horizon_share=share, transition_gradient_steps=0, danger_gradient_steps=0,
-        survival_value=False,  # the episode below skips the replay buffer, which the value learns from
-    )  # fmt: skip
-    agent = Survive(GridWorld(), config=config, seed=0)
-    start = np.zeros(agent.obs_dim, np.float32)
-    experience = agent.experience
-    experience.remember(experience.stretch([start] * 4, EpisodeEnd(start, -1.0, True, False, {})))  # 3 steps
-    # the head is min(H_r, ceil(share * 3)) + 1 states; the rest of the episode is safe
-    assert len(agent.danger_memory.dangerous) == dangerous
-    assert len(agent.danger_memory.dangerous) + len(agent.danger_memory.safe) == 4
 
 
 def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent, states):

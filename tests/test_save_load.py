@@ -326,7 +326,7 @@ def test_fields_of_the_wrong_kind_are_an_agent_file_error_that_names_them(traine
 @pytest.mark.parametrize(
     "change, message",
     [
-        ({"buffer_size": 10**12}, "buffer_size=1,000,000,000,000 rows of 40 bytes need"),
+        ({"buffer_size": 10**12}, "buffer_size=1,000,000,000,000 rows of 40 bytes need 37,252.9 GiB, more than"),
         ({"danger_memory_size": 10**12}, "danger_memory_size=1,000,000,000,000 rows"),
         ({"transition_hidden": [10**8]}, "transition_hidden=(100000000,) cannot match weights.safetensors"),
         ({"danger_hidden": [64, 10**7]}, "danger_hidden=(64, 10000000) cannot match"),

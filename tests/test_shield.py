@@ -1,5 +1,5 @@
 """SurviveShield: a danger shield learned from another agent's experience, and what it rests on
-(Survive.observe, actions in the env's units read back, the look-ahead score)."""
+(Survive.observe_episode's checks, actions in the env's units read back, the look-ahead score)."""
 
 import gymnasium as gym
 import numpy as np
@@ -11,45 +11,6 @@ from survive.actions import action_set
 from survive.planning import TIE_TOLERANCE, LeastDanger, greedy_continuations, lookahead_scores
 from survive.shield import SHIELD_JSON, SurviveShield
 from tests.helpers import BALANCE, TINY, sequence_scores
-
-
-class Recorder(gym.Wrapper):
-    """Everything an env gave and took: ("reset", obs) and ("step", action, obs, reward, terminated, truncated)."""
-
-    def __init__(self, env):
-        super().__init__(env)
-        self.log = []
-
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self.log.append(("reset", obs))
-        return obs, info
-
-    def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        self.log.append(("step", action, obs, reward, terminated, truncated))
-        return obs, reward, terminated, truncated, info
-
-
-def test_observing_an_agents_own_episodes_trains_the_same_models_as_learning_them():
-    config = SurviveConfig(**TINY)
-    env = Recorder(gym.make("CartPole-v1"))
-    learner = Survive(env, config=config, seed=5).learn(200)
-    watcher = Survive.from_spaces(env.observation_space, env.action_space, config, seed=5)
-    episode = []
-    for entry in env.log:
-        episode.append(entry)
-        if entry[0] == "step" and (entry[4] or entry[5]):  # terminated or truncated: hand over the episode
-            observations = [episode[0][1], *(e[2] for e in episode[1:])]
-            actions = [e[1] for e in episode[1:]]
-            watcher.observe_episode(np.stack(observations), np.array(actions), *episode[-1][3:], {})
-            episode = []
-    assert watcher.failures == learner.failures > 1
-    assert watcher.episodes == learner.episodes
-    for mine, theirs in zip(watcher.models.danger.state_dict().values(), learner.models.danger.state_dict().values()):
-        assert torch.equal(mine, theirs)
-    for mine, theirs in zip(watcher.models.transition.parameters(), learner.models.transition.parameters()):
-        assert torch.equal(mine, theirs)
 
 
 def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():

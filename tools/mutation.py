@@ -91,6 +91,7 @@ MODULES: dict[str, list[str]] = {
     "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py", "tests/test_reward_aware.py"],
     "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
     "experience": [
+        "tests/test_experience.py",
         "tests/test_agent.py",
         "tests/test_amortized.py",
         "tests/test_failure.py",
