@@ -188,3 +188,12 @@ def test_the_help_states_each_range_from_the_same_place_as_the_check():
         assert f"({accepted.describe()}; default: " in helps[field.name], field.name
         with pytest.raises(ValueError, match=f"expected {re.escape(accepted.describe())}"):
             SurviveConfig(**{field.name: "not a value"})
+
+
+def test_epsilon_falls_linearly_over_its_decay_steps_and_stays():
+    config = SurviveConfig(epsilon_start=0.5, epsilon_end=0.1, epsilon_decay_steps=1_000)
+    assert config.epsilon_at(0) == 0.5
+    assert config.epsilon_at(250) == pytest.approx(0.4)
+    assert config.epsilon_at(1_000) == pytest.approx(0.1)
+    assert config.epsilon_at(5_000) == pytest.approx(0.1)
+    assert SurviveConfig(epsilon_start=0.5, epsilon_end=0.1, epsilon_decay_steps=0).epsilon_at(0) == pytest.approx(0.1)

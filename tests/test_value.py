@@ -180,3 +180,20 @@ def test_an_agent_with_the_value_plans_with_it(tiny_config):
     np.testing.assert_allclose(models.value_logits(states), expected, rtol=1e-4, atol=1e-4)
     plain = tiny_config.replace(survival_value=False)
     assert Survive("CartPole-v1", plain, seed=0).models.snapshot().value_logits(states) is None
+
+
+def test_the_values_target_after_a_safe_end_is_zero_and_after_a_failure_gamma():
+    import torch.nn.functional as F
+
+    from survive.models.batches import OutcomeBatch
+
+    models, _ = chain_models()
+    states = torch.tensor([[0.0], [1.0], [5.0]])
+    batch = OutcomeBatch(states, states + 1.0, torch.tensor([ENDED_SAFELY, FAILED, GOES_ON]))
+    target_model = models.value  # the bootstrap's copy: V(s') for a transition that goes on
+    with torch.no_grad():
+        ahead = target_model(batch.next_states)
+        expected = F.binary_cross_entropy_with_logits(
+            models.value.logits(states), GAMMA * torch.stack([torch.tensor(0.0), torch.tensor(1.0), ahead[2]])
+        )
+        assert models.value_loss(target_model, batch).item() == pytest.approx(expected.item())

@@ -83,6 +83,7 @@ MODULES: dict[str, list[str]] = {
     "shield": ["tests/test_shield.py", "tests/test_value.py"],
     "models.world": [
         "tests/test_value.py",
+        "tests/test_amortized.py",
         "tests/test_models.py",
         "tests/test_save_load.py",
         "tests/test_contract.py",
@@ -105,7 +106,13 @@ MODULES: dict[str, list[str]] = {
         "tests/test_failure_events.py",
         "tests/test_callbacks.py",
     ],
-    "seeding": ["tests/test_sb3_names.py", "tests/test_agent.py", "tests/test_contract.py", "tests/test_save_load.py"],
+    "seeding": [
+        "tests/test_seeding.py",
+        "tests/test_sb3_names.py",
+        "tests/test_agent.py",
+        "tests/test_contract.py",
+        "tests/test_save_load.py",
+    ],
     "config": ["tests/test_config.py", "tests/test_cli.py"],
     "envs": ["tests/test_envs.py", "tests/test_save_load.py", "tests/test_agent.py", "tests/test_vec_env.py"],
 }
