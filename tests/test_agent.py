@@ -683,3 +683,29 @@ def test_the_danger_memory_keeps_every_failed_episode_unless_told_to_keep_only_t
 def test_learn_refuses_a_negative_step_count(tiny_config):
     with pytest.raises(ValueError, match="total_timesteps must be an integer >= 0, got -1"):
         Survive("CartPole-v1", tiny_config).learn(-1)
+
+
+def test_an_observed_episode_is_judged_on_its_last_observation(tiny_config):
+    from survive.failure import FAILURES, register_failure
+
+    register_failure("test_ends_right", lambda end: bool(end.observation[0] > 0))
+    try:
+        agent = Survive("CartPole-v1", tiny_config.replace(failure="test_ends_right"), seed=0)
+        states = np.array([[-1.0, 0, 0, 0], [0.0, 0, 0, 0], [1.0, 0, 0, 0]], np.float32)  # ends right of 0
+        agent.observe_episode(states, np.array([1, 1]), 1.0, True, False)
+        assert agent.failures == 1
+        agent.observe_episode(states[::-1].copy(), np.array([0, 0]), 1.0, True, False)  # ends left of it
+        assert agent.failures == 1
+    finally:
+        FAILURES.pop("test_ends_right")
+
+
+def test_survive_imports_no_optional_extra_to_learn():
+    import subprocess
+    import sys
+
+    extras = "('stable_baselines3', 'ray', 'optuna')"
+    code = f"import sys, survive.agent; print(sorted(m for m in {extras} if m in sys.modules))"
+    assert (
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+    )

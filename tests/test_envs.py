@@ -85,3 +85,25 @@ def test_an_action_space_survive_cannot_take_gets_advice_about_actions_not_obser
         Survive.from_spaces(gym.spaces.Box(-1, 1, (2,), np.float32), space)
     assert "FlattenObservation" not in str(error.value)
     assert "gymnasium.ActionWrapper" in str(error.value)
+
+
+def test_env_spec_imports_the_module_an_id_names_and_reads_a_plain_id_as_it_is(my_module):
+    from survive.envs import env_spec
+
+    assert env_spec("CartPole-v1").reward_threshold == 475.0
+    assert env_spec(f"{my_module}:MyEnv-v0").max_episode_steps == 20  # registered by importing it
+    with pytest.raises(gym.error.Error, match="No module named 'no_such_module'"):
+        env_spec("no_such_module:X-v0")
+
+
+def test_an_env_of_other_spaces_is_refused_whether_its_observations_are_larger_or_smaller():
+    from survive.envs import check_same_spaces
+
+    env = gym.make("CartPole-v1")
+    for shape in ((2,), (6,)):
+        observations = gym.spaces.Box(-1.0, 1.0, shape, np.float32)
+        with pytest.raises(ValueError, match="do not match the agent's"):
+            check_same_spaces(env, observations, env.action_space)
+    with pytest.raises(ValueError, match="do not match the agent's"):
+        check_same_spaces(env, env.observation_space, gym.spaces.Discrete(3))
+    check_same_spaces(env, env.observation_space, env.action_space)  # its own spaces fit
