@@ -709,3 +709,12 @@ def test_survive_imports_no_optional_extra_to_learn():
     assert (
         subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
     )
+
+
+def test_a_state_whose_plans_name_no_candidate_action_is_refused(trained_agent, states):
+    _, plans = trained_agent.predict(states[:2], deterministic=True)
+    for bad in (2, 7, -1):  # CartPole has two candidate actions: 0 and 1
+        wrong = plans.copy()
+        wrong[0, 3] = bad
+        with pytest.raises(ValueError, match=r"integers in \[0, 2\) of shape \(2, 4\)"):
+            trained_agent.predict(states[:2], state=wrong, deterministic=True)

@@ -104,3 +104,19 @@ def test_a_saved_buffer_with_a_column_this_version_does_not_use_still_loads():
     buffer.load_state_dict({**old.state_dict(), "rewards": torch.zeros(3)})
     assert len(buffer) == 3
     assert buffer.view("actions").tolist() == [0, 1, 2]
+
+
+def test_the_choice_memory_keeps_each_decision_with_its_state():
+    import torch
+
+    from survive.buffers import ChoiceMemory
+
+    memory = ChoiceMemory(3, 2)
+    memory.add(np.array([[0.0, 1.0], [2.0, 3.0]], np.float32), np.array([[1], [0]]))  # (n, 1) plans' first actions
+    memory.add(np.array([[4.0, 5.0], [6.0, 7.0]], np.float32), np.array([1, 1]))
+    assert len(memory) == 3  # the oldest went
+    assert memory.view("choices").tolist() == [1, 0, 1]  # rows in ring order: the newest wrote over the oldest
+    states, choices = memory.sample(64, torch.Generator().manual_seed(0))
+    assert states.shape == (64, 2)
+    assert set(choices.tolist()) <= {0, 1}
+    assert all({(2.0, 0), (4.0, 1), (6.0, 1)} >= {(float(s[0]), int(c))} for s, c in zip(states, choices))

@@ -169,3 +169,10 @@ def test_a_callback_is_quiet_unless_made_verbose_as_in_sb3():
     assert BaseCallback().verbose == 0
     assert BaseCallback(verbose=2).verbose == 2
     assert EvalCallback(gym.make("CartPole-v1")).verbose == 0
+
+
+def test_eval_callback_takes_one_env_per_episode_for_any_number_of_episodes():
+    envs = [gym.make(CORRIDOR)] * 300  # past the small ints Python caches, where `is not` would differ from !=
+    assert len(EvalCallback(envs, n_eval_episodes=300).eval_env) == 300
+    with pytest.raises(ValueError, match="301 envs for 300 episodes"):
+        EvalCallback(envs + envs[:1], n_eval_episodes=300)

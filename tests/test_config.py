@@ -197,3 +197,73 @@ def test_epsilon_falls_linearly_over_its_decay_steps_and_stays():
     assert config.epsilon_at(1_000) == pytest.approx(0.1)
     assert config.epsilon_at(5_000) == pytest.approx(0.1)
     assert SurviveConfig(epsilon_start=0.5, epsilon_end=0.1, epsilon_decay_steps=0).epsilon_at(0) == pytest.approx(0.1)
+
+
+DEFAULTS = {
+    "reverse_horizon": 10,
+    "gamma": 0.95,
+    "reverse_horizon_share": None,
+    "planner": "shooting",
+    "plan_horizon": 30,
+    "plan_sequences": 32,
+    "plan_iterations": 3,
+    "plan_elites": 8,
+    "plan_smoothing": 0.7,
+    "plan_box_sampling": "grid",
+    "plan_score": "max",
+    "plan_discount": 1.0,
+    "plan_persistence": 0.7,
+    "plan_greedy_rollouts": True,
+    "plan_warm_start": True,
+    "plan_amortized_confidence": 0.9,
+    "objective": "survival",
+    "danger_threshold": 0.5,
+    "reward_discount": 0.99,
+    "reward_hidden": [64],
+    "reward_lr": 0.001,
+    "epsilon_start": 0.1,
+    "epsilon_end": 0.0,
+    "epsilon_decay_steps": 1000,
+    "transition_model": "auto",
+    "transition_hidden": [64],
+    "danger_hidden": [64],
+    "transition_lr": 0.001,
+    "danger_lr": 0.001,
+    "transition_batch_size": 128,
+    "danger_batch_size": 128,
+    "transition_gradient_steps": 200,
+    "danger_gradient_steps": 200,
+    "gradient_steps_per_env_step": None,
+    "buffer_size": 100000,
+    "danger_memory_size": 20000,
+    "keep_danger_memory": True,
+    "danger_bootstrap": True,
+    "normalize": True,
+    "danger_prior": 0.02,
+    "survival_value": False,
+    "value_hidden": [64],
+    "value_lr": 0.001,
+    "value_gradient_steps": 50,
+    "value_failure_share": 0.25,
+    "amortized": False,
+    "amortized_hidden": [64],
+    "amortized_lr": 0.001,
+    "amortized_gradient_steps": 50,
+    "amortized_memory_size": 5000,
+    "failure": "terminated",
+    "failure_event": None,
+}
+"""The measured defaults, pinned: changing one changes every run that keeps it (README, benchmarks), so it is
+done on purpose, with the notebook's measurement and a CHANGELOG line."""
+
+
+def test_the_defaults_are_the_measured_ones():
+    assert SurviveConfig().to_dict() == DEFAULTS
+
+
+def test_the_danger_memory_must_hold_a_failures_whole_head():
+    with pytest.raises(ValueError, match=r"danger_memory_size=5 is invalid: expected an integer >= 11"):
+        SurviveConfig(danger_memory_size=5)
+    with pytest.raises(ValueError, match=r"danger_memory_size=5 is invalid: expected an integer >= 6"):
+        SurviveConfig(danger_memory_size=5, reverse_horizon=5)
+    assert SurviveConfig(danger_memory_size=6, reverse_horizon=5).danger_memory_size == 6

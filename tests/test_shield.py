@@ -17,6 +17,8 @@ def test_observe_episode_takes_whole_episodes_of_the_spaces_actions():
     agent = Survive.from_spaces(gym.spaces.Box(-1, 1, (2,)), gym.spaces.Discrete(3, start=1), SurviveConfig(**TINY))
     with pytest.raises(ValueError, match=r"T \+ 1 observations and T actions, got 2 observations and 2 actions"):
         agent.observe_episode(np.zeros((2, 2)), np.array([1, 1]), 0.0, True, False)
+    with pytest.raises(ValueError, match=r"T \+ 1 observations and T actions, got 3 observations and 1 actions"):
+        agent.observe_episode(np.zeros((3, 2)), np.array([1]), 0.0, True, False)
     with pytest.raises(ValueError, match=r"integers in Discrete\(3, start=1\), got \[0\]"):
         agent.observe_episode(np.zeros((2, 2)), np.array([0]), 0.0, True, False)
     with pytest.raises(ValueError, match="T \\+ 1 observations and T actions, got 1 observations and 0 actions"):

@@ -88,7 +88,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_save_load.py",
         "tests/test_contract.py",
     ],
-    "policy": ["tests/test_contract.py", "tests/test_agent.py", "tests/test_planning.py"],
+    "policy": ["tests/test_contract.py", "tests/test_agent.py", "tests/test_planning.py", "tests/test_amortized.py"],
     "episodes": ["tests/test_agent.py", "tests/test_value.py", "tests/test_shield.py", "tests/test_reward_aware.py"],
     "state_dicts": ["tests/test_save_load.py", "tests/test_contract.py"],
     "experience": [
