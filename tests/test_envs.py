@@ -107,3 +107,24 @@ def test_an_env_of_other_spaces_is_refused_whether_its_observations_are_larger_o
     with pytest.raises(ValueError, match="do not match the agent's"):
         check_same_spaces(env, env.observation_space, gym.spaces.Discrete(3))
     check_same_spaces(env, env.observation_space, env.action_space)  # its own spaces fit
+
+
+def test_an_id_read_from_a_file_is_made_only_for_survives_own_modules_or_a_registered_id():
+    from survive.envs import file_env_id
+
+    assert file_env_id("CartPole-v1") == "CartPole-v1"
+    assert file_env_id("survive.suite:LongPole-v0") == "survive.suite:LongPole-v0"
+    assert file_env_id("survive:X-v0") == "survive:X-v0"
+    # other modules, named before and after "survive" in sorting order, and one that only starts like it
+    for module in ("os", "aaa_payload", "zzz_payload", "survivex", "survive_payload"):
+        assert file_env_id(f"{module}:NotRegistered-v0") is None, module
+    assert file_env_id("os:CartPole-v1") == "CartPole-v1"  # registered already: made without the import
+
+
+@pytest.mark.parametrize(
+    "space",
+    [gym.spaces.MultiDiscrete([3, 3]), gym.spaces.Discrete(4), gym.spaces.Box(-1.0, 1.0, (), np.float32)],
+)
+def test_observations_that_are_not_a_box_with_a_shape_are_refused_with_advice(space):
+    with pytest.raises(ValueError, match="needs a Box observation space.*FlattenObservation"):
+        Survive.from_spaces(space, gym.spaces.Discrete(2))
