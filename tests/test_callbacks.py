@@ -176,3 +176,14 @@ def test_eval_callback_takes_one_env_per_episode_for_any_number_of_episodes():
     assert len(EvalCallback(envs, n_eval_episodes=300).eval_env) == 300
     with pytest.raises(ValueError, match="301 envs for 300 episodes"):
         EvalCallback(envs + envs[:1], n_eval_episodes=300)
+
+
+def test_eval_callback_keeps_a_negative_first_mean_as_its_best_as_sb3s_does():
+    model = StateReader()
+    model.num_timesteps = 3
+    envs = [gym.wrappers.TransformReward(env, lambda r: r - 10.0) for env in make_eval_envs(CORRIDOR, 2)]
+    callback = EvalCallback(envs, eval_freq=1, n_eval_episodes=2, seed=0)
+    assert callback.best_mean_reward == callback.last_mean_reward == -np.inf  # before any evaluation
+    _driven(callback, model)
+    assert callback.last_mean_reward < 0
+    assert callback.best_mean_reward == callback.last_mean_reward

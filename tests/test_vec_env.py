@@ -110,3 +110,18 @@ def test_a_vec_env_without_terminal_observations_is_refused_by_name(tiny_config)
     agent = Survive(Forgetful([FallsAtOnce]), tiny_config, seed=0)
     with pytest.raises(ValueError, match="copy 0 finished an episode but its info has no 'terminal_observation'"):
         agent.learn(4)
+
+
+def test_a_vec_env_that_cannot_reach_its_copies_attributes_has_no_id_and_still_learns(tiny_config):
+    vec_env = pytest.importorskip("stable_baselines3.common.vec_env")
+    from survive.envs import env_id_of
+
+    class Sealed(vec_env.DummyVecEnv):
+        def get_attr(self, attr_name, indices=None):
+            raise AttributeError(f"{attr_name} is not reachable through this wrapper")
+
+    sealed = Sealed([lambda: gym.make("CartPole-v1")])
+    assert env_id_of(sealed) is None
+    assert env_id_of(vec_env.DummyVecEnv([lambda: gym.make("CartPole-v1")])) == "CartPole-v1"
+    agent = Survive(sealed, tiny_config, seed=0).learn(20)
+    assert agent.num_timesteps == 20
