@@ -28,7 +28,7 @@ from survive.experience import Experience, Stretch
 from survive.failure import EpisodeEnd, failure_warning
 from survive.logger import EpisodeLogger, tensorboard_run
 from survive.models.world import SurvivalModels
-from survive.planning import Planner
+from survive.planning import Planner, WorldModel
 from survive.policy import PlanningPolicy
 from survive.seeding import Generators
 from survive.serialization import agent_state, load_agent, load_agent_state, save_agent
@@ -304,10 +304,23 @@ class Survive:
         (n,) bool is True are planned from scratch, as is every row without a state (SB3's plain loop).
         """
         with limit_blas(self.torch_threads):
-            states, single = flatten_observations(observation, self.obs_shape, "predict")
-            actions, plans = self.policy.predict(
-                self.models.snapshot(), states, state, episode_start, deterministic, self.random.predict, self.epsilon
-            )
+            return self.predict_through(self.models.snapshot(), observation, state, episode_start, deterministic)
+
+    def predict_through(
+        self,
+        world: WorldModel,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict` with ``world`` in the learned models' place: the same planner, exploration and
+        state, planning through another :class:`survive.planning.WorldModel` (:mod:`survive.diagnostics`:
+        the simulator itself, the env's own rule as the danger map)."""
+        states, single = flatten_observations(observation, self.obs_shape, "predict")
+        actions, plans = self.policy.predict(
+            world, states, state, episode_start, deterministic, self.random.predict, self.epsilon
+        )
         taken = self.actions.to_env(actions)
         return (taken[0] if single else taken), plans
 

@@ -161,7 +161,7 @@ LAYERS = [
     {"buffers", "planning"},  # the memories that feed the models, and the planners that use them
     {"callbacks", "experience", "policy", "serialization", "vec_env"},  # the agent's parts
     {"agent"},
-    {"cli", "compare", "plots", "shield", "vec_shield", "survive"},  # built on the agent
+    {"cli", "compare", "diagnostics", "plots", "shield", "vec_shield", "survive"},  # built on the agent
 ]  # fmt: skip
 """survive's modules from the bottom layer up, by their first name under survive (``models`` is every
 ``survive.models.*``): a module imports only modules of its own layer or of those below."""

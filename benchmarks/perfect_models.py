@@ -1,0 +1,268 @@
+"""The planner measured with perfect models (issue 36): the simulator as its transition model and the env's
+own rule as its danger map, beside what the agent learned, to tell the planner's limits from the learners'.
+
+For each start seed: an agent with the config (the default, with ``--set field=value`` over it) is made
+with that seed, trained ``--train-steps`` steps where a learned part is asked for, and plays one
+deterministic episode through :func:`survive.diagnostics.play` for every ``--model`` x ``--danger`` pair
+asked (``true``/``learned`` x ``rule``/``graded``/``learned``), ``predict``'s state passed back.
+
+    python benchmarks/perfect_models.py --env InvertedDoublePendulum-v5 --seeds 300-309 \\
+        --model true --danger rule,graded --name default [--set planner=cem --set plan_iterations=3] \\
+        [--max-steps 200] [--train-steps 20000]
+    python benchmarks/perfect_models.py --env InvertedDoublePendulum-v5 --seeds 300-309 --reference search:21
+    python benchmarks/perfect_models.py --table [--env InvertedDoublePendulum-v5]
+
+Each episode is written as it ends to ``results/perfect_models/<env>/<name>/<model>_<danger>/seed_<n>.json``
+(the episode, the config's overrides, the command and the commit), and a seed already there is skipped,
+so a run interrupted resumes. ``--table`` prints every setting found: per pair, the episodes' steps alive
+(a balanced double pendulum lives its 1,000 steps, returning about 9,350), the episodes that lived to
+their limit, and the model steps per decision. ``--reference`` plays a controller that knows the model
+(LQR, or a one-step search graded by LQR's cost-to-go) instead of the agent: whether the body can be kept
+up at the env's control rate, and what a planner needs to do it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).parent / "results" / "perfect_models"
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``field=value`` strings as SurviveConfig fields, each value read as JSON where it parses (numbers,
+    true/false) and as a string otherwise."""
+    from survive import SurviveConfig
+
+    known = set(SurviveConfig.__dataclass_fields__)
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        field, sep, text = pair.partition("=")
+        if not sep or field not in known:
+            raise SystemExit(f"--set takes field=value with a SurviveConfig field, got {pair!r}")
+        try:
+            out[field] = json.loads(text)
+        except json.JSONDecodeError:
+            out[field] = text
+    return out
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run(args: argparse.Namespace) -> None:
+    from survive import Survive, SurviveConfig
+    from survive.compare.runs import parse_seeds
+    from survive.diagnostics import body_of, play, world_for
+
+    overrides = parse_overrides(args.set)
+    config = SurviveConfig(**overrides)
+    pairs = [(m, d) for m in args.model.split(",") for d in args.danger.split(",")]
+    folder = RESULTS / args.env.replace("/", "_") / args.name
+    for seed in parse_seeds(args.seeds):
+        todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}" / f"seed_{seed}.json").exists()]
+        if not todo:
+            continue
+        agent = Survive(args.env, config, seed=seed)
+        trained_s = 0.0
+        if any("learned" in pair for pair in todo):
+            began = time.perf_counter()
+            agent.learn(args.train_steps)
+            trained_s = time.perf_counter() - began
+        body = body_of(args.env)
+        for model, danger in todo:
+            episode = play(agent, args.env, world_for(agent, body, model, danger), [seed], args.max_steps)[0]
+            record = {
+                **episode.as_dict(),
+                "env": args.env,
+                "model": model,
+                "danger": danger,
+                "overrides": overrides,
+                "max_steps": args.max_steps,
+                "train_steps": args.train_steps if "learned" in (model, danger) else 0,
+                "train_seconds": round(trained_s, 1),
+                "training_failures": agent.failures if "learned" in (model, danger) else 0,
+                "command": " ".join(sys.argv),
+                "commit": commit(),
+            }
+            out = folder / f"{model}_{danger}" / f"seed_{seed}.json"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_text(json.dumps(record, indent=1) + "\n")
+            print(
+                f"{args.name} {model}/{danger} seed {seed}: {episode.steps} steps, "
+                f"return {episode.episode_return:.0f}, "
+                f"{episode.model_steps_per_decision:.0f} model steps per decision, {episode.seconds:.0f} s",
+                flush=True,
+            )
+
+
+def linearized(body: Any) -> tuple[Any, Any]:
+    """A (n, n) and B (n, nu) of one env step of a MuJoCo body around its rest state (init_qpos, no
+    velocity) and no push, by central differences of the simulator; states are (qpos - rest, qvel)."""
+    import numpy as np
+
+    env = body.env
+    rest, nq, nu = env.init_qpos.copy(), env.model.nq, env.model.nu
+
+    def step(state: Any, push: Any) -> Any:
+        env.data.qpos[:], env.data.qvel[:] = rest + state[:nq], state[nq:]
+        env.do_simulation(push, env.frame_skip)
+        return np.r_[env.data.qpos - rest, env.data.qvel]
+
+    n, eps = nq + env.model.nv, 1e-5
+    a = np.stack([(step(eps * e, np.zeros(nu)) - step(-eps * e, np.zeros(nu))) / (2 * eps) for e in np.eye(n)], 1)
+    b = np.stack([(step(np.zeros(n), eps * e) - step(np.zeros(n), -eps * e)) / (2 * eps) for e in np.eye(nu)], 1)
+    return a, b
+
+
+def lqr(a: Any, b: Any, nq: int) -> tuple[Any, Any]:
+    """The discrete LQR gain K (nu, n) and cost-to-go P (n, n) for Q = diag(10 per position, 0.1 per
+    velocity), R = I, by iterating the Riccati equation."""
+    import numpy as np
+
+    q = np.diag([10.0] * nq + [0.1] * (len(a) - nq))
+    r, p = np.eye(b.shape[1]), q.copy()
+    for _ in range(5000):
+        k = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+        p = q + a.T @ p @ (a - b @ k)
+    return k, p
+
+
+def reference(args: argparse.Namespace) -> None:
+    """A controller that knows the model, to say whether the body can be kept up at the env's control rate:
+    ``lqr`` (linear feedback from the simulator's linearization at rest), or ``search:N`` (the action, of N
+    evenly spaced in [-1, 1], whose next state has the least LQR cost-to-go: a one-step planner with a
+    value that grades every state; N=3 is the agent's candidates {-1, 0, 1})."""
+    import gymnasium as gym
+    import numpy as np
+
+    from survive.compare.runs import parse_seeds
+    from survive.diagnostics import body_of
+
+    body = body_of(args.env)
+    if not hasattr(body, "qpos_qvel") or body.env.model.nu != 1:
+        raise SystemExit(
+            "--reference is for the MuJoCo bodies of one actuator (InvertedPendulum-v5, InvertedDoublePendulum-v5)"
+        )
+    rest, nq = body.env.init_qpos, body.env.model.nq
+    a, b = linearized(body)
+    k, p = lqr(a, b, nq)
+    levels = np.linspace(-1.0, 1.0, int(args.reference.split(":")[1])) if args.reference.startswith("search:") else None
+
+    def state(observation: Any) -> Any:
+        qpos, qvel = body.qpos_qvel(np.asarray(observation, np.float64))
+        return np.r_[qpos - rest, qvel]
+
+    name = f"reference_{args.reference.replace(':', '')}"
+    folder = RESULTS / args.env.replace("/", "_") / name / "true_lqr-value"
+    env = gym.make(args.env)
+    for seed in parse_seeds(args.seeds):
+        observation, _ = env.reset(seed=seed)
+        total, steps, ended, began = 0.0, 0, False, time.perf_counter()
+        while not ended:
+            if levels is None:
+                push = np.clip(-(k @ state(observation)), -1.0, 1.0)
+            else:
+                after = body.rollout(
+                    np.repeat(np.asarray(observation, np.float64)[None], len(levels), 0), levels[:, None, None]
+                )[0]
+                costs = [state(o) @ p @ state(o) + u * u for o, u in zip(after, levels)]
+                push = levels[int(np.argmin(costs))][None]
+            observation, reward, terminated, truncated, _ = env.step(push)
+            total, steps, ended = total + float(reward), steps + 1, bool(terminated or truncated)
+        record = {
+            "seed": seed,
+            "episode_return": total,
+            "steps": steps,
+            "terminated": bool(terminated),
+            "model_steps_per_decision": 0 if levels is None else len(levels),
+            "seconds": round(time.perf_counter() - began, 2),
+            "inexact": 0,
+            "env": args.env,
+            "model": "true",
+            "danger": "lqr-value",
+            "reference": args.reference,
+            "command": " ".join(sys.argv),
+            "commit": commit(),
+        }
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"seed_{seed}.json").write_text(json.dumps(record, indent=1) + "\n")
+        print(f"{name} seed {seed}: {steps} steps, return {total:.0f}", flush=True)
+
+
+def table(env: str | None) -> str:
+    """A markdown table of every setting in the results folder (of ``env`` only, where given)."""
+    import numpy as np
+
+    rows = [
+        "| env | setting | model / danger | seeds | steps alive, each | lived to the limit "
+        "| model steps per decision |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for env_folder in sorted(p for p in RESULTS.glob("*") if p.is_dir()):
+        if env is not None and env_folder.name != env.replace("/", "_"):
+            continue
+        for setting in sorted(p for p in env_folder.glob("*") if p.is_dir()):
+            for pair in sorted(p for p in setting.glob("*") if p.is_dir()):
+                runs = sorted((json.loads(f.read_text()) for f in pair.glob("seed_*.json")), key=lambda r: r["seed"])
+                if not runs:
+                    continue
+                steps = [r["steps"] for r in runs]
+                alive = sum(not r["terminated"] for r in runs)
+                per_decision = np.median([r["model_steps_per_decision"] for r in runs])
+                rows.append(
+                    f"| {env_folder.name} | {setting.name} | {pair.name.replace('_', ' / ')} | "
+                    f"{runs[0]['seed']}-{runs[-1]['seed']} | {' / '.join(f'{s:,}' for s in steps)} | "
+                    f"{alive}/{len(runs)} | {per_decision:,.0f} |"
+                )
+    return "\n".join(rows)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--env", default=None, help="env id (required unless --table)")
+    parser.add_argument("--seeds", default="300-302", help="start seeds, e.g. 300-309 or 300,305 (default: 300-302)")
+    parser.add_argument("--model", default="true", help="comma-separated, of true, learned (default: true)")
+    parser.add_argument("--danger", default="rule", help="comma-separated, of rule, graded, learned (default: rule)")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a config field over the default; repeat"
+    )
+    parser.add_argument("--name", default="default", help="the setting's name, its folder (default: default)")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the env's time limit)")
+    parser.add_argument(
+        "--train-steps", type=int, default=5000, help="training before a learned part is used (default: 5000)"
+    )
+    parser.add_argument("--table", action="store_true", help="print the table of what has run, and run nothing")
+    parser.add_argument(
+        "--reference",
+        default=None,
+        metavar="lqr|search:N",
+        help="run a controller that knows the model instead of the agent (see reference())",
+    )
+    args = parser.parse_args()
+    if args.table:
+        print(table(args.env))
+        return
+    if args.env is None:
+        parser.error("--env is required to run")
+    if args.reference is not None:
+        if args.reference != "lqr" and not (args.reference.startswith("search:") and args.reference[7:].isdigit()):
+            parser.error(f"--reference takes lqr or search:N (N an integer >= 2), got {args.reference!r}")
+        reference(args)
+        return
+    run(args)
+
+
+if __name__ == "__main__":
+    main()

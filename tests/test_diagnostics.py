@@ -1,0 +1,142 @@
+"""survive.diagnostics: the simulator and the env's rule in place of what Survive learns."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from survive import Survive
+from survive.diagnostics import Counted, Judged, RuleDanger, SimulatorWorld, body_of, play, world_for
+from survive.diagnostics.worlds import RULE_LOGIT
+
+pytest.importorskip("mujoco")
+
+BODIES = ["CartPole-v1", "InvertedPendulum-v5", "InvertedDoublePendulum-v5", "Hopper-v5"]
+
+
+def _random_episode(env_id: str, seed: int, steps: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The first observation, the actions, the observations after them and the env's terminated flags."""
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    first, _ = env.reset(seed=seed)
+    actions, seen, ends = [], [], []
+    for _ in range(steps):
+        action = env.action_space.sample()
+        observation, _, terminated, truncated, _ = env.step(action)
+        actions.append(action), seen.append(observation), ends.append(terminated)
+        if terminated or truncated:
+            break
+    return np.asarray(first, np.float64), np.array(actions), np.array(seen, np.float64), np.array(ends)
+
+
+@pytest.mark.parametrize("env_id", BODIES)
+def test_the_simulator_set_from_an_observation_steps_as_the_env_does_and_its_rule_is_the_envs(env_id):
+    body = body_of(env_id)
+    for seed in range(3):
+        first, actions, seen, ends = _random_episode(env_id, seed)
+        visited = body.rollout(first[None], actions.reshape(1, len(actions), -1))[:, 0]
+        np.testing.assert_allclose(visited, seen, atol=1e-6)
+        np.testing.assert_array_equal(body.terminated(seen), ends)
+        assert ends[-1] or len(ends) == 40  # the rule is seen to fire, or the episode ran its 40 steps
+    # one step from each visited observation, decoded afresh, is the env's next one too
+    np.testing.assert_allclose(body.step(seen[0], actions[1]), seen[1], atol=1e-5)
+
+
+def test_the_rule_fires_on_some_random_episode_of_every_body():
+    for env_id in BODIES:
+        body = body_of(env_id)
+        fired = [body.terminated(_random_episode(env_id, seed, 200)[2]).any() for seed in range(5)]
+        assert any(fired), env_id
+
+
+def test_the_double_pendulums_tip_height_is_mujocos():
+    import mujoco
+
+    body = body_of("InvertedDoublePendulum-v5")
+    env = body.env
+    for angles in ((0.0, 0.0), (0.3, -0.2), (1.0, 0.5), (-2.0, 2.5)):
+        env.data.qpos[:] = [0.1, *angles]
+        mujoco.mj_kinematics(env.model, env.data)
+        observation = np.asarray(env._get_obs(), np.float64)
+        assert body.tip_height(observation[None])[0] == pytest.approx(env.data.site_xpos[0][2], abs=1e-9)
+
+
+def test_bodies_whose_observation_does_not_hold_the_state_are_refused_with_the_reason():
+    with pytest.raises(ValueError, match="Walker2d-v5 cannot be simulated.*clips joint velocities"):
+        body_of("Walker2d-v5")
+    with pytest.raises(ValueError, match="Acrobot-v1.*no simulator here.*InvertedDoublePendulum-v5 and Hopper-v5"):
+        body_of("Acrobot-v1")
+
+
+def test_the_rule_as_a_danger_map_is_a_step_and_graded_is_linear_between_rest_and_the_bound():
+    body = body_of("CartPole-v1")
+    states = np.array([[0.0, 0, 0, 0], [1.2, 0, 0, 0], [2.4, 0, 0, 0], [2.5, 0, 0, 0], [0.0, 0, -0.3, 0]])
+    np.testing.assert_array_equal(RuleDanger(body).danger_logits(states), [-10, -10, -10, 10, 10])
+    graded = RuleDanger(body, graded=True).danger_logits(states)
+    np.testing.assert_allclose(graded[:3], [-RULE_LOGIT, 0.0, RULE_LOGIT], atol=1e-5)
+    assert graded[3] > RULE_LOGIT  # past the bound, more dangerous still
+    assert graded[4] > RULE_LOGIT
+    assert RuleDanger(body, graded=True).danger_logits(np.array([[np.nan, 0, 0, 0]]))[0] == RULE_LOGIT
+    assert RuleDanger(body).value_logits(states) is None
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "InvertedDoublePendulum-v5"])
+def test_the_simulator_world_predicts_every_candidate_and_counts_what_it_rolled_out(env_id):
+    agent = Survive(env_id, seed=0)
+    body = body_of(env_id)
+    world = Counted(SimulatorWorld(body, agent.actions, RuleDanger(body)))
+    first = _random_episode(env_id, 0, 1)[0][None].astype(np.float32)
+    after = world.next_states_all(first)
+    assert after.shape == (agent.actions.n_candidates, 1, first.shape[1])
+    for c in range(agent.actions.n_candidates):
+        move = agent.actions.to_env(agent.actions.candidates[c : c + 1])[0]
+        np.testing.assert_allclose(after[c, 0], body.step(first[0].astype(np.float64), move), atol=1e-6)
+    assert after[0, 0].tolist() != after[1, 0].tolist()  # the candidates lead apart
+    plans = np.zeros((1, 5), np.int64) if not agent.actions.continuous else np.zeros((1, 5, 1), np.float32)
+    assert world.rollout(first, plans).shape == (5, 1, first.shape[1])
+    assert world.model_steps == agent.actions.n_candidates + 5
+
+
+def test_a_judged_world_moves_by_one_world_and_judges_by_the_other():
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    simulator = SimulatorWorld(body, agent.actions, RuleDanger(body))
+    graded = RuleDanger(body, graded=True)
+    judged = Judged(simulator, graded)
+    states = np.array([[1.2, 0, 0, 0]], np.float32)
+    np.testing.assert_array_equal(judged.next_states_all(states), simulator.next_states_all(states))
+    assert judged.danger_logits(states)[0] == pytest.approx(0.0, abs=1e-5)  # the graded judge's, not the rule's
+    assert simulator.danger_logits(states)[0] == -RULE_LOGIT
+
+
+def test_predict_through_the_agents_own_models_is_predict(trained_agent):
+    agent = trained_agent
+    observation = gym.make("CartPole-v1").reset(seed=3)[0]
+    action, plans = agent.predict(observation, deterministic=True)
+    through, plans_through = agent.predict_through(agent.models.snapshot(), observation, deterministic=True)
+    assert action == through
+    np.testing.assert_array_equal(plans, plans_through)
+
+
+def test_with_the_simulator_and_a_graded_rule_the_planner_balances_cartpole_where_the_step_rule_does_not():
+    # a measured property of the default planner (benchmarks/README.md, round 10): a danger that is 0 or
+    # 1 ties every plan that survives the horizon, so it drifts into states no plan survives
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    graded = play(agent, "CartPole-v1", world_for(agent, body, "true", "graded"), [300], max_steps=200)[0]
+    assert graded.steps == 200
+    assert not graded.terminated
+    assert graded.model_steps_per_decision == 32 * 30 + 2 * 90  # 32 sequences, then the greedy continuations
+    rule = play(agent, "CartPole-v1", world_for(agent, body, "true", "rule"), [300], max_steps=200)[0]
+    assert rule.terminated
+    assert rule.steps < 200
+
+
+def test_learned_parts_need_a_trained_agent_and_the_choices_are_named():
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    with pytest.raises(ValueError, match="needs a trained agent"):
+        world_for(agent, body, "true", "learned")
+    with pytest.raises(ValueError, match=r"model must be one of \('true', 'learned'\)"):
+        world_for(agent, body, "perfect", "rule")
