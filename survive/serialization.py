@@ -10,13 +10,28 @@ An agent folder holds:
   one save continue identically). An episode in progress is not saved: learning after a load starts a
   new one, and a wrapped memory is stored oldest-first, so minibatches differ from an unsaved run's.
 
+A save is whole or absent. ``agent.json`` is the manifest: it is written last and lists each data file's
+size and SHA-256. Each new file is written under a name of its own, then put in place while the file it
+replaces is kept as ``<name>.previous`` until the new ``agent.json`` is in place; a load takes, for each
+file, the copy the manifest names (the file, or its ``.previous``), so a save cut short by a kill or a full
+disk leaves the previous save loadable, and a file changed by anything else (a flipped byte, another
+save's file) is refused with :class:`AgentFileError` instead of loading as a mix. One process saves into
+a folder at a time (:class:`survive.folder_lock.FolderLock`). Saves from before the manifest (no
+``files`` in agent.json) load as they did, unchecked.
+
 Loading builds the agent from the config, then loads each state dict strictly.
 """
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import math
+import os
+import secrets
+import shutil
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -27,6 +42,7 @@ import torch
 
 from survive.config import SurviveConfig
 from survive.envs import file_env_id, make_env, untrusted_module_message
+from survive.folder_lock import FolderLock
 from survive.state_dicts import prefixed, unprefixed
 from survive.version import installed_version
 
@@ -42,16 +58,27 @@ class AgentFileError(ValueError):
     """A saved agent's file is missing, damaged, of another format or of an unsupported version."""
 
 
+PREVIOUS = ".previous"
+"""The suffix of a data file kept while a save replaces it (the manifest in place may still name it)."""
+
+
+READ_ATTEMPTS = 8
+"""How often a load reads a folder whose files do not match its manifest before calling them damaged."""
+
+
+class SaveError(OSError):
+    """A save could not be written (a full disk, a folder without write permission); the previous save is intact."""
+
+
 def save_agent(agent: Any, folder: Path) -> Path:
-    """Write ``agent`` (its :meth:`~survive.Survive.state_dict`) into ``folder``, created if needed."""
+    """Write ``agent`` (its :meth:`~survive.Survive.state_dict`) into ``folder``, created if needed: whole
+    or not at all (see the module's docstring), one process at a time."""
     from safetensors.torch import save
 
-    folder.mkdir(parents=True, exist_ok=True)
     tensors, state = agent.state_dict()
-    for group, file in FILES.items():
-        # the bytes save_file would write, written as any file is, so that its mode follows the umask
-        # (save_file's are 0600 whatever the umask)
-        _write(folder / file, save({k: v.contiguous() for k, v in tensors[group].items()}))
+    # the bytes save_file would write, written as any file is, so that their mode follows the umask
+    # (save_file's are 0600 whatever the umask)
+    data = {file: save({k: v.contiguous() for k, v in tensors[group].items()}) for group, file in FILES.items()}
     meta = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -63,16 +90,90 @@ def save_agent(agent: Any, folder: Path) -> Path:
         "action_space": _space_to_json(agent.action_space),
         "config": agent.config.to_dict(),
         **state,
+        "files": {file: {"bytes": len(raw), "sha256": hashlib.sha256(raw).hexdigest()} for file, raw in data.items()},
     }
-    _write(folder / AGENT_JSON, (json.dumps(meta, indent=2) + "\n").encode())
+    data[AGENT_JSON] = (json.dumps(meta, indent=2) + "\n").encode()
+    with FolderLock(folder, "saving an agent"):
+        _write_whole(folder, data)
     return folder
 
 
-def _write(path: Path, data: bytes) -> None:
-    """Write ``path`` whole or not at all (an interrupted save leaves the previous file)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+def _write_whole(folder: Path, data: dict[str, bytes]) -> None:
+    """Put ``data`` (file name -> bytes, agent.json last) in ``folder`` as one save: every file is written
+    under a name of its own first, so a failure there leaves the folder as it was. Called under the lock."""
+    for stale in folder.glob(".*.tmp"):  # left by a save that was killed: no other writer holds the lock
+        stale.unlink(missing_ok=True)
+    tag = f"{os.getpid()}-{secrets.token_hex(4)}"
+    written: list[Path] = []
+    for name, raw in data.items():
+        temporary = folder / f".{name}.{tag}.tmp"
+        try:
+            written.append(temporary)
+            with open(temporary, "wb") as out:
+                out.write(raw)
+                out.flush()
+                os.fsync(out.fileno())
+        except OSError as error:
+            for path in written:
+                path.unlink(missing_ok=True)
+            raise SaveError(error.errno, _save_failure(folder, name, data, error)) from error
+    _clear_previous(folder)
+    named = _named_copies(folder)
+    for name in data:  # each data file replaces its old copy, kept as .previous; agent.json last
+        target, previous = folder / name, folder / (name + PREVIOUS)
+        if name != AGENT_JSON and target.exists():
+            if named.get(name, (None,))[0] == previous:  # an orphan of a save cut short: the manifest's copy stays
+                target.unlink()
+            else:
+                os.replace(target, previous)
+        os.replace(folder / f".{name}.{tag}.tmp", target)
+    _clear_previous(folder)
+
+
+def _clear_previous(folder: Path) -> None:
+    """Remove the ``.previous`` copies that the manifest in place does not name (all of them, once a save is whole)."""
+    named = _named_copies(folder)
+    for file in FILES.values():
+        previous = folder / (file + PREVIOUS)
+        if previous.exists() and named.get(file, (None,))[0] != previous:
+            previous.unlink()
+
+
+def _named_copies(folder: Path, listed: Any = None) -> dict[str, tuple[Path, bytes]]:
+    """For each data file, the copy that ``listed`` (default: the manifest in ``folder``'s list of files)
+    names, where one matches its size and hash: its path and bytes."""
+    if listed is None:
+        try:
+            listed = json.loads((folder / AGENT_JSON).read_text(encoding="utf-8"))["files"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return {}
+    if not isinstance(listed, dict):
+        return {}
+    found = {}
+    for file in FILES.values():
+        for copy in (folder / file, folder / (file + PREVIOUS)):
+            try:
+                raw = copy.read_bytes()
+            except OSError:  # absent, or moved by a save meanwhile
+                continue
+            if isinstance(listed.get(file), dict) and _matches(raw, listed[file]):
+                found[file] = (copy, raw)
+                break
+    return found
+
+
+def _matches(raw: bytes, listed: dict[str, Any]) -> bool:
+    return len(raw) == listed.get("bytes") and hashlib.sha256(raw).hexdigest() == listed.get("sha256")
+
+
+def _save_failure(folder: Path, name: str, data: dict[str, bytes], error: OSError) -> str:
+    """What a failed save says: which file, how much the save needs and, for a full disk, how much is free."""
+    needed = sum(len(raw) for raw in data.values())
+    line = f"could not save the agent to {folder}: writing {name} failed ({error.strerror or error})"
+    if error.errno == errno.ENOSPC:
+        free = shutil.disk_usage(folder).free
+        line += f"; the save needs {needed:,} bytes and {free:,} are free"
+    return line + "; nothing was changed there, the previous save (if any) is intact"
 
 
 def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
@@ -134,7 +235,8 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     env_id = meta.get("env_id")
     if env_id is not None and not isinstance(env_id, str):
         raise AgentFileError(f"{folder / AGENT_JSON}: env_id must be a string or null, got {env_id!r}")
-    _check_widths(config, folder / WEIGHTS)  # before any network is built
+    meta, data = _verified_data(folder, meta)
+    _check_widths(config, folder / WEIGHTS, data[WEIGHTS])  # before any network is built
     if env is None and open_env and env_id:
         env = _saved_env(env_id, folder / AGENT_JSON)
     try:
@@ -146,7 +248,7 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
             agent.set_env(env)
         except ValueError as error:
             raise AgentFileError(f"{folder}: the agent does not fit the given env: {error}") from error
-    tensors = {group: _read_tensors(folder / file) for group, file in FILES.items()}
+    tensors = {group: _read_tensors(folder / file, data[file]) for group, file in FILES.items()}
     try:
         agent.load_state_dict(tensors, meta)
     except RuntimeError as error:
@@ -209,21 +311,26 @@ def _read_meta(file: Path) -> dict[str, Any]:
             raise AgentFileError(
                 f"{file}: {key} must be a JSON object, got {type(meta[key]).__name__} {meta[key]!r:.60}"
             )
+    listed = meta.get("files")
+    if listed is not None and not (
+        isinstance(listed, dict) and all(isinstance(listed.get(name), dict) for name in FILES.values())
+    ):
+        raise AgentFileError(f"{file}: files must list {WEIGHTS} and {MEMORY}, each with its bytes and sha256")
     return meta
 
 
-def _check_widths(config: SurviveConfig, weights: Path) -> None:
-    """An AgentFileError where a network width of ``config`` cannot be in ``weights``: a layer of width w has
-    w biases at least, so no width can pass the numbers the file holds (read from its header only)."""
-    from safetensors import SafetensorError, safe_open
-
-    if not weights.is_file():
-        return  # said by the read that follows, with the other files
+def _check_widths(config: SurviveConfig, weights: Path, raw: bytes | None) -> None:
+    """An AgentFileError where a network width of ``config`` cannot be in the weights file (``raw``, None
+    where missing): a layer of width w has w biases at least, so no width can pass the numbers the file
+    holds (read from its header only)."""
     try:
-        with safe_open(str(weights), framework="pt") as tensors:
-            held = sum(math.prod(tensors.get_slice(key).get_shape()) for key in tensors.keys())  # noqa: SIM118
-    except (SafetensorError, OSError, ValueError):
+        length = int.from_bytes(raw[:8], "little") if raw is not None else 0
+        header = json.loads(raw[8 : 8 + length]) if raw is not None else {}
+        held = sum(math.prod(entry["shape"]) for key, entry in header.items() if key != "__metadata__")
+    except (ValueError, TypeError, KeyError, AttributeError):
         return  # a damaged file: said by the read that follows
+    if raw is None:
+        return  # said by the read that follows, with the other files
     for name in ("transition_hidden", "danger_hidden", "reward_hidden", "value_hidden", "amortized_hidden"):
         widths = getattr(config, name)
         if widths and max(widths) > held:
@@ -233,14 +340,45 @@ def _check_widths(config: SurviveConfig, weights: Path) -> None:
             )
 
 
-def _read_tensors(file: Path) -> dict[str, torch.Tensor]:
-    from safetensors import SafetensorError
-    from safetensors.torch import load_file
+def _verified_data(folder: Path, meta: dict[str, Any]) -> tuple[dict[str, Any], dict[str, bytes | None]]:
+    """The manifest and each data file's bytes (None where missing), each the copy the manifest names.
 
-    if not file.is_file():
+    A save that lands while this reads changes the manifest under it, so a mismatch is read again (up to
+    ``READ_ATTEMPTS`` times, a little later each time) before it counts as damage. Saves from before the
+    manifest are read as they are."""
+    for attempt in range(READ_ATTEMPTS):
+        listed = meta.get("files")
+        if listed is None:
+            return meta, {
+                file: (folder / file).read_bytes() if (folder / file).is_file() else None for file in FILES.values()
+            }
+        copies = _named_copies(folder, listed)
+        if len(copies) == len(FILES):
+            return meta, {file: copies[file][1] for file in FILES.values()}
+        if attempt < READ_ATTEMPTS - 1:
+            time.sleep(0.01 * (attempt + 1))
+            meta = _read_meta(folder / AGENT_JSON)
+    unmatched = [file for file in FILES.values() if file not in copies]
+    present = [file for file in unmatched if (folder / file).is_file()]
+    if len(present) < len(unmatched):
+        missing = sorted(set(unmatched) - set(present))
+        raise AgentFileError(
+            f"{folder / missing[0]}: missing; a saved agent folder holds {AGENT_JSON}, {WEIGHTS} and {MEMORY}"
+        )
+    raise AgentFileError(
+        f"{folder}: {', '.join(present)} {'does' if len(present) == 1 else 'do'} not match the size and SHA-256 that "
+        f"{AGENT_JSON} lists: damaged, edited, or left by another save; the folder cannot be loaded as one save"
+    )
+
+
+def _read_tensors(file: Path, raw: bytes | None) -> dict[str, torch.Tensor]:
+    from safetensors import SafetensorError
+    from safetensors.torch import load
+
+    if raw is None:
         raise AgentFileError(f"{file}: missing; a saved agent folder holds {AGENT_JSON}, {WEIGHTS} and {MEMORY}")
     try:
-        return load_file(str(file))  # parses a JSON header and raw bytes: nothing in the file is executed
+        return load(raw)  # parses a JSON header and raw bytes: nothing in the file is executed
     except (SafetensorError, OSError, ValueError) as error:
         raise AgentFileError(
             f"{file}: not a valid safetensors file ({error}); it is truncated, damaged or of another format "

@@ -55,8 +55,16 @@ class Boom:
         return (open, ("/tmp/survive-pickle-was-executed", "w"))
 
 
+def _without_manifest(folder):
+    """The folder as a save from before agent.json listed its files' hashes (read unchecked)."""
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    del meta["files"]
+    (folder / AGENT_JSON).write_text(json.dumps(meta))
+
+
 @pytest.mark.parametrize("name", [WEIGHTS, MEMORY])
-def test_pickle_payload_is_refused_and_not_run(trained_agent, tmp_path, name):
+@pytest.mark.parametrize("manifest", [True, False])
+def test_pickle_payload_is_refused_and_not_run(trained_agent, tmp_path, name, manifest):
     folder = trained_agent.save(tmp_path / "agent")
     marker = "/tmp/survive-pickle-was-executed"
     import os
@@ -64,7 +72,10 @@ def test_pickle_payload_is_refused_and_not_run(trained_agent, tmp_path, name):
     if os.path.exists(marker):
         os.remove(marker)
     (folder / name).write_bytes(pickle.dumps(Boom()))
-    with pytest.raises(AgentFileError, match=f"{name}: not a valid safetensors file"):
+    if not manifest:
+        _without_manifest(folder)
+    refused = f"{name} does not match the size and SHA-256" if manifest else f"{name}: not a valid safetensors file"
+    with pytest.raises(AgentFileError, match=refused):
         Survive.load(folder)
     assert not os.path.exists(marker)
 
