@@ -84,6 +84,22 @@ def test_a_plan_handed_back_starts_with_the_policys_action_and_keeps_the_last_pl
     assert plans.tolist() == [[0, 1, 1], [0, 0, 0]]
 
 
+def test_rows_the_policy_is_unsure_of_are_planned_from_their_own_last_plans(tiny_config):
+    config = tiny_config.replace(amortized=True, plan_amortized_confidence=0.9, plan_horizon=3)
+    policy = PlanningPolicy(config, Survive.from_spaces(*_spaces(), config).actions, decision_key=0)
+    states = np.array([[-3.0], [2.0], [-1.0], [3.0]], np.float32)  # alone, planned, alone, planned
+    previous = np.array([[1, 1, 0], [1, 0, 1], [0, 1, 1], [0, 0, 1]])
+    goes_on = np.zeros(4, bool)
+    actions, plans = policy.predict(Sure(), states, previous, goes_on, True, np.random.default_rng(0), 0.0)
+    unsure = [1, 3]
+    planned, planned_plans = policy.predict(
+        Sure(), states[unsure], previous[unsure], goes_on[unsure], True, np.random.default_rng(0), 0.0
+    )
+    np.testing.assert_array_equal(actions[unsure], planned)
+    np.testing.assert_array_equal(plans[unsure], planned_plans)
+    assert actions[[0, 2]].tolist() == [0, 0]  # the policy's, alone
+
+
 def test_the_amortized_policy_is_saved_and_loaded(tmp_path, tiny_config):
     agent = Survive("CartPole-v1", tiny_config.replace(amortized=True), seed=0).learn(150)
     loaded = Survive.load(agent.save(tmp_path / "agent"))

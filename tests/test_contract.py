@@ -84,8 +84,10 @@ def test_predict_gives_a_batch_actions_of_the_space_with_the_state_passed_back_o
             ]
             np.testing.assert_array_equal(actions, np.stack([action for action, _ in alone]))
             np.testing.assert_array_equal(new_plans, np.concatenate([plan for _, plan in alone]))
-    with pytest.raises(ValueError, match="plans returned by the previous call"):
-        agent.predict(OBSERVATIONS, state=plans[:-1])
+    longer = np.concatenate([plans, plans[:, -1:]], axis=1)
+    for wrong in (plans[:-1], np.concatenate([plans, plans[:1]]), longer):  # rows too few or many, plans too long
+        with pytest.raises(ValueError, match="plans returned by the previous call"):
+            agent.predict(OBSERVATIONS, state=wrong)
 
 
 def test_save_and_load_give_back_the_same_agent_which_learns_on_as_it_would_have(agent, kind, tmp_path):
