@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from survive.agent import Survive
-    from survive.callbacks import BaseCallback, CallbackList, EvalCallback
+    from survive.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
     from survive.config import SurviveConfig
     from survive.evaluation import evaluate
     from survive.shield import DangerShield, ShieldedPolicy, SurviveShield
@@ -25,6 +25,7 @@ _WHERE = {
     "Survive": "survive.agent",
     "BaseCallback": "survive.callbacks",
     "CallbackList": "survive.callbacks",
+    "CheckpointCallback": "survive.callbacks",
     "EvalCallback": "survive.callbacks",
     "SurviveConfig": "survive.config",
     "evaluate": "survive.evaluation",
@@ -37,6 +38,7 @@ _WHERE = {
 __all__ = [
     "BaseCallback",
     "CallbackList",
+    "CheckpointCallback",
     "DangerShield",
     "EvalCallback",
     "ShieldedPolicy",

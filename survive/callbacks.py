@@ -18,6 +18,7 @@ called once per step of all of them, as SB3 calls it:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -178,6 +179,46 @@ class EvalCallback(BaseCallback):
         if self.verbose:
             print(f"step {self.num_timesteps}: eval return {returns.mean():.1f} +/- {returns.std():.1f}")
         return bool(self.stop_at_return is None or returns.mean() < self.stop_at_return)  # SB3: a plain bool
+
+
+class CheckpointCallback(BaseCallback):
+    """Save the agent into ``save_path`` every ``save_freq`` environment steps (counted as ``num_timesteps``,
+    all copies of a VecEnv together), so that a process killed while it learns loses at most that many.
+
+    SB3's ``CheckpointCallback`` writes a new file per checkpoint; a Survive agent's save holds its replay
+    memory too, so this one keeps one checkpoint, the newest, replaced whole each time
+    (:mod:`survive.serialization`: a kill during a save leaves the one before). ``on_save(agent)``, if
+    given, runs after each save (the CLI updates its run's summary there).
+    """
+
+    def __init__(
+        self,
+        save_freq: int,
+        save_path: str | Path,
+        on_save: Callable[[Any], None] | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if isinstance(save_freq, bool) or not isinstance(save_freq, int) or save_freq < 1:
+            raise ValueError(f"CheckpointCallback: save_freq must be an integer >= 1, got {save_freq!r}")
+        self.save_freq, self.save_path, self.on_save = save_freq, Path(save_path), on_save
+        self.saved_at: list[int] = []
+        """The step counts of the checkpoints written, oldest first."""
+        self._next = 0
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.save_freq + 1) * self.save_freq
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self.model.save(self.save_path)
+            self.saved_at.append(self.num_timesteps)
+            self._next = (self.num_timesteps // self.save_freq + 1) * self.save_freq
+            if self.on_save is not None:
+                self.on_save(self.model)
+            if self.verbose:
+                print(f"step {self.num_timesteps}: checkpoint saved to {self.save_path}")
+        return True
 
 
 def as_callback(

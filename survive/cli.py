@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import shutil
 import sys
 import time
@@ -21,6 +22,7 @@ from typing import Any
 from survive.cli_help import HelpFormatter
 from survive.config import PRESETS, SurviveConfig, accepts, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
+from survive.folder_lock import FolderBusyError, FolderLock
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -28,7 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except (ValueError, FileNotFoundError) as error:
+    except (ValueError, FileNotFoundError, FolderBusyError) as error:
         print(f"survive {args.command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as stop:  # Ctrl-C (or SIGTERM where a command takes it) before anything was saved
@@ -87,6 +89,13 @@ def _add_train_command(commands: Any) -> None:
         "--overwrite",
         action="store_true",
         help="replace the run in OUT (its agent, config, summary, log, figures); other files are kept",
+    )
+    train.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=DEFAULT_CHECKPOINT_EVERY,
+        help="save the agent into OUT/agent every this many steps (and at step 0), so that a killed run loses "
+        "at most these and --resume goes on from the last",
     )
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
     train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
@@ -271,15 +280,18 @@ def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
 RUN_FILES = ("agent", "config.json", "summary.json", "progress.csv", "training_curves.png", "figures")
 """What ``survive train`` writes into a run folder (and ``--overwrite`` replaces), besides TensorBoard events."""
 DEFAULT_ENV = "CartPole-v1"
+DEFAULT_CHECKPOINT_EVERY = 1000
 EXIT_TRAINING_ERROR = 1
+"""``train``'s exit code when the env's observation turned NaN (the agent learned so far is saved)."""
+EXIT_ENV_ERROR = 3
+"""``train``'s exit code when the env (or anything else inside learn) raised (the agent learned so far is saved)."""
 
 
 def _train(args: argparse.Namespace) -> int:
-    from survive.envs import ObservationError
-    from survive.signals import Terminated, deferred_signals, stop_on_signals, stopped_by
-
     if args.steps < 1 or args.eval_episodes < 1:
         raise ValueError(f"--steps and --eval-episodes must be >= 1, got {args.steps} and {args.eval_episodes}")
+    if args.checkpoint_every < 1:
+        raise ValueError(f"--checkpoint-every must be >= 1 (steps), got {args.checkpoint_every}")
     if args.resume and args.seed is not None:
         raise ValueError("--resume continues the saved agent with its own seed; drop --seed")
     args.seed = 0 if args.seed is None else args.seed
@@ -287,24 +299,55 @@ def _train(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.threads < 0:
         raise ValueError(f"--threads must be >= 1, or 0 for the libraries' own settings, got {args.threads}")
+    out = _run_folder(args)
+    created = not out.exists()
+    try:
+        with FolderLock(out, "training"):  # one train at a time per run folder
+            return _train_into(out, args)
+    finally:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a command refused before it wrote anything leaves no folder behind
+
+
+def _train_into(out: Path, args: argparse.Namespace) -> int:
+    """``survive train`` in the run folder ``out``, which this process has locked."""
+    import traceback
+
+    from survive.envs import ObservationError
+    from survive.signals import Terminated, deferred_signals, stop_on_signals, stopped_by
+
     # everything is checked and the agent built before the run folder is touched: a bad option leaves it as it was
-    agent, out, replaced = _resumed_agent(args) if args.resume else _new_agent(args)
+    agent, replaced = _resumed_agent(args, out) if args.resume else _new_agent(args, out)
     env_id = agent.env_id or args.env
     agent.torch_threads = args.threads or None
     # Ctrl-C and SIGTERM (timeout, Slurm, docker stop) stop training alike, and the agent is saved; the first
     # Ctrl-C still evaluates it, a second one or SIGTERM ends the command as soon as the agent is written
     stops: list[KeyboardInterrupt] = []
-    start, status, error = time.perf_counter(), "finished", None
+    start, status, error, code = time.perf_counter(), "finished", None, 0
+    begun = {"env": env_id, "seed": agent.seed, "status": "in progress", "started_at_step": agent.num_timesteps}
+
+    def checkpointed(saved: Any) -> None:  # a run killed now resumes from this step; its summary says so
+        _write_json(out / "summary.json", {**begun, "checkpoint_timesteps": saved.num_timesteps})
+
     with stop_on_signals():
         try:
             with deferred_signals():  # the folder is prepared whole, or not at all
                 _prepare_run_folder(agent, out, replaced, args.resume)
-            agent.learn(args.steps, progress_bar=args.progress, reset_num_timesteps=not args.resume)
+                agent.save(out / "agent")  # step 0's checkpoint: --resume works from the first moment
+                checkpointed(agent)
+            checkpoints = _checkpoints(args.checkpoint_every, out / "agent", checkpointed)
+            agent.learn(
+                args.steps, callback=checkpoints, progress_bar=args.progress, reset_num_timesteps=not args.resume
+            )
         except KeyboardInterrupt as stop:
             stops.append(stop)
             print(f"{stopped_by(stop)[0]} at step {agent.num_timesteps}; saving what was learned", file=sys.stderr)
         except ObservationError as failure:  # the env returned NaN: keep everything learned up to that step
-            status, error = "error", str(failure)
+            status, error, code = "error", str(failure), EXIT_TRAINING_ERROR
+        except Exception as failure:  # noqa: BLE001 - the env (or a wrapper, a callback) raised: keep what was learned
+            traceback.print_exc()
+            status, code = "error", EXIT_ENV_ERROR
+            error = f"the env or training raised {type(failure).__name__} at step {agent.num_timesteps}: {failure}"
         train_s = time.perf_counter() - start
         _written_whole(lambda: agent.save(out / "agent"), stops)  # a second Ctrl-C waits for it
         summary: dict[str, Any] = {
@@ -333,7 +376,7 @@ def _train(args: argparse.Namespace) -> int:
             summary.update(evaluated[2])
         if stops:
             summary["status"] = "terminated" if any(isinstance(stop, Terminated) for stop in stops) else "interrupted"
-        _written_whole(lambda: (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n"), stops)
+        _written_whole(lambda: _write_json(out / "summary.json", summary), stops)
     counts = f"{agent.episodes} episodes, {agent.failures} failures"
     print(f"trained to step {agent.num_timesteps} in {train_s:.1f} s: {counts}")
     if evaluated is not None:
@@ -347,11 +390,36 @@ def _train(args: argparse.Namespace) -> int:
         )
     print(f"saved the agent to {out / 'agent'}, its log to {out / 'progress.csv'}")
     if status == "error":
-        print(f"survive train: error: training stopped at step {agent.num_timesteps}: {error}", file=sys.stderr)
-        return EXIT_TRAINING_ERROR
+        print(
+            f"survive train: error: training stopped at step {agent.num_timesteps}: {error}; what was learned is "
+            f"saved (survive train --resume --out {out} goes on from there)",
+            file=sys.stderr,
+        )
+        return code
     if stops:  # SIGTERM's code if one came, else Ctrl-C's
         return max(stopped_by(stop)[1] for stop in stops)
     return 0
+
+
+def _checkpoints(every: int, folder: Path, on_save: Any) -> Any:
+    """The CLI's checkpoints: a :class:`survive.callbacks.CheckpointCallback` whose saves no Ctrl-C or SIGTERM
+    cuts short (one that comes meanwhile stops training once the save is whole)."""
+    from survive.callbacks import CheckpointCallback
+    from survive.signals import deferred_signals
+
+    class Shielded(CheckpointCallback):
+        def _on_step(self) -> bool:
+            with deferred_signals():
+                return super()._on_step()
+
+    return Shielded(every, folder, on_save)
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    """``data`` as ``path``, replaced whole (a reader or a kill never sees half of it)."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    temporary.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(temporary, path)
 
 
 def _written_whole(write: Any, stops: list[KeyboardInterrupt]) -> None:
@@ -384,13 +452,22 @@ def _final_evaluation(agent: Any, env_id: str, args: argparse.Namespace) -> tupl
     return returns, stateless, fields
 
 
-def _new_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
-    """The agent of a new run, its folder, and what of an earlier run there ``--overwrite`` replaces;
-    nothing is written yet."""
+def _run_folder(args: argparse.Namespace) -> Path:
+    """The run folder: ``--out``, or runs/ENV for a new run (a resumed one must name its folder)."""
+    if args.resume:
+        if args.out is None:
+            raise ValueError("--resume needs --out: the run folder whose agent to continue")
+        return Path(args.out)
+    env_id = args.env or DEFAULT_ENV
+    return Path(args.out) if args.out is not None else Path("runs") / env_id.replace("/", "_").replace(":", "_")
+
+
+def _new_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
+    """The agent of a new run, and what of an earlier run in ``out`` ``--overwrite`` replaces; nothing is
+    written yet."""
     from survive import Survive
 
     env_id = args.env or DEFAULT_ENV
-    out: Path = args.out or Path("runs") / env_id.replace("/", "_").replace(":", "_")
     written = [name for name in RUN_FILES if (out / name).exists()] + [
         p.name for p in out.glob("events.out.tfevents.*")
     ]
@@ -400,7 +477,7 @@ def _new_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
             "--overwrite to replace it, or another --out"
         )
     config = _config_from_args(args)
-    return Survive(env_id, config=config, seed=args.seed), out, written
+    return Survive(env_id, config=config, seed=args.seed), written
 
 
 def _prepare_run_folder(agent: Any, out: Path, replaced: list[str], resumed: bool) -> None:
@@ -410,18 +487,39 @@ def _prepare_run_folder(agent: Any, out: Path, replaced: list[str], resumed: boo
         path = out / name
         shutil.rmtree(path) if path.is_dir() else path.unlink()
     out.mkdir(parents=True, exist_ok=True)
+    if resumed:
+        _log_up_to(out / "progress.csv", agent.num_timesteps)
     agent.set_log_dir(out)  # a resumed run's progress.csv goes on, its step counts continuing
     if not resumed:
         (out / "config.json").write_text(json.dumps(agent.config.to_dict(), indent=2) + "\n")
 
 
-def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
+def _log_up_to(log: Path, timesteps: int) -> None:
+    """Drop the rows of ``log`` (progress.csv) past ``timesteps``: the episodes a killed run logged after its
+    last checkpoint, which the resumed run plays again."""
+    import csv
+
+    if not log.is_file():
+        return
+    with log.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or "timesteps" not in rows[0]:
+        return
+    column = rows[0].index("timesteps")
+    kept = [rows[0]] + [
+        row for row in rows[1:] if len(row) > column and row[column].isdigit() and int(row[column]) <= timesteps
+    ]
+    if len(kept) < len(rows):
+        temporary = log.with_name(f".{log.name}.{os.getpid()}.tmp")
+        with temporary.open("w", newline="") as f:
+            csv.writer(f).writerows(kept)
+        os.replace(temporary, log)
+
+
+def _resumed_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
     from survive import Survive
     from survive.serialization import AGENT_JSON
 
-    if args.out is None:
-        raise ValueError("--resume needs --out: the run folder whose agent to continue")
-    out: Path = args.out
     if not (out / "agent" / AGENT_JSON).is_file():
         raise FileNotFoundError(f"--resume: {out} holds no saved agent (agent/{AGENT_JSON}); train into it first")
     given = [
@@ -437,7 +535,7 @@ def _resumed_agent(args: argparse.Namespace) -> tuple[Any, Path, list[str]]:
     agent = Survive.load(out / "agent", env=args.env)
     if args.env is not None and agent.env_id not in (None, args.env):
         raise ValueError(f"--resume: the agent in {out} was trained on {agent.env_id}, not {args.env}")
-    return agent, out, []
+    return agent, []
 
 
 def _returns_line(returns: Any) -> str:

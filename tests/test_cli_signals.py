@@ -75,7 +75,8 @@ def test_a_second_ctrl_c_while_the_agent_is_saved_waits_for_the_save_then_ends_t
     original_save = Survive.save
 
     def save(self, path):
-        os.kill(os.getpid(), signal.SIGINT)  # impatient: Ctrl-C again, as the agent is being written
+        if self.num_timesteps:  # not step 0's checkpoint: the save after the first Ctrl-C
+            os.kill(os.getpid(), signal.SIGINT)  # impatient: Ctrl-C again, as the agent is being written
         return original_save(self, path)
 
     monkeypatch.setattr(Survive, "save", save)
