@@ -141,12 +141,13 @@ def reference(args: argparse.Namespace) -> None:
     """A controller that knows the model, to say whether the body can be kept up at the env's control rate:
     ``lqr`` (linear feedback from the simulator's linearization at rest), or ``search:N`` (the action, of N
     evenly spaced in [-1, 1], whose next state has the least LQR cost-to-go: a one-step planner with a
-    value that grades every state; N=3 is the agent's candidates {-1, 0, 1})."""
+    value that grades every state; N=3 is the agent's candidates {-1, 0, 1}), or ``graded-search:N`` (the
+    same search scored by the graded rule's danger of the next state)."""
     import gymnasium as gym
     import numpy as np
 
     from survive.compare.runs import parse_seeds
-    from survive.diagnostics import body_of
+    from survive.diagnostics import RuleDanger, body_of
 
     body = body_of(args.env)
     if not hasattr(body, "qpos_qvel") or body.env.model.nu != 1:
@@ -156,14 +157,16 @@ def reference(args: argparse.Namespace) -> None:
     rest, nq = body.env.init_qpos, body.env.model.nq
     a, b = linearized(body)
     k, p = lqr(a, b, nq)
-    levels = np.linspace(-1.0, 1.0, int(args.reference.split(":")[1])) if args.reference.startswith("search:") else None
+    searched = args.reference != "lqr"
+    levels = np.linspace(-1.0, 1.0, int(args.reference.split(":")[1])) if searched else None
+    graded = RuleDanger(body, graded=True) if args.reference.startswith("graded-search:") else None
 
     def state(observation: Any) -> Any:
         qpos, qvel = body.qpos_qvel(np.asarray(observation, np.float64))
         return np.r_[qpos - rest, qvel]
 
     name = f"reference_{args.reference.replace(':', '')}"
-    folder = RESULTS / args.env.replace("/", "_") / name / "true_lqr-value"
+    folder = RESULTS / args.env.replace("/", "_") / name / ("true_graded" if graded is not None else "true_lqr-value")
     env = gym.make(args.env)
     for seed in parse_seeds(args.seeds):
         observation, _ = env.reset(seed=seed)
@@ -175,7 +178,10 @@ def reference(args: argparse.Namespace) -> None:
                 after = body.rollout(
                     np.repeat(np.asarray(observation, np.float64)[None], len(levels), 0), levels[:, None, None]
                 )[0]
-                costs = [state(o) @ p @ state(o) + u * u for o, u in zip(after, levels)]
+                if graded is not None:  # the graded rule's danger of the next state instead of LQR's value
+                    costs = graded.danger_logits(after).tolist()
+                else:
+                    costs = [state(o) @ p @ state(o) + u * u for o, u in zip(after, levels)]
                 push = levels[int(np.argmin(costs))][None]
             observation, reward, terminated, truncated, _ = env.step(push)
             total, steps, ended = total + float(reward), steps + 1, bool(terminated or truncated)
@@ -189,7 +195,7 @@ def reference(args: argparse.Namespace) -> None:
             "inexact": 0,
             "env": args.env,
             "model": "true",
-            "danger": "lqr-value",
+            "danger": "graded" if graded is not None else "lqr-value",
             "reference": args.reference,
             "command": " ".join(sys.argv),
             "commit": commit(),
@@ -247,7 +253,7 @@ def main() -> None:
     parser.add_argument(
         "--reference",
         default=None,
-        metavar="lqr|search:N",
+        metavar="lqr|search:N|graded-search:N",
         help="run a controller that knows the model instead of the agent (see reference())",
     )
     args = parser.parse_args()
@@ -257,8 +263,13 @@ def main() -> None:
     if args.env is None:
         parser.error("--env is required to run")
     if args.reference is not None:
-        if args.reference != "lqr" and not (args.reference.startswith("search:") and args.reference[7:].isdigit()):
-            parser.error(f"--reference takes lqr or search:N (N an integer >= 2), got {args.reference!r}")
+        kind, _, levels = args.reference.partition(":")
+        if args.reference != "lqr" and not (
+            kind in ("search", "graded-search") and levels.isdigit() and int(levels) >= 2
+        ):
+            parser.error(
+                f"--reference takes lqr, search:N or graded-search:N (N an integer >= 2), got {args.reference!r}"
+            )
         reference(args)
         return
     run(args)
