@@ -59,12 +59,17 @@ MODULES: dict[str, list[str]] = {
     ),
     "callbacks": [
         "tests/test_callbacks.py",
+        "tests/test_cli_faults.py",
         "tests/test_agent.py",
         "tests/test_contract.py",
         "tests/test_planning.py",
         "tests/test_models.py",
     ],
-    "serialization": ["tests/test_save_load.py", "tests/test_run_folders.py"],
+    "serialization": ["tests/test_save_load.py", "tests/test_whole_saves.py", "tests/test_run_folders.py"],
+    "folder_lock": ["tests/test_whole_saves.py", "tests/test_cli_faults.py"],
+    "diagnostics.bodies": ["tests/test_diagnostics.py"],
+    "diagnostics.worlds": ["tests/test_diagnostics.py"],
+    "diagnostics.perfect_models": ["tests/test_diagnostics.py"],
     "agent": [
         "tests/test_agent.py",
         "tests/test_sb3_names.py",
