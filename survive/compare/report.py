@@ -76,7 +76,7 @@ def summarize(results: ResultsDir, threshold: float) -> dict[str, AlgoSummary]:
             done,
             [r for r in runs if r["status"] != "ok"],
             steps,
-            runs[0]["budget"],
+            int(next((run["budget"] for run in runs if "budget" in run), manifest.get("budget", 0))),
             stable,
             np.array(to_solve, dtype=float),
             np.array(total, dtype=float),

@@ -17,6 +17,7 @@ import csv
 import json
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -122,9 +123,10 @@ class ResultsDir:
         self.rebuild_csv()
 
     def runs(self) -> list[dict[str, Any]]:
-        """Every recorded run, finished or failed, sorted by algorithm then seed."""
+        """Every recorded run, finished or failed, sorted by algorithm then seed. A run file that cannot be
+        read (truncated, not JSON) counts as a failed run, named with a warning, so a rerun makes it again."""
         folder = self.path / RUNS_DIR
-        runs = [json.loads(file.read_text()) for file in folder.glob("*.json")] if folder.is_dir() else []
+        runs = [_read_run(file) for file in folder.glob("*.json")] if folder.is_dir() else []
         return sorted(runs, key=lambda run: (run["algo"], run["seed"]))
 
     def finished(self) -> set[str]:
@@ -154,6 +156,30 @@ class ResultsDir:
                     writer.writerow([csv_cell(row.get(key)) for key in CSV_FIELDS])
             f.flush()
             os.fsync(f.fileno())
+
+
+def _read_run(file: Path) -> dict[str, Any]:
+    """One run's record, or, where the file cannot be read as one, a failed run of the name it has."""
+    try:
+        run = json.loads(file.read_text(encoding="utf-8"))
+        if isinstance(run, dict) and {"name", "algo", "seed", "status"} <= run.keys():
+            return run
+        problem = "not a run record"
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        problem = str(error)
+    algo, _, seed = file.stem.rpartition("__seed")
+    warnings.warn(
+        f"{file}: unreadable run file ({problem}); counted as a failed run, made again by a rerun", stacklevel=3
+    )
+    return {
+        "name": file.stem,
+        "algo": algo or file.stem,
+        "seed": int(seed) if seed.isdigit() else -1,
+        "status": "error",
+        "error": f"unreadable run file {file} ({problem})",
+        "points": [],
+        "train_episodes": [],
+    }
 
 
 def _write_atomic(path: Path, text: str) -> None:

@@ -11,6 +11,7 @@ import contextlib
 import os
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -148,29 +149,54 @@ def _collect(stream: Iterator[dict[str, Any]], total: int, results: ResultsDir, 
 
 
 def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """Each run in a process of its own, ``workers`` at a time, yielded as they finish.
 
-    # spawn: a fresh interpreter per worker, never a fork of a process that holds torch threads
-    pool = ProcessPoolExecutor(
-        min(workers, len(tasks)), mp_context=multiprocessing.get_context("spawn"), initializer=_worker_setup
-    )
-    futures: dict[Any, RunTask] = {}
+    One process per run (not a pool): a worker that dies (kill -9, out of memory) fails its own run only,
+    the others go on and the runs not started yet still start. Each worker ends itself if this process
+    dies (:func:`_end_with_parent`), so a killed comparison leaves no orphaned workers.
+    """
+    import multiprocessing
+    from multiprocessing.connection import wait
+
+    context = multiprocessing.get_context("spawn")  # a fresh interpreter, never a fork of one holding torch threads
+    waiting = list(tasks)
+    running: dict[Any, tuple[RunTask, Any]] = {}  # the result's pipe -> (its task, its process)
     try:
-        futures = {pool.submit(run_task, task): task for task in tasks}
-        for future in as_completed(futures):
-            try:
-                yield future.result()
-            except Exception as error:  # the worker died (run_task itself never raises)
-                yield failed_result(futures[future], error)
+        while waiting or running:
+            while waiting and len(running) < workers:
+                task = waiting.pop(0)
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(target=_run_in_worker, args=(task, sender, os.getpid()), daemon=True)
+                process.start()
+                sender.close()  # the worker holds the only sending end: its death closes the pipe
+                running[receiver] = (task, process)
+            for ready in wait(list(running)):
+                task, process = running.pop(ready)
+                pipe: Any = ready
+                try:
+                    result = pipe.recv()
+                except EOFError:  # closed without a result: the worker died
+                    process.join()
+                    yield failed_result(task, RuntimeError(f"its worker died (exit code {process.exitcode})"))
+                else:
+                    process.join()
+                    yield result
+                finally:
+                    pipe.close()
     finally:
-        # stopped early (Ctrl-C, SIGTERM): end the runs in flight too, or their workers go on orphaned.
-        # ProcessPoolExecutor has no public way to (terminate_workers comes with Python 3.14).
-        stopped_early = not all(future.done() for future in futures)
-        workers_left = list((getattr(pool, "_processes", None) or {}).values()) if stopped_early else []
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in workers_left:
+        # stopped early (Ctrl-C, SIGTERM, or the caller's error): end the runs in flight too
+        for _, process in running.values():
             process.terminate()
+        for _, process in running.values():
+            process.join(timeout=10)
+
+
+def _run_in_worker(task: RunTask, sender: Any, parent: int) -> None:
+    """A worker: one run, its result sent back through ``sender``."""
+    _worker_setup()
+    _end_with_parent(parent)
+    sender.send(run_task(task))
+    sender.close()
 
 
 def _worker_setup() -> None:
@@ -184,6 +210,19 @@ def _worker_setup() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     tqdm.set_lock(threading.RLock())
+
+
+def _end_with_parent(parent: int, every_s: float = 1.0) -> None:
+    """End this process (at once, as kill -9 would) once ``parent`` is no longer its parent: the comparison
+    was killed, and nobody would read this run's result."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(every_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True, name="end-with-parent").start()
 
 
 def _run_ray(tasks: list[RunTask], workers: int, address: str | None) -> Iterator[dict[str, Any]]:
