@@ -140,3 +140,30 @@ def test_learned_parts_need_a_trained_agent_and_the_choices_are_named():
         world_for(agent, body, "true", "learned")
     with pytest.raises(ValueError, match=r"model must be one of \('true', 'learned'\)"):
         world_for(agent, body, "perfect", "rule")
+
+
+@pytest.mark.parametrize("env_id", BODIES)
+def test_every_margin_is_1_at_the_envs_rest_pose(env_id):
+    body = body_of(env_id)
+    env = body.env
+    if env_id == "CartPole-v1":
+        rest = np.zeros(4)
+    else:
+        env.data.qpos[:], env.data.qvel[:] = env.init_qpos, 0.0
+        import mujoco
+
+        mujoco.mj_forward(env.model, env.data)
+        rest = np.asarray(env._get_obs(), np.float64)
+    np.testing.assert_allclose(body.margins(rest[None]), 1.0, atol=1e-9)
+
+
+def test_an_observation_with_a_velocity_at_the_clip_is_counted_as_inexact():
+    body = body_of("Hopper-v5")
+    first = _random_episode("Hopper-v5", 0, 1)[0]
+    body.set(first)
+    assert body.inexact == 0
+    for velocity in (9.99, 10.0, -10.0):
+        clipped = first.copy()
+        clipped[7] = velocity
+        body.set(clipped)
+    assert body.inexact == 2  # the two at the clip: their true velocity may have been larger

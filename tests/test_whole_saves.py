@@ -202,3 +202,36 @@ def test_a_save_from_before_the_manifest_still_loads(trained_agent, tmp_path):
     (folder / AGENT_JSON).write_text(json.dumps(meta))
     with pytest.raises(AgentFileError, match="files must list weights.safetensors and memory.safetensors"):
         Survive.load(folder)
+
+
+def test_a_load_reads_a_changing_folder_again_up_to_its_attempts_then_calls_it_damaged(
+    trained_agent, tmp_path, monkeypatch
+):
+    folder = trained_agent.save(tmp_path / "agent")
+    real, calls = saving._named_copies, []
+    monkeypatch.setattr(saving.time, "sleep", lambda seconds: None)
+
+    def unlucky(failures):
+        def named(*args, **kwargs):  # a save lands between each read of the manifest and of the files
+            calls.append(1)
+            return {} if len(calls) <= failures else real(*args, **kwargs)
+
+        return named
+
+    monkeypatch.setattr(saving, "_named_copies", unlucky(saving.READ_ATTEMPTS - 1))
+    assert Survive.load(folder).num_timesteps == trained_agent.num_timesteps  # the last attempt reads it
+    calls.clear()
+    reads, read_meta = [], saving._read_meta
+    monkeypatch.setattr(saving, "_read_meta", lambda file: reads.append(file) or read_meta(file))
+    monkeypatch.setattr(saving, "_named_copies", unlucky(saving.READ_ATTEMPTS))
+    with pytest.raises(AgentFileError, match="do not match the size and SHA-256"):
+        Survive.load(folder)
+    assert len(calls) == saving.READ_ATTEMPTS
+    assert len(reads) == saving.READ_ATTEMPTS  # the manifest read afresh before every attempt
+
+
+def test_a_lock_file_removed_by_hand_while_held_is_no_error_at_release(tmp_path):
+    with FolderLock(tmp_path):
+        (tmp_path / LOCK_FILE).unlink()
+    with FolderLock(tmp_path):  # and the folder can be locked again
+        pass
