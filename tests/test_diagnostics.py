@@ -167,3 +167,28 @@ def test_an_observation_with_a_velocity_at_the_clip_is_counted_as_inexact():
         clipped[7] = velocity
         body.set(clipped)
     assert body.inexact == 2  # the two at the clip: their true velocity may have been larger
+
+
+def test_the_world_for_each_choice_holds_the_parts_named(trained_agent):
+    agent = trained_agent
+    body = body_of("CartPole-v1")
+    states = np.array([[0.0, 0, 0, 0], [2.5, 0, 0, 0], [1.0, 0.5, 0.1, 0]], np.float32)
+    truth = "".join(["tr", "ue"])  # a string made at run time, as a command line's is: equal, not the same object
+    for danger, expected in (
+        ("rule", RuleDanger(body).danger_logits(states)),
+        ("graded", RuleDanger(body, graded=True).danger_logits(states)),
+        ("learned", agent.models.snapshot().danger_logits(states)),
+    ):
+        for model in (truth, "learned"):
+            world = world_for(agent, body, model, danger)
+            np.testing.assert_array_equal(world.danger_logits(states), expected)
+            assert isinstance(world.dynamics, SimulatorWorld) == (model == "true"), (model, danger)
+
+
+def test_each_episode_counts_its_own_inexact_decodes():
+    agent = Survive("InvertedDoublePendulum-v5", seed=0)
+    body = body_of("InvertedDoublePendulum-v5")
+    episodes = play(agent, "InvertedDoublePendulum-v5", world_for(agent, body, "true", "rule"), [300, 301])
+    assert body.inexact > 0  # falling, the planner's predictions pass the clip
+    assert sum(episode.inexact for episode in episodes) == body.inexact
+    assert all(episode.inexact > 0 for episode in episodes)
