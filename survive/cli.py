@@ -471,7 +471,12 @@ def _new_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
     written = [name for name in RUN_FILES if (out / name).exists()] + [
         p.name for p in out.glob("events.out.tfevents.*")
     ]
-    if written and not args.overwrite:
+    if written and not args.overwrite and not (out / "agent").exists():
+        # a run killed before its first checkpoint: nothing was learned, so nothing is lost by starting again
+        print(
+            f"{out} holds a run that saved no agent ({', '.join(sorted(written))}): starting it again", file=sys.stderr
+        )
+    elif written and not args.overwrite:
         raise ValueError(
             f"{out} already holds a run ({', '.join(sorted(written))}): pass --resume to continue its agent, "
             "--overwrite to replace it, or another --out"

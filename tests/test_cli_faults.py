@@ -140,3 +140,14 @@ def test_a_run_killed_before_its_first_checkpoint_resumes_from_step_0(tmp_path, 
     assert Survive.load(out / "agent").num_timesteps == 0
     assert main([*TRAIN, "--resume", "--steps", "30", "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["timesteps"] == 30
+
+
+def test_a_run_killed_before_it_saved_an_agent_starts_again_with_the_same_command(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "config.json").write_text("{}")
+    (out / "progress.csv").write_text("timesteps,episode\n")
+    assert main([*TRAIN, "--steps", "30", "--out", str(out), *TINY_FLAGS]) == 0
+    assert "saved no agent" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text())["timesteps"] == 30
+    assert main([*TRAIN, "--steps", "30", "--out", str(out), *TINY_FLAGS]) == 2  # with an agent: refused, as ever
