@@ -52,7 +52,8 @@ def _run(command: list[str], timeout: float = 600) -> subprocess.CompletedProces
     return subprocess.run(command, env=_environment(), capture_output=True, text=True, timeout=timeout)
 
 
-def _children(pid: int) -> list[int]:
+def live_children(pid: int) -> list[int]:
+    """The live child processes of ``pid`` (Linux's /proc)."""
     found = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
@@ -65,7 +66,8 @@ def _children(pid: int) -> list[int]:
     return found
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (neither gone nor a zombie)."""
     try:
         return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
@@ -121,13 +123,13 @@ def compare_trial(folder: Path, config: Path, kill_at: float) -> dict[str, Any]:
                "--survive-config", str(config), "--out", str(folder)]  # fmt: skip
     main = subprocess.Popen(command, env=_environment(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(kill_at)
-    workers = _children(main.pid)
+    workers = live_children(main.pid)
     main.send_signal(signal.SIGKILL)
     main.wait()
     deadline = time.monotonic() + 5
-    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+    while any(alive(pid) for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
-    orphans = [pid for pid in workers if _alive(pid)]
+    orphans = [pid for pid in workers if alive(pid)]
     for pid in orphans:
         os.kill(pid, signal.SIGKILL)
     rerun = _run(command)

@@ -10,7 +10,6 @@ import sys
 import textwrap
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
@@ -19,35 +18,16 @@ from survive.compare.runner import _run_processes
 from survive.compare.task import RunTask
 from survive.evaluation import EVAL_SEED_OFFSET
 from tests.helpers import TINY
+from tests.test_benchmarks import load
 from tests.test_cli_signals import command_env, wait_for
 from tests.test_compare import _made_up_run
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="kill -9, /proc")
+FAULTS = load("faults")  # its /proc readers: which processes a process has, and whether one still runs
 
 
 def _task(seed: int, budget: int = 200) -> RunTask:
     return RunTask("survive", seed, "CartPole-v1", budget, (budget,), 1, EVAL_SEED_OFFSET, {"config": TINY})
-
-
-def _children(pid: int) -> list[int]:
-    """The live child processes of ``pid`` (Linux's /proc)."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != "Z":
-                found.append(int(entry.name))
-    return found
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def test_a_killed_worker_fails_its_own_run_and_the_others_finish_and_start(monkeypatch):
@@ -89,15 +69,15 @@ HOLDER = textwrap.dedent(
 def test_a_killed_comparison_leaves_no_worker_running():
     main = subprocess.Popen([sys.executable, "-c", HOLDER], env=command_env())
     try:
-        wait_for(lambda: len(_children(main.pid)) >= 2, 60, "two workers")
+        wait_for(lambda: len(FAULTS.live_children(main.pid)) >= 2, 60, "two workers")
         time.sleep(1.0)
-        workers = _children(main.pid)
+        workers = FAULTS.live_children(main.pid)
         main.send_signal(signal.SIGKILL)
         main.wait()
-        wait_for(lambda: not any(_alive(pid) for pid in workers), 15, "the orphaned workers to end")
+        wait_for(lambda: not any(FAULTS.alive(pid) for pid in workers), 15, "the orphaned workers to end")
     finally:
         main.kill()
-        for pid in _children(main.pid):
+        for pid in FAULTS.live_children(main.pid):
             os.kill(pid, signal.SIGKILL)
 
 
