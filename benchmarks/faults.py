@@ -116,11 +116,15 @@ def train_trial(folder: Path, steps: int, every: int, kill_at: float) -> dict[st
     return trial
 
 
-def compare_trial(folder: Path, config: Path, kill_at: float) -> dict[str, Any]:
-    """One kill -9 of `survive compare`'s main process, the workers' fate, and a rerun."""
-    command = [*SURVIVE, "compare", "--env", "CartPole-v1", "--algos", "survive", "--seeds", "2", "--budget", "400",
+def compare_trial(folder: Path, config: Path, kill_at: float | None) -> dict[str, Any]:
+    """One kill -9 of `survive compare`'s main process, the workers' fate, and a rerun (``kill_at`` None:
+    the comparison runs whole, unkilled)."""
+    command = [*SURVIVE, "compare", "--env", "CartPole-v1", "--algos", "survive", "--seeds", "2", "--budget", "1000",
                "--eval-episodes", "2", "--workers", "2", "--no-report", "--no-progress",
                "--survive-config", str(config), "--out", str(folder)]  # fmt: skip
+    if kill_at is None:
+        _run(command)
+        return {}
     main = subprocess.Popen(command, env=_environment(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(kill_at)
     workers = live_children(main.pid)
@@ -173,7 +177,11 @@ def main() -> None:
         config = base / "small.json"
         config.write_text(json.dumps({"plan_sequences": 16, "plan_horizon": 4, "transition_gradient_steps": 5,
                                       "danger_gradient_steps": 5}))  # fmt: skip
-        compare_moments = [draw.uniform(0.3, 1.5) * length for _ in range(args.compare_trials)]
+        began = time.perf_counter()  # one whole comparison, to draw its kill moments over its length
+        compare_trial(base / "compare_timed", config, None)
+        compare_length = time.perf_counter() - began
+        print(f"a whole comparison takes {compare_length:.0f} s here", flush=True)
+        compare_moments = [draw.uniform(0.1, 0.9) * compare_length for _ in range(args.compare_trials)]
         for i, moment in enumerate(compare_moments[len(record["compare"]) :], start=len(record["compare"])):
             trial = compare_trial(base / f"compare_{i}", config, moment)
             record["compare"].append(trial)
@@ -187,6 +195,7 @@ def main() -> None:
         "train_reached_the_end": sum(t["outcome"] in ("resumed to the end", "started again to the end") for t in train),
         "train_eval_reads_it": sum(bool(t.get("eval_reads_it")) for t in train),
         "compare_trials": len(compare),
+        "compare_killed_with_workers_running": sum(t["children_at_kill"] > 0 for t in compare),
         "compare_without_orphans": sum(t["orphans_after_5_s"] == 0 for t in compare),
         "compare_rerun_finished_every_run": sum(
             t["rerun_exit"] == 0 and t["runs_ok_after_rerun"] == 2 for t in compare
