@@ -97,3 +97,32 @@ def test_a_run_file_cut_short_is_a_failed_run_named_and_made_again(tmp_path):
         text = make_report(tmp_path, reps=50).read_text()
     assert "survive__seed1" in text  # named among the failed runs
     assert "| survive | 1 (+1 failed) |" in text
+
+
+def _report_sigint(sender):
+    sender.send(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+
+
+def test_workers_ignore_ctrl_c_from_their_first_instruction_not_only_once_set_up():
+    # a terminal's Ctrl-C reaches every process of the command; a worker still importing must not die of it
+    import multiprocessing
+
+    from survive.compare.runner import _sigint_ignored_by_children
+
+    context = multiprocessing.get_context("spawn")
+    own = signal.getsignal(signal.SIGINT)
+    seen = {}
+    for shielded in (True, False):
+        receiver, sender = context.Pipe(duplex=False)
+        process = context.Process(target=_report_sigint, args=(sender,))
+        if shielded:
+            with _sigint_ignored_by_children():
+                process.start()
+        else:
+            process.start()
+        seen[shielded] = receiver.recv()
+        process.join()
+    assert seen[True]
+    if own is not signal.SIG_IGN:  # (a test runner that ignores Ctrl-C itself passes it on regardless)
+        assert not seen[False]
+    assert signal.getsignal(signal.SIGINT) is own  # this process's own is back

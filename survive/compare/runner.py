@@ -11,6 +11,7 @@ import contextlib
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -167,7 +168,8 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
                 task = waiting.pop(0)
                 receiver, sender = context.Pipe(duplex=False)
                 process = context.Process(target=_run_in_worker, args=(task, sender, os.getpid()), daemon=True)
-                process.start()
+                with _sigint_ignored_by_children():
+                    process.start()
                 sender.close()  # the worker holds the only sending end: its death closes the pipe
                 running[receiver] = (task, process)
             for ready in wait(list(running)):
@@ -189,6 +191,22 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
             process.terminate()
         for _, process in running.values():
             process.join(timeout=10)
+
+
+@contextlib.contextmanager
+def _sigint_ignored_by_children() -> Iterator[None]:
+    """Inside, processes started ignore Ctrl-C from their first instruction: an ignored signal stays ignored
+    across exec, and Python then leaves it so. A worker still importing when a terminal's Ctrl-C reaches
+    the whole command would otherwise die with a traceback. This process ignores it for those few
+    milliseconds too (signal handlers can only be changed from the main thread; elsewhere nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def _run_in_worker(task: RunTask, sender: Any, parent: int) -> None:
