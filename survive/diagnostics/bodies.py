@@ -40,7 +40,8 @@ class Body:
 
     def step(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
         """The observation after ``action`` (the env's units) from the state ``observation`` (obs_dim,) holds."""
-        raise NotImplementedError
+        self.set(observation)
+        return self.advance(action)
 
     def rollout(self, observations: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """(batch, obs_dim), (batch, horizon, *action_shape) env actions -> (horizon, batch, obs_dim): each
@@ -82,10 +83,6 @@ class CartPoleBody(Body):
         observation = self.env.step(int(np.asarray(action).reshape(-1)[0]))[0]
         return np.asarray(observation, np.float64)
 
-    def step(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
-        self.set(observation)
-        return self.advance(action)
-
     def margins(self, observations: np.ndarray) -> np.ndarray:
         x, theta = observations[:, 0], observations[:, 2]
         limit_x, limit_theta = self.env.x_threshold, self.env.theta_threshold_radians
@@ -114,10 +111,6 @@ class MujocoBody(Body):
     def advance(self, action: np.ndarray) -> np.ndarray:
         self.env.do_simulation(np.asarray(action, np.float64).reshape(-1), self.env.frame_skip)
         return np.asarray(self.env._get_obs(), np.float64)
-
-    def step(self, observation: np.ndarray, action: np.ndarray) -> np.ndarray:
-        self.set(observation)
-        return self.advance(action)
 
 
 class InvertedPendulumBody(MujocoBody):
