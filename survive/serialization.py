@@ -117,25 +117,24 @@ def _write_whole(folder: Path, data: dict[str, bytes]) -> None:
             for path in written:
                 path.unlink(missing_ok=True)
             raise SaveError(error.errno, _save_failure(folder, name, data, error)) from error
-    _clear_previous(folder)
-    named = _named_copies(folder)
+    named = {file: path for file, (path, _) in _named_copies(folder).items()}  # what the manifest in place loads
+    _clear_previous(folder, named)
     for name in data:  # each data file replaces its old copy, kept as .previous; agent.json last
         target, previous = folder / name, folder / (name + PREVIOUS)
         if name != AGENT_JSON and target.exists():
-            if named.get(name, (None,))[0] == previous:  # an orphan of a save cut short: the manifest's copy stays
+            if named.get(name) == previous:  # an orphan of a save cut short: the manifest's copy stays
                 target.unlink()
             else:
                 os.replace(target, previous)
         os.replace(folder / f".{name}.{tag}.tmp", target)
-    _clear_previous(folder)
+    _clear_previous(folder, {})  # the new manifest names the new files: no .previous is needed any more
 
 
-def _clear_previous(folder: Path) -> None:
-    """Remove the ``.previous`` copies that the manifest in place does not name (all of them, once a save is whole)."""
-    named = _named_copies(folder)
+def _clear_previous(folder: Path, named: dict[str, Path]) -> None:
+    """Remove the ``.previous`` copies that are not among ``named`` (the copies the manifest in place loads)."""
     for file in FILES.values():
         previous = folder / (file + PREVIOUS)
-        if previous.exists() and named.get(file, (None,))[0] != previous:
+        if previous.exists() and named.get(file) != previous:
             previous.unlink()
 
 
