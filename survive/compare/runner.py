@@ -222,8 +222,6 @@ def _worker_setup() -> None:
     every process of the command, and a worker waiting for a run would die with a traceback). Its progress
     bars (never shown) lock with a thread lock: tqdm's own is a multiprocessing lock, a semaphore, which a
     terminated worker cannot release ("resource_tracker: There appear to be 2 leaked semaphore objects")."""
-    import threading
-
     from tqdm import tqdm
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -233,8 +231,6 @@ def _worker_setup() -> None:
 def _end_with_parent(parent: int, every_s: float = 1.0) -> None:
     """End this process (at once, as kill -9 would) once ``parent`` is no longer its parent: the comparison
     was killed, and nobody would read this run's result."""
-    import threading
-
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(every_s)
