@@ -231,6 +231,7 @@ def _worker_setup() -> None:
 def _end_with_parent(parent: int, every_s: float = 1.0) -> None:
     """End this process (at once, as kill -9 would) once ``parent`` is no longer its parent: the comparison
     was killed, and nobody would read this run's result."""
+
     def watch() -> None:
         while os.getppid() == parent:
             time.sleep(every_s)
