@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from survive.evaluation import evaluate, make_eval_envs
+from survive.evaluation import Evaluation, evaluate, evaluate_until_decided, make_eval_envs, step_reward_of
 from survive.failure import EpisodeEnd
 
 
@@ -142,10 +142,16 @@ class EvalCallback(BaseCallback):
         n_eval_episodes: episodes per evaluation.
         seed: episode i of every evaluation starts from ``reset(seed=seed + i)`` (the same start states each time).
         stop_at_return: stop training once the mean return reaches it (e.g. the env's reward threshold).
+        decide_early: with ``stop_at_return``, stop each evaluation as soon as its mean can no longer
+            reach it (:func:`survive.evaluation.evaluate_until_decided`): when training stops, and at
+            which step, is the same as with full evaluations; the evaluations that miss cost less.
+        step_reward: with ``decide_early``, the most one step can earn, where the env's is not known
+            (:func:`survive.evaluation.step_reward_bound`).
 
     After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation; as in
     SB3, ``last_mean_reward`` is the last evaluation's mean return and ``best_mean_reward`` the highest
-    so far (both ``-inf`` before the first).
+    so far (both ``-inf`` before the first). An evaluation decided early holds the best mean it could
+    still have reached (an upper bound on its mean) and a NaN std, and is marked True in ``decided_early``.
     """
 
     def __init__(
@@ -155,9 +161,15 @@ class EvalCallback(BaseCallback):
         n_eval_episodes: int = 20,
         seed: int | None = None,
         stop_at_return: float | None = None,
+        decide_early: bool = False,
+        step_reward: float | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
+        if decide_early and stop_at_return is None:
+            raise ValueError(
+                "EvalCallback: decide_early stops an evaluation that cannot reach stop_at_return; give one"
+            )
         if eval_freq < 1 or n_eval_episodes < 1:
             raise ValueError(f"eval_freq and n_eval_episodes must be >= 1, got {eval_freq}, {n_eval_episodes}")
         if isinstance(eval_env, str):
@@ -166,19 +178,45 @@ class EvalCallback(BaseCallback):
             raise ValueError(f"EvalCallback: {len(eval_env)} envs for {n_eval_episodes} episodes; give one per episode")
         self.eval_env, self.eval_freq, self.n_eval_episodes = eval_env, eval_freq, n_eval_episodes
         self.seed, self.stop_at_return = seed, stop_at_return
+        if decide_early and step_reward is None:  # refused now, not at the first evaluation
+            assert stop_at_return is not None
+            step_reward = step_reward_of(eval_env, stop_at_return)
+        self.decide_early, self.step_reward = decide_early, step_reward
         self.evaluations: list[tuple[int, float, float]] = []
+        self.decided_early: list[bool] = []
         self.last_mean_reward = self.best_mean_reward = -np.inf
 
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq:
             return True
-        returns = evaluate(self.model, self.eval_env, self.n_eval_episodes, self.seed)
-        self.evaluations.append((self.num_timesteps, float(returns.mean()), float(returns.std())))
-        self.last_mean_reward = float(returns.mean())
+        result = self._evaluate()
+        self.evaluations.append((self.num_timesteps, result.best_mean, result.std))
+        self.decided_early.append(result.decided_early)
+        self.last_mean_reward = result.best_mean
         self.best_mean_reward = max(self.best_mean_reward, self.last_mean_reward)
         if self.verbose:
-            print(f"step {self.num_timesteps}: eval return {returns.mean():.1f} +/- {returns.std():.1f}")
-        return bool(self.stop_at_return is None or returns.mean() < self.stop_at_return)  # SB3: a plain bool
+            told = (
+                f"at most {result.best_mean:.1f} (decided early)" if result.decided_early else f"{result.best_mean:.1f}"
+            )
+            print(f"step {self.num_timesteps}: eval return {told} +/- {result.std:.1f}")
+        return bool(self.stop_at_return is None or result.best_mean < self.stop_at_return)  # SB3: a plain bool
+
+    def _evaluate(self) -> Evaluation:
+        if self.decide_early:
+            assert self.stop_at_return is not None  # the constructor refuses decide_early without it
+            return evaluate_until_decided(
+                self.model,
+                self.eval_env,
+                self.n_eval_episodes,
+                self.stop_at_return,
+                self.seed,
+                step_reward=self.step_reward,
+            )
+        returns = evaluate(self.model, self.eval_env, self.n_eval_episodes, self.seed)
+        finished = np.ones(len(returns), bool)
+        return Evaluation(
+            returns, finished, float(returns.mean()), -np.inf if self.stop_at_return is None else self.stop_at_return
+        )
 
 
 class CheckpointCallback(BaseCallback):

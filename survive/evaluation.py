@@ -5,11 +5,18 @@ one env or all at once, one env each, through one ``predict`` call per step for 
 Survive the two give the same returns (a batch draws as one-by-one calls do, see ``Survive.predict``;
 BLAS may round a batch's products differently in the last bit, which could only flip a near-tie: it has
 not in any check here), and the batch is faster, since much of a decision's cost is per call.
+
+An evaluation asked only whether it reaches a threshold (:func:`evaluate_until_decided`) stops as soon as
+it cannot: when the best mean still possible (the finished episodes' returns, plus for each other one its
+return so far and the most it can still earn before its time limit, at :func:`step_reward_bound` a step)
+falls below the threshold. Its verdict is the full evaluation's; only the mean it reports is then that
+bound, an upper bound on the mean the full evaluation would have measured.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -41,27 +48,92 @@ def evaluate(
         ``action, _ = model.predict(obs, deterministic=True)``, which drops it.
     progress: a progress bar over finished episodes.
     """
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    if isinstance(env, gym.Env):
-        with _bar(progress, n_episodes) as bar:
-            returns = np.zeros(n_episodes)
-            for episode in range(n_episodes):
-                returns[episode] = _evaluate_one(agent, env, _seed(seed, episode), pass_state)
-                bar.update()
-            return returns
-    if isinstance(env, str):
-        made = make_eval_envs(env, n_episodes)
-        try:
-            return evaluate(agent, made, n_episodes, seed, pass_state, progress)
-        finally:
-            for copy in made:
-                copy.close()
-    envs = list(env)
-    if len(envs) != n_episodes:
-        raise ValueError(f"a batched evaluation plays one episode per env: got {len(envs)} envs for {n_episodes}")
-    with _bar(progress, n_episodes) as bar:
-        return _evaluate_batch(agent, envs, seed, pass_state, bar.update)
+    return _play(agent, env, n_episodes, seed, pass_state, progress, None).returns
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What :func:`evaluate_until_decided` found.
+
+    returns: (n_episodes,) each episode's return, so far where it was stopped (or never started: 0).
+    finished: (n_episodes,) bool, the episodes played to their end.
+    best_mean: the mean return where every episode finished; else the best mean still possible when the
+        evaluation stopped (an upper bound on the full evaluation's mean, below ``threshold``).
+    threshold: the mean return the evaluation was asked to reach.
+    """
+
+    returns: np.ndarray
+    finished: np.ndarray
+    best_mean: float
+    threshold: float
+
+    @property
+    def decided_early(self) -> bool:
+        """Whether it stopped before every episode ended (it could no longer reach the threshold)."""
+        return not bool(self.finished.all())
+
+    @property
+    def passed(self) -> bool:
+        """Whether the mean return reached the threshold: the full evaluation's verdict."""
+        return not self.decided_early and self.best_mean >= self.threshold
+
+    @property
+    def std(self) -> float:
+        """The returns' standard deviation, NaN where the evaluation stopped early."""
+        return float("nan") if self.decided_early else float(self.returns.std())
+
+
+def evaluate_until_decided(
+    agent: Any,
+    env: str | gym.Env | Sequence[gym.Env],
+    n_episodes: int,
+    threshold: float,
+    seed: int | None = None,
+    pass_state: bool = True,
+    step_reward: float | None = None,
+    progress: bool = False,
+) -> Evaluation:
+    """:func:`evaluate`, asked only whether the mean return reaches ``threshold``: it stops as soon as the
+    best mean still possible falls below it (the module docstring says how that is bounded), and plays
+    every episode otherwise. The verdict (:attr:`Evaluation.passed`) is always the full evaluation's.
+
+    step_reward: the most one step can earn; None looks it up for the env (:func:`step_reward_bound`) and
+        raises ``ValueError`` for an env whose bound is not known. An env without a time limit is
+        played in full (what an unfinished episode can still earn is unbounded).
+    """
+    spec = _spec_of(env)
+    step_reward = step_reward_of(env, threshold) if step_reward is None else step_reward
+    limit = None if spec is None else spec.max_episode_steps
+    tally = _Tally(n_episodes, threshold, float(step_reward), limit)
+    _play(agent, env, n_episodes, seed, pass_state, progress, tally)
+    return Evaluation(tally.returns.copy(), tally.finished.copy(), tally.best_mean(), float(threshold))
+
+
+def step_reward_bound(spec: gym.envs.registration.EnvSpec | None) -> float | None:
+    """The most one step of the env can earn, for the envs whose reward is bounded by construction
+    (CartPole and the :mod:`survive.suite` variants: 1; InvertedPendulum: 1; InvertedDoublePendulum: its
+    ``healthy_reward``, 10 by default, less its penalties); None where it is not known."""
+    if spec is None or not isinstance(spec.entry_point, str):
+        return None
+    name = spec.entry_point.rpartition(":")[2]
+    if name in ("CartPoleEnv", "cartpole", "InvertedPendulumEnv"):
+        return 1.0
+    if name == "InvertedDoublePendulumEnv":
+        return float(spec.kwargs.get("healthy_reward", 10.0))
+    return None
+
+
+def step_reward_of(env: str | gym.Env | Sequence[gym.Env], threshold: float) -> float:
+    """:func:`step_reward_bound` for the env(s) an evaluation plays, or a ``ValueError`` that says what to pass."""
+    spec = _spec_of(env)
+    bound = step_reward_bound(spec)
+    if bound is None:
+        name = spec.id if spec is not None else type(env).__name__
+        raise ValueError(
+            f"the most one step of {name} can earn is not known, so an evaluation cannot tell early that it "
+            f"will miss {threshold:g}: pass step_reward (the largest reward of one step), or evaluate in full"
+        )
+    return bound
 
 
 def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
@@ -72,27 +144,96 @@ def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
         raise ValueError(f"cannot make env {env_id!r}: {error}") from error
 
 
-def _evaluate_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool) -> float:
-    """One episode, one observation per ``predict`` call (any agent with SB3's predict can play it)."""
+class _Tally:
+    """Each episode's return and steps so far, and whether the threshold is still within reach.
+
+    With ``step_reward`` r and a time limit L, an episode at return G after t steps can end at most at
+    G + r (L - t), an episode not yet started at r L, a finished one at its return.
+    """
+
+    def __init__(self, n: int, threshold: float = -np.inf, step_reward: float = np.inf, limit: int | None = None):
+        self.returns, self.steps = np.zeros(n), np.zeros(n, np.int64)
+        self.finished = np.zeros(n, bool)
+        self.threshold, self.step_reward, self.limit = threshold, step_reward, limit
+
+    def step(self, episode: int, reward: float, ended: bool) -> None:
+        self.returns[episode] += float(reward)
+        self.steps[episode] += 1
+        self.finished[episode] = ended
+
+    def best_mean(self) -> float:
+        if self.finished.all():
+            return float(self.returns.mean())
+        if self.limit is None:
+            return float("inf")
+        still = np.where(self.finished, 0.0, self.step_reward * np.maximum(self.limit - self.steps, 0))
+        return float((self.returns + still).mean())
+
+    def decided(self) -> bool:
+        """Whether the threshold is out of reach (by more than rounding: the verdict must stay the full one's)."""
+        if self.threshold == -np.inf:  # a full evaluation
+            return False
+        return self.best_mean() < self.threshold - 1e-9 * max(1.0, abs(self.threshold))
+
+
+def _play(
+    agent: Any,
+    env: str | gym.Env | Sequence[gym.Env],
+    n_episodes: int,
+    seed: int | None,
+    pass_state: bool,
+    progress: bool,
+    tally: _Tally | None,
+) -> _Tally:
+    """Play the evaluation into ``tally`` (a fresh one if None: played in full)."""
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    tally = tally or _Tally(n_episodes)
+    if isinstance(env, gym.Env):
+        with _bar(progress, n_episodes) as bar:
+            for episode in range(n_episodes):
+                if not _play_one(agent, env, _seed(seed, episode), pass_state, episode, tally):
+                    break
+                bar.update()
+            return tally
+    if isinstance(env, str):
+        made = make_eval_envs(env, n_episodes)
+        try:
+            return _play(agent, made, n_episodes, seed, pass_state, progress, tally)
+        finally:
+            for copy in made:
+                copy.close()
+    envs = list(env)
+    if len(envs) != n_episodes:
+        raise ValueError(f"a batched evaluation plays one episode per env: got {len(envs)} envs for {n_episodes}")
+    with _bar(progress, n_episodes) as bar:
+        _play_batch(agent, envs, seed, pass_state, bar.update, tally)
+    return tally
+
+
+def _play_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool, episode: int, tally: _Tally) -> bool:
+    """One episode, one observation per ``predict`` call (any agent with SB3's predict can play it);
+    False where the evaluation was decided before it ended."""
     obs, _ = env.reset(seed=seed)
-    done, state, episode_return = False, None, 0.0
+    done, state = False, None
     while not done:
         if pass_state:
             action, state = agent.predict(obs, state=state, deterministic=True)
         else:
             action, _ = agent.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, _ = env.step(action)
-        episode_return += float(reward)
-        done = terminated or truncated
-    return episode_return
+        done = bool(terminated or truncated)
+        tally.step(episode, float(reward), done)
+        if tally.decided():
+            return False
+    return True
 
 
-def _evaluate_batch(
-    agent: Any, envs: list[gym.Env], seed: int | None, pass_state: bool, done: Callable[[int], Any]
-) -> np.ndarray:
-    """One episode in each env, stepped together: (len(envs),) returns; ``done(k)`` as k more end."""
+def _play_batch(
+    agent: Any, envs: list[gym.Env], seed: int | None, pass_state: bool, done: Callable[[int], Any], tally: _Tally
+) -> None:
+    """One episode in each env, stepped together; ``done(k)`` as k more end; stops once ``tally`` is decided."""
     observations = [env.reset(seed=_seed(seed, i))[0] for i, env in enumerate(envs)]
-    returns = np.zeros(len(envs))
     running = list(range(len(envs)))
     state = None  # SB3's recurrent state, one row per running episode; Survive's is its plans
     while running:
@@ -104,15 +245,27 @@ def _evaluate_batch(
         going_on = []
         for row, i in enumerate(running):
             observations[i], reward, terminated, truncated, _ = envs[i].step(actions[row])
-            returns[i] += float(reward)
-            if not (terminated or truncated):
+            ended = bool(terminated or truncated)
+            tally.step(i, float(reward), ended)
+            if not ended:
                 going_on.append(row)
         if len(going_on) < len(running):
             done(len(running) - len(going_on))
+        if tally.decided():
+            return
         running = [running[row] for row in going_on]
         if state is not None:  # only ever set when passed back (SB3's feed-forward policies return None)
             state = _rows(state, going_on)
-    return returns
+
+
+def _spec_of(env: str | gym.Env | Sequence[gym.Env]) -> gym.envs.registration.EnvSpec | None:
+    """The spec whose time limit and reward bound the evaluation's episodes have."""
+    if isinstance(env, str):
+        from survive.envs import env_spec
+
+        return env_spec(env)
+    first = env if isinstance(env, gym.Env) else next(iter(env), None)
+    return None if first is None else first.spec
 
 
 def _rows(state: Any, rows: list[int]) -> Any:

@@ -1079,3 +1079,27 @@ def test_an_env_id_with_its_module_is_compared_as_gymnasium_makes_it(tmp_path, t
     other = compare_args(tmp_path / "other", tiny_survive, "survive", "1", "--env", "nosuchmodule:CartPole-v1")
     assert main(other) == 2
     assert "cannot make env 'nosuchmodule:CartPole-v1': No module named 'nosuchmodule'" in capsys.readouterr().err
+
+
+def test_decide_early_marks_the_points_it_stopped_and_the_report_says_so(tmp_path, tiny_survive, capsys):
+    out = tmp_path / "compare"
+    assert (
+        main(
+            compare_args(out, tiny_survive, "survive", "1", "--env", "Pendulum-v1", "--decide-early", "--threshold=-1")
+        )
+        == 2
+    )
+    assert "--decide-early: the most one step of Pendulum-v1 can earn is not known" in capsys.readouterr().err
+    assert not out.exists()  # refused before anything ran
+    assert main(compare_args(out, tiny_survive, "survive", "1", "--env", "CartPole-v1", "--decide-early")) == 0
+    (run,) = [json.loads(f.read_text()) for f in (out / "runs").glob("*.json")]
+    # 300 steps of a tiny agent do not balance the pole for 475 of 500 steps: every evaluation is decided early
+    assert run["points"]
+    assert all(p["eval_decided_early"] and p["eval_return_mean"] < 475 for p in run["points"])
+    manifest = json.loads((out / "compare.json").read_text())
+    assert manifest["decide_at"] == 475.0
+    assert "--decide-early" in manifest["commands"][-1]
+    text = (out / "report.md").read_text()
+    assert f"(`--decide-early`): {len(run['points'])} of {len(run['points'])} hold the best mean" in text
+    (row,) = [line for line in text.splitlines() if line.startswith("| survive |") and "(budget" in line]
+    assert " | ≤ " in row  # its final return is such a bound

@@ -73,6 +73,15 @@ def add_compare_commands(commands: Any) -> None:
         "fraction of the compute, but nothing about how runs go on after solving",
     )
     compare.add_argument(
+        "--decide-early",
+        action="store_true",
+        help="stop each evaluation once its mean can no longer reach --threshold (the best mean still possible, "
+        "from the returns so far and the most each unfinished episode can still earn, falls below it): every "
+        "solved verdict, steps-to-solve and failure count is the full evaluation's, the evaluations that miss "
+        "cost less, and their curve points are that bound (marked in the results). For envs whose reward per "
+        "step is bounded (CartPole, InvertedPendulum, InvertedDoublePendulum)",
+    )
+    compare.add_argument(
         "--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (local processes or Ray CPUs)"
     )
     compare.add_argument("--backend", choices=("local", "ray"), default="local", help="where the runs go")
@@ -161,6 +170,7 @@ def _compare(args: argparse.Namespace) -> int:
             progress=args.progress,
             command=_command(args),
             stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
+            decide_at=threshold_for(args.env, args.threshold) if args.decide_early else None,
         )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
@@ -226,6 +236,16 @@ def _check_before_running(args: argparse.Namespace) -> None:
             threshold_for(args.env, args.threshold)
         except ValueError as error:
             raise ValueError(f"{error} (or --no-report)") from None
+    if args.decide_early:
+        from survive.evaluation import step_reward_of
+
+        try:
+            step_reward_of(args.env, threshold_for(args.env, args.threshold))
+        except ValueError as error:
+            raise ValueError(
+                f"--decide-early: the most one step of {args.env} can earn is not known, so an evaluation cannot "
+                "tell early that it will miss the threshold; drop --decide-early to evaluate in full"
+            ) from error
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -276,6 +296,10 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--stop-when-solved"]
         if args.threshold is not None:  # it is where the runs stop
             words += [f"--threshold={args.threshold}"]  # one word: a negative value would read as an option
+    if args.decide_early:
+        words += ["--decide-early"]
+        if args.threshold is not None and not args.stop_when_solved:
+            words += [f"--threshold={args.threshold}"]
     if args.keep_agents:
         words += ["--keep-agents"]
     words += ["--survive-preset", args.survive_preset]

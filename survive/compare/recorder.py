@@ -15,11 +15,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from survive.evaluation import evaluate
+from survive.evaluation import Evaluation, evaluate, evaluate_until_decided, step_reward_of
 
 EVAL_KEYS = {"state_passed": "eval_return_mean", "stateless": "eval_return_mean_stateless"}
 """The point key of each calling pattern of ``predict``: its state passed back (SB3's evaluate_policy),
 or dropped (SB3's README loop; recorded with ``stateless=True`` only)."""
+DECIDED_KEYS = {"state_passed": "eval_decided_early", "stateless": "eval_decided_early_stateless"}
+"""The point key that marks an evaluation decided early (``decide_at``): its mean is then an upper bound."""
 
 
 class CurveRecorder:
@@ -46,6 +48,11 @@ class CurveRecorder:
             rest of training; Survive's does not.)
         stop_at_return: stop the run at the first point where every recorded pattern's mean return
             reaches it (steps-to-solve is then known; later points are not made). None: run the schedule.
+        decide_at: stop each evaluation once its mean can no longer reach this return
+            (:func:`survive.evaluation.evaluate_until_decided`): every point's solved verdict is the full
+            evaluation's, and a point decided early records the best mean it could still have reached (an
+            upper bound) with a NaN std and ``eval_decided_early`` (``..._stateless``) True. None: evaluate
+            in full. It needs the env's most reward a step (:func:`survive.evaluation.step_reward_bound`).
     """
 
     def __init__(
@@ -56,12 +63,14 @@ class CurveRecorder:
         eval_seed: int | None,
         stateless: bool = False,
         stop_at_return: float | None = None,
+        decide_at: float | None = None,
     ):
         if list(schedule) != sorted(set(schedule)) or not schedule:
             raise ValueError(f"schedule must be increasing and non-empty, got {list(schedule)[:5]}...")
         self.eval_env, self.schedule = eval_env, list(schedule)
         self.n_eval_episodes, self.eval_seed, self.stateless = n_eval_episodes, eval_seed, stateless
-        self.stop_at_return = stop_at_return
+        self.stop_at_return, self.decide_at = stop_at_return, decide_at
+        self.step_reward = None if decide_at is None else step_reward_of(eval_env, decide_at)
         self.stopped_early = False
         self.points: list[dict[str, float]] = []
         # (timesteps at its end, return, length, terminated) per training episode
@@ -133,14 +142,22 @@ class CurveRecorder:
         return point
 
     def _evaluate(self, agent: Any) -> dict[str, float]:
-        returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed)
-        scores = {"eval_return_mean": float(returns.mean()), "eval_return_std": float(returns.std())}
-        if self.stateless:
-            stateless = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=False)
-            scores.update(
-                eval_return_mean_stateless=float(stateless.mean()), eval_return_std_stateless=float(stateless.std())
-            )
+        scores: dict[str, float] = {}
+        for pattern in ("state_passed", "stateless") if self.stateless else ("state_passed",):
+            result = self._evaluate_one_way(agent, pattern == "state_passed")
+            suffix = "" if pattern == "state_passed" else "_stateless"
+            scores[f"eval_return_mean{suffix}"], scores[f"eval_return_std{suffix}"] = result.best_mean, result.std
+            if self.decide_at is not None:
+                scores[DECIDED_KEYS[pattern]] = result.decided_early
         return scores
+
+    def _evaluate_one_way(self, agent: Any, pass_state: bool) -> Evaluation:
+        if self.decide_at is None:
+            returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=pass_state)
+            return Evaluation(returns, np.ones(len(returns), bool), float(returns.mean()), -np.inf)
+        return evaluate_until_decided(
+            agent, self.eval_env, self.n_eval_episodes, self.decide_at, self.eval_seed, pass_state, self.step_reward
+        )
 
 
 def policy_fingerprint(agent: Any) -> str | None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from survive.compare.algos import SHIELDED
 from survive.compare.figures import plot_curves, plot_failures, plot_failures_vs_return, plot_sample_efficiency
+from survive.compare.recorder import DECIDED_KEYS
 from survive.compare.results import ResultsDir
 from survive.compare.schedule import AUTO, FIRST_POINT, RELATIVE_SPACING
 from survive.compare.stats import (
@@ -187,10 +188,12 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
             stable_at = np.median(np.where(np.isfinite(s.stable), s.stable, s.budget))
             stable = f"{n_stable}/{len(s.runs)}, {'≥ ' if n_stable < len(s.runs) else ''}{stable_at:,.0f}"
         final = interval_estimates(np.array([[r["points"][-1]["eval_return_mean"]] for r in s.runs]), "iqm", reps)[0]
+        final_bound = any(r["points"][-1].get(DECIDED_KEYS["state_passed"], False) for r in s.runs)
         seconds = np.median(s.train_s_at_budget())
         wall = np.median([r["wall_s"] for r in s.runs])
         lines.append(
-            f"| {algo} | {_fmt(median, unsolved)} | {_fmt(iqm, unsolved)} | {stable} | {_fmt(final, digits=1)}"
+            f"| {algo} | {_fmt(median, unsolved)} | {_fmt(iqm, unsolved)} | {stable} | "
+            f"{'≤ ' if final_bound else ''}{_fmt(final, digits=1)}"
             f" | {'≥ ' if unsolved else ''}{seconds:,.1f} s | {wall:,.0f} s (budget {s.budget:,}) |"
         )
     lines += [
@@ -230,6 +233,18 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
             f"Every run stopped at its first evaluation reaching {manifest['stop_at_return']:g} "
             "(`--stop-when-solved`): its final return, failures in the whole run and wall-clock are those at "
             "that point.",
+            "",
+        ]
+    if manifest.get("decide_at") is not None:
+        points = [p for s in summaries.values() for run in s.runs for p in run["points"]]
+        bounds = sum(bool(p.get(key)) for p in points for key in DECIDED_KEYS.values())
+        patterns = 2 if manifest.get("eval_stateless") else 1
+        lines += [
+            f"Evaluations stopped once their mean could no longer reach {manifest['decide_at']:g} "
+            f"(`--decide-early`): {bounds} of {patterns * len(points)} hold the best mean still possible then, an "
+            "upper bound on the mean a full evaluation would have measured (marked `eval_decided_early` in the "
+            "runs' points; the curves draw it as it is, and a final return that is one is marked ≤). Steps "
+            "and failures to solve are the full evaluations'.",
             "",
         ]
     lines += ["Versions:", ""]

@@ -48,11 +48,17 @@ SHARED_SETTINGS = (
     "eval_episodes",
     "eval_stateless",
     "stop_at_return",
+    "decide_at",
     "survive_config",
     "eval_protocol",
 )
 """Settings that must agree between a results folder and a command that adds to it."""
-SETTING_DEFAULTS: dict[str, Any] = {"eval_stateless": False, "stop_at_return": None, "eval_protocol": 1}
+SETTING_DEFAULTS: dict[str, Any] = {
+    "eval_stateless": False,
+    "stop_at_return": None,
+    "decide_at": None,
+    "eval_protocol": 1,
+}
 """The value of a setting newer than a folder, so that folders written before it can still be resumed."""
 
 

@@ -44,6 +44,7 @@ def run_comparison(
     progress: bool = True,
     command: str | None = None,
     stop_at_return: float | None = None,
+    decide_at: float | None = None,
 ) -> tuple[ResultsDir, list[dict[str, Any]]]:
     """Run every (algorithm, seed) of a comparison into the results folder ``out``, resuming it.
 
@@ -51,6 +52,8 @@ def run_comparison(
     survive_config: Survive's SurviveConfig as a dict (:meth:`SurviveConfig.to_dict`); keep_agents: save
     every run's final agent in ``out/agents/``; command: how to rerun it, noted in the folder's manifest;
     stop_at_return: end each run once solved (benchmarks of steps-to-solve), None to train every budget.
+    decide_at: stop each evaluation once its mean cannot reach this return (the threshold of solved;
+    :class:`~survive.compare.recorder.CurveRecorder`), None to evaluate in full.
     A folder that holds a comparison with other settings raises a ValueError before anything runs.
     Returns the folder and the runs made now (finished ones are skipped).
     """
@@ -80,6 +83,7 @@ def run_comparison(
         eval_stateless,
         agent_dir,
         stop_at_return,
+        decide_at,
     )
     results.open(
         {
@@ -89,6 +93,7 @@ def run_comparison(
             "eval_episodes": eval_episodes,
             "eval_stateless": eval_stateless,
             "stop_at_return": stop_at_return,
+            "decide_at": decide_at,
             "eval_seed_offset": EVAL_SEED_OFFSET,
             "eval_protocol": EVAL_PROTOCOL,
             "survive_config": survive_config,

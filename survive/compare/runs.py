@@ -47,11 +47,12 @@ def runs_to_make(
     eval_stateless: bool = False,
     agent_dir: str | None = None,
     stop_at_return: float | None = None,
+    decide_at: float | None = None,
 ) -> list[RunTask]:
     """One task per (algorithm, seed), algorithm-major. ``budget=None``: each algorithm's default budget.
 
     overrides: per algorithm name, settings that replace its own (``{"survive": {"config": {...}}}``).
-    eval_stateless, agent_dir, stop_at_return: as in :class:`RunTask`, for every task.
+    eval_stateless, agent_dir, stop_at_return, decide_at: as in :class:`RunTask`, for every task.
     """
     if budget is not None and budget < 1:
         raise ValueError(f"--budget must be >= 1, got {budget}")
@@ -80,6 +81,7 @@ def runs_to_make(
                     eval_stateless,
                     agent_dir,
                     stop_at_return,
+                    decide_at,
                 )
             )
     return tasks

@@ -24,6 +24,7 @@ class RunTask:
     every point with predict's state dropped (:class:`CurveRecorder`'s ``stateless``). agent_dir: a
     folder to save the final agent in, as ``agent_dir/<name>`` (its ``save``), or None. stop_at_return:
     end the run once solved (:class:`CurveRecorder`'s ``stop_at_return``), or None to train the budget.
+    decide_at: stop each evaluation once it cannot reach this return (:class:`CurveRecorder`'s), or None.
     """
 
     algo: str
@@ -37,6 +38,7 @@ class RunTask:
     eval_stateless: bool = False
     agent_dir: str | None = None
     stop_at_return: float | None = None
+    decide_at: float | None = None
 
     @property
     def name(self) -> str:
@@ -72,6 +74,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
             task.eval_seed,
             task.eval_stateless,
             task.stop_at_return,
+            task.decide_at,
         )
         # schedules that follow the run length (SB3's) follow the algorithm's own budget, even when capped
         horizon = max(task.budget, int(task.hyperparams.get("n_timesteps") or task.budget))
