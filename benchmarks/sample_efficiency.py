@@ -11,13 +11,15 @@ only. Predict latency = median time of ``predict(obs, deterministic=True)`` on o
 LATENCY_STATES states each seed's final agent visits, measured after all runs, on one torch thread.
 
     python benchmarks/sample_efficiency.py [--env CartPole-v1] [--seeds 20] [--budget 3000] [--workers 1]
-        [--threshold R] [--config '{"field": value}']
+        [--threshold R] [--config '{"field": value}'] [--decide-early]
 
 The runs go to benchmarks/results/sample_efficiency/ for CartPole-v1, sample_efficiency_<env>/ for
 another env (a survive compare results folder, final agents in its agents/): rerunning resumes, and
 finished runs are never run again. The summary goes to the folder's name plus .json. --threshold
 replaces the env's reward threshold as "solved" (Hopper-v5's 3,800 is hopping; 950 is standing through
-its 1,000 steps). Keep --workers 1 for the timings: runs sharing cores slow each other.
+its 1,000 steps). Keep --workers 1 for the timings: runs sharing cores slow each other. --decide-early
+stops each evaluation once it cannot reach the threshold (``survive compare --decide-early``): the same
+steps and failures to solve, evaluations that miss cost less (envs with a bounded reward per step only).
 """
 
 from __future__ import annotations
@@ -60,6 +62,11 @@ def main(argv: list[str] | None = None) -> int:
         help="end a run once both calling patterns are solved; --no-stop-when-solved trains every budget "
         "(for how well agents play long after solving)",
     )
+    parser.add_argument(
+        "--decide-early",
+        action="store_true",
+        help="stop each evaluation once it cannot reach the threshold (the same verdicts, fewer seconds)",
+    )
     args = parser.parse_args(argv)
 
     from survive import SurviveConfig
@@ -94,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             workers=args.workers,
             command=command,
             stop_at_return=float(args.threshold) if args.stop_when_solved else None,
+            decide_at=float(args.threshold) if args.decide_early else None,
         )
     except ValueError as error:  # the folder holds runs made with other settings
         print(f"sample_efficiency: {error}", file=sys.stderr)
@@ -155,6 +163,7 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
             "solved_at": threshold,
             "max_episode_steps": time_limit,
             "workers": args.workers,
+            "decide_early": args.decide_early,
             "results": str(args.out),
             "predict_latency": f"median over {LATENCY_STATES} visited states, one torch thread, after all runs",
         },
