@@ -7,9 +7,9 @@ convert batches of actions between the two.
 
 Both kinds also give a small set of *candidate* actions, the set the paper's one-step rule chooses from
 (and the danger backup minimizes over): every action of a discrete space; for a box of up to
-``GRID_CANDIDATES_UP_TO`` dimensions the whole grid {-1, 0, 1}^d (the 3-bin discretization: 3, 9 or 27
-actions), and past that no push and a full push either way along each axis, 2d + 1 actions (Walker2d's
-6-D grid would be 729).
+``GRID_CANDIDATES_UP_TO`` dimensions the whole grid of ``levels`` pushes per dimension, by default
+{-1, 0, 1}^d (the 3-bin discretization: 3, 9 or 27 actions), and past that no push and each nonzero
+level along each axis alone, by default 2d + 1 actions (Walker2d's 6-D grid would be 729).
 """
 
 from __future__ import annotations
@@ -23,6 +23,9 @@ from torch.nn import functional as F
 
 GRID_CANDIDATES_UP_TO = 3
 """Largest box dimension whose candidate actions are the whole grid {-1, 0, 1}^d (3^3 = 27)."""
+
+CANDIDATES_AT_MOST = 1024
+"""The most candidate actions a box may have: every decision scores each (Hopper's 3-D box: 9 levels)."""
 
 
 class DiscreteActions:
@@ -71,29 +74,41 @@ class DiscreteActions:
 class BoxActions:
     """Actions of a bounded ``Box(low, high, (d,))`` space, held internally in [-1, 1]^d.
 
-    ``grid``: random actions (:meth:`random`) take each dimension from {-1, 0, 1} instead of anywhere in [-1, 1].
+    ``grid``: random actions (:meth:`random`) take each dimension from the levels instead of anywhere in [-1, 1].
+    ``levels``: the pushes per dimension the candidates take, evenly spaced in [-1, 1] (odd: 0 is one).
     """
 
     continuous = True
 
-    def __init__(self, space: gym.spaces.Box, grid: bool = False) -> None:
+    def __init__(self, space: gym.spaces.Box, grid: bool = False, levels: int = 3) -> None:
+        if levels < 3 or levels % 2 == 0:
+            raise ValueError(f"levels must be an odd integer >= 3 (so that no push is one), got {levels}")
         self.space, self.grid = space, grid
+        self.levels = np.linspace(-1.0, 1.0, levels).astype(np.float32)
+        self.levels[levels // 2] = 0.0  # exactly
         self.low = space.low.astype(np.float64).reshape(-1)
         self.high = space.high.astype(np.float64).reshape(-1)
         self.dim = len(self.low)
         self.shape = (self.dim,)
         self.dtype = np.float32
         self.input_dim = self.dim
+        count = levels**self.dim if self.dim <= GRID_CANDIDATES_UP_TO else 1 + self.dim * (levels - 1)
+        if count > CANDIDATES_AT_MOST:
+            raise ValueError(
+                f"action_levels={levels} gives a {self.dim}-D box {count:,} candidate actions, more than "
+                f"{CANDIDATES_AT_MOST:,} (each is scored at every decision): use fewer levels"
+            )
         if self.dim <= GRID_CANDIDATES_UP_TO:  # no push first, then the rest of the grid
-            # by how many dimensions push, then + before -: for a 1-D box [0, +1, -1], as in higher ones
+            # by how hard they push in all, then + before -: for a 1-D box [0, +1, -1], as in higher ones
             points = sorted(
-                itertools.product((-1.0, 0.0, 1.0), repeat=self.dim),
+                itertools.product(self.levels.tolist(), repeat=self.dim),
                 key=lambda a: (np.abs(a).sum(), tuple(-v for v in a)),
             )
             self.candidates = np.array(points, np.float32)
-        else:
-            axes = np.eye(self.dim, dtype=np.float32)
-            self.candidates = np.concatenate([np.zeros((1, self.dim), np.float32), axes, -axes])
+        else:  # no push, then each axis alone at each nonzero level, the full pushes first
+            pushes = sorted((v for v in self.levels.tolist() if v), key=lambda v: (-abs(v), -v))
+            axes = [np.eye(self.dim, dtype=np.float32) * v for v in pushes]
+            self.candidates = np.concatenate([np.zeros((1, self.dim), np.float32), *axes])
 
     @property
     def n_candidates(self) -> int:
@@ -108,14 +123,20 @@ class BoxActions:
         return self.candidates
 
     def candidate_labels(self) -> list[str]:
-        """Short names of the candidates, for plots: "0" for no push, else e.g. "+a0 -a2"."""
-        signs = {1.0: "+", -1.0: "-"}
-        return [" ".join(f"{signs[v]}a{i}" for i, v in enumerate(c) if v) or "0" for c in self.candidates.tolist()]
+        """Short names of the candidates, for plots: "0" for no push, else e.g. "+a0 -a2" (full pushes)
+        or "+0.3a0" (a level between)."""
+
+        def push(v: float) -> str:
+            return ("+" if v > 0 else "-") + ("" if abs(v) == 1.0 else f"{abs(v):.2g}")
+
+        return [" ".join(f"{push(v)}a{i}" for i, v in enumerate(c) if v) or "0" for c in self.candidates.tolist()]
 
     def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """Uniform random actions in the box (or on its grid): (size, d) float32 in [-1, 1]."""
         if self.grid:
-            return rng.integers(-1, 2, size=(size, self.dim)).astype(np.float32)
+            if len(self.levels) == 3:  # {-1, 0, 1}, drawn as before levels could be set
+                return rng.integers(-1, 2, size=(size, self.dim)).astype(np.float32)
+            return self.levels[rng.integers(len(self.levels), size=(size, self.dim))]
         return rng.uniform(-1.0, 1.0, size=(size, self.dim)).astype(np.float32)
 
     def to_env(self, actions: np.ndarray) -> np.ndarray:
@@ -138,9 +159,9 @@ class BoxActions:
 Actions = DiscreteActions | BoxActions
 
 
-def action_set(space: gym.Space, grid: bool = False) -> Actions:
-    """The agent's view of ``space`` (``grid``: see :class:`BoxActions`); anything but Discrete or a
-    bounded Box raises a ValueError."""
+def action_set(space: gym.Space, grid: bool = False, levels: int = 3) -> Actions:
+    """The agent's view of ``space`` (``grid``, ``levels``: see :class:`BoxActions`); anything but Discrete
+    or a bounded Box raises a ValueError."""
     if isinstance(space, gym.spaces.Discrete):
         return DiscreteActions(space)
     if isinstance(space, gym.spaces.Box):
@@ -149,7 +170,7 @@ def action_set(space: gym.Space, grid: bool = False) -> Actions:
                 f"Survive needs a bounded Box action space (it plans within the bounds), got {space}; "
                 "clip it first, e.g. gymnasium.wrappers.ClipAction or RescaleAction(env, -1, 1)"
             )
-        return BoxActions(space, grid)
+        return BoxActions(space, grid, levels)
     raise ValueError(
         f"Survive needs a Discrete or a bounded Box action space, got {space}. Gymnasium has no wrapper that "
         "turns other action spaces into one of these: write a gymnasium.ActionWrapper whose action_space is a "

@@ -127,7 +127,7 @@ class Survive:
         self.num_timesteps = self.episodes = self.failures = 0
         self.obs_shape: tuple[int, ...] = tuple(observation_space.shape or ())
         self.obs_dim = int(np.prod(self.obs_shape))
-        self.actions = action_set(action_space, grid=c.plan_box_sampling == "grid")  # int index or [-1, 1]^d
+        self.actions = action_set(action_space, c.plan_box_sampling == "grid", c.action_levels)  # index or [-1, 1]^d
         self.random = Generators(self.seed)
         self.models = SurvivalModels(self.obs_dim, self.actions, c, self.random.torch, self.random.policy)
         rewarded, valued = self.models.reward is not None, self.models.value is not None
@@ -362,7 +362,7 @@ class Survive:
         if unknown:
             raise ValueError(f"set_planning: {unknown} are not planning fields; it takes {sorted(PLANNING_FIELDS)}")
         self.config = self.config.replace(**fields)  # what the models learn with is not among them
-        self.actions = action_set(self.action_space, grid=self.config.plan_box_sampling == "grid")
+        self.actions = action_set(self.action_space, self.config.plan_box_sampling == "grid", self.config.action_levels)
         self.policy = PlanningPolicy(self.config, self.actions, self.random.decision_key)
 
     def set_log_dir(self, log_dir: str | Path | None) -> None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any, Literal, get_args
 
-Planner = Literal["greedy", "shooting", "cem"]
+Planner = Literal["greedy", "shooting", "cem", "tree"]
 PLANNERS: tuple[str, ...] = get_args(Planner)
 BoxSampling = Literal["grid", "uniform"]
 BOX_SAMPLINGS: tuple[str, ...] = get_args(BoxSampling)
@@ -114,7 +114,11 @@ class SurviveConfig:
     """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);
     'shooting' scores random action sequences through the models by their worst predicted danger
     and takes the first action of the safest; 'cem' refines the sequences' per-step action
-    distributions over plan_iterations rounds (the cross-entropy method)."""
+    distributions over plan_iterations rounds (the cross-entropy method); 'tree' scores every sequence of
+    plan_tree_depth candidate actions (an exhaustive search, for a few actions: n**depth sequences)."""
+
+    plan_tree_depth: int = _integer(3, low=1)
+    """Steps of every sequence the 'tree' planner scores (n_candidates**plan_tree_depth of them)."""
 
     plan_horizon: int = _integer(30, low=1)
     """Steps each sampled action sequence is rolled out through the transition models ('shooting', 'cem')."""
@@ -130,6 +134,13 @@ class SurviveConfig:
 
     plan_smoothing: float = _real(0.7, "(]")
     """Fraction of the way each round's distributions move towards the elites' frequencies ('cem')."""
+
+    action_levels: int = _integer(3, low=3)
+    """Box actions only: the push levels per dimension that candidate actions (and grid sampling) take,
+    evenly spaced in [-1, 1], an odd number so that no push is one: 3 is {-1, 0, 1}; 21 steps by 0.1. A
+    box of up to 3 dimensions has every combination as a candidate (levels**d), a larger one no push and
+    each level along each axis alone (1 + d * (levels - 1)). A body that needs small pushes to stay up
+    (the double pendulum: benchmarks/README.md, round 10) needs more levels."""
 
     plan_box_sampling: BoxSampling = "grid"
     """Box actions only: how random actions are drawn, for exploration and for the planner's first round of
@@ -319,6 +330,8 @@ class SurviveConfig:
                 (),
                 f"at least one hidden layer with planner={self.planner!r} (its fast rollouts need one)",
             )
+        if self.action_levels % 2 == 0:
+            _fail("action_levels", self.action_levels, "an odd integer >= 3 (so that no push is a level)")
         if self.danger_memory_size < self.reverse_horizon + 1:  # a failure's whole head must fit
             _fail("danger_memory_size", self.danger_memory_size, f"an integer >= {self.reverse_horizon + 1}")
         from survive.failure import check_failure, check_failure_event
@@ -424,6 +437,7 @@ def field_docs(cls: type = SurviveConfig) -> dict[str, str]:
 PLANNING_FIELDS = frozenset(
     {
         "planner",
+        "plan_tree_depth",
         "plan_horizon",
         "plan_sequences",
         "plan_iterations",

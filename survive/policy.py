@@ -18,7 +18,7 @@ import numpy as np
 from survive.actions import Actions
 from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
-from survive.planning import WorldModel, lookahead_scores, make_planner, shifted
+from survive.planning import TreePlanner, WorldModel, lookahead_scores, make_planner, shifted
 
 
 class PlanningPolicy:
@@ -27,6 +27,8 @@ class PlanningPolicy:
     def __init__(self, config: SurviveConfig, actions: Actions, decision_key: int) -> None:
         self.config, self.actions, self.decision_key = config, actions, decision_key
         self.planner = make_planner(config, continuous=actions.continuous)
+        if isinstance(self.planner, TreePlanner):  # too many sequences is refused when the agent is made
+            self.planner.sequences(actions.n_candidates)
 
     def decide(
         self, models: WorldModel, states: np.ndarray, previous: np.ndarray | None, rng: Random, epsilon: float | None

@@ -13,6 +13,7 @@ from survive.planning import (
     GreedyPlanner,
     LeastDanger,
     SequencePlanner,
+    TreePlanner,
     WorldModel,
     danger_limit,
     foreseen_danger,
@@ -62,6 +63,7 @@ PLANNERS = [
     GreedyPlanner(),
     sequence_planner(horizon=3, sequences=16),
     sequence_planner(horizon=3, sequences=16, iterations=2, elites=4),
+    TreePlanner(depth=3),
 ]
 
 
@@ -77,7 +79,7 @@ def test_pick_least_breaks_ties_at_random():
     assert pick_least(np.array([[2.0, 1.0], [0.0, 1.0]]), rng).tolist() == [1, 0]
 
 
-@pytest.mark.parametrize("planner", PLANNERS, ids=["greedy", "shooting", "cem"])
+@pytest.mark.parametrize("planner", PLANNERS, ids=["greedy", "shooting", "cem", "tree"])
 def test_every_planner_moves_away_from_danger_and_returns_its_plan(planner):
     states = np.array([[2.0], [5.0]], dtype=np.float32)
     actions, plans = planner.plan(LineWorld(), states, np.random.default_rng(1))
@@ -445,12 +447,13 @@ class Slide:
 
 BOX_PLANNERS = [
     GreedyPlanner(box=True),
+    TreePlanner(depth=2, box=True),
     sequence_planner(horizon=3, sequences=16, box=True),
     sequence_planner(horizon=3, sequences=16, iterations=3, elites=4, greedy_rollouts=True, box=True),
 ]
 
 
-@pytest.mark.parametrize("planner", BOX_PLANNERS, ids=["greedy", "shooting", "cem"])
+@pytest.mark.parametrize("planner", BOX_PLANNERS, ids=["greedy", "tree", "shooting", "cem"])
 def test_continuous_planners_push_away_from_danger(planner):
     states = np.array([[0.5], [2.0]], np.float32)
     actions, plans = planner.plan(Slide(), states, np.random.default_rng(0))
@@ -586,3 +589,33 @@ def test_the_planner_builders_default_to_the_configs_cem_settings():
     for built in (CrossEntropy.__init__, sequence_planner):
         assert inspect.signature(built).parameters["smoothing"].default == defaults.plan_smoothing, built
     assert inspect.signature(sequence_planner).parameters["elites"].default == defaults.plan_elites
+
+
+def test_the_tree_finds_the_one_safe_plan_that_shooting_misses():
+    # in the corridor the one plan that stays safe for 8 steps alternates right and left: the tree scores
+    # all 256 and takes it every time; 128 random sequences rarely hold it
+    states = np.zeros((1, 1), dtype=np.float32)
+    tree = TreePlanner(depth=8)
+    for seed in range(5):
+        _, plans = tree.plan(Corridor(), states, np.random.default_rng(seed))
+        assert plans[0].tolist() == [1, 0, 1, 0, 1, 0, 1, 0]
+        assert sequence_scores(Corridor(), states, plans[None])[0, 0] < -5
+
+
+def test_the_tree_scores_every_sequence_of_its_depth_once():
+    tree = TreePlanner(depth=3)
+    every = tree.sequences(2)
+    assert every.shape == (8, 3)
+    assert len({tuple(row) for row in every.tolist()}) == 8
+    assert tree.sequences(3).shape == (27, 3)
+
+
+def test_a_tree_too_large_is_refused_when_the_agent_is_made(tiny_config):
+    with pytest.raises(ValueError, match=r"2\*\*13 = 8,192 sequences per decision"):
+        Survive("CartPole-v1", config=tiny_config.replace(planner="tree", plan_tree_depth=13), seed=0)
+    agent = Survive("CartPole-v1", config=tiny_config.replace(planner="tree", plan_tree_depth=4), seed=0)
+    assert isinstance(agent.planner, TreePlanner)
+    assert agent.planner.plan_length == 4
+    action, plan = agent.predict(np.zeros(4, np.float32), deterministic=True)
+    assert plan.shape == (1, 4)
+    assert plan[0, 0] == action

@@ -22,7 +22,14 @@ The package is split by topic, each module standing on those before it (mbrl-lib
 """
 
 from survive.planning.cem import CrossEntropy, join, shifted
-from survive.planning.planners import GreedyPlanner, Planner, SequencePlanner, make_planner, sequence_planner
+from survive.planning.planners import (
+    GreedyPlanner,
+    Planner,
+    SequencePlanner,
+    TreePlanner,
+    make_planner,
+    sequence_planner,
+)
 from survive.planning.rule import follow_rule, greedy_continuations, lookahead_scores
 from survive.planning.samplers import (
     BoxFit,
@@ -56,6 +63,7 @@ __all__ = [
     "SafeReturn",
     "Sampler",
     "SequencePlanner",
+    "TreePlanner",
     "WorldModel",
     "box_candidates",
     "danger_limit",

@@ -1,8 +1,10 @@
 """The planners, built once from the config (:func:`make_planner`): :class:`GreedyPlanner`, the paper's
-one-step rule, and :class:`SequencePlanner`, action sequences searched by the cross-entropy method."""
+one-step rule, :class:`SequencePlanner`, action sequences searched by the cross-entropy method, and
+:class:`TreePlanner`, every short sequence of a few actions."""
 
 from __future__ import annotations
 
+import itertools
 from functools import partial
 from typing import Any, Generic
 
@@ -87,7 +89,48 @@ class GreedyPlanner:
         return actions, actions[:, None]
 
 
-Planner = GreedyPlanner | SequencePlanner[np.ndarray] | SequencePlanner[BoxFit]
+TREE_SEQUENCES_AT_MOST = 4096
+"""The most sequences a :class:`TreePlanner` scores per decision (n_candidates**depth): 2 actions to depth
+12, 3 to depth 7, 27 to depth 2."""
+
+
+class TreePlanner:
+    """An exhaustive tree: every sequence of ``depth`` candidate actions scored by ``objective`` (the survival
+    value, where learned, at each leaf), the first action of the best taken, ties broken at random. For
+    few actions it sees every plan a random sampler might miss, at n**depth * depth model steps (CartPole
+    to depth 3: 24, where 32 sampled 30-step sequences are 960). Plans are (batch, depth) candidate
+    indices or, with ``box``, (batch, depth, d) internal box actions; no warm start (the shifted plan is
+    one of the sequences already)."""
+
+    def __init__(self, depth: int, objective: LeastDanger | None = None, box: bool = False) -> None:
+        self.plan_length, self.objective, self.box = depth, objective or LeastDanger(), box
+        self._sequences: dict[int, np.ndarray] = {}
+
+    def sequences(self, n_candidates: int) -> np.ndarray:
+        """(n_candidates**depth, depth) int64: every sequence of candidate indices, in lexicographic order."""
+        if n_candidates not in self._sequences:
+            if n_candidates**self.plan_length > TREE_SEQUENCES_AT_MOST:
+                raise ValueError(
+                    f"planner='tree' with plan_tree_depth={self.plan_length} would score "
+                    f"{n_candidates}**{self.plan_length} = {n_candidates**self.plan_length:,} sequences per "
+                    f"decision, more than {TREE_SEQUENCES_AT_MOST:,}: lower plan_tree_depth, or plan with 'shooting'"
+                )
+            every = itertools.product(range(n_candidates), repeat=self.plan_length)
+            self._sequences[n_candidates] = np.array(list(every), np.int64).reshape(-1, self.plan_length)
+        return self._sequences[n_candidates]
+
+    def plan(
+        self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        every = self.sequences(models.n_candidates)
+        if self.box:
+            every = box_candidates(models)[every]  # (n**depth, depth, d)
+        sequences = np.broadcast_to(every, (len(states), *every.shape))
+        best = sequences[np.arange(len(states)), pick_least(self.objective(models, states, sequences), rng)]
+        return best[:, 0], best
+
+
+Planner = GreedyPlanner | SequencePlanner[np.ndarray] | SequencePlanner[BoxFit] | TreePlanner
 
 
 def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
@@ -101,6 +144,8 @@ def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
     )
     if c.planner == "greedy":
         return GreedyPlanner(objective, box=continuous)
+    if c.planner == "tree":
+        return TreePlanner(c.plan_tree_depth, objective, box=continuous)
     return sequence_planner(
         c.plan_horizon,
         c.plan_sequences,
