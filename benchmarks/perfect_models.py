@@ -10,6 +10,8 @@ asked (``true``/``learned`` x ``rule``/``graded``/``learned``), ``predict``'s st
         --model true --danger rule,graded --name default [--set planner=cem --set plan_iterations=3] \\
         [--max-steps 200] [--train-steps 20000]
     python benchmarks/perfect_models.py --env InvertedDoublePendulum-v5 --seeds 300-309 --reference search:21
+    python benchmarks/perfect_models.py --env InvertedDoublePendulum-v5 --seeds 300-309 --danger graded \
+        --value fitted --set planner=greedy --set action_levels=21 --name greedy_levels21
     python benchmarks/perfect_models.py --table [--env InvertedDoublePendulum-v5]
 
 Each episode is written as it ends to ``results/perfect_models/<env>/<name>/<model>_<danger>/seed_<n>.json``
@@ -18,7 +20,11 @@ so a run interrupted resumes. ``--table`` prints every setting found: per pair, 
 (a balanced double pendulum lives its 1,000 steps, returning about 9,350), the episodes that lived to
 their limit, and the model steps per decision. ``--reference`` plays a controller that knows the model
 (LQR, or a one-step search graded by LQR's cost-to-go) instead of the agent: whether the body can be kept
-up at the env's control rate, and what a planner needs to do it.
+up at the env's control rate, and what a planner needs to do it. ``--value fitted`` puts a survival value
+fitted on the simulator by value iteration (:mod:`survive.diagnostics.fitted_value`) beside the rule, so
+that the planner scores every state a plan ends in; it is fitted once per env and candidate set, saved as
+``results/perfect_models/<env>/fitted_value_<n>candidates.safetensors`` with its record (``.json``), and
+read back by later runs (pairs ``<model>_<danger>+fitted-value``).
 """
 
 from __future__ import annotations
@@ -68,8 +74,9 @@ def run(args: argparse.Namespace) -> None:
     config = SurviveConfig(**overrides)
     pairs = [(m, d) for m in args.model.split(",") for d in args.danger.split(",")]
     folder = RESULTS / args.env.replace("/", "_") / args.name
+    value, suffix = (fitted_value(args.env, config), "+fitted-value") if args.value == "fitted" else (None, "")
     for seed in parse_seeds(args.seeds):
-        todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}" / f"seed_{seed}.json").exists()]
+        todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}{suffix}" / f"seed_{seed}.json").exists()]
         if not todo:
             continue
         agent = Survive(args.env, config, seed=seed)
@@ -80,12 +87,14 @@ def run(args: argparse.Namespace) -> None:
             trained_s = time.perf_counter() - began
         body = body_of(args.env)
         for model, danger in todo:
-            episode = play(agent, args.env, world_for(agent, body, model, danger), [seed], args.max_steps)[0]
+            world = world_for(agent, body, model, danger, value)
+            episode = play(agent, args.env, world, [seed], args.max_steps)[0]
             record = {
                 **episode.as_dict(),
                 "env": args.env,
                 "model": model,
                 "danger": danger,
+                "value": args.value,
                 "overrides": overrides,
                 "max_steps": args.max_steps,
                 "train_steps": args.train_steps if "learned" in (model, danger) else 0,
@@ -94,7 +103,7 @@ def run(args: argparse.Namespace) -> None:
                 "command": " ".join(sys.argv),
                 "commit": commit(),
             }
-            out = folder / f"{model}_{danger}" / f"seed_{seed}.json"
+            out = folder / f"{model}_{danger}{suffix}" / f"seed_{seed}.json"
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(record, indent=1) + "\n")
             print(
@@ -103,6 +112,24 @@ def run(args: argparse.Namespace) -> None:
                 f"{episode.model_steps_per_decision:.0f} model steps per decision, {episode.seconds:.0f} s",
                 flush=True,
             )
+
+
+def fitted_value(env_id: str, config: Any) -> Any:
+    """The survival value fitted on ``env_id``'s simulator over the candidates of an agent with ``config``:
+    read from its file where an earlier run saved it, else fitted (minutes) and saved."""
+    from survive import Survive
+    from survive.diagnostics import FittedValue, body_of, fit_survival_value
+
+    actions = Survive(env_id, config, seed=0).actions
+    path = RESULTS / env_id.replace("/", "_") / f"fitted_value_{actions.n_candidates}candidates.safetensors"
+    if path.exists():
+        return FittedValue.load(path)
+    print(f"fitting a survival value on the simulator of {env_id} ({actions.n_candidates} candidates)", flush=True)
+    value, record = fit_survival_value(env_id, body_of(env_id), actions, progress=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    value.save(path)
+    path.with_suffix(".json").write_text(json.dumps({**record, "commit": commit()}, indent=1) + "\n")
+    return value
 
 
 def linearized(body: Any) -> tuple[Any, Any]:
@@ -243,6 +270,12 @@ def main() -> None:
     parser.add_argument("--danger", default="rule", help="comma-separated, of rule, graded, learned (default: rule)")
     parser.add_argument(
         "--set", action="append", default=[], metavar="FIELD=VALUE", help="a config field over the default; repeat"
+    )
+    parser.add_argument(
+        "--value",
+        choices=("none", "fitted"),
+        default="none",
+        help="a survival value beside the rule: 'fitted' on the simulator by value iteration (default: none)",
     )
     parser.add_argument("--name", default="default", help="the setting's name, its folder (default: default)")
     parser.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the env's time limit)")

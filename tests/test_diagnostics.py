@@ -192,3 +192,28 @@ def test_each_episode_counts_its_own_inexact_decodes():
     assert body.inexact > 0  # falling, the planner's predictions pass the clip
     assert sum(episode.inexact for episode in episodes) == body.inexact
     assert all(episode.inexact > 0 for episode in episodes)
+
+
+def test_a_value_fitted_on_the_simulator_grades_states_by_how_near_they_are_to_failing(tmp_path):
+    from survive.diagnostics import FitSettings, FittedValue, fit_survival_value
+
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    settings = FitSettings(rounds=4, episodes=2, targets=300, fit_steps=150, hidden=(32,))
+    value, record = fit_survival_value("CartPole-v1", body, agent.actions, settings)
+    assert len(record["rounds"]) == 4
+    assert record["candidates"] == 2
+    upright = np.zeros((1, 4))
+    tilted = np.array([[0.0, 0.0, 0.18, 1.0]])  # near the 12-degree bound and falling further
+    assert value.value_logits(tilted)[0] > value.value_logits(upright)[0] + 1.0
+    value.save(tmp_path / "v.safetensors")
+    again = FittedValue.load(tmp_path / "v.safetensors")
+    states = np.random.default_rng(0).normal(0.0, 0.1, (20, 4))
+    np.testing.assert_array_equal(again.value_logits(states), value.value_logits(states))
+    # beside the rule, the planner's world scores with it; beside the agent's own danger map, it is refused
+    world = world_for(agent, body, "true", "graded", value)
+    np.testing.assert_array_equal(world.value_logits(states), value.value_logits(states))
+    assert world_for(agent, body, "true", "graded").value_logits(states) is None
+    agent.learn(50)
+    with pytest.raises(ValueError, match="beside the rule"):
+        world_for(agent, body, "true", "learned", value)

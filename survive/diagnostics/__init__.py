@@ -9,10 +9,12 @@ learners'.
 
 - :mod:`~survive.diagnostics.bodies`: the suite's bodies set from observations and stepped, and their rules;
 - :mod:`~survive.diagnostics.worlds`: the simulator and the rule as a :class:`survive.planning.WorldModel`;
+- :mod:`~survive.diagnostics.fitted_value`: a survival value fitted on the simulator (value iteration);
 - :mod:`~survive.diagnostics.perfect_models`: greedy episodes of an agent's planner in such worlds.
 """
 
 from survive.diagnostics.bodies import BODIES, Body, body_of
+from survive.diagnostics.fitted_value import FitSettings, FittedValue, fit_survival_value
 from survive.diagnostics.perfect_models import DANGERS, MODELS, Episode, play, world_for
 from survive.diagnostics.worlds import Counted, Judged, RuleDanger, SimulatorWorld
 
@@ -23,10 +25,13 @@ __all__ = [
     "Body",
     "Counted",
     "Episode",
+    "FitSettings",
+    "FittedValue",
     "Judged",
     "RuleDanger",
     "SimulatorWorld",
     "body_of",
+    "fit_survival_value",
     "play",
     "world_for",
 ]

@@ -31,14 +31,17 @@ MODELS = ("true", "learned")
 DANGERS = ("rule", "graded", "learned")
 
 
-def world_for(agent: Survive, body: Body, model: str = "true", danger: str = "rule") -> Counted:
+def world_for(agent: Survive, body: Body, model: str = "true", danger: str = "rule", value: Any = None) -> Counted:
     """The agent's world with its transitions (``model``) and its danger map (``danger``) each the truth or its
-    own, counting model steps; a ValueError names the choices, and says so where the agent has learned nothing."""
+    own, counting model steps; a ValueError names the choices, and says so where the agent has learned nothing.
+    ``value``: a survival value beside the rule (a :class:`~survive.diagnostics.fitted_value.FittedValue`)."""
     if model not in MODELS or danger not in DANGERS:
         raise ValueError(f"model must be one of {MODELS} and danger one of {DANGERS}, got {model!r} and {danger!r}")
     if "learned" in (model, danger) and agent.num_timesteps == 0:
         raise ValueError("a learned model or danger map needs a trained agent: call agent.learn(...) first")
-    judge: Any = agent.models.snapshot() if danger == "learned" else RuleDanger(body, graded=danger == "graded")
+    if value is not None and danger == "learned":
+        raise ValueError("a given survival value goes beside the rule (danger 'rule' or 'graded'), not the agent's own")
+    judge: Any = agent.models.snapshot() if danger == "learned" else RuleDanger(body, danger == "graded", value)
     if model == "true":
         return Counted(SimulatorWorld(body, agent.actions, judge))
     return Counted(Judged(agent.models.snapshot(), judge))

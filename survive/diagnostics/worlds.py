@@ -25,10 +25,11 @@ RULE_LOGIT = 10.0
 
 
 class RuleDanger:
-    """The env's rule as a danger map: (n, obs_dim) -> (n,) logits; no survival value."""
+    """The env's rule as a danger map: (n, obs_dim) -> (n,) logits; and a survival value where one is
+    given (anything with ``value_logits``, e.g. a :class:`~survive.diagnostics.fitted_value.FittedValue`)."""
 
-    def __init__(self, body: Body, graded: bool = False) -> None:
-        self.body, self.graded = body, graded
+    def __init__(self, body: Body, graded: bool = False, value: Any = None) -> None:
+        self.body, self.graded, self.value = body, graded, value
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         states = np.asarray(states, np.float64)
@@ -40,7 +41,7 @@ class RuleDanger:
         return np.where(self.body.terminated(states), RULE_LOGIT, -RULE_LOGIT).astype(np.float32)
 
     def value_logits(self, states: np.ndarray) -> np.ndarray | None:
-        return None
+        return None if self.value is None else self.value.value_logits(states)
 
 
 class SimulatorWorld:
