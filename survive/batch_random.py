@@ -28,6 +28,10 @@ class RowGenerators:
             raise ValueError(f"a draw for {len(self.generators)} rows must have shape (rows, ...), got {shape}")
         return np.stack([draw(generator, shape[1:]) for generator in self.generators])
 
+    def rows(self, mask: np.ndarray) -> RowGenerators:
+        """The generators of the rows where ``mask`` (batch,) bool holds, for a draw on those rows alone."""
+        return RowGenerators([g for g, keep in zip(self.generators, mask) if keep])
+
     def random(self, size: Any) -> np.ndarray:
         return self._stack(size, lambda g, rest: g.random(rest))
 

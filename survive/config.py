@@ -167,6 +167,12 @@ class SurviveConfig:
     where random open-loop sequences cannot, so a decision made from scratch sees which first action
     keeps the system alive."""
 
+    plan_replan_above: float | None = _real(None, "(]", optional=True)
+    """Event-triggered replanning ('shooting', 'cem'): where a decision brings its last plan (predict's
+    state passed back, and in learn), keep that plan moved on by one step while the danger it foresees
+    from the new state is at most this, and plan afresh only where it rises above (or the plan has run
+    out: a new episode). None (the default): plan at every step."""
+
     plan_warm_start: bool = True
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
     is passed back, and always in training)."""
@@ -449,6 +455,7 @@ PLANNING_FIELDS = frozenset(
         "plan_persistence",
         "plan_greedy_rollouts",
         "plan_warm_start",
+        "plan_replan_above",
         "plan_amortized_confidence",
         "danger_threshold",
         "reward_discount",

@@ -619,3 +619,34 @@ def test_a_tree_too_large_is_refused_when_the_agent_is_made(tiny_config):
     action, plan = agent.predict(np.zeros(4, np.float32), deterministic=True)
     assert plan.shape == (1, 4)
     assert plan[0, 0] == action
+
+
+class Slope(LineWorld):
+    """Danger logit x: safe far to the left, sure failure far to the right."""
+
+    def danger_logits(self, states):
+        return states[:, 0].astype(np.float64)
+
+
+@pytest.mark.parametrize("per_row", [False, True])
+def test_a_plan_that_foresees_little_danger_is_kept_and_one_that_foresees_more_is_replanned(per_row):
+    from survive.batch_random import RowGenerators
+
+    planner = sequence_planner(horizon=4, sequences=16, replan_above=0.05)
+    states = np.array([[-10.0], [0.0]], np.float32)
+    previous = np.ones((2, 4), np.int64)  # all right: from -10 it ends at -6 (D 0.0025), from 0 at 4 (D 0.98)
+    rng = RowGenerators([np.random.default_rng(s) for s in (0, 1)]) if per_row else np.random.default_rng(0)
+    actions, plans = planner.plan(Slope(), states, rng, previous)
+    assert plans[0].tolist() == [1, 1, 1, 1]  # kept, moved on by one step (its last action repeated)
+    assert actions[0] == 1
+    assert actions[1] == 0  # replanned: away from the danger
+    assert plans[1].tolist() != [1, 1, 1, 1]
+    # without the threshold the first row is planned too, and the search finds the safer left turn
+    actions, _ = sequence_planner(horizon=4, sequences=16).plan(Slope(), states, np.random.default_rng(0), previous)
+    assert actions.tolist() == [0, 0]
+
+
+def test_replanning_follows_the_config(tiny_config):
+    agent = Survive("CartPole-v1", config=tiny_config.replace(plan_replan_above=0.1), seed=0)
+    assert agent.planner.replan_above == 0.1
+    assert Survive("CartPole-v1", config=tiny_config, seed=0).planner.replan_above is None

@@ -10,7 +10,7 @@ from typing import Any, Generic
 
 import numpy as np
 
-from survive.batch_random import Random
+from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
 from survive.planning.cem import CrossEntropy, shifted
 from survive.planning.samplers import BoxFit, BoxSampler, CategoricalSampler, Fit, Sampler
@@ -25,7 +25,9 @@ class SequencePlanner(Generic[Fit]):
     With ``warm_start``, the previous plan moved on one step (:func:`shifted`) joins the first round, so
     a good plan found once is not lost to sampling (model-predictive control's warm start); with
     ``greedy_rollouts``, so do the closed-loop :func:`greedy_continuations`, one per candidate first
-    action. Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d) float32. Built by
+    action. With ``replan_above``, a row whose shifted plan foresees a danger (:meth:`LeastDanger.danger`
+    of its score from the new state) of at most that keeps it and is not planned (event-triggered
+    replanning). Plans are (batch, horizon) int64 or, for box actions, (batch, horizon, d) float32. Built by
     :func:`sequence_planner`.
     """
 
@@ -36,12 +38,31 @@ class SequencePlanner(Generic[Fit]):
         objective: LeastDanger | None = None,
         warm_start: bool = True,
         greedy_rollouts: bool = False,
+        replan_above: float | None = None,
     ) -> None:
         self.optimizer, self.plan_length, self.objective = optimizer, horizon, objective or LeastDanger()
-        self.warm_start, self.greedy_rollouts = warm_start, greedy_rollouts
+        self.warm_start, self.greedy_rollouts, self.replan_above = warm_start, greedy_rollouts, replan_above
 
     def plan(
         self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if previous is None or self.replan_above is None:
+            return self._search(models, states, rng, previous)
+        kept = shifted(previous).astype(self.optimizer.sampler.dtype, copy=False)
+        # the danger the plan foresees, as LeastDanger scores it (the reward objective ranks by return)
+        foreseen = self.objective.danger(LeastDanger.__call__(self.objective, models, states, kept[:, None])[:, 0])
+        keep = foreseen <= self.replan_above
+        if keep.all():
+            return kept[:, 0], kept
+        if not keep.any():
+            return self._search(models, states, rng, previous)
+        actions, plans = kept[:, 0].copy(), kept.copy()
+        rows = rng.rows(~keep) if isinstance(rng, RowGenerators) else rng  # one generator per row: theirs
+        actions[~keep], plans[~keep] = self._search(models, states[~keep], rows, previous[~keep])
+        return actions, plans
+
+    def _search(
+        self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         warm = shifted(previous) if previous is not None and self.warm_start else None
         sampler = self.optimizer.sampler
@@ -158,4 +179,5 @@ def make_planner(config: SurviveConfig, continuous: bool = False) -> Planner:
         objective=objective,
         warm_start=c.plan_warm_start,
         greedy_rollouts=c.plan_greedy_rollouts,
+        replan_above=c.plan_replan_above,
     )
