@@ -9,7 +9,8 @@ back, and stochastic). Run it before and after a change and compare:
     # ... change the code ...
     python tools/fingerprint.py --out /tmp/after.json --compare /tmp/before.json
 
-tools/fingerprint.json is the committed baseline of this project's machine (round 10, issue 29).
+tools/fingerprint.json is the committed baseline of this project's machine (round 10, issue 29; planned_dangers and the
+shield's reports rewritten in round 11 for numpy 2.4.6, whose floating point differs in their last bits).
 """
 
 from __future__ import annotations
