@@ -114,6 +114,7 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
         eval_every=250,
         eval_episodes=20,
         workers=1,
+        decide_early=False,
         out=tmp_path,
         reps=200,
     )
