@@ -24,7 +24,8 @@ up at the env's control rate, and what a planner needs to do it. ``--value fitte
 fitted on the simulator by value iteration (:mod:`survive.diagnostics.fitted_value`) beside the rule, so
 that the planner scores every state a plan ends in; it is fitted once per env and candidate set, saved as
 ``results/perfect_models/<env>/fitted_value_<n>candidates.safetensors`` with its record (``.json``), and
-read back by later runs (pairs ``<model>_<danger>+fitted-value``).
+read back by later runs (pairs ``<model>_<danger>+fitted-value``); a fit interrupted goes on from its
+last checkpoint (``...partial.safetensors``, every 10 rounds) when the command is run again.
 """
 
 from __future__ import annotations
@@ -125,9 +126,11 @@ def fitted_value(env_id: str, config: Any) -> Any:
     if path.exists():
         return FittedValue.load(path)
     print(f"fitting a survival value on the simulator of {env_id} ({actions.n_candidates} candidates)", flush=True)
-    value, record = fit_survival_value(env_id, body_of(env_id), actions, progress=True)
     path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.stem + ".partial.safetensors")  # a killed fit goes on from here
+    value, record = fit_survival_value(env_id, body_of(env_id), actions, progress=True, checkpoint=partial)
     value.save(path)
+    partial.unlink()
     path.with_suffix(".json").write_text(json.dumps({**record, "commit": commit()}, indent=1) + "\n")
     return value
 

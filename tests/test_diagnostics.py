@@ -217,3 +217,36 @@ def test_a_value_fitted_on_the_simulator_grades_states_by_how_near_they_are_to_f
     agent.learn(50)
     with pytest.raises(ValueError, match="beside the rule"):
         world_for(agent, body, "true", "learned", value)
+
+
+def test_a_fit_killed_part_way_goes_on_from_its_last_checkpoint(tmp_path, monkeypatch):
+    from survive.diagnostics import FitSettings, fitted_value
+
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    settings = FitSettings(rounds=6, episodes=1, targets=50, fit_steps=5, hidden=(8,))
+    checkpoint = tmp_path / "fit.safetensors"
+    played = []
+    real = fitted_value._episode
+
+    def dies_in_round_5(*args, **kwargs):
+        if len(played) == 4:  # one episode a round: rounds 1-4 done (checkpoints after 2 and 4)
+            raise KeyboardInterrupt
+        played.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fitted_value, "_episode", dies_in_round_5)
+    with pytest.raises(KeyboardInterrupt):
+        fitted_value.fit_survival_value(
+            "CartPole-v1", body, agent.actions, settings, checkpoint=checkpoint, checkpoint_every=2
+        )
+    monkeypatch.setattr(fitted_value, "_episode", lambda *a, **k: (played.append(1), real(*a, **k))[1])
+    value, record = fitted_value.fit_survival_value(
+        "CartPole-v1", body, agent.actions, settings, checkpoint=checkpoint, checkpoint_every=2
+    )
+    assert len(record["rounds"]) == 6
+    assert len(played) == 6  # rounds 5 and 6 only were played again
+    assert not list(tmp_path.glob("*.tmp"))
+    other = FitSettings(rounds=6, episodes=2, targets=50, fit_steps=5, hidden=(8,))
+    with pytest.raises(ValueError, match="holds a fit with other settings"):
+        fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, other, checkpoint=checkpoint)

@@ -13,11 +13,17 @@ them (log-odds keep small values apart: a state 40 steps from its failure from o
 Each round's targets look one step further ahead, so rounds set how far V sees (as a TD target
 does); the agent's own ``survival_value`` is the on-policy form of the same quantity, learned from its
 transitions.
+
+A fit given a ``checkpoint`` file saves V, the states kept and its record there every ``checkpoint_every``
+rounds, and a fit started again with the same file and settings goes on from the last one (with a fresh
+optimizer and a generator seeded by the round: a resumed fit is a valid continuation, not bit for bit the
+unbroken one).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -77,41 +83,79 @@ class FittedValue:
         with torch.no_grad():
             return self.net(self.inputs(states)).squeeze(-1).numpy()
 
-    def save(self, path: str | Path) -> None:
-        """One safetensors file: the network's weights, the normalizer, the widths in its metadata."""
+    def save(self, path: str | Path, extra: dict[str, torch.Tensor] | None = None, note: str = "") -> None:
+        """One safetensors file, written whole (a temporary file moved into place): the network's weights,
+        the normalizer and ``extra`` tensors; the widths and ``note`` in its metadata."""
         from safetensors.torch import save_file
 
         tensors = {f"net.{k}": v.contiguous() for k, v in self.net.state_dict().items()}
-        tensors.update(mean=torch.as_tensor(self.mean), std=torch.as_tensor(self.std))
-        save_file(tensors, str(path), metadata={"hidden": json.dumps(list(self.hidden))})
+        tensors.update(mean=torch.as_tensor(self.mean), std=torch.as_tensor(self.std), **(extra or {}))
+        temporary = Path(f"{path}.tmp")
+        save_file(tensors, str(temporary), metadata={"hidden": json.dumps(list(self.hidden)), "note": note})
+        os.replace(temporary, path)
 
     @classmethod
     def load(cls, path: str | Path) -> FittedValue:
+        return cls._read(path)[0]
+
+    @classmethod
+    def _read(cls, path: str | Path) -> tuple[FittedValue, dict[str, torch.Tensor], str]:
+        """The value in ``path``, the other tensors there and its note."""
         from safetensors import safe_open
 
         with safe_open(str(path), framework="pt") as file:
-            hidden = json.loads((file.metadata() or {})["hidden"])
+            metadata = file.metadata() or {}
             tensors = {key: file.get_tensor(key) for key in file.keys()}  # noqa: SIM118 (safe_open is no dict)
+        hidden = json.loads(metadata["hidden"])
         value = cls(len(tensors["mean"]), hidden)
         value.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
         value.mean, value.std = tensors["mean"].numpy(), tensors["std"].numpy()
-        return value
+        extra = {k: v for k, v in tensors.items() if not k.startswith("net.") and k not in ("mean", "std")}
+        return value, extra, metadata.get("note", "")
 
 
 def fit_survival_value(
-    env_id: str, body: Body, actions: Actions, settings: FitSettings | None = None, progress: bool = False
+    env_id: str,
+    body: Body,
+    actions: Actions,
+    settings: FitSettings | None = None,
+    progress: bool = False,
+    checkpoint: str | Path | None = None,
+    checkpoint_every: int = 10,
 ) -> tuple[FittedValue, dict[str, Any]]:
     """Fit V on ``body``'s simulator over ``actions``' candidates (module docstring); returns it and a
-    record of the fit (its settings, each round's episode lengths and loss, the seconds)."""
+    record of the fit (its settings, each round's episode lengths and loss, the seconds). ``checkpoint``:
+    a file to save the fit in as it goes and to resume it from (module docstring)."""
     from tqdm.auto import tqdm
 
     s = settings or FitSettings()
     rng, generator = np.random.default_rng(s.seed), torch.Generator().manual_seed(s.seed)
     world = SimulatorWorld(body, actions, RuleDanger(body, graded=True))
     value = FittedValue(body.obs_dim, s.hidden, s.seed)
+    kept, rounds, seconds = np.empty((0, body.obs_dim)), [], 0.0
+    record = {"env": env_id, "settings": asdict(s), "candidates": actions.n_candidates}
+    if checkpoint is not None and Path(checkpoint).exists():
+        value, extra, note = FittedValue._read(checkpoint)
+        saved = json.loads(note)
+        if {k: saved[k] for k in record} != json.loads(json.dumps(record)):
+            raise ValueError(
+                f"{checkpoint} holds a fit with other settings ({saved['settings']}); remove it to start again"
+            )
+        kept, rounds, seconds = extra["kept"].numpy(), saved["rounds"], saved["seconds"]
+        rng, generator = (
+            np.random.default_rng([s.seed, len(rounds)]),
+            torch.Generator().manual_seed(s.seed + len(rounds)),
+        )
     optimizer = torch.optim.Adam(value.net.parameters(), lr=s.lr)
-    env, kept, rounds, began = gym.make(env_id), np.empty((0, body.obs_dim)), [], time.perf_counter()
-    bar = tqdm(range(s.rounds), desc="Fitting V", unit="round", disable=not progress)
+    env, began = gym.make(env_id), time.perf_counter()
+    bar = tqdm(
+        range(len(rounds), s.rounds),
+        desc="Fitting V",
+        unit="round",
+        disable=not progress,
+        initial=len(rounds),
+        total=s.rounds,
+    )
     for index in bar:
         lengths: list[int] = []
         for _ in range(s.episodes):  # the first round plays at random: V knows nothing yet
@@ -128,10 +172,11 @@ def fit_survival_value(
             optimizer.step()
         rounds.append({"episode_steps": lengths, "loss": round(loss.item(), 5)})
         bar.set_postfix(steps=int(np.mean(lengths)), loss=f"{loss.item():.4f}", refresh=False)
+        if checkpoint is not None and (len(rounds) % checkpoint_every == 0 or len(rounds) == s.rounds):
+            so_far = {**record, "rounds": rounds, "seconds": round(seconds + time.perf_counter() - began, 1)}
+            value.save(checkpoint, {"kept": torch.as_tensor(kept)}, json.dumps(so_far))
     env.close()
-    record = {"env": env_id, "settings": asdict(s), "candidates": actions.n_candidates, "rounds": rounds}
-    record["seconds"] = round(time.perf_counter() - began, 1)
-    return value, record
+    return value, {**record, "rounds": rounds, "seconds": round(seconds + time.perf_counter() - began, 1)}
 
 
 def _target_logits(world: SimulatorWorld, value: FittedValue, states: np.ndarray, discount: float) -> np.ndarray:
