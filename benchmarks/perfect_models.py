@@ -75,7 +75,8 @@ def run(args: argparse.Namespace) -> None:
     config = SurviveConfig(**overrides)
     pairs = [(m, d) for m in args.model.split(",") for d in args.danger.split(",")]
     folder = RESULTS / args.env.replace("/", "_") / args.name
-    value, suffix = (fitted_value(args.env, config), "+fitted-value") if args.value == "fitted" else (None, "")
+    fit = parse_fit(args.fit)
+    value, suffix = (fitted_value(args.env, config, fit), "+fitted-value") if args.value == "fitted" else (None, "")
     for seed in parse_seeds(args.seeds):
         todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}{suffix}" / f"seed_{seed}.json").exists()]
         if not todo:
@@ -115,20 +116,39 @@ def run(args: argparse.Namespace) -> None:
             )
 
 
-def fitted_value(env_id: str, config: Any) -> Any:
-    """The survival value fitted on ``env_id``'s simulator over the candidates of an agent with ``config``:
-    read from its file where an earlier run saved it, else fitted (minutes) and saved."""
+def parse_fit(pairs: list[str]) -> dict[str, Any]:
+    """``--fit field=value`` strings as :class:`survive.diagnostics.FitSettings` fields (values read as JSON)."""
+    from survive.diagnostics import FitSettings
+
+    known = set(FitSettings.__dataclass_fields__)
+    out: dict[str, Any] = {}
+    for pair in pairs:
+        field, sep, text = pair.partition("=")
+        if not sep or field not in known:
+            raise SystemExit(
+                f"--fit takes field=value with a FitSettings field ({', '.join(sorted(known))}), got {pair!r}"
+            )
+        out[field] = json.loads(text)
+    return out
+
+
+def fitted_value(env_id: str, config: Any, fit: dict[str, Any]) -> Any:
+    """The survival value fitted on ``env_id``'s simulator over the candidates of an agent with ``config``
+    (``fit``: FitSettings fields changed from their defaults, named in the file's name): read from its
+    file where an earlier run saved it, else fitted (minutes to an hour) and saved."""
     from survive import Survive
-    from survive.diagnostics import FittedValue, body_of, fit_survival_value
+    from survive.diagnostics import FitSettings, FittedValue, body_of, fit_survival_value
 
     actions = Survive(env_id, config, seed=0).actions
-    path = RESULTS / env_id.replace("/", "_") / f"fitted_value_{actions.n_candidates}candidates.safetensors"
+    named = "".join(f"_{k}{v}" for k, v in sorted(fit.items()))
+    path = RESULTS / env_id.replace("/", "_") / f"fitted_value_{actions.n_candidates}candidates{named}.safetensors"
     if path.exists():
         return FittedValue.load(path)
     print(f"fitting a survival value on the simulator of {env_id} ({actions.n_candidates} candidates)", flush=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(path.stem + ".partial.safetensors")  # a killed fit goes on from here
-    value, record = fit_survival_value(env_id, body_of(env_id), actions, progress=True, checkpoint=partial)
+    settings = FitSettings(**{k: tuple(v) if isinstance(v, list) else v for k, v in fit.items()})
+    value, record = fit_survival_value(env_id, body_of(env_id), actions, settings, progress=True, checkpoint=partial)
     value.save(path)
     partial.unlink()
     path.with_suffix(".json").write_text(json.dumps({**record, "commit": commit()}, indent=1) + "\n")
@@ -279,6 +299,13 @@ def main() -> None:
         choices=("none", "fitted"),
         default="none",
         help="a survival value beside the rule: 'fitted' on the simulator by value iteration (default: none)",
+    )
+    parser.add_argument(
+        "--fit",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="with --value fitted: a FitSettings field over its default, e.g. episode_steps=1000; repeat",
     )
     parser.add_argument("--name", default="default", help="the setting's name, its folder (default: default)")
     parser.add_argument("--max-steps", type=int, default=None, help="cap each episode (default: the env's time limit)")
