@@ -24,7 +24,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from survive.evaluation import Evaluation, evaluate, evaluate_until_decided, make_eval_envs, step_reward_of
+from survive.evaluation import evaluate_until_decided, make_eval_envs, step_reward_of
 from survive.failure import EpisodeEnd
 
 
@@ -189,7 +189,10 @@ class EvalCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.eval_freq:
             return True
-        result = self._evaluate()
+        threshold = self.stop_at_return if self.decide_early else None  # None: played in full
+        result = evaluate_until_decided(
+            self.model, self.eval_env, self.n_eval_episodes, threshold, self.seed, step_reward=self.step_reward
+        )
         self.evaluations.append((self.num_timesteps, result.best_mean, result.std))
         self.decided_early.append(result.decided_early)
         self.last_mean_reward = result.best_mean
@@ -200,23 +203,6 @@ class EvalCallback(BaseCallback):
             )
             print(f"step {self.num_timesteps}: eval return {told} +/- {result.std:.1f}")
         return bool(self.stop_at_return is None or result.best_mean < self.stop_at_return)  # SB3: a plain bool
-
-    def _evaluate(self) -> Evaluation:
-        if self.decide_early:
-            assert self.stop_at_return is not None  # the constructor refuses decide_early without it
-            return evaluate_until_decided(
-                self.model,
-                self.eval_env,
-                self.n_eval_episodes,
-                self.stop_at_return,
-                self.seed,
-                step_reward=self.step_reward,
-            )
-        returns = evaluate(self.model, self.eval_env, self.n_eval_episodes, self.seed)
-        finished = np.ones(len(returns), bool)
-        return Evaluation(
-            returns, finished, float(returns.mean()), -np.inf if self.stop_at_return is None else self.stop_at_return
-        )
 
 
 class CheckpointCallback(BaseCallback):

@@ -87,7 +87,7 @@ def evaluate_until_decided(
     agent: Any,
     env: str | gym.Env | Sequence[gym.Env],
     n_episodes: int,
-    threshold: float,
+    threshold: float | None,
     seed: int | None = None,
     pass_state: bool = True,
     step_reward: float | None = None,
@@ -96,17 +96,21 @@ def evaluate_until_decided(
     """:func:`evaluate`, asked only whether the mean return reaches ``threshold``: it stops as soon as the
     best mean still possible falls below it (the module docstring says how that is bounded), and plays
     every episode otherwise. The verdict (:attr:`Evaluation.passed`) is always the full evaluation's.
+    ``threshold=None`` plays every episode (an :class:`Evaluation` of a full evaluation).
 
     step_reward: the most one step can earn; None looks it up for the env (:func:`step_reward_bound`) and
         raises ``ValueError`` for an env whose bound is not known. An env without a time limit is
         played in full (what an unfinished episode can still earn is unbounded).
     """
+    if threshold is None:
+        tally = _play(agent, env, n_episodes, seed, pass_state, progress, None)
+        return Evaluation(tally.returns, tally.finished, tally.best_mean(), -np.inf)
     spec = _spec_of(env)
     step_reward = step_reward_of(env, threshold) if step_reward is None else step_reward
     limit = None if spec is None else spec.max_episode_steps
     tally = _Tally(n_episodes, threshold, float(step_reward), limit)
     _play(agent, env, n_episodes, seed, pass_state, progress, tally)
-    return Evaluation(tally.returns.copy(), tally.finished.copy(), tally.best_mean(), float(threshold))
+    return Evaluation(tally.returns, tally.finished, tally.best_mean(), float(threshold))
 
 
 def step_reward_bound(spec: gym.envs.registration.EnvSpec | None) -> float | None:

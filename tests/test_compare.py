@@ -254,8 +254,8 @@ def test_recorder_evaluates_again_only_when_what_predict_reads_has_changed(monke
     from survive.compare import recorder as recorder_module
 
     calls = []
-    real = recorder_module.evaluate
-    monkeypatch.setattr(recorder_module, "evaluate", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = recorder_module.evaluate_until_decided
+    monkeypatch.setattr(recorder_module, "evaluate_until_decided", lambda *a, **k: calls.append(1) or real(*a, **k))
     agent = Survive("CartPole-v1", config=tiny_config, seed=0).learn(30)
     recorder = CurveRecorder(make_eval_envs("CartPole-v1", 2), [1, 2, 3, 4], n_eval_episodes=2, eval_seed=0)
     recorder.record(agent, 1)

@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from survive.evaluation import Evaluation, evaluate, evaluate_until_decided, step_reward_of
+from survive.evaluation import evaluate_until_decided, step_reward_of
 
 EVAL_KEYS = {"state_passed": "eval_return_mean", "stateless": "eval_return_mean_stateless"}
 """The point key of each calling pattern of ``predict``: its state passed back (SB3's evaluate_policy),
@@ -144,20 +144,20 @@ class CurveRecorder:
     def _evaluate(self, agent: Any) -> dict[str, float]:
         scores: dict[str, float] = {}
         for pattern in ("state_passed", "stateless") if self.stateless else ("state_passed",):
-            result = self._evaluate_one_way(agent, pattern == "state_passed")
+            result = evaluate_until_decided(  # decide_at None: played in full
+                agent,
+                self.eval_env,
+                self.n_eval_episodes,
+                self.decide_at,
+                self.eval_seed,
+                pattern == "state_passed",
+                self.step_reward,
+            )
             suffix = "" if pattern == "state_passed" else "_stateless"
             scores[f"eval_return_mean{suffix}"], scores[f"eval_return_std{suffix}"] = result.best_mean, result.std
             if self.decide_at is not None:
                 scores[DECIDED_KEYS[pattern]] = result.decided_early
         return scores
-
-    def _evaluate_one_way(self, agent: Any, pass_state: bool) -> Evaluation:
-        if self.decide_at is None:
-            returns = evaluate(agent, self.eval_env, self.n_eval_episodes, self.eval_seed, pass_state=pass_state)
-            return Evaluation(returns, np.ones(len(returns), bool), float(returns.mean()), -np.inf)
-        return evaluate_until_decided(
-            agent, self.eval_env, self.n_eval_episodes, self.decide_at, self.eval_seed, pass_state, self.step_reward
-        )
 
 
 def policy_fingerprint(agent: Any) -> str | None:
