@@ -151,7 +151,10 @@ class EvalCallback(BaseCallback):
     After training, ``evaluations`` holds one (timesteps, mean return, std return) per evaluation; as in
     SB3, ``last_mean_reward`` is the last evaluation's mean return and ``best_mean_reward`` the highest
     so far (both ``-inf`` before the first). An evaluation decided early holds the best mean it could
-    still have reached (an upper bound on its mean) and a NaN std, and is marked True in ``decided_early``.
+    still have reached (an upper bound on its mean, below ``stop_at_return``) and a NaN std, and is marked
+    True in ``decided_early``; ``last_mean_reward`` and ``best_mean_reward`` may then be such bounds.
+    With ``seed=None`` an evaluation stopped early draws fewer start states, so the next ones differ
+    from those of full evaluations: give a ``seed`` for the same evaluations either way.
     """
 
     def __init__(

@@ -170,8 +170,9 @@ class SurviveConfig:
     plan_replan_above: float | None = _real(None, "(]", optional=True)
     """Event-triggered replanning ('shooting', 'cem'): where a decision brings its last plan (predict's
     state passed back, and in learn), keep that plan moved on by one step while the danger it foresees
-    from the new state is at most this, and plan afresh only where it rises above (or the plan has run
-    out: a new episode). None (the default): plan at every step."""
+    from the new state is at most this, and plan afresh only where it rises above it or an episode
+    begins (a plan kept that long ends in its last action repeated, as a warm start's does). None (the
+    default): plan at every step."""
 
     plan_warm_start: bool = True
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
@@ -335,6 +336,12 @@ class SurviveConfig:
                 "transition_hidden",
                 (),
                 f"at least one hidden layer with planner={self.planner!r} (its fast rollouts need one)",
+            )
+        if self.plan_replan_above is not None and self.planner not in ("shooting", "cem"):
+            _fail(
+                "plan_replan_above",
+                self.plan_replan_above,
+                f"None with planner={self.planner!r} (it keeps a sequence plan)",
             )
         if self.action_levels % 2 == 0:
             _fail("action_levels", self.action_levels, "an odd integer >= 3 (so that no push is a level)")

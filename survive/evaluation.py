@@ -105,9 +105,10 @@ def evaluate_until_decided(
     if threshold is None:
         tally = _play(agent, env, n_episodes, seed, pass_state, progress, None)
         return Evaluation(tally.returns, tally.finished, tally.best_mean(), -np.inf)
-    spec = _spec_of(env)
     step_reward = step_reward_of(env, threshold) if step_reward is None else step_reward
-    limit = None if spec is None else spec.max_episode_steps
+    limits = [None if spec is None else spec.max_episode_steps for spec in _specs_of(env)]
+    known = [steps for steps in limits if steps is not None]
+    limit = max(known) if known and len(known) == len(limits) else None  # the longest episode any env allows
     tally = _Tally(n_episodes, threshold, float(step_reward), limit)
     _play(agent, env, n_episodes, seed, pass_state, progress, tally)
     return Evaluation(tally.returns, tally.finished, tally.best_mean(), float(threshold))
@@ -116,8 +117,9 @@ def evaluate_until_decided(
 def step_reward_bound(spec: gym.envs.registration.EnvSpec | None) -> float | None:
     """The most one step of the env can earn, for the envs whose reward is bounded by construction
     (CartPole and the :mod:`survive.suite` variants: 1; InvertedPendulum: 1; InvertedDoublePendulum: its
-    ``healthy_reward``, 10 by default, less its penalties); None where it is not known."""
-    if spec is None or not isinstance(spec.entry_point, str):
+    ``healthy_reward``, 10 by default, less its penalties); None where it is not known, and for an env
+    wrapped in more than ``gymnasium.make`` adds (a reward wrapper would change the bound)."""
+    if spec is None or not isinstance(spec.entry_point, str) or spec.additional_wrappers:
         return None
     name = spec.entry_point.rpartition(":")[2]
     if name in ("CartPoleEnv", "cartpole", "InvertedPendulumEnv"):
@@ -128,16 +130,19 @@ def step_reward_bound(spec: gym.envs.registration.EnvSpec | None) -> float | Non
 
 
 def step_reward_of(env: str | gym.Env | Sequence[gym.Env], threshold: float) -> float:
-    """:func:`step_reward_bound` for the env(s) an evaluation plays, or a ``ValueError`` that says what to pass."""
-    spec = _spec_of(env)
-    bound = step_reward_bound(spec)
-    if bound is None:
-        name = spec.id if spec is not None else type(env).__name__
+    """:func:`step_reward_bound` for the env(s) an evaluation plays (the largest over a list of envs), or a
+    ``ValueError`` that says what to pass."""
+    specs = _specs_of(env)
+    bounds = [step_reward_bound(spec) for spec in specs]
+    if not bounds or None in bounds:
+        unknown = next((spec for spec, bound in zip(specs, bounds) if bound is None), None)
+        name = unknown.id if unknown is not None else "this env"
         raise ValueError(
-            f"the most one step of {name} can earn is not known, so an evaluation cannot tell early that it "
-            f"will miss {threshold:g}: pass step_reward (the largest reward of one step), or evaluate in full"
+            f"the most one step of {name} can earn is not known (or it is wrapped), so an evaluation cannot tell "
+            f"early that it will miss {threshold:g}: pass step_reward (the largest reward of one step), or "
+            "evaluate in full"
         )
-    return bound
+    return max(bound for bound in bounds if bound is not None)
 
 
 def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
@@ -152,7 +157,8 @@ class _Tally:
     """Each episode's return and steps so far, and whether the threshold is still within reach.
 
     With ``step_reward`` r and a time limit L, an episode at return G after t steps can end at most at
-    G + r (L - t), an episode not yet started at r L, a finished one at its return.
+    G + max(r, 0) (L - t) (it may also end at once: where every step costs, ending soonest earns most),
+    an episode not yet started at max(r, 0) L, a finished one at its return.
     """
 
     def __init__(self, n: int, threshold: float = -np.inf, step_reward: float = np.inf, limit: int | None = None):
@@ -170,7 +176,7 @@ class _Tally:
             return float(self.returns.mean())
         if self.limit is None:
             return float("inf")
-        still = np.where(self.finished, 0.0, self.step_reward * np.maximum(self.limit - self.steps, 0))
+        still = np.where(self.finished, 0.0, max(self.step_reward, 0.0) * np.maximum(self.limit - self.steps, 0))
         return float((self.returns + still).mean())
 
     def decided(self) -> bool:
@@ -262,14 +268,13 @@ def _play_batch(
             state = _rows(state, going_on)
 
 
-def _spec_of(env: str | gym.Env | Sequence[gym.Env]) -> gym.envs.registration.EnvSpec | None:
-    """The spec whose time limit and reward bound the evaluation's episodes have."""
+def _specs_of(env: str | gym.Env | Sequence[gym.Env]) -> list[gym.envs.registration.EnvSpec | None]:
+    """The specs of the envs an evaluation plays (their time limits and reward bounds), one per env."""
     if isinstance(env, str):
         from survive.envs import env_spec
 
-        return env_spec(env)
-    first = env if isinstance(env, gym.Env) else next(iter(env), None)
-    return None if first is None else first.spec
+        return [env_spec(env)]
+    return [copy.spec for copy in ([env] if isinstance(env, gym.Env) else list(env))]
 
 
 def _rows(state: Any, rows: list[int]) -> Any:

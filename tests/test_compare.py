@@ -1103,3 +1103,7 @@ def test_decide_early_marks_the_points_it_stopped_and_the_report_says_so(tmp_pat
     assert f"(`--decide-early`): {len(run['points'])} of {len(run['points'])} hold the best mean" in text
     (row,) = [line for line in text.splitlines() if line.startswith("| survive |") and "(budget" in line]
     assert " | ≤ " in row  # its final return is such a bound
+    # a bound below 475 may still be above a lower threshold: such a report would count misses as solved
+    capsys.readouterr()
+    assert main(["report", str(out), "--reps", "50", "--threshold=400"]) == 2
+    assert "cannot be judged against a lower threshold 400" in capsys.readouterr().err

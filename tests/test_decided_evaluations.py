@@ -142,3 +142,39 @@ def test_recorder_marks_the_points_it_decided_early() -> None:
     assert not solved["eval_decided_early_stateless"]
     assert solved["eval_return_mean"] == full.points[1]["eval_return_mean"] >= 475.0
     assert "eval_decided_early" not in full.points[0]
+
+
+def test_where_every_step_costs_an_unfinished_episode_can_still_end_at_once():
+    from survive.evaluation import _Tally
+
+    tally = _Tally(2, threshold=-100.0, step_reward=-1.0, limit=200)
+    tally.step(0, -50.0, True)  # one episode ended at -50 ...
+    tally.step(1, -60.0, False)  # ... the other is at -60 and could end now
+    assert tally.best_mean() == -55.0
+    assert not tally.decided()
+
+
+def test_a_wrapped_env_or_envs_of_other_limits_are_bounded_safely():
+    from gymnasium.wrappers import TransformReward
+
+    scaled = TransformReward(gym.make("CartPole-v1"), lambda r: 10.0 * r)  # 10 a step: CartPole's bound would be wrong
+    with pytest.raises(ValueError, match="or it is wrapped"):
+        evaluate_until_decided(Slipping(0.1), scaled, 2, 4750.0, seed=5)
+    # the evaluation's bound is the longest limit of its envs, so a short one does not fail the others
+    envs = [gym.make("CartPole-v1", max_episode_steps=10), gym.make("CartPole-v1")]
+    full = evaluate(Slipping(0.1), envs, 2, seed=5)
+    decided = evaluate_until_decided(Slipping(0.1), envs, 2, 250.0, seed=5)
+    assert full.mean() >= 250.0
+    assert decided.passed
+
+
+def test_a_recorder_refuses_to_decide_above_the_return_it_stops_at():
+    with pytest.raises(ValueError, match="decide_at=490 above stop_at_return=475"):
+        CurveRecorder(make_eval_envs("CartPole-v1", 2), [10], 2, 5, stop_at_return=475.0, decide_at=490.0)
+
+
+def test_replanning_needs_a_sequence_planner():
+    from survive import SurviveConfig
+
+    with pytest.raises(ValueError, match="plan_replan_above=0.5 is invalid: expected None with planner='greedy'"):
+        SurviveConfig(planner="greedy", plan_replan_above=0.5)

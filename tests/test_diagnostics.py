@@ -247,6 +247,10 @@ def test_a_fit_killed_part_way_goes_on_from_its_last_checkpoint(tmp_path, monkey
     assert len(record["rounds"]) == 6
     assert len(played) == 6  # rounds 5 and 6 only were played again
     assert not list(tmp_path.glob("*.tmp"))
+    longer = FitSettings(rounds=8, episodes=1, targets=50, fit_steps=5, hidden=(8,))  # a finished fit, extended
+    _, extended = fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, longer, checkpoint=checkpoint)
+    assert len(extended["rounds"]) == 8
+    assert len(played) == 8
     other = FitSettings(rounds=6, episodes=2, targets=50, fit_steps=5, hidden=(8,))
     with pytest.raises(ValueError, match="holds a fit with other settings"):
         fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, other, checkpoint=checkpoint)

@@ -239,8 +239,9 @@ def _check_before_running(args: argparse.Namespace) -> None:
     if args.decide_early:
         from survive.evaluation import step_reward_of
 
+        threshold = threshold_for(args.env, args.threshold)  # its own error, if the env has none
         try:
-            step_reward_of(args.env, threshold_for(args.env, args.threshold))
+            step_reward_of(args.env, threshold)
         except ValueError as error:
             raise ValueError(
                 f"--decide-early: the most one step of {args.env} can earn is not known, so an evaluation cannot "

@@ -69,6 +69,11 @@ class CurveRecorder:
             raise ValueError(f"schedule must be increasing and non-empty, got {list(schedule)[:5]}...")
         self.eval_env, self.schedule = eval_env, list(schedule)
         self.n_eval_episodes, self.eval_seed, self.stateless = n_eval_episodes, eval_seed, stateless
+        if decide_at is not None and stop_at_return is not None and decide_at > stop_at_return:
+            raise ValueError(
+                f"decide_at={decide_at:g} above stop_at_return={stop_at_return:g}: a bound between them would stop "
+                "the run as solved; decide at the return the run stops at, or below"
+            )
         self.stop_at_return, self.decide_at = stop_at_return, decide_at
         self.step_reward = None if decide_at is None else step_reward_of(eval_env, decide_at)
         self.stopped_early = False

@@ -111,7 +111,16 @@ def make_report(path: str | Path, x_scale: str = "log", reps: int = 2_000, thres
     if x_scale not in ("log", "linear"):
         raise ValueError(f"--x-scale must be 'log' or 'linear', got {x_scale!r}")
     # a comparison that stopped its runs at a return is judged by it unless told otherwise
-    solve_at = threshold_for(manifest["env"], manifest.get("stop_at_return") if threshold is None else threshold)
+    given = threshold
+    for setting in ("stop_at_return", "decide_at"):  # the return the runs stopped at, else the one evaluations did
+        given = manifest.get(setting) if given is None else given
+    solve_at = threshold_for(manifest["env"], given)
+    decided_at = manifest.get("decide_at")
+    if decided_at is not None and solve_at < decided_at:  # a bound below decide_at may still pass solve_at
+        raise ValueError(
+            f"{results.path}'s evaluations stopped once they could not reach {decided_at:g} (--decide-early), so "
+            f"they cannot be judged against a lower threshold {solve_at:g}: report at {decided_at:g} or above"
+        )
     summaries = summarize(results, solve_at)
     if not any(s.runs for s in summaries.values()):
         raise ValueError(f"{results.path}: no run has finished yet, so there is nothing to report")

@@ -67,12 +67,13 @@ class FittedValue:
     """V(s) as a tanh network of the normalized observation: ``value_logits`` (n, obs_dim) -> (n,) float32."""
 
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (128, 128), seed: int = 0) -> None:
-        torch.manual_seed(seed)
         widths = [obs_dim, *hidden]
         layers: list[torch.nn.Module] = []
-        for a, b in zip(widths[:-1], widths[1:]):
-            layers += [torch.nn.Linear(a, b), torch.nn.Tanh()]
-        self.net = torch.nn.Sequential(*layers, torch.nn.Linear(widths[-1], 1))
+        with torch.random.fork_rng():  # seeded weights, the caller's own random state left as it was
+            torch.manual_seed(seed)
+            for a, b in zip(widths[:-1], widths[1:]):
+                layers += [torch.nn.Linear(a, b), torch.nn.Tanh()]
+            self.net = torch.nn.Sequential(*layers, torch.nn.Linear(widths[-1], 1))
         self.hidden, self.obs_dim = tuple(hidden), obs_dim
         self.mean, self.std = np.zeros(obs_dim), np.ones(obs_dim)
 
@@ -137,7 +138,11 @@ def fit_survival_value(
     if checkpoint is not None and Path(checkpoint).exists():
         value, extra, note = FittedValue._read(checkpoint)
         saved = json.loads(note)
-        if {k: saved[k] for k in record} != json.loads(json.dumps(record)):
+
+        def fit_of(r: dict[str, Any]) -> Any:  # what must agree to go on: all but how many rounds in all
+            return json.loads(json.dumps({**r, "settings": {**(r.get("settings") or {}), "rounds": None}}))
+
+        if fit_of({k: saved.get(k) for k in record}) != fit_of(record):
             raise ValueError(
                 f"{checkpoint} holds a fit with other settings ({saved['settings']}); remove it to start again"
             )
