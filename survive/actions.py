@@ -133,9 +133,7 @@ class BoxActions:
 
     def random(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """Uniform random actions in the box (or on its grid): (size, d) float32 in [-1, 1]."""
-        if self.grid:
-            if len(self.levels) == 3:  # {-1, 0, 1}, drawn as before levels could be set
-                return rng.integers(-1, 2, size=(size, self.dim)).astype(np.float32)
+        if self.grid:  # with 3 levels the same draws as {-1, 0, 1} drawn directly: integers(-1, 2) is -1 + integers(3)
             return self.levels[rng.integers(len(self.levels), size=(size, self.dim))]
         return rng.uniform(-1.0, 1.0, size=(size, self.dim)).astype(np.float32)
 
