@@ -219,7 +219,7 @@ def _episode(
             after = world.next_states_all(visited[-1][None])[:, 0]
             scores = np.where(world.body.terminated(after), np.inf, value.value_logits(after))
             pick = int(np.argmin(scores))
-        move = actions.candidate_inputs()[pick] if actions.continuous else actions.candidates[pick]
+        move = actions.candidates[pick]  # an index of a discrete space, a push of a box
         observation, _, terminated, truncated, _ = env.step(actions.to_env(np.asarray(move)[None])[0])
         if terminated or truncated:
             break
