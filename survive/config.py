@@ -14,6 +14,7 @@ import math
 import typing
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 from typing import Any, Literal, get_args
 
 Planner = Literal["greedy", "shooting", "cem", "tree"]
@@ -26,6 +27,8 @@ Objective = Literal["survival", "reward"]
 OBJECTIVES: tuple[str, ...] = get_args(Objective)
 TransitionKind = Literal["auto", "per_action", "conditioned"]
 TRANSITION_KINDS: tuple[str, ...] = get_args(TransitionKind)
+ValueBackup = Literal["taken", "candidates"]
+VALUE_BACKUPS: tuple[str, ...] = get_args(ValueBackup)
 PRESETS: tuple[str, ...] = ("default", "paper")
 """Names accepted by :meth:`SurviveConfig.preset` (and the CLI's ``--preset``)."""
 
@@ -82,26 +85,51 @@ class Accepts:
         return f"None or {text}" if self.optional else text
 
 
-def _integer(default: int, low: int) -> Any:
-    """A field of integers >= ``low``."""
-    return dataclasses.field(default=default, metadata={"accepts": Accepts("integer", low=low)})
+@dataclass(frozen=True)
+class Tune:
+    """Where ``survive tune`` searches a field (:mod:`survive.tune`), stated beside what it accepts.
+
+    A number or integer field is searched in [``low``, ``high``] (on a log scale where ``log``; integers
+    in steps of ``step``); a choice or bool field over every value it accepts. ``needs``: the name of a
+    bool field that must be True for this one to matter (the value's settings need ``survival_value``),
+    or ``"box"``: only for box action spaces. A test holds every range inside what the field accepts.
+    """
+
+    low: float = 0.0
+    high: float = 1.0
+    log: bool = False
+    step: int = 1
+    needs: str | None = None
 
 
-def _real(default: float | None, bounds: str, high: float = 1.0, optional: bool = False) -> Any:
-    """A field of finite numbers between 0 and ``high``, ends open or closed as ``bounds`` says."""
+def _integer(default: int, low: int, tune: Tune | None = None) -> Any:
+    """A field of integers >= ``low``; ``tune``: its search range, where ``survive tune`` searches it."""
+    return dataclasses.field(default=default, metadata={"accepts": Accepts("integer", low=low), "tune": tune})
+
+
+def _real(
+    default: float | None, bounds: str, high: float = 1.0, optional: bool = False, tune: Tune | None = None
+) -> Any:
+    """A field of finite numbers between 0 and ``high``, ends open or closed as ``bounds`` says; ``tune``:
+    its search range, where ``survive tune`` searches it."""
     return dataclasses.field(
-        default=default, metadata={"accepts": Accepts("number", 0.0, high, bounds, optional=optional)}
+        default=default, metadata={"accepts": Accepts("number", 0.0, high, bounds, optional=optional), "tune": tune}
     )
+
+
+def _tuned(default: Any, needs: str | None = None) -> Any:
+    """A choice or bool field (what it accepts comes from its type) that ``survive tune`` searches."""
+    return dataclasses.field(default=default, metadata={"tune": Tune(needs=needs)})
 
 
 @dataclass(frozen=True)
 class SurviveConfig:
     """Hyperparameters of :class:`survive.Survive` (paper section 4, Algorithm 1)."""
 
-    reverse_horizon: int = _integer(10, low=1)
+    reverse_horizon: int = _integer(10, low=1, tune=Tune(3, 30))
     """H_r: how many states before a termination share its danger (paper Eq. 7)."""
 
-    gamma: float = _real(0.95, "()")
+    gamma: float = _real(0.95, "()", tune=Tune(0.8, 0.99))
     """Discount of the reverse credit: the state k steps before a termination is labelled gamma**k."""
 
     reverse_horizon_share: float | None = _real(None, "(]", optional=True)
@@ -110,7 +138,7 @@ class SurviveConfig:
     states, the failure's own included), so that a short early episode, which failed because the agent
     still played at random, does not mark its start states as dangerous."""
 
-    planner: Planner = "shooting"
+    planner: Planner = _tuned("shooting")
     """How actions are chosen: 'greedy' scores each action's predicted next state (the paper's rule);
     'shooting' scores random action sequences through the models by their worst predicted danger
     and takes the first action of the safest; 'cem' refines the sequences' per-step action
@@ -120,10 +148,10 @@ class SurviveConfig:
     plan_tree_depth: int = _integer(3, low=1)
     """Steps of every sequence the 'tree' planner scores (n_candidates**plan_tree_depth of them)."""
 
-    plan_horizon: int = _integer(30, low=1)
+    plan_horizon: int = _integer(30, low=1, tune=Tune(3, 50, log=True))
     """Steps each sampled action sequence is rolled out through the transition models ('shooting', 'cem')."""
 
-    plan_sequences: int = _integer(32, low=1)
+    plan_sequences: int = _integer(32, low=1, tune=Tune(8, 256, log=True))
     """Action sequences sampled per decision ('shooting'), or per round ('cem')."""
 
     plan_iterations: int = _integer(3, low=1)
@@ -135,7 +163,7 @@ class SurviveConfig:
     plan_smoothing: float = _real(0.7, "(]")
     """Fraction of the way each round's distributions move towards the elites' frequencies ('cem')."""
 
-    action_levels: int = _integer(3, low=3)
+    action_levels: int = _integer(3, low=3, tune=Tune(3, 21, step=2, needs="box"))
     """Box actions only: the push levels per dimension that candidate actions (and grid sampling) take,
     evenly spaced in [-1, 1], an odd number so that no push is one: 3 is {-1, 0, 1}; 21 steps by 0.1. A
     box of up to 3 dimensions has every combination as a candidate (levels**d), a larger one no push and
@@ -148,20 +176,20 @@ class SurviveConfig:
     units; CEM's later rounds refine continuously), the pushes that stop a falling body; 'uniform':
     anywhere in the box (benchmarks/README.md compares the two)."""
 
-    plan_score: PlanScore = "max"
+    plan_score: PlanScore = _tuned("max")
     """How a sequence is scored: 'max', its worst predicted danger; 'mean', its mean danger; 'survival', its
     predicted probability of failing, 1 - prod over t of (1 - D_t), with the survival value's D at its
     end where there is one: unlike 'max' it does not saturate when every sequence fails, so a failure
     in 9 steps still beats one in 5."""
 
-    plan_discount: float = _real(1.0, "(]")
+    plan_discount: float = _real(1.0, "(]", tune=Tune(0.8, 1.0))
     """Weight discount**t of the danger predicted t steps ahead: below 1, a far, uncertain failure
     counts less than a near one, and of two failing sequences the later failure is preferred."""
 
     plan_persistence: float = _real(0.7, "[)")
     """Probability that a sampled action repeats the previous one in a sequence."""
 
-    plan_greedy_rollouts: bool = True
+    plan_greedy_rollouts: bool = _tuned(True)
     """Also score, for each first action, the sequence that follows the paper's one-step rule through
     the models afterwards ('shooting', 'cem'): a closed-loop candidate that can survive a long horizon
     where random open-loop sequences cannot, so a decision made from scratch sees which first action
@@ -203,7 +231,7 @@ class SurviveConfig:
     reward_lr: float = _real(1e-3, "(]")
     """objective='reward': Adam learning rate of the reward model."""
 
-    epsilon_start: float = _real(0.1, "[]")
+    epsilon_start: float = _real(0.1, "[]", tune=Tune(0.0, 0.3))
     """Probability of a uniformly random action at the first training step."""
 
     epsilon_end: float = _real(0.0, "[]")
@@ -223,10 +251,10 @@ class SurviveConfig:
     danger_hidden: tuple[int, ...] = (64,)
     """Hidden layer widths of the danger model."""
 
-    transition_lr: float = _real(1e-3, "(]")
+    transition_lr: float = _real(1e-3, "(]", tune=Tune(1e-4, 1e-2, log=True))
     """Adam learning rate of the transition models."""
 
-    danger_lr: float = _real(1e-3, "(]")
+    danger_lr: float = _real(1e-3, "(]", tune=Tune(1e-4, 1e-2, log=True))
     """Adam learning rate of the danger model."""
 
     transition_batch_size: int = _integer(128, low=1)
@@ -235,10 +263,10 @@ class SurviveConfig:
     danger_batch_size: int = _integer(128, low=2)
     """Labelled states per gradient step of the danger model, half dangerous and half safe."""
 
-    transition_gradient_steps: int = _integer(200, low=0)
+    transition_gradient_steps: int = _integer(200, low=0, tune=Tune(25, 400, log=True))
     """Gradient steps of the transition models after each episode."""
 
-    danger_gradient_steps: int = _integer(200, low=0)
+    danger_gradient_steps: int = _integer(200, low=0, tune=Tune(25, 400, log=True))
     """Gradient steps of the danger model after each episode that has taught it something."""
 
     gradient_steps_per_env_step: float | None = _real(None, "()", high=math.inf, optional=True)
@@ -255,7 +283,7 @@ class SurviveConfig:
     keep_danger_memory: bool = True
     """Keep labelled states across episodes; False keeps only the last failed episode's (the paper's μ)."""
 
-    danger_bootstrap: bool = True
+    danger_bootstrap: bool = _tuned(True)
     """Raise each state's danger target to gamma times the least danger of its predicted next states."""
 
     normalize: bool = True
@@ -264,7 +292,7 @@ class SurviveConfig:
     danger_prior: float = _real(0.02, "()")
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 
-    survival_value: bool = False
+    survival_value: bool = _tuned(False)
     """Also learn a survival value V(s) in [0, 1]: the discounted probability of failing anywhere in the
     state's future (gamma**(steps to the failure), as the danger labels are, without their
     reverse_horizon cut), by temporal differences on every stored transition, against a copy of itself
@@ -278,11 +306,19 @@ class SurviveConfig:
     value_lr: float = _real(1e-3, "(]")
     """survival_value: Adam learning rate of the value network."""
 
-    value_gradient_steps: int = _integer(50, low=0)
+    value_gradient_steps: int = _integer(50, low=0, tune=Tune(10, 200, log=True, needs="survival_value"))
     """survival_value: gradient steps of the value network after each episode (gradient_steps_per_env_step
     limits them as it limits the others); fewer than the other models' (benchmarks/README.md says why)."""
 
-    value_failure_share: float = _real(0.25, "[)")
+    value_backup: ValueBackup = _tuned("taken", needs="survival_value")
+    """survival_value: what the value's temporal difference backs up. 'taken': the action the agent took,
+    V(s) -> gamma * (1 after a failure, else V(s')): the value of the agent's own behaviour, exploration
+    included. 'candidates': the best candidate action through the models, V(s) -> gamma * min over a of
+    D(s'_a) + (1 - D(s'_a)) * V(s'_a), s'_a = f(s, a) and D the danger map: the value of acting by the
+    planner's own one-step rule (value iteration, the form of survive.diagnostics' fitted value), which
+    no exploratory step raises, at n_candidates model steps per state."""
+
+    value_failure_share: float = _real(0.25, "[)", tune=Tune(0.0, 0.5, needs="survival_value"))
     """survival_value: the share of each minibatch (danger_batch_size) drawn from the transitions that
     ended in a failure, so that rare failures are not forgotten among the many safe steps (Recovery RL's
     balanced batches; Lipton et al.'s "Sisyphean curse")."""
@@ -398,6 +434,19 @@ class SurviveConfig:
         return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
     @classmethod
+    def for_env(cls, env_id: str, hyperparams: str | Path | None = None, **overrides: Any) -> SurviveConfig:
+        """The zoo's config for ``env_id`` (:mod:`survive.zoo`; ``hyperparams``: another zoo file), then
+        ``overrides``; the default where the zoo has no entry. An entry's unknown field or bad value is a
+        ValueError naming the file and the entry."""
+        from survive.zoo import ZOO_FILE, zoo_entry
+
+        entry = zoo_entry(env_id, hyperparams)
+        try:
+            return cls.from_dict({**entry, **overrides})
+        except ValueError as error:
+            raise ValueError(f"{hyperparams or ZOO_FILE}, entry {env_id!r}: {error}") from None
+
+    @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SurviveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise a ValueError that lists the known ones."""
         known = {f.name: f for f in dataclasses.fields(cls)}
@@ -432,6 +481,17 @@ def accepts(name: str) -> Accepts | None:
     """What the field ``name`` accepts (:class:`Accepts`; None for a name checked by what it names)."""
     f = next(f for f in dataclasses.fields(SurviveConfig) if f.name == name)
     return f.metadata.get("accepts") or _accepts_of_type(_hints()[name])
+
+
+def tuned_fields() -> dict[str, tuple[Accepts, Tune]]:
+    """The fields ``survive tune`` searches, in declaration order: name -> (what it accepts, where it is
+    searched). The search space is declared here, beside each field's check, and nowhere else."""
+    found = {}
+    for f in dataclasses.fields(SurviveConfig):
+        tune = f.metadata.get("tune")
+        if tune is not None:
+            found[f.name] = (accepts(f.name), tune)
+    return found  # type: ignore[return-value]  # every tuned field has an Accepts (a number, choice or bool)
 
 
 @cache

@@ -197,3 +197,31 @@ def test_the_values_target_after_a_safe_end_is_zero_and_after_a_failure_gamma():
             models.value.logits(states), GAMMA * torch.stack([torch.tensor(0.0), torch.tensor(1.0), ahead[2]])
         )
         assert models.value_loss(target_model, batch).item() == pytest.approx(expected.item())
+
+
+class _Stub(torch.nn.Module):
+    """A fixed function in a model's place."""
+
+    def __init__(self, function) -> None:
+        super().__init__()
+        self.function = function
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        return self.function(states)
+
+
+@pytest.mark.parametrize(("backup", "low", "high"), [("taken", 0.7, 1.0), ("candidates", 0.0, 0.2)])
+def test_the_candidates_backup_values_the_best_action_not_the_one_taken(backup, low, high):
+    # every remembered step from 0 took action 0 into a failure at 1; action 1 would have gone to 3, safe
+    models, _ = chain_models(value_backup=backup, value_gradient_steps=150, danger_batch_size=64, normalize=False)
+    models.transition.predict_all = lambda states: torch.stack([states + 1.0, torch.full_like(states, 3.0)])
+    models.danger = _Stub(lambda states: (states[:, 0] - 1.0).abs().lt(0.5).float())  # fails at 1 only
+    replay = ReplayBuffer(100, 1, outcomes=True)
+    for _ in range(10):
+        replay.add(np.array([0.0], np.float32), 0, np.array([1.0], np.float32))
+        replay.mark_end(FAILED)
+    for _ in range(4):
+        models.update(Memories(replay, DangerMemory(100, 1)), 1)
+    with torch.no_grad():
+        value = models.value(torch.tensor([[0.0]])).item()
+    assert low <= value <= high

@@ -159,12 +159,25 @@ class SurvivalModels:
         return dict(self.losses)
 
     def value_loss(self, target: DangerModel, batch: OutcomeBatch) -> torch.Tensor:
-        """Cross-entropy of V(s) against its TD target gamma * (1 after a failure, 0 after a safe end,
-        else the target copy's V(s')): the discounted probability of failing in s's future."""
+        """Cross-entropy of V(s) against its TD target (``value_backup``): the discounted probability of
+        failing in s's future.
+
+        'taken': gamma * (1 after a failure, 0 after a safe end, else the target copy's V(s')).
+        'candidates': gamma * min over the candidate actions a of D(s'_a) + (1 - D(s'_a)) * V(s'_a), the
+        next states s'_a (n_candidates, batch, obs_dim) predicted by the transition models, D the danger
+        map and V the target copy: the step's danger taken as its chance of failing, then the future's.
+        """
         assert self.value is not None
         with torch.no_grad():
-            ahead = target(batch.next_states)
-            ahead = torch.where(batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead))
+            if self.config.value_backup == "candidates":
+                next_states = self.transition.predict_all(batch.states).flatten(0, 1)
+                danger = self.danger(next_states)
+                ahead = (danger + (1.0 - danger) * target(next_states)).reshape(-1, len(batch.states)).amin(dim=0)
+            else:
+                ahead = target(batch.next_states)
+                ahead = torch.where(
+                    batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead)
+                )
         return self.value.loss(batch.states, self.config.gamma * ahead)
 
     def gradient_steps(self, maximum: int, episode_steps: int) -> int:
