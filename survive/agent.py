@@ -120,6 +120,7 @@ class Survive:
         check_spaces(observation_space, action_space)
         self.observation_space, self.action_space = observation_space, action_space
         self.config = c = config or SurviveConfig()
+        self.config_source: dict[str, Any] | None = None  # saved: where survive train took the config from
         self.seed = int(np.random.SeedSequence().generate_state(1)[0]) if seed is None else int(seed)
         self.verbose, self.torch_threads, self.tensorboard_log = verbose, torch_threads, tensorboard_log
         self.logger = EpisodeLogger(log_dir)

@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     from survive.compare.cli import add_compare_commands  # compare and report: the paper's section 5
 
     add_compare_commands(commands)
+    from survive.tune.cli import add_tune_command  # optuna is imported only when tune runs
+
+    add_tune_command(commands)
     return parser
 
 
@@ -99,6 +102,18 @@ def _add_train_command(commands: Any) -> None:
     )
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
     train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
+    zoo = train.add_mutually_exclusive_group()
+    zoo.add_argument(
+        "--hyperparams",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="the hyperparameter zoo to take ENV's entry from (default: the one survive ships, "
+        "survive/hyperparams/survive.yml); options given here override it",
+    )
+    zoo.add_argument(
+        "--no-hyperparams", action="store_true", help="use the library default, not the zoo's entry for ENV"
+    )
     train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     train.add_argument(
         "--threads",
@@ -267,14 +282,38 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
         group.add_argument(flag, dest=f"config_{field.name}", **kwargs)
 
 
-def _config_from_args(args: argparse.Namespace) -> SurviveConfig:
-    base = SurviveConfig.preset(args.preset)
+def _config_from_args(args: argparse.Namespace, env_id: str) -> tuple[SurviveConfig, dict[str, Any]]:
+    """The config of a new run and where it came from: the preset, ``env_id``'s zoo entry over the default
+    preset (unless --no-hyperparams), then the options given; each step said on stderr."""
+    base, source = _zoo_config(args, env_id)
     changes = {}
     for field in dataclasses.fields(SurviveConfig):
         value = getattr(args, f"config_{field.name}", None)
         if value is not None:
             changes[field.name] = tuple(value) if isinstance(value, list) else value
-    return base.replace(**changes)
+    if changes:
+        source = {**source, "options": sorted(changes)}
+    return base.replace(**changes), source
+
+
+def _zoo_config(args: argparse.Namespace, env_id: str) -> tuple[SurviveConfig, dict[str, Any]]:
+    from survive.zoo import ZOO_FILE, zoo_entry, zoo_source
+
+    if args.preset != "default":
+        if args.hyperparams is not None:
+            raise ValueError(f"--hyperparams applies to the default preset, not --preset {args.preset}")
+        return SurviveConfig.preset(args.preset), {"kind": f"preset {args.preset}"}
+    if args.no_hyperparams:
+        return SurviveConfig(), {"kind": "library default"}
+    file = args.hyperparams or ZOO_FILE
+    config = SurviveConfig.for_env(env_id, args.hyperparams)  # a bad entry: a ValueError naming file and entry
+    entry = zoo_entry(env_id, args.hyperparams)
+    if entry:
+        taken = ", ".join(f"{key}={value!r}" for key, value in entry.items())
+        print(f"survive train: {env_id}'s entry in {file}: {taken}", file=sys.stderr)
+    elif args.hyperparams is not None:
+        print(f"survive train: {file} has no entry for {env_id}: the library default", file=sys.stderr)
+    return config, zoo_source(env_id, args.hyperparams, entry) if entry else {"kind": "library default"}
 
 
 RUN_FILES = ("agent", "config.json", "summary.json", "progress.csv", "training_curves.png", "figures")
@@ -324,7 +363,8 @@ def _train_into(out: Path, args: argparse.Namespace) -> int:
     # Ctrl-C still evaluates it, a second one or SIGTERM ends the command as soon as the agent is written
     stops: list[KeyboardInterrupt] = []
     start, status, error, code = time.perf_counter(), "finished", None, 0
-    begun = {"env": env_id, "seed": agent.seed, "status": "in progress", "started_at_step": agent.num_timesteps}
+    begun = {"env": env_id, "seed": agent.seed, "config_source": agent.config_source, "status": "in progress",
+             "started_at_step": agent.num_timesteps}  # fmt: skip
 
     def checkpointed(saved: Any) -> None:  # a run killed now resumes from this step; its summary says so
         _write_json(out / "summary.json", {**begun, "checkpoint_timesteps": saved.num_timesteps})
@@ -353,6 +393,7 @@ def _train_into(out: Path, args: argparse.Namespace) -> int:
         summary: dict[str, Any] = {
             "env": env_id,
             "seed": agent.seed,
+            "config_source": agent.config_source,
             "status": status,
             "error": error,
             "timesteps": agent.num_timesteps,
@@ -481,8 +522,10 @@ def _new_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
             f"{out} already holds a run ({', '.join(sorted(written))}): pass --resume to continue its agent, "
             "--overwrite to replace it, or another --out"
         )
-    config = _config_from_args(args)
-    return Survive(env_id, config=config, seed=args.seed), written
+    config, source = _config_from_args(args, env_id)
+    agent = Survive(env_id, config=config, seed=args.seed)
+    agent.config_source = source
+    return agent, written
 
 
 def _prepare_run_folder(agent: Any, out: Path, replaced: list[str], resumed: bool) -> None:
@@ -532,6 +575,7 @@ def _resumed_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]
         for f in dataclasses.fields(SurviveConfig)
         if getattr(args, f"config_{f.name}", None) is not None
     ]
+    given += ["--hyperparams"] * (args.hyperparams is not None) + ["--no-hyperparams"] * args.no_hyperparams
     if given or args.preset != "default":
         raise ValueError(
             f"--resume continues the saved agent with its own config; drop {', '.join(given) or '--preset'} "

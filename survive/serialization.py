@@ -89,6 +89,7 @@ def save_agent(agent: Any, folder: Path) -> Path:
         "observation_space": _box_to_json(agent.observation_space),
         "action_space": _space_to_json(agent.action_space),
         "config": agent.config.to_dict(),
+        "config_source": agent.config_source,
         **state,
         "files": {file: {"bytes": len(raw), "sha256": hashlib.sha256(raw).hexdigest()} for file, raw in data.items()},
     }
@@ -242,6 +243,10 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
         agent = cls.from_spaces(*spaces, config=config, seed=meta["seed"], env_id=env_id)
     except ValueError as error:  # a memory that cannot fit this machine, spaces the agent cannot take
         raise AgentFileError(f"{folder / AGENT_JSON}: {error}") from error
+    source = meta.get("config_source")
+    if source is not None and not isinstance(source, dict):
+        raise AgentFileError(f"{folder / AGENT_JSON}: config_source must be a JSON object or null, got {source!r:.60}")
+    agent.config_source = source
     if env is not None:
         try:
             agent.set_env(env)

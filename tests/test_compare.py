@@ -1107,3 +1107,25 @@ def test_decide_early_marks_the_points_it_stopped_and_the_report_says_so(tmp_pat
     capsys.readouterr()
     assert main(["report", str(out), "--reps", "50", "--threshold=400"]) == 2
     assert "cannot be judged against a lower threshold 400" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("use_zoo", [True, False])
+def test_compare_starts_survive_from_the_zoo_entry_and_the_report_says_so(tmp_path, tiny_survive, use_zoo):
+    survive_config = tiny_survive
+    zoo = tmp_path / "zoo.yml"
+    zoo.write_text("CartPole-v1:\n  reverse_horizon: 7\n")
+    out = tmp_path / "out"
+    chosen = [f"--hyperparams={zoo}"] if use_zoo else ["--no-hyperparams"]
+    args = compare_args(out, survive_config, "survive", "1", "--budget", "100", *chosen)
+    assert main(args) == 0
+    manifest = json.loads((out / "compare.json").read_text())
+    report = (out / "report.md").read_text()
+    changed = sorted(json.loads(survive_config.read_text()))
+    if use_zoo:
+        assert manifest["survive_config"]["reverse_horizon"] == 7
+        assert manifest["survive_config_source"]["fields"] == {"reverse_horizon": 7}
+        assert f"Survive's config: the zoo's entry for CartPole-v1 (`{zoo}`): `reverse_horizon=7`" in report
+    else:
+        assert manifest["survive_config"]["reverse_horizon"] == SurviveConfig().reverse_horizon
+        assert "Survive's config: the library default, then `--survive-config`'s" in report
+    assert manifest["survive_config_source"]["options"] == changed

@@ -157,12 +157,12 @@ LAYERS = [
     # foundations: no learned model in them
     {"_format", "actions", "batch_random", "cli_help", "config", "envs", "episodes", "evaluation", "failure",
      "folder_lock", "games",
-     "labels", "logger", "seeding", "signals", "state_dicts", "suite", "threads", "version"},
+     "labels", "logger", "seeding", "signals", "state_dicts", "suite", "threads", "version", "zoo"},
     {"models"},  # the networks, what they train on (models.batches) and their NumPy snapshot
     {"buffers", "planning"},  # the memories that feed the models, and the planners that use them
     {"callbacks", "experience", "policy", "serialization", "vec_env"},  # the agent's parts
     {"agent"},
-    {"cli", "compare", "diagnostics", "plots", "shield", "vec_shield", "survive"},  # built on the agent
+    {"cli", "compare", "diagnostics", "plots", "shield", "tune", "vec_shield", "survive"},  # built on the agent
 ]  # fmt: skip
 """survive's modules from the bottom layer up, by their first name under survive (``models`` is every
 ``survive.models.*``): a module imports only modules of its own layer or of those below."""

@@ -92,6 +92,18 @@ def add_compare_commands(commands: Any) -> None:
     compare.add_argument(
         "--survive-config", type=Path, default=None, help="JSON file of SurviveConfig fields to change on the preset"
     )
+    zoo = compare.add_mutually_exclusive_group()
+    zoo.add_argument(
+        "--hyperparams",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="the hyperparameter zoo whose entry for ENV Survive starts from (default: the one survive ships, "
+        "survive/hyperparams/survive.yml; the default preset only); --survive-config changes it further",
+    )
+    zoo.add_argument(
+        "--no-hyperparams", action="store_true", help="Survive on the library default, not the zoo's entry for ENV"
+    )
     compare.add_argument(
         "--keep-agents",
         action=argparse.BooleanOptionalAction,
@@ -135,7 +147,6 @@ def _compare(args: argparse.Namespace) -> int:
     from survive.compare.results import ResultsDir
     from survive.compare.runner import run_comparison
     from survive.compare.runs import parse_seeds
-    from survive.config import SurviveConfig
 
     _check_env(args.env)
     kind = action_kind(args.env)
@@ -144,9 +155,7 @@ def _compare(args: argparse.Namespace) -> int:
     algos, seeds = parse_algos(args.algos), parse_seeds(args.seeds)
     check_supported(algos, kind, args.env)
     eval_every = None if args.eval_every == "auto" else _positive_int(args.eval_every, "--eval-every")
-    config = SurviveConfig.preset(args.survive_preset)
-    if args.survive_config is not None:
-        config = SurviveConfig.from_dict({**config.to_dict(), **_config_changes(args.survive_config)})
+    config, source = _survive_config(args)
     _check_before_running(args)
     start = time.perf_counter()
     previous_handler = signal.signal(signal.SIGTERM, _terminate)
@@ -171,6 +180,7 @@ def _compare(args: argparse.Namespace) -> int:
             command=_command(args),
             stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
             decide_at=threshold_for(args.env, args.threshold) if args.decide_early else None,
+            survive_config_source=source,
         )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
@@ -196,6 +206,30 @@ def _compare(args: argparse.Namespace) -> int:
 def _terminate(signum: int, frame: Any) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut short stopping the workers
     raise Terminated()
+
+
+def _survive_config(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """Survive's config and where it came from: the preset, the zoo's entry for the env over the default
+    preset (unless --no-hyperparams), then --survive-config's changes."""
+    from survive.config import SurviveConfig
+    from survive.zoo import zoo_entry, zoo_source
+
+    if args.survive_preset != "default" and args.hyperparams is not None:
+        raise ValueError(f"--hyperparams applies to the default preset, not --survive-preset {args.survive_preset}")
+    source: dict[str, Any]
+    if args.survive_preset != "default":
+        config, source = SurviveConfig.preset(args.survive_preset), {"kind": f"preset {args.survive_preset}"}
+    elif args.no_hyperparams:
+        config, source = SurviveConfig(), {"kind": "library default"}
+    else:
+        config = SurviveConfig.for_env(args.env, args.hyperparams)
+        entry = zoo_entry(args.env, args.hyperparams)
+        source = zoo_source(args.env, args.hyperparams, entry) if entry else {"kind": "library default"}
+    if args.survive_config is not None:
+        changes = _config_changes(args.survive_config)
+        config = SurviveConfig.from_dict({**config.to_dict(), **changes})
+        source = {**source, "options": sorted(changes)}
+    return config, source
 
 
 def _config_changes(path: Path) -> dict[str, Any]:
@@ -306,6 +340,10 @@ def _command(args: argparse.Namespace) -> str:
     words += ["--survive-preset", args.survive_preset]
     if args.survive_config is not None:
         words += ["--survive-config", str(args.survive_config)]
+    if args.hyperparams is not None:
+        words += ["--hyperparams", str(args.hyperparams)]
+    if args.no_hyperparams:
+        words += ["--no-hyperparams"]
     words += ["--workers", str(args.workers), "--backend", args.backend]
     if args.ray_address:
         words += ["--ray-address", args.ray_address]

@@ -140,6 +140,20 @@ def _fmt(estimate: Estimate, lower_bound: bool = False, digits: int = 0) -> str:
     return f"{mark}{estimate.value:,.{digits}f} [{estimate.low:,.{digits}f}, {estimate.high:,.{digits}f}]"
 
 
+def _config_source_words(manifest: dict[str, Any]) -> str:
+    """Where Survive's config came from, in a sentence (folders from before the zoo did not record it)."""
+    source = manifest.get("survive_config_source")
+    if source is None:
+        return "Survive's config: as the settings above say (this folder does not record where it came from)."
+    if source.get("kind") == "zoo":
+        fields = ", ".join(f"`{key}={value!r}`" for key, value in source["fields"].items())
+        words = f"Survive's config: the zoo's entry for {source['env_id']} (`{source['file']}`): {fields}"
+    else:
+        words = f"Survive's config: the {source.get('kind', 'library default')}"
+    options = source.get("options")
+    return words + (f", then `--survive-config`'s {', '.join(options)}." if options else ".")
+
+
 def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve_at: float, reps: int) -> str:
     env, stopped = manifest["env"], manifest.get("stop_at_return") is not None
     ready = {algo: s for algo, s in summaries.items() if s.runs}
@@ -236,7 +250,7 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
         lines += [f"- `{run['name']}`: {run['error']}" for run in failed]
     lines += ["", "## How it was made", "", "```"]
     lines += manifest.get("commands", [])
-    lines += ["```", "", f"Settings: `{_settings(manifest)}`", ""]
+    lines += ["```", "", f"Settings: `{_settings(manifest)}`", "", _config_source_words(manifest), ""]
     if stopped:  # then "final" return and wall-clock are those at solving
         lines += [
             f"Every run stopped at its first evaluation reaching {manifest['stop_at_return']:g} "

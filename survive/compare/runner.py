@@ -45,6 +45,7 @@ def run_comparison(
     command: str | None = None,
     stop_at_return: float | None = None,
     decide_at: float | None = None,
+    survive_config_source: dict[str, Any] | None = None,
 ) -> tuple[ResultsDir, list[dict[str, Any]]]:
     """Run every (algorithm, seed) of a comparison into the results folder ``out``, resuming it.
 
@@ -53,7 +54,9 @@ def run_comparison(
     every run's final agent in ``out/agents/``; command: how to rerun it, noted in the folder's manifest;
     stop_at_return: end each run once solved (benchmarks of steps-to-solve), None to train every budget.
     decide_at: stop each evaluation once its mean cannot reach this return (the threshold of solved;
-    :class:`~survive.compare.recorder.CurveRecorder`), None to evaluate in full.
+    :class:`~survive.compare.recorder.CurveRecorder`), None to evaluate in full. survive_config_source:
+    where Survive's config came from (``survive compare``: the zoo's entry or the library default), for the
+    report to say.
     A folder that holds a comparison with other settings raises a ValueError before anything runs.
     Returns the folder and the runs made now (finished ones are skipped).
     """
@@ -97,6 +100,7 @@ def run_comparison(
             "eval_seed_offset": EVAL_SEED_OFFSET,
             "eval_protocol": EVAL_PROTOCOL,
             "survive_config": survive_config,
+            "survive_config_source": survive_config_source,
             "algos": [spec.name for spec in algos],
             "seeds": seeds,
             "commands": [command] if command else [],

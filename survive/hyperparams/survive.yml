@@ -1,0 +1,33 @@
+# Survive's hyperparameter zoo (rl-baselines3-zoo's layout): per env id, the SurviveConfig fields that
+# differ from the library default, only where they beat it on held-out seeds.
+#
+# How an entry is chosen (docs/tune.md): `survive tune --env ID` on the tuning seeds 0-9; the best
+# trial's fields are kept only where they beat the default on the check seeds 100-109, and reported
+# once on 300-309, which no decision uses. Each entry's comment names its study, its seeds and its
+# held-out result. An env listed as {} runs the default; so does an env not listed.
+#
+# `survive train --env ID` and `survive compare` use the entry (and say which fields they took);
+# --hyperparams PATH reads another file, --no-hyperparams uses the default. In Python, Survive("ID")
+# stays on the default and SurviveConfig.for_env("ID") returns the entry.
+
+# the default: it is what the default was measured on (benchmarks/README.md, rounds 2-10); no study yet
+CartPole-v1: {}
+
+# the default: no study yet (round 8's hand screens found no setting that held on seeds 100-104)
+survive/CartPoleLongPole-v1: {}
+
+# the default: no study yet (the survival value, the one candidate screened, fell from 9/10 to 5/10
+# solved on seeds 100-109; benchmarks/README.md, round 8)
+InvertedPendulum-v5: {}
+
+# the default: no study yet. Measured leads, not yet on held-out seeds by this protocol: 3-step plans
+# with the survival value (about 440 against 42, round 8); with the simulator as the model, 21 push
+# levels, the greedy planner and a fitted value balance it (issue 36, round 11)
+InvertedDoublePendulum-v5: {}
+
+# the default: no study yet (the survival value stood it on 4/5 of seeds 100-104 against 1/5; seeds
+# 105-109 not run, so not taken)
+Hopper-v5: {}
+
+# the default: never measured yet
+Walker2d-v5: {}
