@@ -24,3 +24,22 @@ def test_the_demos_figures_in_the_readme_and_the_danger_map_page_are_the_committ
     for text in (demo, page):
         others = set(re.findall(r"\b\d{3}(?:\.\d)?\b(?! steps)", text)) - {passed, dropped, "000"}
         assert not others, others
+
+
+def test_the_tuning_pages_search_space_is_the_codes():
+    from survive.config import tuned_fields
+
+    page = (ROOT / "docs" / "tune.md").read_text()
+    table = page.split("| field | searched over | only where |")[1].split("\n\n")[0]
+    rows = [line.split("|")[1:4] for line in table.strip().splitlines()[1:]]
+    written = {name.strip(" `"): (over.strip(), needs.strip()) for name, over, needs in rows}
+    expected = {}
+    for name, (accepts, tune) in tuned_fields().items():
+        if accepts.kind == "choice":
+            over = ", ".join(accepts.choices)
+        elif accepts.kind == "bool":
+            over = "False, True"
+        else:
+            over = f"{tune.low:g} to {tune.high:g}" + " (log)" * tune.log + f", step {tune.step}" * (tune.step != 1)
+        expected[name] = (over, tune.needs or "")
+    assert written == expected

@@ -1,0 +1,295 @@
+"""``survive tune``: a search for the SurviveConfig that fails least and solves soonest on one env, with Optuna
+(rl-baselines3-zoo's ``train.py --optimize``): a TPE sampler, a median pruner fed after every seed, and a
+study kept in a storage that any number of processes, on one machine or many, can share.
+
+The search space is declared once, beside each field's check (:func:`survive.config.tuned_fields`). A trial
+trains Survive on each tuning seed in turn for ``steps`` environment steps, evaluating on ``survive
+compare``'s schedule and stopping a seed once solved, and scores what this project counts:
+
+    cost = mean over seeds of  F + S / steps_per_failure
+
+F: the training episodes that failed before solving (all of them in the budget where unsolved); S: the
+steps to solve (twice the budget where unsolved). With the default ``steps_per_failure`` of 100, a failure
+weighs as much as 100 steps, and an unsolved seed always costs more than any solved one with as many
+failures. Lower is better. After each seed the mean so far is reported to the pruner, which stops a
+trial whose seeds so far cost more than the median of the trials before it at the same seed.
+
+A killed ``survive tune`` continues where it stopped: its finished trials stay in the storage, and a trial
+it left running (recorded with the host and PID that ran it) is marked failed by the next ``survive tune``
+on that host and asked again with the same fields, keeping the seeds it had finished.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import socket
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from survive.config import SurviveConfig, tuned_fields
+
+STEPS_PER_FAILURE = 100.0
+"""How many steps to solve weigh as much as one failure in a trial's cost."""
+DEFAULT_SEEDS = tuple(range(10))
+"""The tuning seeds: decisions are made on these; 100-109 check them and 300-309 report (benchmarks/README.md)."""
+WORKER = "worker"
+"""The trial user attribute naming the process that runs it, ``host:pid``."""
+RESUMED = "resumed_seeds"
+"""The user attribute of a trial asked again for one a killed process left: the seeds that trial finished."""
+
+
+class TuneError(ValueError):
+    """A setting of ``survive tune`` that cannot work (a field, a storage, a study made otherwise)."""
+
+
+@dataclass(frozen=True)
+class TuneSettings:
+    """What every trial of a study runs: the env, the seeds, each seed's budget and its evaluations.
+
+    fixed: SurviveConfig fields set for every trial (``--set``); params: the fields searched (None: every
+    tuned field that applies to the env). threshold: the mean greedy return that counts as solved.
+    """
+
+    env_id: str
+    threshold: float
+    seeds: tuple[int, ...] = DEFAULT_SEEDS
+    steps: int = 3000
+    eval_every: int | None = None
+    eval_episodes: int = 20
+    steps_per_failure: float = STEPS_PER_FAILURE
+    fixed: dict[str, Any] = field(default_factory=dict)
+    params: tuple[str, ...] | None = None
+
+    def as_study_attrs(self) -> dict[str, Any]:
+        """JSON-ready, as the study records them (a study's trials must all run alike)."""
+        return json.loads(json.dumps(asdict(self)))  # tuples as lists, as the storage gives them back
+
+
+def search_space(params: Iterable[str] | None, box: bool) -> dict[str, Any]:
+    """The fields to search and where: name -> (:class:`~survive.config.Accepts`, :class:`~survive.config.Tune`).
+
+    params: the names to search (None: every tuned field); box: whether the env's actions are a box (fields
+    that need one are left out of the default space, and refused by name where asked for without one).
+    """
+    space = tuned_fields()
+    if params is None:
+        return {name: entry for name, entry in space.items() if box or entry[1].needs != "box"}
+    chosen = list(params)
+    unknown = [name for name in chosen if name not in space]
+    if unknown:
+        raise TuneError(f"--params: {', '.join(unknown)} cannot be tuned; the tuned fields are {', '.join(space)}")
+    boxed = [name for name in chosen if space[name][1].needs == "box" and not box]
+    if boxed:
+        raise TuneError(f"--params: {', '.join(boxed)} applies only to box action spaces")
+    return {name: space[name] for name in chosen}
+
+
+def suggest(trial: Any, space: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
+    """One trial's fields: each searched field drawn by ``trial`` (an ``optuna.Trial``) where what it needs
+    holds (a field that needs another bool field is drawn only where that field is True, drawn or fixed)."""
+    drawn: dict[str, Any] = {}
+    for name, (accepts, tune) in space.items():
+        if tune.needs not in (None, "box") and not {**SurviveConfig().to_dict(), **fixed, **drawn}[tune.needs]:
+            continue
+        if accepts.kind == "choice":
+            drawn[name] = trial.suggest_categorical(name, list(accepts.choices))
+        elif accepts.kind == "bool":
+            drawn[name] = trial.suggest_categorical(name, [False, True])
+        elif accepts.kind == "integer":
+            drawn[name] = trial.suggest_int(name, int(tune.low), int(tune.high), step=tune.step, log=tune.log)
+        else:
+            drawn[name] = trial.suggest_float(name, tune.low, tune.high, log=tune.log)
+    return drawn
+
+
+def seed_cost(steps_to_solve: float, failures: int, budget: int, steps_per_failure: float) -> float:
+    """One seed's cost (the module's formula): failures + steps / steps_per_failure, an unsolved seed's
+    steps counted as twice the budget."""
+    steps = steps_to_solve if math.isfinite(steps_to_solve) else 2.0 * budget
+    return failures + steps / steps_per_failure
+
+
+def run_seed(settings: TuneSettings, fields: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Train Survive with ``fields`` on one seed as a trial does: -> {seed, solved, steps, failures, cost, wall_s}.
+
+    Raises RuntimeError with the run's own traceback where the run failed (a config the env refuses).
+    """
+    from survive.compare.runner import EVAL_SEED_OFFSET
+    from survive.compare.schedule import eval_schedule
+    from survive.compare.stats import failures_before, steps_to_solve
+    from survive.compare.task import RunTask, run_task
+    from survive.evaluation import step_reward_of
+
+    try:
+        step_reward_of(settings.env_id, settings.threshold)
+        decide_at: float | None = settings.threshold  # an evaluation stops once it cannot pass
+    except ValueError:
+        decide_at = None
+    task = RunTask(
+        algo="survive",
+        seed=seed,
+        env_id=settings.env_id,
+        budget=settings.steps,
+        schedule=tuple(eval_schedule(settings.steps, settings.eval_every)),
+        eval_episodes=settings.eval_episodes,
+        eval_seed=seed + EVAL_SEED_OFFSET,
+        hyperparams={"config": SurviveConfig(**{**settings.fixed, **fields}).to_dict()},
+        stop_at_return=settings.threshold,
+        decide_at=decide_at,
+    )
+    result = run_task(task)
+    if result["status"] != "ok":
+        raise RuntimeError(f"seed {seed}: the run failed:\n{result['error']}")
+    steps = steps_to_solve(result["points"], settings.threshold)
+    failures = failures_before(result["train_episodes"], steps)
+    return {
+        "seed": seed,
+        "solved": math.isfinite(steps),
+        "steps": steps if math.isfinite(steps) else None,
+        "failures": failures,
+        "cost": seed_cost(steps, failures, settings.steps, settings.steps_per_failure),
+        "wall_s": round(float(result["wall_s"]), 1),
+    }
+
+
+def objective(trial: Any, settings: TuneSettings, space: dict[str, Any]) -> float:
+    """A trial's cost: its fields drawn, then each seed run in turn (seeds a killed run of the same fields
+    had finished are taken as they were), the mean so far reported to the pruner after each."""
+    import optuna
+
+    trial.set_user_attr(WORKER, f"{socket.gethostname()}:{os.getpid()}")
+    fields = suggest(trial, space, settings.fixed)
+    done: dict[str, Any] = dict(trial.user_attrs.get(RESUMED, {}))
+    costs = []
+    for index, seed in enumerate(settings.seeds):
+        record = done.get(str(seed)) or {**run_seed(settings, fields, seed), "trial": trial.number}
+        trial.set_user_attr(f"seed_{seed}", record)
+        costs.append(record["cost"])
+        mean = sum(costs) / len(costs)
+        trial.report(mean, index)
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"mean cost {mean:.2f} after {len(costs)} seed(s)")
+    return sum(costs) / len(costs)
+
+
+def open_storage(storage: str) -> Any:
+    """An Optuna storage: a database URL Optuna takes (``sqlite:///tune.db``, ``postgresql://...``,
+    ``mysql+pymysql://...``) or else a path to a journal file (made with its folder where absent).
+
+    Raises :class:`TuneError` saying what would be accepted where it cannot be opened.
+    """
+    import optuna
+
+    if "://" in storage:
+        try:
+            return optuna.storages.RDBStorage(storage)
+        except Exception as error:  # sqlalchemy's many kinds: a bad dialect, a server that does not answer
+            raise TuneError(
+                f"--storage {storage!r} cannot be opened ({type(error).__name__}: {error}); give a database URL "
+                "Optuna takes (sqlite:///tune.db, postgresql://user:password@host/db) or a journal file's path"
+            ) from None
+    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+
+    path = Path(storage)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # an open(O_EXCL) lock works on any file system; the default symlink lock does not on some
+        return optuna.storages.JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileOpenLock(str(path))))
+    except OSError as error:
+        raise TuneError(f"--storage {storage!r}: cannot write a journal file there ({error.strerror})") from None
+
+
+def default_storage(env_id: str) -> str:
+    """``tune/<env id>.journal``, the env id made a file name."""
+    return str(Path("tune") / f"{re.sub(r'[^A-Za-z0-9._-]+', '_', env_id)}.journal")
+
+
+def open_study(settings: TuneSettings, storage: str, name: str, seed: int | None = None) -> Any:
+    """The study ``name`` in ``storage``, made where absent (TPE, the median pruner, minimizing the cost).
+
+    A study made with other settings is refused (its trials would not compare), and a trial that a killed
+    process on this host left running is marked failed and asked again (:func:`requeue_killed`).
+    """
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        storage=open_storage(storage),
+        study_name=name,
+        direction="minimize",
+        sampler=optuna.samplers.TPESampler(seed=seed),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+        load_if_exists=True,
+    )
+    wanted = settings.as_study_attrs()
+    made = study.user_attrs.get("settings")
+    if made is None:
+        study.set_user_attr("settings", wanted)
+    elif made != wanted:
+        differ = sorted(key for key in wanted if made.get(key) != wanted[key])
+        raise TuneError(
+            f"study {name!r} in {storage} was made with other settings ({', '.join(differ)}: "
+            f"{', '.join(f'{key}={made.get(key)!r}' for key in differ)}); its trials would not compare with "
+            "these: run with the same settings, or name another --study"
+        )
+    requeue_killed(study)
+    return study
+
+
+def requeue_killed(study: Any) -> list[int]:
+    """Mark failed each trial left running by a process of this host that is gone, and ask its fields again
+    with the seeds it had finished; -> the numbers of the trials marked."""
+    from optuna.trial import TrialState
+
+    host = socket.gethostname()
+    marked = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        owner = str(trial.user_attrs.get(WORKER, ""))
+        owner_host, _, pid = owner.rpartition(":")
+        if owner_host != host or not pid.isdigit() or _alive(int(pid)):
+            continue  # another machine's, or still running
+        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        finished = {key[len("seed_") :]: value for key, value in trial.user_attrs.items() if key.startswith("seed_")}
+        study.enqueue_trial(trial.params, user_attrs={RESUMED: finished, "retry_of": trial.number})
+        marked.append(trial.number)
+    return marked
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def finished_trials(study: Any) -> list[Any]:
+    """The study's trials that count: completed or pruned."""
+    from optuna.trial import TrialState
+
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED))
+
+
+def zoo_snippet(study: Any, settings: TuneSettings, storage: str) -> str:
+    """The best trial's fields that differ from the default, as a zoo entry (survive/hyperparams/survive.yml)
+    with its comment line; the fixed fields included."""
+    best = study.best_trial
+    default = SurviveConfig().to_dict()
+    fields = {**settings.fixed, **best.params}
+    changed = {key: value for key, value in fields.items() if default[key] != value}
+    seeds = settings.seeds
+    import yaml
+
+    comment = (
+        f"# study {study.study_name!r} ({storage}), trial {best.number} of {len(finished_trials(study))}: "
+        f"cost {best.value:.2f} on seeds {seeds[0]}-{seeds[-1]}, {settings.steps} steps each; held-out result: "
+        "not yet (check on 100-109)"
+    )
+    return comment + "\n" + yaml.safe_dump({settings.env_id: changed}, sort_keys=False).rstrip()
