@@ -139,6 +139,10 @@ def test_tune_prints_the_best_trial_as_a_zoo_entry_that_the_config_reads(tmp_pat
     study = optuna.load_study(study_name="survive-CartPole-v1", storage=open_storage(str(tmp_path / "study.journal")))
     assert config.reverse_horizon == study.best_trial.params["reverse_horizon"]
     assert config.gamma == study.best_trial.params["gamma"]
+    # the first trial is the library default, so the study shows what it has to beat
+    assert study.trials[0].params == {"reverse_horizon": 10, "gamma": 0.95}
+    assert study.trials[0].user_attrs["note"] == "the library default"
+    assert study.trials[1].params != study.trials[0].params
 
 
 def _trials(storage):

@@ -105,6 +105,7 @@ def run_tune(args: argparse.Namespace) -> int:
     from survive.envs import env_spec
     from survive.tune.study import (
         TuneSettings,
+        default_params,
         default_storage,
         finished_trials,
         open_study,
@@ -138,7 +139,7 @@ def run_tune(args: argparse.Namespace) -> int:
     )
     storage = args.storage or default_storage(args.env)
     name = args.study or f"survive-{args.env}"
-    study = open_study(settings, storage, name, args.sampler_seed)
+    study = open_study(settings, storage, name, args.sampler_seed, first=default_params(space, fixed))
     print(f"survive tune: study {name!r} in {storage}: {len(finished_trials(study))} of {args.trials} trials done; "
           f"searching {', '.join(space)}", flush=True)  # fmt: skip
     _optimize(study, settings, space, args, optuna)  # each run sets PyTorch's threads to 1 itself

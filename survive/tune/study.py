@@ -209,8 +209,20 @@ def default_storage(env_id: str) -> str:
     return str(Path("tune") / f"{re.sub(r'[^A-Za-z0-9._-]+', '_', env_id)}.journal")
 
 
-def open_study(settings: TuneSettings, storage: str, name: str, seed: int | None = None) -> Any:
-    """The study ``name`` in ``storage``, made where absent (TPE, the median pruner, minimizing the cost).
+def default_params(space: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
+    """The library default's value of each searched field that applies under it (as :func:`suggest` draws)."""
+    default = {**SurviveConfig().to_dict(), **fixed}
+    return {
+        name: default[name] for name, (_, tune) in space.items() if tune.needs in (None, "box") or default[tune.needs]
+    }
+
+
+def open_study(
+    settings: TuneSettings, storage: str, name: str, seed: int | None = None, first: dict[str, Any] | None = None
+) -> Any:
+    """The study ``name`` in ``storage``, made where absent (TPE, the median pruner, minimizing the cost),
+    its first trial ``first`` where given (:func:`default_params`: the default, so the study measures
+    what it has to beat).
 
     A study made with other settings is refused (its trials would not compare), and a trial that a killed
     process on this host left running is marked failed and asked again (:func:`requeue_killed`).
@@ -230,6 +242,8 @@ def open_study(settings: TuneSettings, storage: str, name: str, seed: int | None
     made = study.user_attrs.get("settings")
     if made is None:
         study.set_user_attr("settings", wanted)
+        if first is not None and not study.trials:
+            study.enqueue_trial(first, user_attrs={"note": "the library default"})
     elif made != wanted:
         differ = sorted(key for key in wanted if made.get(key) != wanted[key])
         raise TuneError(
