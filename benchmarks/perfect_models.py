@@ -81,12 +81,9 @@ def run(args: argparse.Namespace) -> None:
         todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}{suffix}" / f"seed_{seed}.json").exists()]
         if not todo:
             continue
-        agent = Survive(args.env, config, seed=seed)
-        trained_s = 0.0
+        agent, trained_s = Survive(args.env, config, seed=seed), 0.0
         if any("learned" in pair for pair in todo):
-            began = time.perf_counter()
-            agent.learn(args.train_steps)
-            trained_s = time.perf_counter() - began
+            agent, trained_s = trained_agent(agent, folder / "agents" / f"seed_{seed}_{args.train_steps}steps", args)
         body = body_of(args.env)
         for model, danger in todo:
             world = world_for(agent, body, model, danger, value)
@@ -114,6 +111,25 @@ def run(args: argparse.Namespace) -> None:
                 f"{episode.model_steps_per_decision:.0f} model steps per decision, {episode.seconds:.0f} s",
                 flush=True,
             )
+
+
+def trained_agent(agent: Any, saved: Path, args: argparse.Namespace) -> tuple[Any, float]:
+    """``agent`` trained ``--train-steps``, checkpointed into ``saved`` every 1,000 steps and kept there, so
+    that the other rows of its seed, and a run killed while training, go on from it; -> (agent, seconds)."""
+    from survive import Survive
+    from survive.callbacks import CheckpointCallback
+
+    if (saved / "agent.json").is_file():
+        agent = Survive.load(saved, env=args.env)
+        if agent.num_timesteps >= args.train_steps:
+            return agent, float(json.loads((saved.parent / f"{saved.name}.json").read_text())["train_seconds"])
+    begun = time.perf_counter()
+    checkpoints = CheckpointCallback(1000, saved)
+    agent.learn(args.train_steps - agent.num_timesteps, callback=checkpoints, reset_num_timesteps=False)
+    trained = time.perf_counter() - begun  # of this process: a resumed run counts its own part only
+    agent.save(saved)
+    (saved.parent / f"{saved.name}.json").write_text(json.dumps({"train_seconds": round(trained, 1)}) + "\n")
+    return agent, trained
 
 
 def parse_fit(pairs: list[str]) -> dict[str, Any]:
