@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shutil
 import sys
 import time
@@ -22,6 +21,7 @@ from typing import Any
 from survive.cli_help import HelpFormatter
 from survive.config import PRESETS, SurviveConfig, accepts, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
+from survive.files import write_whole
 from survive.folder_lock import FolderBusyError, FolderLock
 
 
@@ -458,9 +458,7 @@ def _checkpoints(every: int, folder: Path, on_save: Any) -> Any:
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     """``data`` as ``path``, replaced whole (a reader or a kill never sees half of it)."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    temporary.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(temporary, path)
+    write_whole(path, json.dumps(data, indent=2) + "\n")
 
 
 def _written_whole(write: Any, stops: list[KeyboardInterrupt]) -> None:
@@ -546,6 +544,7 @@ def _log_up_to(log: Path, timesteps: int) -> None:
     """Drop the rows of ``log`` (progress.csv) past ``timesteps``: the episodes a killed run logged after its
     last checkpoint, which the resumed run plays again."""
     import csv
+    import io
 
     if not log.is_file():
         return
@@ -558,10 +557,9 @@ def _log_up_to(log: Path, timesteps: int) -> None:
         row for row in rows[1:] if len(row) > column and row[column].isdigit() and int(row[column]) <= timesteps
     ]
     if len(kept) < len(rows):
-        temporary = log.with_name(f".{log.name}.{os.getpid()}.tmp")
-        with temporary.open("w", newline="") as f:
-            csv.writer(f).writerows(kept)
-        os.replace(temporary, log)
+        text = io.StringIO(newline="")
+        csv.writer(text).writerows(kept)
+        write_whole(log, text.getvalue())
 
 
 def _resumed_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:

@@ -156,7 +156,7 @@ def test_a_cycle_is_named_module_by_module():
 LAYERS = [
     # foundations: no learned model in them
     {"_format", "actions", "batch_random", "cli_help", "config", "envs", "episodes", "evaluation", "failure",
-     "folder_lock", "games",
+     "files", "folder_lock", "games",
      "labels", "logger", "seeding", "signals", "state_dicts", "suite", "threads", "version", "zoo"},
     {"models"},  # the networks, what they train on (models.batches) and their NumPy snapshot
     {"buffers", "planning"},  # the memories that feed the models, and the planners that use them

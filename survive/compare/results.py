@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from survive._format import csv_cell
+from survive.files import write_whole
 
 MANIFEST, RUNS_DIR, RESULTS_CSV, AGENTS_DIR = "compare.json", "runs", "results.csv", "agents"
 CSV_FIELDS = (
@@ -125,7 +126,7 @@ class ResultsDir:
         manifest["algos"] = list(dict.fromkeys([*manifest.get("algos", []), *settings.get("algos", [])]))
         manifest["seeds"] = sorted({*manifest.get("seeds", []), *settings.get("seeds", [])})
         manifest["commands"] = [*(existing or {}).get("commands", []), *settings.get("commands", [])]
-        _write_atomic(self.path / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+        write_whole(self.path / MANIFEST, json.dumps(manifest, indent=2) + "\n")
         self.rebuild_csv()
 
     def runs(self) -> list[dict[str, Any]]:
@@ -141,7 +142,7 @@ class ResultsDir:
 
     def save(self, result: dict[str, Any]) -> None:
         """Record one run as soon as it is over: its JSON, then (if it finished) its rows of the CSV."""
-        _write_atomic(self.run_path(result["name"]), json.dumps(_finite(result), indent=1) + "\n")
+        write_whole(self.run_path(result["name"]), json.dumps(_finite(result), indent=1) + "\n")
         if result["status"] == "ok":
             self._append_rows([result])
 
@@ -186,12 +187,6 @@ def _read_run(file: Path) -> dict[str, Any]:
         "points": [],
         "train_episodes": [],
     }
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 def _finite(value: Any) -> Any:

@@ -23,7 +23,6 @@ unbroken one).
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -37,6 +36,7 @@ import torch
 from survive.actions import Actions
 from survive.diagnostics.bodies import Body
 from survive.diagnostics.worlds import RuleDanger, SimulatorWorld
+from survive.files import write_whole
 from survive.models.logits import sigmoid
 
 LOGIT_CLIP = 15.0
@@ -87,13 +87,11 @@ class FittedValue:
     def save(self, path: str | Path, extra: dict[str, torch.Tensor] | None = None, note: str = "") -> None:
         """One safetensors file, written whole (a temporary file moved into place): the network's weights,
         the normalizer and ``extra`` tensors; the widths and ``note`` in its metadata."""
-        from safetensors.torch import save_file
+        from safetensors.torch import save
 
         tensors = {f"net.{k}": v.contiguous() for k, v in self.net.state_dict().items()}
         tensors.update(mean=torch.as_tensor(self.mean), std=torch.as_tensor(self.std), **(extra or {}))
-        temporary = Path(f"{path}.tmp")
-        save_file(tensors, str(temporary), metadata={"hidden": json.dumps(list(self.hidden)), "note": note})
-        os.replace(temporary, path)
+        write_whole(path, save(tensors, metadata={"hidden": json.dumps(list(self.hidden)), "note": note}))
 
     @classmethod
     def load(cls, path: str | Path) -> FittedValue:
