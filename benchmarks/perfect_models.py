@@ -38,6 +38,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from survive.files import write_whole
+
 RESULTS = Path(__file__).parent / "results" / "perfect_models"
 
 
@@ -104,7 +106,7 @@ def run(args: argparse.Namespace) -> None:
             }
             out = folder / f"{model}_{danger}{suffix}" / f"seed_{seed}.json"
             out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps(record, indent=1) + "\n")
+            write_whole(out, json.dumps(record, indent=1) + "\n")
             print(
                 f"{args.name} {model}/{danger} seed {seed}: {episode.steps} steps, "
                 f"return {episode.episode_return:.0f}, "
@@ -119,16 +121,23 @@ def trained_agent(agent: Any, saved: Path, args: argparse.Namespace) -> tuple[An
     from survive import Survive
     from survive.callbacks import CheckpointCallback
 
+    seconds = saved.parent / f"{saved.name}.json"
+    done = json.loads(seconds.read_text()) if seconds.is_file() else {"train_seconds": 0.0}
     if (saved / "agent.json").is_file():
         agent = Survive.load(saved, env=args.env)
-        if agent.num_timesteps >= args.train_steps:
-            return agent, float(json.loads((saved.parent / f"{saved.name}.json").read_text())["train_seconds"])
+        if agent.num_timesteps >= args.train_steps:  # its last checkpoint may be the end
+            return agent, float(done["train_seconds"])
     begun = time.perf_counter()
-    checkpoints = CheckpointCallback(1000, saved)
+    # the seconds so far, beside each checkpoint: a run killed and resumed counts both parts
+
+    def note_seconds(_: Any) -> None:
+        write_whole(seconds, json.dumps({"train_seconds": done["train_seconds"] + time.perf_counter() - begun}) + "\n")
+
+    checkpoints = CheckpointCallback(1000, saved, on_save=note_seconds)
     agent.learn(args.train_steps - agent.num_timesteps, callback=checkpoints, reset_num_timesteps=False)
-    trained = time.perf_counter() - begun  # of this process: a resumed run counts its own part only
+    trained = done["train_seconds"] + time.perf_counter() - begun
     agent.save(saved)
-    (saved.parent / f"{saved.name}.json").write_text(json.dumps({"train_seconds": round(trained, 1)}) + "\n")
+    write_whole(seconds, json.dumps({"train_seconds": round(trained, 1)}) + "\n")
     return agent, trained
 
 
@@ -167,7 +176,7 @@ def fitted_value(env_id: str, config: Any, fit: dict[str, Any]) -> Any:
     value, record = fit_survival_value(env_id, body_of(env_id), actions, settings, progress=True, checkpoint=partial)
     value.save(path)
     partial.unlink()
-    path.with_suffix(".json").write_text(json.dumps({**record, "commit": commit()}, indent=1) + "\n")
+    write_whole(path.with_suffix(".json"), json.dumps({**record, "commit": commit()}, indent=1) + "\n")
     return value
 
 
@@ -235,6 +244,8 @@ def reference(args: argparse.Namespace) -> None:
     folder = RESULTS / args.env.replace("/", "_") / name / ("true_graded" if graded is not None else "true_lqr-value")
     env = gym.make(args.env)
     for seed in parse_seeds(args.seeds):
+        if (folder / f"seed_{seed}.json").exists():  # a rerun goes on with the seeds not yet played
+            continue
         observation, _ = env.reset(seed=seed)
         total, steps, ended, began = 0.0, 0, False, time.perf_counter()
         while not ended:
@@ -267,7 +278,7 @@ def reference(args: argparse.Namespace) -> None:
             "commit": commit(),
         }
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / f"seed_{seed}.json").write_text(json.dumps(record, indent=1) + "\n")
+        write_whole(folder / f"seed_{seed}.json", json.dumps(record, indent=1) + "\n")
         print(f"{name} seed {seed}: {steps} steps, return {total:.0f}", flush=True)
 
 
@@ -284,7 +295,7 @@ def table(env: str | None) -> str:
         if env is not None and env_folder.name != env.replace("/", "_"):
             continue
         for setting in sorted(p for p in env_folder.glob("*") if p.is_dir()):
-            for pair in sorted(p for p in setting.glob("*") if p.is_dir()):
+            for pair in sorted(p for p in setting.glob("*") if p.is_dir() and p.name != "agents"):
                 runs = sorted((json.loads(f.read_text()) for f in pair.glob("seed_*.json")), key=lambda r: r["seed"])
                 if not runs:
                     continue
