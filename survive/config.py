@@ -316,7 +316,9 @@ class SurviveConfig:
     included. 'candidates': the best candidate action through the models, V(s) -> gamma * min over a of
     D(s'_a) + (1 - D(s'_a)) * V(s'_a), s'_a = f(s, a) and D the danger map: the value of acting by the
     planner's own one-step rule (value iteration, the form of survive.diagnostics' fitted value), which
-    no exploratory step raises, at n_candidates model steps per state."""
+    no exploratory step raises, at n_candidates model steps per state. D's labels are already discounted
+    closeness to a failure, not a one-step chance of one, so near danger this target is pessimistic (it
+    counts a failure both in D and in V): an upper bound, which is what a planner steering away needs."""
 
     value_failure_share: float = _real(0.25, "[)", tune=Tune(0.0, 0.5, needs="survival_value"))
     """survival_value: the share of each minibatch (danger_batch_size) drawn from the transitions that
@@ -444,7 +446,9 @@ class SurviveConfig:
         try:
             return cls.from_dict({**entry, **overrides})
         except ValueError as error:
-            raise ValueError(f"{hyperparams or ZOO_FILE}, entry {env_id!r}: {error}") from None
+            texts = [key for key, value in entry.items() if isinstance(value, str) and _reads_as_number(value)]
+            hint = f" (YAML read {', '.join(texts)} as text: write 1.0e-3, not 1e-3)" if texts else ""
+            raise ValueError(f"{hyperparams or ZOO_FILE}, entry {env_id!r}: {error}{hint}") from None
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SurviveConfig:
@@ -455,6 +459,14 @@ class SurviveConfig:
             raise ValueError(f"unknown SurviveConfig field(s) {unknown}; known fields: {sorted(known)}")
         values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         return cls(**values)
+
+
+def _reads_as_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _jsonable(value: Any) -> Any:

@@ -16,10 +16,13 @@ from survive.tune.study import (
     RESUMED,
     TuneError,
     TuneSettings,
+    objective,
     open_storage,
     open_study,
+    requeue_killed,
     search_space,
     seed_cost,
+    shown_storage,
     suggest,
 )
 from tests.test_cli_signals import command_env, wait_for
@@ -86,8 +89,13 @@ def test_a_field_that_needs_another_is_drawn_only_where_that_one_is_true():
         SurviveConfig(**drawn)  # every draw is a valid config
         study.tell(trial, 0.0)
     assert seen == {False, True}
-    fixed_on = suggest(study.ask(), search_space(["value_backup"], box=False), {"survival_value": True})
-    assert set(fixed_on) == {"value_backup"}
+    on = {"survival_value": True}
+    assert set(suggest(study.ask(), search_space(["value_backup"], box=False, fixed=on), on)) == {"value_backup"}
+    # asked for without its prerequisite, it would never be drawn: refused
+    with pytest.raises(TuneError, match=r"value_backup \(needs survival_value\) would never be drawn"):
+        search_space(["value_backup"], box=False)
+    with pytest.raises(TuneError, match="--params names no field"):
+        search_space([], box=False)
 
 
 def test_a_failure_weighs_as_many_steps_as_steps_per_failure_and_unsolved_counts_the_budget_twice():
@@ -105,10 +113,14 @@ def test_a_failure_weighs_as_many_steps_as_steps_per_failure_and_unsolved_counts
         (["--set=gamma=2"], "SurviveConfig.gamma=2 is invalid"),
         (["--set=reverse_horizon=5"], "both searched (--params) and fixed (--set)"),
         (["--steps=0"], "--steps must be >= 1"),
+        (["--set=gama=0.9"], "unknown SurviveConfig field(s) ['gama']"),
+        # a fixed field that no config takes with a value the search may draw: refused before any trial
+        (["--params=planner", "--set=plan_replan_above=0.5"], "do not work with planner='greedy'"),
     ],
 )
 def test_a_bad_setting_is_refused_before_any_trial_runs(tmp_path, capsys, more, message):
     args = tune_args(tmp_path / "study.journal", "--trials=1")
+    args = [a for a in args if not (a.startswith("--params") and any(m.startswith("--params") for m in more))]
     args += more
     assert main(args) == 2
     assert message in capsys.readouterr().err
@@ -198,3 +210,66 @@ def test_a_killed_tune_goes_on_where_it_stopped(tmp_path):
     assert retry.state.name in ("COMPLETE", "PRUNED")
     assert sum(trial.state.name in ("COMPLETE", "PRUNED") for trial in trials) == 2
     json.dumps([t.user_attrs for t in trials])  # what the storage holds is plain data
+
+
+def test_a_trial_that_ran_every_seed_completes_and_one_stopped_earlier_may_be_pruned(monkeypatch):
+    import survive.tune.study as study_module
+
+    monkeypatch.setattr(study_module, "run_seed", lambda settings, fields, seed: {"seed": seed, "cost": 1.0})
+
+    class Trial:
+        number, params, user_attrs, study = 0, {}, {}, None
+
+        def __init__(self):
+            self.reported = []
+
+        def set_user_attr(self, key, value):
+            self.user_attrs[key] = value
+
+        def report(self, value, step):
+            self.reported.append(step)
+
+        def should_prune(self):
+            return True  # the pruner would stop it at any seed it is asked at
+
+    one = Trial()
+    assert objective(one, TuneSettings("CartPole-v1", 475.0, seeds=(0,)), {}) == 1.0  # asked at no seed
+    with pytest.raises(optuna.TrialPruned):
+        objective(Trial(), TuneSettings("CartPole-v1", 475.0, seeds=(0, 1)), {})
+
+
+def test_two_processes_restarting_at_once_ask_a_killed_trial_again_once(tmp_path):
+    storage = str(tmp_path / "race.journal")
+    settings = TuneSettings("CartPole-v1", 475.0)
+    study = open_study(settings, storage, "s")
+    trial = study.ask({"gamma": optuna.distributions.FloatDistribution(0.8, 0.99)})
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    trial.set_user_attr("worker", f"{__import__('socket').gethostname()}:{int(dead.stdout)}")
+    trial.set_user_attr("seed_0", {"cost": 3.0})
+    other = optuna.load_study(study_name="s", storage=open_storage(storage))
+    seen = other.get_trials(deepcopy=False)  # both list the trial as running before either marks it
+    other.get_trials = lambda **kwargs: [t for t in seen if t.state in kwargs.get("states", (t.state,))]
+    assert requeue_killed(study) == [trial.number]
+    assert requeue_killed(other) == []  # the second finds it failed already, and does not raise
+    waiting = [t for t in study.get_trials() if t.state.name == "WAITING"]
+    assert len(waiting) == 1
+    assert waiting[0].user_attrs[RESUMED] == {"0": {"cost": 3.0}}
+
+
+def test_a_database_password_is_never_printed():
+    assert shown_storage("postgresql://user:secret@host/db") == "postgresql://user:***@host/db"
+    assert shown_storage("tune/x.journal") == "tune/x.journal"
+
+
+def test_ctrl_c_in_a_trial_asks_it_again_with_its_finished_seeds(tmp_path):
+    storage = tmp_path / "interrupted.journal"
+    args = tune_args(storage, "--trials=2", "--seeds=0,1", "--steps=300", "--eval-every=150")
+    first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env())
+    wait_for(lambda: storage.exists() and '"seed_0"' in storage.read_text(), 240, "the first seed finished")
+    first.send_signal(signal.SIGINT)
+    first.wait(timeout=60)
+    trials = _trials(storage)
+    assert trials[0].state.name == "FAIL"  # Optuna's mark for an interrupted trial
+    assert trials[1].state.name == "WAITING"  # asked again before the process ended
+    assert trials[1].user_attrs[RESUMED]["0"] == trials[0].user_attrs["seed_0"]
+    assert trials[1].system_attrs["fixed_params"] == trials[0].params  # the fields it is asked again with

@@ -225,3 +225,25 @@ def test_the_candidates_backup_values_the_best_action_not_the_one_taken(backup, 
     with torch.no_grad():
         value = models.value(torch.tensor([[0.0]])).item()
     assert low <= value <= high
+
+
+def test_the_candidates_backup_takes_each_states_own_best_candidate_for_box_actions():
+    import torch.nn.functional as F
+
+    from survive.models.batches import OutcomeBatch
+
+    config = SurviveConfig(gamma=GAMMA, survival_value=True, value_backup="candidates", action_levels=5)
+    actions = action_set(gym.spaces.Box(-1.0, 1.0, (2,)), grid=True, levels=5)
+    models = SurvivalModels(3, actions, config, torch.Generator().manual_seed(0))
+    models.danger = _Stub(lambda x: torch.sigmoid(x[:, 0]))
+    target = _Stub(lambda x: torch.sigmoid(x[:, 1] - x[:, 2]))
+    states = torch.tensor([[0.0, 1.0, 2.0], [3.0, -1.0, 0.5], [-2.0, 0.0, 0.0]])
+    batch = OutcomeBatch(states, states, torch.zeros(3, dtype=torch.long))
+    with torch.no_grad():
+        ahead = []
+        for state in states:  # one state at a time: each its own candidates, their best
+            nexts = models.transition.predict_all(state[None])[:, 0]  # (25 candidates, 3)
+            ahead.append((models.danger(nexts) + (1 - models.danger(nexts)) * target(nexts)).min())
+        expected = F.binary_cross_entropy_with_logits(models.value.logits(states), GAMMA * torch.stack(ahead))
+        assert models.transition.predict_all(states).shape == (25, 3, 3)
+        assert models.value_loss(target, batch).item() == pytest.approx(expected.item(), rel=1e-5)

@@ -8,6 +8,8 @@ import sys
 from typing import Any
 
 OPTUNA_MISSING = "survive tune needs Optuna: pip install 'survive[tune]' (or pip install optuna)"
+FAILURES_IN_A_ROW = 5
+"""A process stops after this many failed trials in a row (a run that fails whatever is drawn)."""
 
 
 def add_tune_command(commands: Any) -> None:
@@ -72,7 +74,13 @@ def add_tune_command(commands: Any) -> None:
         "between machines",
     )
     tune.add_argument("--study", default=None, help="the study's name in the storage (default: survive-<ENV>)")
-    tune.add_argument("--sampler-seed", type=int, default=None, help="seed of the TPE sampler (default: random)")
+    tune.add_argument(
+        "--sampler-seed",
+        type=int,
+        default=None,
+        help="seed of the TPE sampler (default: random; processes sharing a study need seeds of their own, or "
+        "they draw the same trials)",
+    )
     tune.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     tune.set_defaults(run=run_tune)
 
@@ -105,11 +113,13 @@ def run_tune(args: argparse.Namespace) -> int:
     from survive.envs import env_spec
     from survive.tune.study import (
         TuneSettings,
+        check_fixed_fits,
         default_params,
         default_storage,
         finished_trials,
         open_study,
         search_space,
+        shown_storage,
         zoo_snippet,
     )
 
@@ -120,12 +130,13 @@ def run_tune(args: argparse.Namespace) -> int:
         raise ValueError(f"--steps-per-failure must be > 0, got {args.steps_per_failure}")
     env_spec(args.env)  # an unknown env id fails here, with Gymnasium's suggestion
     fixed = parse_fixed(args.set)
-    SurviveConfig(**fixed)  # a bad fixed field fails before any trial
-    params = None if args.params is None else tuple(p.strip() for p in args.params.split(",") if p.strip())
-    space = search_space(params, action_kind(args.env) == "box")
+    SurviveConfig.from_dict(fixed)  # a bad fixed field fails before any trial, an unknown one by name
+    params = None if args.params is None else tuple(sorted({p.strip() for p in args.params.split(",") if p.strip()}))
+    space = search_space(params, action_kind(args.env) == "box", fixed)
     both = sorted(set(space) & set(fixed))
     if both:
         raise ValueError(f"{', '.join(both)}: both searched (--params) and fixed (--set); choose one")
+    check_fixed_fits(space, fixed)
     settings = TuneSettings(
         env_id=args.env,
         threshold=threshold_for(args.env, args.threshold),
@@ -140,13 +151,15 @@ def run_tune(args: argparse.Namespace) -> int:
     storage = args.storage or default_storage(args.env)
     name = args.study or f"survive-{args.env}"
     study = open_study(settings, storage, name, args.sampler_seed, first=default_params(space, fixed))
-    print(f"survive tune: study {name!r} in {storage}: {len(finished_trials(study))} of {args.trials} trials done; "
+    already = len(finished_trials(study))
+    print(f"survive tune: study {name!r} in {shown_storage(storage)}: {already} of {args.trials} trials done; "
           f"searching {', '.join(space)}", flush=True)  # fmt: skip
     _optimize(study, settings, space, args, optuna)  # each run sets PyTorch's threads to 1 itself
     done = finished_trials(study)
     complete = [t for t in done if t.state == optuna.trial.TrialState.COMPLETE]
     if not complete:
-        print("survive tune: no trial has finished yet; rerun the same command to go on", file=sys.stderr)
+        hint = "rerun the same command to go on" if len(done) < args.trials else "raise --trials to go on"
+        print(f"survive tune: no trial has finished all its seeds; {hint}", file=sys.stderr)
         return 1
     print(f"survive tune: {len(done)} trials ({len(complete)} finished, {len(done) - len(complete)} pruned); "
           f"the best as a zoo entry:")  # fmt: skip
@@ -157,7 +170,7 @@ def run_tune(args: argparse.Namespace) -> int:
 def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.Namespace, optuna: Any) -> None:
     from tqdm import tqdm
 
-    from survive.tune.study import finished_trials, objective
+    from survive.tune.study import TrialError, finished_trials, objective
 
     states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
     already = len(finished_trials(study))
@@ -165,7 +178,13 @@ def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.N
         return
     bar = tqdm(total=args.trials, initial=already, unit="trial", disable=not args.progress, dynamic_ncols=True)
 
+    failed_in_a_row = [0]
+
     def show(study: Any, trial: Any) -> None:
+        failed_in_a_row[0] = failed_in_a_row[0] + 1 if trial.state == optuna.trial.TrialState.FAIL else 0
+        if failed_in_a_row[0] >= FAILURES_IN_A_ROW:
+            bar.write(f"survive tune: {FAILURES_IN_A_ROW} trials in a row failed (their errors above); stopping")
+            study.stop()
         bar.n = min(args.trials, len(finished_trials(study)))  # other processes' trials count too
         try:
             best = study.best_trial
@@ -175,15 +194,16 @@ def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.N
         bar.refresh()
         state = trial.state.name.lower()
         value = "" if trial.value is None else f", cost {trial.value:.2f}"
-        bar.write(f"trial {trial.number} {state}{value}: {json.dumps(trial.params)}")
+        error = f" ({trial.user_attrs['error']})" if "error" in trial.user_attrs else ""
+        bar.write(f"trial {trial.number} {state}{value}: {json.dumps(trial.params)}{error}")
 
     try:
         study.optimize(
             lambda trial: objective(trial, settings, space),
-            n_trials=args.trials - already,
+            n_trials=None,  # MaxTrialsCallback stops at --trials finished or pruned, failed ones not counted
             timeout=args.timeout,
             callbacks=[optuna.study.MaxTrialsCallback(args.trials, states=states), show],
-            catch=(RuntimeError,),  # a run that failed fails its trial, not the study
+            catch=(TrialError,),  # a trial that cannot run fails, not the study
         )
     finally:
         bar.close()

@@ -47,6 +47,11 @@ class TuneError(ValueError):
     """A setting of ``survive tune`` that cannot work (a field, a storage, a study made otherwise)."""
 
 
+class TrialError(RuntimeError):
+    """A trial that cannot run (its drawn fields make no valid config, or a run failed): it fails, the
+    study goes on."""
+
+
 @dataclass(frozen=True)
 class TuneSettings:
     """What every trial of a study runs: the env, the seeds, each seed's budget and its evaluations.
@@ -70,23 +75,59 @@ class TuneSettings:
         return json.loads(json.dumps(asdict(self)))  # tuples as lists, as the storage gives them back
 
 
-def search_space(params: Iterable[str] | None, box: bool) -> dict[str, Any]:
+def search_space(params: Iterable[str] | None, box: bool, fixed: dict[str, Any] | None = None) -> dict[str, Any]:
     """The fields to search and where: name -> (:class:`~survive.config.Accepts`, :class:`~survive.config.Tune`).
 
     params: the names to search (None: every tuned field); box: whether the env's actions are a box (fields
-    that need one are left out of the default space, and refused by name where asked for without one).
+    that need one are left out of the default space, and refused by name where asked for without one);
+    fixed: the fields set for every trial (a field asked for whose prerequisite is neither searched nor
+    fixed True is refused: it would never be drawn).
     """
     space = tuned_fields()
     if params is None:
         return {name: entry for name, entry in space.items() if box or entry[1].needs != "box"}
     chosen = list(params)
+    if not chosen:
+        raise TuneError(f"--params names no field; the tuned fields are {', '.join(space)}")
     unknown = [name for name in chosen if name not in space]
     if unknown:
         raise TuneError(f"--params: {', '.join(unknown)} cannot be tuned; the tuned fields are {', '.join(space)}")
     boxed = [name for name in chosen if space[name][1].needs == "box" and not box]
     if boxed:
         raise TuneError(f"--params: {', '.join(boxed)} applies only to box action spaces")
+    on = {**SurviveConfig().to_dict(), **(fixed or {})}
+    idle = [
+        f"{name} (needs {needs})"
+        for name in chosen
+        if (needs := space[name][1].needs) not in (None, "box") and needs not in chosen and not on[needs]
+    ]
+    if idle:
+        raise TuneError(
+            f"--params: {', '.join(idle)} would never be drawn: search its prerequisite too, or fix it on "
+            "(--set survival_value=true)"
+        )
     return {name: space[name] for name in chosen}
+
+
+def check_fixed_fits(space: dict[str, Any], fixed: dict[str, Any]) -> None:
+    """Refuse ``fixed`` fields that make no valid config with some value a searched field may take (each
+    choice, each end of a range, the other fields at their defaults), before any trial runs."""
+    for name, (accepts, tune) in space.items():
+        if accepts.kind == "choice":
+            values: list[Any] = list(accepts.choices)
+        elif accepts.kind == "bool":
+            values = [False, True]
+        else:
+            cast = int if accepts.kind == "integer" else float
+            values = [cast(tune.low), cast(tune.high)]
+        for value in values:
+            try:
+                SurviveConfig(**{**fixed, name: value})
+            except ValueError as error:
+                raise TuneError(
+                    f"the fixed fields do not work with {name}={value!r}, which the search may draw: {error}; "
+                    f"change --set, or leave {name} out of --params"
+                ) from None
 
 
 def suggest(trial: Any, space: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
@@ -117,7 +158,7 @@ def seed_cost(steps_to_solve: float, failures: int, budget: int, steps_per_failu
 def run_seed(settings: TuneSettings, fields: dict[str, Any], seed: int) -> dict[str, Any]:
     """Train Survive with ``fields`` on one seed as a trial does: -> {seed, solved, steps, failures, cost, wall_s}.
 
-    Raises RuntimeError with the run's own traceback where the run failed (a config the env refuses).
+    Raises :class:`TrialError` with the run's own traceback where the run failed (a config the env refuses).
     """
     from survive.compare.runner import EVAL_SEED_OFFSET
     from survive.compare.schedule import eval_schedule
@@ -144,7 +185,7 @@ def run_seed(settings: TuneSettings, fields: dict[str, Any], seed: int) -> dict[
     )
     result = run_task(task)
     if result["status"] != "ok":
-        raise RuntimeError(f"seed {seed}: the run failed:\n{result['error']}")
+        raise TrialError(f"seed {seed}: the run failed:\n{result['error']}")
     steps = steps_to_solve(result["points"], settings.threshold)
     failures = failures_before(result["train_episodes"], steps)
     return {
@@ -164,17 +205,35 @@ def objective(trial: Any, settings: TuneSettings, space: dict[str, Any]) -> floa
 
     trial.set_user_attr(WORKER, f"{socket.gethostname()}:{os.getpid()}")
     fields = suggest(trial, space, settings.fixed)
+    try:
+        SurviveConfig(**{**settings.fixed, **fields})
+    except ValueError as error:
+        trial.set_user_attr("error", str(error))
+        raise TrialError(f"trial {trial.number}: {error}") from None
     done: dict[str, Any] = dict(trial.user_attrs.get(RESUMED, {}))
     costs = []
-    for index, seed in enumerate(settings.seeds):
-        record = done.get(str(seed)) or {**run_seed(settings, fields, seed), "trial": trial.number}
-        trial.set_user_attr(f"seed_{seed}", record)
-        costs.append(record["cost"])
-        mean = sum(costs) / len(costs)
-        trial.report(mean, index)
-        if trial.should_prune():
-            raise optuna.TrialPruned(f"mean cost {mean:.2f} after {len(costs)} seed(s)")
+    try:
+        for index, seed in enumerate(settings.seeds):
+            record = done.get(str(seed)) or {**run_seed(settings, fields, seed), "trial": trial.number}
+            trial.set_user_attr(f"seed_{seed}", record)
+            costs.append(record["cost"])
+            mean = sum(costs) / len(costs)
+            trial.report(mean, index)
+            if index < len(settings.seeds) - 1 and trial.should_prune():  # a trial that ran every seed completes
+                raise optuna.TrialPruned(f"mean cost {mean:.2f} after {len(costs)} seed(s)")
+    except TrialError as error:
+        trial.set_user_attr("error", str(error).strip().splitlines()[-1][:300])
+        raise
+    except KeyboardInterrupt:  # Optuna marks it failed: ask it again, keeping its finished seeds
+        _ask_again(trial.study, trial.params, dict(trial.user_attrs), trial.number)
+        raise
     return sum(costs) / len(costs)
+
+
+def _ask_again(study: Any, params: dict[str, Any], user_attrs: dict[str, Any], number: int) -> None:
+    """Enqueue a trial of these ``params`` that takes over the seeds trial ``number`` had finished."""
+    finished = {key[len("seed_") :]: value for key, value in user_attrs.items() if key.startswith("seed_")}
+    study.enqueue_trial(params, user_attrs={RESUMED: finished, "retry_of": number})
 
 
 def open_storage(storage: str) -> Any:
@@ -187,10 +246,14 @@ def open_storage(storage: str) -> Any:
 
     if "://" in storage:
         try:
-            return optuna.storages.RDBStorage(storage)
+            # a trial whose process stopped beating (another machine's, killed) is failed and asked again
+            return optuna.storages.RDBStorage(
+                storage, heartbeat_interval=60, grace_period=180, failed_trial_callback=_ask_again_stale
+            )
         except Exception as error:  # sqlalchemy's many kinds: a bad dialect, a server that does not answer
+            shown = shown_storage(storage)
             raise TuneError(
-                f"--storage {storage!r} cannot be opened ({type(error).__name__}: {error}); give a database URL "
+                f"--storage {shown!r} cannot be opened ({type(error).__name__}: {error}); give a database URL "
                 "Optuna takes (sqlite:///tune.db, postgresql://user:password@host/db) or a journal file's path"
             ) from None
     from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
@@ -202,6 +265,23 @@ def open_storage(storage: str) -> Any:
         return optuna.storages.JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileOpenLock(str(path))))
     except OSError as error:
         raise TuneError(f"--storage {storage!r}: cannot write a journal file there ({error.strerror})") from None
+
+
+def _ask_again_stale(study: Any, trial: Any) -> None:
+    """RDBStorage's ``failed_trial_callback``: a trial whose heartbeat stopped, asked again."""
+    _ask_again(study, trial.params, dict(trial.user_attrs), trial.number)
+
+
+def shown_storage(storage: str) -> str:
+    """The storage as it may be printed: a database URL without its password."""
+    if "://" not in storage:
+        return storage
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(storage).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001 - a URL sqlalchemy cannot read shows only its scheme
+        return storage.split("://")[0] + "://..."
 
 
 def default_storage(env_id: str) -> str:
@@ -242,8 +322,8 @@ def open_study(
     made = study.user_attrs.get("settings")
     if made is None:
         study.set_user_attr("settings", wanted)
-        if first is not None and not study.trials:
-            study.enqueue_trial(first, user_attrs={"note": "the library default"})
+        if first is not None and not study.trials:  # two processes opening a new study enqueue it once
+            study.enqueue_trial(first, user_attrs={"note": "the library default"}, skip_if_exists=True)
     elif made != wanted:
         differ = sorted(key for key in wanted if made.get(key) != wanted[key])
         raise TuneError(
@@ -258,6 +338,7 @@ def open_study(
 def requeue_killed(study: Any) -> list[int]:
     """Mark failed each trial left running by a process of this host that is gone, and ask its fields again
     with the seeds it had finished; -> the numbers of the trials marked."""
+    import optuna
     from optuna.trial import TrialState
 
     host = socket.gethostname()
@@ -265,11 +346,13 @@ def requeue_killed(study: Any) -> list[int]:
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         owner = str(trial.user_attrs.get(WORKER, ""))
         owner_host, _, pid = owner.rpartition(":")
-        if owner_host != host or not pid.isdigit() or _alive(int(pid)):
-            continue  # another machine's, or still running
-        study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
-        finished = {key[len("seed_") :]: value for key, value in trial.user_attrs.items() if key.startswith("seed_")}
-        study.enqueue_trial(trial.params, user_attrs={RESUMED: finished, "retry_of": trial.number})
+        if owner_host != host or not pid.isdigit() or (int(pid) != os.getpid() and _alive(int(pid))):
+            continue  # another machine's, or still running (this process's own PID is a restarted container's)
+        try:
+            study._storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue  # another process restarting beside this one marked it first, and asks it again
+        _ask_again(study, trial.params, dict(trial.user_attrs), trial.number)
         marked.append(trial.number)
     return marked
 
@@ -294,16 +377,18 @@ def finished_trials(study: Any) -> list[Any]:
 def zoo_snippet(study: Any, settings: TuneSettings, storage: str) -> str:
     """The best trial's fields that differ from the default, as a zoo entry (survive/hyperparams/survive.yml)
     with its comment line; the fixed fields included."""
-    best = study.best_trial
-    default = SurviveConfig().to_dict()
-    fields = {**settings.fixed, **best.params}
-    changed = {key: value for key, value in fields.items() if default[key] != value}
-    seeds = settings.seeds
     import yaml
 
+    best = study.best_trial
+    default = SurviveConfig().to_dict()
+    fields = SurviveConfig(**{**settings.fixed, **best.params}).to_dict()
+    changed = {key: value for key, value in fields.items() if default[key] != value}
+    seeds = list(settings.seeds)
+    contiguous = seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+    named = f"{seeds[0]}-{seeds[-1]}" if contiguous and len(seeds) > 1 else ",".join(map(str, seeds))
     comment = (
-        f"# study {study.study_name!r} ({storage}), trial {best.number} of {len(finished_trials(study))}: "
-        f"cost {best.value:.2f} on seeds {seeds[0]}-{seeds[-1]}, {settings.steps} steps each; held-out result: "
-        "not yet (check on 100-109)"
+        f"# study {study.study_name!r} ({shown_storage(storage)}), trial {best.number} of "
+        f"{len(finished_trials(study))}: cost {best.value:.2f} on seeds {named}, {settings.steps} steps each; "
+        "held-out result: not yet (check on 100-109)"
     )
     return comment + "\n" + yaml.safe_dump({settings.env_id: changed}, sort_keys=False).rstrip()
