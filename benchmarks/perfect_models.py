@@ -78,13 +78,18 @@ def run(args: argparse.Namespace) -> None:
     pairs = [(m, d) for m in args.model.split(",") for d in args.danger.split(",")]
     folder = RESULTS / args.env.replace("/", "_") / args.name
     fit = parse_fit(args.fit)
-    value, suffix = (fitted_value(args.env, config, fit), "+fitted-value") if args.value == "fitted" else (None, "")
+    value: Any = None
+    suffix = {"none": "", "fitted": "+fitted-value", "learned": "+learned-value"}[args.value]
+    if args.value == "fitted":
+        value = fitted_value(args.env, config, fit)
+    elif args.value == "learned":
+        value = "learned"  # the agent's own, trained as a learned danger map is
     for seed in parse_seeds(args.seeds):
         todo = [(m, d) for m, d in pairs if not (folder / f"{m}_{d}{suffix}" / f"seed_{seed}.json").exists()]
         if not todo:
             continue
         agent, trained_s = Survive(args.env, config, seed=seed), 0.0
-        if any("learned" in pair for pair in todo):
+        if any("learned" in pair for pair in todo) or args.value == "learned":
             agent, trained_s = trained_agent(agent, folder / "agents" / f"seed_{seed}_{args.train_steps}steps", args)
         body = body_of(args.env)
         for model, danger in todo:
@@ -98,9 +103,9 @@ def run(args: argparse.Namespace) -> None:
                 "value": args.value,
                 "overrides": overrides,
                 "max_steps": args.max_steps,
-                "train_steps": args.train_steps if "learned" in (model, danger) else 0,
+                "train_steps": args.train_steps if "learned" in (model, danger, args.value) else 0,
                 "train_seconds": round(trained_s, 1),
-                "training_failures": agent.failures if "learned" in (model, danger) else 0,
+                "training_failures": agent.failures if "learned" in (model, danger, args.value) else 0,
                 "command": " ".join(sys.argv),
                 "commit": commit(),
             }
@@ -323,9 +328,10 @@ def main() -> None:
     )
     parser.add_argument(
         "--value",
-        choices=("none", "fitted"),
+        choices=("none", "fitted", "learned"),
         default="none",
-        help="a survival value beside the rule: 'fitted' on the simulator by value iteration (default: none)",
+        help="a survival value beside the danger map: 'fitted' on the simulator by value iteration, 'learned' the "
+        "agent's own (survival_value=True) (default: none; with --danger learned, the agent's own where it has one)",
     )
     parser.add_argument(
         "--fit",

@@ -214,9 +214,25 @@ def test_a_value_fitted_on_the_simulator_grades_states_by_how_near_they_are_to_f
     world = world_for(agent, body, "true", "graded", value)
     np.testing.assert_array_equal(world.value_logits(states), value.value_logits(states))
     assert world_for(agent, body, "true", "graded").value_logits(states) is None
+    with pytest.raises(ValueError, match="needs a trained agent"):
+        world_for(agent, body, "true", "graded", "learned")
     agent.learn(50)
-    with pytest.raises(ValueError, match="beside the rule"):
-        world_for(agent, body, "true", "learned", value)
+    # beside the agent's own danger map: the map is the agent's, the value the fitted one
+    mixed = world_for(agent, body, "true", "learned", value)
+    np.testing.assert_array_equal(mixed.danger_logits(states), agent.models.snapshot().danger_logits(states))
+    np.testing.assert_array_equal(mixed.value_logits(states), value.value_logits(states))
+    with pytest.raises(ValueError, match="'learned' takes the agent's own value"):
+        world_for(agent, body, "true", "graded", "learned")  # this agent learned no value
+
+
+def test_the_agents_own_value_can_be_judged_beside_the_rule():
+    agent = Survive("CartPole-v1", seed=0, survival_value=True, plan_sequences=4, plan_horizon=3)
+    agent.learn(60)
+    body = body_of("CartPole-v1")
+    states = np.random.default_rng(1).normal(0.0, 0.1, (8, 4)).astype(np.float32)
+    world = world_for(agent, body, "true", "graded", "learned")
+    np.testing.assert_array_equal(world.danger_logits(states), RuleDanger(body, graded=True).danger_logits(states))
+    np.testing.assert_array_equal(world.value_logits(states), agent.models.snapshot().value_logits(states))
 
 
 def test_a_fit_killed_part_way_goes_on_from_its_last_checkpoint(tmp_path, monkeypatch):

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from survive.diagnostics.bodies import Body
-from survive.diagnostics.worlds import Counted, Judged, RuleDanger, SimulatorWorld
+from survive.diagnostics.worlds import Combined, Counted, Judged, RuleDanger, SimulatorWorld
 from survive.threads import limit_blas
 
 if TYPE_CHECKING:
@@ -34,14 +34,25 @@ DANGERS = ("rule", "graded", "learned")
 def world_for(agent: Survive, body: Body, model: str = "true", danger: str = "rule", value: Any = None) -> Counted:
     """The agent's world with its transitions (``model``) and its danger map (``danger``) each the truth or its
     own, counting model steps; a ValueError names the choices, and says so where the agent has learned nothing.
-    ``value``: a survival value beside the rule (a :class:`~survive.diagnostics.fitted_value.FittedValue`)."""
+
+    ``value``: None (with ``danger="learned"`` the agent's own survival value, where it has one; else none),
+    a survival value (a :class:`~survive.diagnostics.fitted_value.FittedValue`), or ``"learned"``: the
+    agent's own. So each learned part can be judged alone: the rule with the agent's value, or the
+    agent's danger map with a fitted value.
+    """
     if model not in MODELS or danger not in DANGERS:
         raise ValueError(f"model must be one of {MODELS} and danger one of {DANGERS}, got {model!r} and {danger!r}")
-    if "learned" in (model, danger) and agent.num_timesteps == 0:
-        raise ValueError("a learned model or danger map needs a trained agent: call agent.learn(...) first")
-    if value is not None and danger == "learned":
-        raise ValueError("a given survival value goes beside the rule (danger 'rule' or 'graded'), not the agent's own")
-    judge: Any = agent.models.snapshot() if danger == "learned" else RuleDanger(body, danger == "graded", value)
+    if ("learned" in (model, danger) or isinstance(value, str)) and agent.num_timesteps == 0:
+        raise ValueError("a learned model, danger map or value needs a trained agent: call agent.learn(...) first")
+    if isinstance(value, str):
+        if value != "learned" or agent.models.value is None:
+            raise ValueError(f"value {value!r}: 'learned' takes the agent's own value (survival_value=True)")
+        value = agent.models.snapshot()  # its value_logits are the learned value's
+    learned = agent.models.snapshot()
+    if danger == "learned":
+        judge: Any = learned if value is None else Combined(learned, value)
+    else:
+        judge = RuleDanger(body, danger == "graded", value)
     if model == "true":
         return Counted(SimulatorWorld(body, agent.actions, judge))
     return Counted(Judged(agent.models.snapshot(), judge))

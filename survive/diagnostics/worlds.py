@@ -5,6 +5,7 @@
   the rules mbrl-lib hands its planners) or ``graded`` (linear in the rule's margins, the same +/-
   ``RULE_LOGIT`` at the rest pose and at the bound, so a plan that stays up is told from one that nearly
   falls);
+- :class:`Combined`: one judge's danger map with another's value;
 - :class:`Judged`: one world's transitions with another's danger and value (the simulator with the learned
   danger map, the learned models with the rule);
 - :class:`Counted`: any world, counting the model steps the planner rolls out.
@@ -42,6 +43,19 @@ class RuleDanger:
 
     def value_logits(self, states: np.ndarray) -> np.ndarray | None:
         return None if self.value is None else self.value.value_logits(states)
+
+
+class Combined:
+    """One judge's danger map with another's survival value (the agent's danger map, a fitted value)."""
+
+    def __init__(self, danger: Any, value: Any) -> None:
+        self.danger, self.value = danger, value
+
+    def danger_logits(self, states: np.ndarray) -> np.ndarray:
+        return self.danger.danger_logits(states)
+
+    def value_logits(self, states: np.ndarray) -> np.ndarray | None:
+        return self.value.value_logits(states)
 
 
 class SimulatorWorld:
