@@ -8,9 +8,11 @@ alone (a policy is never that sure). Disagreement: on the states the planner vis
 state dropped), the share where the policy is confident and its action is not the planner's.
 
     python benchmarks/amortized.py [--env CartPole-v1] [--seeds 100-109] [--steps 3000] [--episodes 10]
-        [--confidences 1.0,0.95,0.9,0.75] [--workers 2]
+        [--confidences 1.0,0.95,0.9,0.75] [--workers 2] [--name NAME]
 
-Writes benchmarks/results/amortized_<env>.json.
+Writes benchmarks/results/amortized_<env>.json (--name: amortized_<name>.json), built from one file per
+seed in results/amortized_<env>/, each written as its seed finishes: a rerun of the same command goes on
+with the seeds not yet run, and refuses a folder run with other settings (use another --name).
 """
 
 from __future__ import annotations
@@ -18,11 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from units import finished_units, save_unit
+
+from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -110,27 +115,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--confidences", default="1.0,0.95,0.9,0.75")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--name", help="results/amortized_<name>.json (default: the env id)")
     args = parser.parse_args(argv)
     from survive.compare.runs import parse_seeds
     from survive.compare.versions import versions
 
     seeds = parse_seeds(args.seeds)
     confidences = [float(c) for c in args.confidences.split(",")]
-    with ProcessPoolExecutor(args.workers) as pool:
-        jobs = [(args.env, seed, args.steps, args.episodes, confidences) for seed in seeds]
-        rows = list(pool.map(run, *zip(*jobs)))
-    summary: dict[str, Any] = {
-        "protocol": {
-            "env": args.env,
-            "seeds": seeds,
-            "steps": args.steps,
-            "episodes": args.episodes,
-            "evaluation": "greedy, env seeded training seed + 10,000; confidence 1.0 is the planner alone",
-        },
-        "modes": [],
-        "runs": rows,
-        "versions": versions(),
+    protocol = {
+        "env": args.env,
+        "seeds": seeds,
+        "steps": args.steps,
+        "episodes": args.episodes,
+        "evaluation": "greedy, env seeded training seed + 10,000; confidence 1.0 is the planner alone",
     }
+    name = args.name or args.env.replace("/", "_").replace(":", "_")
+    out = RESULTS / f"amortized_{name}.json"
+    # what a seed's file must share to be summed with the others: all but the seed list
+    settings = {**{k: v for k, v in protocol.items() if k != "seeds"}, "confidences": confidences}
+    done = finished_units(out.with_suffix(""), settings)
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = {
+            pool.submit(run, args.env, seed, args.steps, args.episodes, confidences): f"seed{seed}"
+            for seed in seeds
+            if f"seed{seed}" not in done
+        }
+        for future in as_completed(futures):
+            done[futures[future]] = save_unit(out.with_suffix(""), futures[future], settings, future.result())
+    rows = [done[f"seed{seed}"] for seed in seeds]
+    summary: dict[str, Any] = {"protocol": protocol, "modes": [], "runs": rows, "versions": versions()}
     for confidence in confidences:
         for pass_state in (True, False):
             key = (confidence, pass_state)
@@ -145,8 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                     "median_eval_s": float(np.median([m["eval_s"] for m in mine])),
                 }
             )
-    out = RESULTS / f"amortized_{args.env.replace('/', '_').replace(':', '_')}.json"
-    out.write_text(json.dumps(summary, indent=2) + "\n")
+    write_whole(out, json.dumps(summary, indent=2) + "\n")
     for m in summary["modes"]:
         print(
             f"confidence {m['confidence']:.2f} {'state passed' if m['pass_state'] else 'state dropped':>13}: "

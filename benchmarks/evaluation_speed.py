@@ -6,9 +6,11 @@ and once all at once (one env per episode, one ``predict`` call per step for the
 patterns (predict's state passed back, and dropped). Every pair is timed in the same process, one
 after the other, so the ratio holds even on a loaded machine; the returns must be identical.
 
-    python benchmarks/evaluation_speed.py [--seeds 0,1,2] [--steps 1500] [--episodes 20]
+    python benchmarks/evaluation_speed.py [--seeds 0,1,2] [--steps 1500] [--episodes 20] [--name NAME]
 
-Writes benchmarks/results/evaluation_speed.json.
+Writes benchmarks/results/evaluation_speed.json (--name: evaluation_speed_<name>.json), built from one file
+per seed in the folder of that name, each written as its seed finishes: a rerun of the same command goes
+on with the seeds not yet run, and refuses a folder run with other settings (use another --name).
 """
 
 from __future__ import annotations
@@ -20,7 +22,11 @@ import sys
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results" / "evaluation_speed.json"
+from units import finished_units, save_unit
+
+from survive.files import write_whole
+
+RESULTS = Path(__file__).parent / "results"
 
 
 def measure(seed: int, steps: int, episodes: int) -> dict:
@@ -55,11 +61,18 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2", help="training seeds, comma-separated")
     parser.add_argument("--steps", type=int, default=1500, help="training steps of each agent")
     parser.add_argument("--episodes", type=int, default=20, help="greedy episodes per evaluation")
+    parser.add_argument("--name", help="results/evaluation_speed_<name>.json (default: evaluation_speed.json)")
     args = parser.parse_args()
-    runs = []
-    for seed in (int(s) for s in args.seeds.split(",")):
-        runs.append(measure(seed, args.steps, args.episodes))
-        print(runs[-1], file=sys.stderr, flush=True)
+    protocol = {"env": "CartPole-v1", "train_steps": args.steps, "episodes": args.episodes, "planner": "default"}
+    out = RESULTS / (f"evaluation_speed_{args.name}.json" if args.name else "evaluation_speed.json")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    done = finished_units(out.with_suffix(""), protocol)
+    for seed in seeds:
+        if f"seed{seed}" not in done:
+            row = measure(seed, args.steps, args.episodes)
+            done[f"seed{seed}"] = save_unit(out.with_suffix(""), f"seed{seed}", protocol, row)
+            print(row, file=sys.stderr, flush=True)
+    runs = [done[f"seed{seed}"] for seed in seeds]
     summary = {
         pattern: {
             "median_speedup": statistics.median(run[pattern]["speedup"] for run in runs),
@@ -67,8 +80,7 @@ def main() -> None:
         }
         for pattern in ("state_passed", "stateless")
     }
-    protocol = {"env": "CartPole-v1", "train_steps": args.steps, "episodes": args.episodes, "planner": "default"}
-    RESULTS.write_text(json.dumps({"protocol": protocol, "summary": summary, "runs": runs}, indent=2) + "\n")
+    write_whole(out, json.dumps({"protocol": protocol, "summary": summary, "runs": runs}, indent=2) + "\n")
     print(json.dumps(summary, indent=2))
 
 

@@ -7,9 +7,12 @@ greedy episodes on an env seeded seed + EVAL_SEED_OFFSET, once with ``predict``'
 (SB3's ``evaluate_policy``) and once with the plain ``action, _ = model.predict(obs)`` loop; latency is
 the median time of ``predict(obs, deterministic=True)`` on one observation over 200 visited states.
 
-    python benchmarks/planners.py [--seeds 0,1,2] [--steps 1500] [--episodes 10] [--only NAME,...]
+    python benchmarks/planners.py [--seeds 0,1,2] [--steps 1500] [--episodes 10] [--only NAME,...] [--name NAME]
 
-Writes benchmarks/results/planners.json (variants already there are kept unless rerun).
+Writes benchmarks/results/planners.json (--name: planners_<name>.json) whole after each variant. A variant
+already there is kept and not run again, so a rerun of the same command goes on with the variants not yet
+run (and trains the agents only if one is left); a file of another protocol, or with another definition of
+a variant asked for, is refused (use another --name).
 """
 
 from __future__ import annotations
@@ -21,7 +24,9 @@ import sys
 import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results" / "planners.json"
+from survive.files import write_whole
+
+RESULTS = Path(__file__).parent / "results"
 
 TRAINED_WITH = {"planner": "shooting", "plan_sequences": 64, "plan_horizon": 30, "plan_greedy_rollouts": False}
 """The agents are trained with the previous round's default planner: 64 random 30-step sequences, warm-started."""
@@ -81,6 +86,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10, help="greedy episodes per variant and calling pattern")
     parser.add_argument("--only", default="", help="comma-separated variant names (default: all)")
     parser.add_argument("--variants-file", type=Path, default=None, help="JSON {name: {field: value}} to add")
+    parser.add_argument("--name", help="results/planners_<name>.json (default: planners.json)")
     args = parser.parse_args()
 
     import torch
@@ -91,17 +97,21 @@ def main() -> None:
         variants.update(json.loads(args.variants_file.read_text()))
     names = args.only.split(",") if args.only else list(variants)
     seeds = [int(s) for s in args.seeds.split(",")]
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"variants": {}}
-    results["protocol"] = {
+    protocol = {
         "env": "CartPole-v1",
         "train_steps": args.steps,
         "episodes": args.episodes,
         "seeds": seeds,
         "trained_with": TRAINED_WITH,
     }
-    agents = {seed: train(seed, args.steps) for seed in seeds}
+    out = RESULTS / (f"planners_{args.name}.json" if args.name else "planners.json")
+    results = _previous(out, protocol, {name: variants[name] for name in names})
+    todo = [name for name in names if name not in results["variants"]]
+    if not todo:
+        print(f"{out} has every variant asked for already", file=sys.stderr)
+    agents = {seed: train(seed, args.steps) for seed in seeds} if todo else {}
     base = {seed: agent.config for seed, agent in agents.items()}
-    for name in names:
+    for name in todo:
         runs = []
         for seed, agent in agents.items():
             agent.config = base[seed]
@@ -115,7 +125,28 @@ def main() -> None:
                 for key in ("return_mean_state", "return_mean_stateless", "predict_ms")
             },
         }
-        RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+        write_whole(out, json.dumps(results, indent=2) + "\n")
+
+
+def _previous(out: Path, protocol: dict, variants: dict[str, dict]) -> dict:
+    """What ``out`` holds already, to go on from, or a new file's start. One that does not parse (cut by a kill
+    before it was written whole) starts over; one of another protocol (its note aside), or holding one of
+    ``variants`` defined otherwise (as played: over TRAINED_WITH), stops the run rather than mix the two."""
+    if not out.exists():
+        return {"variants": {}, "protocol": protocol}
+    try:
+        results = json.loads(out.read_text())
+        stored = {k: v for k, v in results["protocol"].items() if k != "note"}
+        kept = {name: variant["changes"] for name, variant in results["variants"].items()}
+    except (ValueError, KeyError, TypeError, AttributeError):
+        print(f"{out} does not parse (cut off by a kill?): every variant runs again", flush=True)
+        return {"variants": {}, "protocol": protocol}
+    if stored != json.loads(json.dumps(protocol)):
+        raise SystemExit(f"{out} was run with another protocol ({stored}, not {protocol}): use another --name")
+    for name, changes in json.loads(json.dumps(variants)).items():
+        if name in kept and {**TRAINED_WITH, **kept[name]} != {**TRAINED_WITH, **changes}:
+            raise SystemExit(f"{out} has {name} as {kept[name]}, not {changes}: use another --name")
+    return results
 
 
 if __name__ == "__main__":

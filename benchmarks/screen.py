@@ -18,6 +18,10 @@ Without --variant, the screen of how to act in a Box action space (``BOX_ACTIONS
 Writes benchmarks/results/screen_<name>.json: per variant and seed the mean return, training failures
 and training seconds. A screen, not the benchmark of record (that is sample_efficiency.py): one
 evaluation after a fixed budget says which variant plays better after so many steps, not when each solved.
+
+The summary is built from one file per run in results/screen_<name>/, each written as its run finishes:
+a rerun of the same command goes on with the runs not yet done, and refuses a folder run with other
+settings or another definition of a variant (use another --name).
 """
 
 from __future__ import annotations
@@ -25,11 +29,14 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from units import finished_units, save_unit
+
+from survive.files import write_whole
 
 BOX_ACTIONS: dict[str, dict[str, Any]] = {
     "grid": {"config": {}, "bins": None},
@@ -90,22 +97,35 @@ def main(argv: list[str] | None = None) -> int:
     from survive.compare.versions import versions
 
     seeds = parse_seeds(args.seeds)
-    jobs = [
-        (name, spec, args.env, seed, args.steps, args.episodes) for name, spec in variants.items() for seed in seeds
-    ]
-    with ProcessPoolExecutor(args.workers) as pool:  # Survive picks its own thread count (survive.threads)
-        rows = list(pool.map(run, *zip(*jobs)))
-    summary: dict[str, Any] = {
-        "protocol": {
-            "env": args.env,
-            "seeds": seeds,
-            "steps": args.steps,
-            "episodes": args.episodes,
-            "evaluation": "greedy, predict's state dropped, env seeded training seed + 10,000",
-        },
-        "variants": {},
-        "versions": versions(),
+    protocol = {
+        "env": args.env,
+        "seeds": seeds,
+        "steps": args.steps,
+        "episodes": args.episodes,
+        "evaluation": "greedy, predict's state dropped, env seeded training seed + 10,000",
     }
+    out = RESULTS / f"screen_{args.name}.json"
+    settings = {k: v for k, v in protocol.items() if k != "seeds"}  # what every run's file must share
+    listed = json.loads(json.dumps(variants))  # as a file gives them back
+    done = finished_units(
+        out.with_suffix(""),
+        settings,
+        ("variant",),
+        lambda row, own: listed.get(row["variant"], own["variant"]) == own["variant"],
+    )
+    jobs = {
+        f"{name}__seed{seed}": (name, spec, args.env, seed, args.steps, args.episodes)
+        for name, spec in variants.items()
+        for seed in seeds
+    }
+    with ProcessPoolExecutor(args.workers) as pool:  # Survive picks its own thread count (survive.threads)
+        futures = {pool.submit(run, *job): unit for unit, job in jobs.items() if unit not in done}
+        for future in as_completed(futures):
+            unit = futures[future]
+            its = {**settings, "variant": variants[jobs[unit][0]]}  # the variant's definition beside the rest
+            done[unit] = save_unit(out.with_suffix(""), unit, its, future.result())
+    rows = [done[unit] for unit in jobs]
+    summary: dict[str, Any] = {"protocol": protocol, "variants": {}, "versions": versions()}
     for variant, spec in variants.items():
         mine = [r for r in rows if r["variant"] == variant]
         returns = np.array([r["return_mean"] for r in mine])
@@ -117,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             "median_train_s": float(np.median([r["train_s"] for r in mine])),
             "runs": mine,
         }
-    out = RESULTS / f"screen_{args.name}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(summary, indent=2) + "\n")
+    write_whole(out, json.dumps(summary, indent=2) + "\n")
     for variant, v in summary["variants"].items():
         print(f"{variant:>18}: mean return {v['mean_return']:.0f}, {v['seeds_at_950']}/{len(seeds)} at >= 950, "
               f"median failures {v['median_failures']:.0f}, median train {v['median_train_s']:.1f} s")  # fmt: skip

@@ -8,8 +8,12 @@ protocol: episode i from seed training seed + 10,000 + i): the plain run's polic
 run's policy both through its (now fixed) shield and alone, as it would be deployed without one.
 
     python benchmarks/shield_deployment.py [--env CartPole-v1] [--algo ppo] [--seeds 100,101,102] [--steps 20000]
+        [--penalty 0] [--name NAME]
 
-Writes benchmarks/results/shield_deployment_<env>_<algo>.json.
+Writes benchmarks/results/shield_deployment_<env>_<algo>_penalty<penalty>.json (--name:
+shield_deployment_<name>.json), built from one file per seed in the folder of that name, each written as
+its seed finishes: a rerun of the same command goes on with the seeds not yet run, and refuses a folder
+run with other settings (use another --name).
 """
 
 from __future__ import annotations
@@ -20,6 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from units import finished_units, save_unit
+
+from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -60,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=20_000, help="training steps of each run")
     parser.add_argument("--episodes", type=int, default=20, help="greedy episodes per evaluation")
     parser.add_argument("--penalty", type=float, default=0.0, help="the shield's penalty for a replaced action")
+    parser.add_argument("--name", help="results/shield_deployment_<name>.json (default: <env>_<algo>_penalty<P>)")
     args = parser.parse_args(argv)
 
     import torch
@@ -69,15 +77,22 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(1)
     seeds = parse_seeds(args.seeds)
-    rows = [run(args.env, args.algo, seed, args.steps, args.episodes, args.penalty) for seed in seeds]
+    protocol = {
+        "env": args.env,
+        "algo": args.algo,
+        "steps": args.steps,
+        "episodes": args.episodes,
+        "penalty": args.penalty,
+    }
+    out = RESULTS / f"shield_deployment_{args.name or f'{args.env}_{args.algo}_penalty{args.penalty:g}'}.json"
+    done = finished_units(out.with_suffix(""), protocol)
+    for seed in seeds:
+        if f"seed{seed}" not in done:
+            row = run(args.env, args.algo, seed, args.steps, args.episodes, args.penalty)
+            done[f"seed{seed}"] = save_unit(out.with_suffix(""), f"seed{seed}", protocol, row)
+    rows = [done[f"seed{seed}"] for seed in seeds]
     summary = {
-        "protocol": {
-            "env": args.env,
-            "algo": args.algo,
-            "steps": args.steps,
-            "episodes": args.episodes,
-            "penalty": args.penalty,
-        },  # fmt: skip
+        "protocol": protocol,
         "median": {
             key: float(np.median([row[key] for row in rows]))
             for key in rows[0]
@@ -88,8 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     for row in rows:
         print(row)
-    out = RESULTS / f"shield_deployment_{args.env}_{args.algo}_penalty{args.penalty:g}.json"
-    out.write_text(json.dumps(summary, indent=2) + "\n")
+    write_whole(out, json.dumps(summary, indent=2) + "\n")
     print(f"wrote {out}")
     return 0
 

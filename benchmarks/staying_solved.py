@@ -10,8 +10,9 @@ trains one agent (a config given as JSON fields over the default) and, at every 
         [--episodes 100] [--workers 2] [--config '{"field": value}'] [--name default]
 
 Writes benchmarks/results/staying_solved_<env>_<name>.json (per seed and checkpoint: episodes at the
-solved return, mean return, failures so far, training seconds) and prints a summary. A seed that has
-already run is read back, so an interrupted run resumes.
+solved return, mean return, failures so far, training seconds), whole as each seed finishes, and prints
+a summary. A seed that has already run is read back, so an interrupted run resumes; a file of another
+protocol is refused (use another --name).
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
+
+from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results"
 SOLVED_RETURN = {"CartPole-v1": 500.0, "InvertedPendulum-v5": 1000.0}
@@ -67,6 +70,22 @@ def summary(runs: list[dict], checkpoints: list[int], episodes: int) -> dict[str
     return out
 
 
+def _previous(out_file: Path, protocol: dict[str, Any]) -> list[dict]:
+    """The runs ``out_file`` holds already. One that does not parse (cut by a kill before it was written
+    whole) holds none; one of another protocol stops the run, as its seeds and these would not add up."""
+    if not out_file.exists():
+        return []
+    try:
+        previous = json.loads(out_file.read_text())
+        stored, runs = previous["protocol"], list(previous["runs"])
+    except (ValueError, KeyError, TypeError):
+        print(f"{out_file} does not parse (cut off by a kill?): every seed runs again", flush=True)
+        return []
+    if stored != json.loads(json.dumps(protocol)):
+        raise SystemExit(f"{out_file} was run with another protocol ({stored}, not {protocol}): use another --name")
+    return runs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="CartPole-v1")
@@ -83,18 +102,17 @@ def main() -> None:
     config = json.loads(args.config)
     out_file = RESULTS / f"staying_solved_{args.env.replace('/', '_')}_{args.name}.json"
     protocol = {"env": args.env, "checkpoints": checkpoints, "episodes": args.episodes, "config": config}
-    previous = json.loads(out_file.read_text()) if out_file.exists() else {}
-    runs = [run for run in previous.get("runs", []) if previous.get("protocol") == protocol and run["seed"] in seeds]
+    runs = [run for run in _previous(out_file, protocol) if run["seed"] in seeds]
     todo = [seed for seed in seeds if seed not in {run["seed"] for run in runs}]
 
     def write() -> None:
         runs.sort(key=lambda run: run["seed"])
         result = {"protocol": protocol, "summary": summary(runs, checkpoints, args.episodes) if runs else {}}
-        out_file.write_text(json.dumps({**result, "runs": runs}, indent=1) + "\n")
+        write_whole(out_file, json.dumps({**result, "runs": runs}, indent=1) + "\n")
 
     with ProcessPoolExecutor(args.workers) as pool:
         futures = [pool.submit(run_seed, args.env, s, checkpoints, args.episodes, config) for s in todo]
-        for future in futures:
+        for future in as_completed(futures):  # each seed written as it finishes, not in the order sent
             runs.append(future.result())
             print(json.dumps(runs[-1]), flush=True)
             write()

@@ -11,7 +11,9 @@ training over the run. n = 1 is the default agent on one env, step for step.
     python benchmarks/vectorized.py [--env CartPole-v1] [--n-envs 1,4,8] [--seeds 100-109] [--budget 3000]
         [--workers 2]
 
-Writes benchmarks/results/vectorized_<env>.json (--name: vectorized_<name>.json).
+Writes benchmarks/results/vectorized_<env>.json (--name: vectorized_<name>.json), built from one file per
+run in results/vectorized_<env>/, each written as its run finishes: a rerun of the same command goes on
+with the runs not yet done, and refuses a folder run with other settings (use another --name).
 """
 
 from __future__ import annotations
@@ -20,9 +22,13 @@ import argparse
 import json
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
+
+from units import finished_units, save_unit
+
+from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results"
 
@@ -92,26 +98,37 @@ def main(argv: list[str] | None = None) -> int:
 
     counts = [int(n) for n in args.n_envs.split(",")]
     seeds = parse_seeds(args.seeds)
-    jobs = [(args.env, n, seed, args.budget, args.eval_every, args.episodes) for n in counts for seed in seeds]
+    protocol = {
+        "env": args.env,
+        "seeds": seeds,
+        "budget": args.budget,
+        "eval_every": args.eval_every,
+        "episodes": args.episodes,
+        "evaluation": "greedy, predict's state passed back, envs seeded training seed + 10,000",
+        "workers": args.workers,
+    }
+    name = args.name or args.env.replace("/", "_").replace(":", "_")
+    out = RESULTS / f"vectorized_{name}.json"
+    # what every run's file must share: all but the seed list (workers too: they share the machine's cores)
+    settings = {k: v for k, v in protocol.items() if k != "seeds"}
+    done = finished_units(out.with_suffix(""), settings)
+    jobs = {
+        f"n{n}_seed{seed}": (args.env, n, seed, args.budget, args.eval_every, args.episodes)
+        for n in counts
+        for seed in seeds
+    }
     with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(run, *zip(*jobs)))
+        futures = {pool.submit(run, *job): unit for unit, job in jobs.items() if unit not in done}
+        for future in as_completed(futures):
+            done[futures[future]] = save_unit(out.with_suffix(""), futures[future], settings, future.result())
+    rows = [done[unit] for unit in jobs]
     result = {
-        "protocol": {
-            "env": args.env,
-            "seeds": seeds,
-            "budget": args.budget,
-            "eval_every": args.eval_every,
-            "episodes": args.episodes,
-            "evaluation": "greedy, predict's state passed back, envs seeded training seed + 10,000",
-            "workers": args.workers,
-        },
+        "protocol": protocol,
         "n_envs": {str(n): summary([r for r in rows if r["n_envs"] == n], args.budget) for n in counts},
         "runs": rows,
         "versions": versions(),
     }
-    name = args.name or args.env.replace("/", "_").replace(":", "_")
-    out = RESULTS / f"vectorized_{name}.json"
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    write_whole(out, json.dumps(result, indent=2) + "\n")
     for n, s in result["n_envs"].items():
         bound = "≥ " if s["lower_bound"] else ""
         print(

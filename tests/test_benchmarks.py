@@ -16,6 +16,9 @@ BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
 
 
 def load(name):
+    """A benchmark script as a module, importing its shared helpers (benchmarks/units.py) as running it does."""
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.insert(0, str(BENCHMARKS))
     spec = importlib.util.spec_from_file_location(f"benchmark_{name}", BENCHMARKS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
