@@ -270,3 +270,25 @@ def test_a_fit_killed_part_way_goes_on_from_its_last_checkpoint(tmp_path, monkey
     other = FitSettings(rounds=6, episodes=2, targets=50, fit_steps=5, hidden=(8,))
     with pytest.raises(ValueError, match="holds a fit with other settings"):
         fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, other, checkpoint=checkpoint)
+
+
+def test_a_fit_that_keeps_the_best_returns_the_value_whose_episodes_stood_longest(monkeypatch):
+    from survive.diagnostics import FitSettings, fitted_value
+
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+
+    def fit(keep):  # both fits see the same episodes
+        lengths, rng = iter([3, 40, 5, 5]), np.random.default_rng(0)  # round 1's, played by round 0's value, longest
+        monkeypatch.setattr(fitted_value, "_episode", lambda *a, **k: rng.normal(0.0, 0.05, (next(lengths), 4)))
+        settings = FitSettings(rounds=4, episodes=1, targets=30, fit_steps=20, hidden=(8,), keep=keep)
+        return fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, settings)
+
+    best, record = fit("best")
+    last, _ = fit("last")
+    assert record["kept_round"] == 0
+    assert record["kept_round_steps"] == 40
+    states = np.random.default_rng(1).normal(0.0, 0.1, (10, 4))
+    assert not np.allclose(best.value_logits(states), last.value_logits(states))
+    with pytest.raises(ValueError, match="keep must be 'last' or 'best'"):
+        fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, FitSettings(keep="first"))

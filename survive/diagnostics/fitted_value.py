@@ -61,6 +61,10 @@ class FitSettings:
     states_kept: int = 30_000
     hidden: tuple[int, ...] = (128, 128)
     seed: int = 0
+    keep: str = "last"
+    """Which round's value the fit returns: "last", or "best": the one whose episodes stood longest (mean
+    steps of the round it played, the latest of ties). Value iteration on the states the search itself
+    visits is not monotone: Hopper's fit stood 1,000 steps for dozens of rounds, then fell back."""
 
 
 class FittedValue:
@@ -92,6 +96,16 @@ class FittedValue:
         tensors = {f"net.{k}": v.contiguous() for k, v in self.net.state_dict().items()}
         tensors.update(mean=torch.as_tensor(self.mean), std=torch.as_tensor(self.std), **(extra or {}))
         write_whole(path, save(tensors, metadata={"hidden": json.dumps(list(self.hidden)), "note": note}))
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        """A copy of what the value is: the network's weights (``net.*``) and the normalizer (``mean``, ``std``)."""
+        tensors = {f"net.{k}": v.detach().clone() for k, v in self.net.state_dict().items()}
+        return {**tensors, "mean": torch.as_tensor(self.mean).clone(), "std": torch.as_tensor(self.std).clone()}
+
+    def load_tensors(self, tensors: dict[str, torch.Tensor]) -> None:
+        """Become the value of :meth:`tensors`' copy."""
+        self.net.load_state_dict({k[len("net.") :]: v for k, v in tensors.items() if k.startswith("net.")})
+        self.mean, self.std = tensors["mean"].numpy(), tensors["std"].numpy()
 
     @classmethod
     def load(cls, path: str | Path) -> FittedValue:
@@ -131,7 +145,10 @@ def fit_survival_value(
     rng, generator = np.random.default_rng(s.seed), torch.Generator().manual_seed(s.seed)
     world = SimulatorWorld(body, actions, RuleDanger(body, graded=True))
     value = FittedValue(body.obs_dim, s.hidden, s.seed)
+    if s.keep not in ("last", "best"):
+        raise ValueError(f"FitSettings.keep must be 'last' or 'best', got {s.keep!r}")
     kept, rounds, seconds = np.empty((0, body.obs_dim)), [], 0.0
+    best: dict[str, Any] = {"steps": -1.0, "round": None, "tensors": None}
     record = {"env": env_id, "settings": asdict(s), "candidates": actions.n_candidates}
     if checkpoint is not None and Path(checkpoint).exists():
         value, extra, note = FittedValue._read(checkpoint)
@@ -145,6 +162,12 @@ def fit_survival_value(
                 f"{checkpoint} holds a fit with other settings ({saved['settings']}); remove it to start again"
             )
         kept, rounds, seconds = extra["kept"].numpy(), saved["rounds"], saved["seconds"]
+        if saved.get("best_round") is not None:
+            best = {
+                "steps": saved["best_steps"],
+                "round": saved["best_round"],
+                "tensors": {k[len("best.") :]: v for k, v in extra.items() if k.startswith("best.")},
+            }
         rng, generator = (
             np.random.default_rng([s.seed, len(rounds)]),
             torch.Generator().manual_seed(s.seed + len(rounds)),
@@ -164,6 +187,8 @@ def fit_survival_value(
         for _ in range(s.episodes):  # the first round plays at random: V knows nothing yet
             visited = _episode(env, world, value, actions, rng, 1.0 if index == 0 else s.epsilon, s.episode_steps)
             kept, lengths = np.concatenate([kept, visited])[-s.states_kept :], [*lengths, len(visited)]
+        if s.keep == "best" and index > 0 and np.mean(lengths) >= best["steps"]:  # the value that played them
+            best = {"steps": float(np.mean(lengths)), "round": index - 1, "tensors": value.tensors()}
         value.mean, value.std = kept.mean(0), kept.std(0) + 1e-3
         sample = kept[rng.choice(len(kept), min(s.targets, len(kept)), replace=False)]
         x, y = value.inputs(sample), torch.as_tensor(_target_logits(world, value, sample, s.discount))
@@ -177,9 +202,15 @@ def fit_survival_value(
         bar.set_postfix(steps=int(np.mean(lengths)), loss=f"{loss.item():.4f}", refresh=False)
         if checkpoint is not None and (len(rounds) % checkpoint_every == 0 or len(rounds) == s.rounds):
             so_far = {**record, "rounds": rounds, "seconds": round(seconds + time.perf_counter() - began, 1)}
-            value.save(checkpoint, {"kept": torch.as_tensor(kept)}, json.dumps(so_far))
+            so_far.update(best_steps=best["steps"], best_round=best["round"])
+            extra = {"kept": torch.as_tensor(kept), **{f"best.{k}": v for k, v in (best["tensors"] or {}).items()}}
+            value.save(checkpoint, extra, json.dumps(so_far))
     env.close()
-    return value, {**record, "rounds": rounds, "seconds": round(seconds + time.perf_counter() - began, 1)}
+    done = {**record, "rounds": rounds, "seconds": round(seconds + time.perf_counter() - began, 1)}
+    if s.keep == "best" and best["tensors"] is not None:
+        value.load_tensors(best["tensors"])
+        done.update(kept_round=best["round"], kept_round_steps=best["steps"])
+    return value, done
 
 
 def _target_logits(world: SimulatorWorld, value: FittedValue, states: np.ndarray, discount: float) -> np.ndarray:
