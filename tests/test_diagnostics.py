@@ -292,3 +292,31 @@ def test_a_fit_that_keeps_the_best_returns_the_value_whose_episodes_stood_longes
     assert not np.allclose(best.value_logits(states), last.value_logits(states))
     with pytest.raises(ValueError, match="keep must be 'last' or 'best'"):
         fitted_value.fit_survival_value("CartPole-v1", body, agent.actions, FitSettings(keep="first"))
+
+
+def test_a_resumed_fit_keeps_the_best_round_from_before_it_was_killed(tmp_path, monkeypatch):
+    from survive.diagnostics import FitSettings, fitted_value
+
+    agent = Survive("CartPole-v1", seed=0)
+    body = body_of("CartPole-v1")
+    lengths, rng = iter([3, 40, 5, 5]), np.random.default_rng(0)
+
+    def episode(*args, **kwargs):
+        n = next(lengths, None)
+        if n is None:
+            raise KeyboardInterrupt  # killed in round 5, after the checkpoint of round 4
+        return rng.normal(0.0, 0.05, (n, 4))
+
+    monkeypatch.setattr(fitted_value, "_episode", episode)
+    settings = FitSettings(rounds=6, episodes=1, targets=30, fit_steps=5, hidden=(8,), keep="best")
+    checkpoint = tmp_path / "fit.safetensors"
+    with pytest.raises(KeyboardInterrupt):
+        fitted_value.fit_survival_value(
+            "CartPole-v1", body, agent.actions, settings, checkpoint=checkpoint, checkpoint_every=2
+        )
+    lengths = iter([5, 5])
+    _, record = fitted_value.fit_survival_value(
+        "CartPole-v1", body, agent.actions, settings, checkpoint=checkpoint, checkpoint_every=2
+    )
+    assert record["kept_round"] == 0
+    assert record["kept_round_steps"] == 40
