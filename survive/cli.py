@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from survive.cli_help import HelpFormatter
+from survive.cli_help import HelpFormatter, add_zoo_options, zoo_config
 from survive.config import PRESETS, SurviveConfig, accepts, field_docs
 from survive.evaluation import EVAL_SEED_OFFSET
 from survive.files import write_whole
@@ -102,18 +102,7 @@ def _add_train_command(commands: Any) -> None:
     )
     train.add_argument("--eval-episodes", type=int, default=20, help="greedy episodes of the final evaluation")
     train.add_argument("--preset", choices=PRESETS, default="default", help="config to start from")
-    zoo = train.add_mutually_exclusive_group()
-    zoo.add_argument(
-        "--hyperparams",
-        type=Path,
-        default=None,
-        metavar="PATH",
-        help="the hyperparameter zoo to take ENV's entry from (default: the one survive ships, "
-        "survive/hyperparams/survive.yml); options given here override it",
-    )
-    zoo.add_argument(
-        "--no-hyperparams", action="store_true", help="use the library default, not the zoo's entry for ENV"
-    )
+    add_zoo_options(train, "train", "options given here override it")
     train.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="show a progress bar")
     train.add_argument(
         "--threads",
@@ -285,7 +274,7 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
 def _config_from_args(args: argparse.Namespace, env_id: str) -> tuple[SurviveConfig, dict[str, Any]]:
     """The config of a new run and where it came from: the preset, ``env_id``'s zoo entry over the default
     preset (unless --no-hyperparams), then the options given; each step said on stderr."""
-    base, source = _zoo_config(args, env_id)
+    base, source = zoo_config(env_id, args.preset, args.hyperparams, args.no_hyperparams, "train")
     changes = {}
     for field in dataclasses.fields(SurviveConfig):
         value = getattr(args, f"config_{field.name}", None)
@@ -294,26 +283,6 @@ def _config_from_args(args: argparse.Namespace, env_id: str) -> tuple[SurviveCon
     if changes:
         source = {**source, "options": sorted(changes)}
     return base.replace(**changes), source
-
-
-def _zoo_config(args: argparse.Namespace, env_id: str) -> tuple[SurviveConfig, dict[str, Any]]:
-    from survive.zoo import ZOO_FILE, zoo_entry, zoo_source
-
-    if args.preset != "default":
-        if args.hyperparams is not None:
-            raise ValueError(f"--hyperparams applies to the default preset, not --preset {args.preset}")
-        return SurviveConfig.preset(args.preset), {"kind": f"preset {args.preset}"}
-    if args.no_hyperparams:
-        return SurviveConfig(), {"kind": "library default"}
-    file = args.hyperparams or ZOO_FILE
-    config = SurviveConfig.for_env(env_id, args.hyperparams)  # a bad entry: a ValueError naming file and entry
-    entry = zoo_entry(env_id, args.hyperparams)
-    if entry:
-        taken = ", ".join(f"{key}={value!r}" for key, value in entry.items())
-        print(f"survive train: {env_id}'s entry in {file}: {taken}", file=sys.stderr)
-    elif args.hyperparams is not None:
-        print(f"survive train: {file} has no entry for {env_id}: the library default", file=sys.stderr)
-    return config, zoo_source(env_id, args.hyperparams, entry) if entry else {"kind": "library default"}
 
 
 RUN_FILES = ("agent", "config.json", "summary.json", "progress.csv", "training_curves.png", "figures")

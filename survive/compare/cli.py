@@ -17,7 +17,7 @@ from survive.signals import Terminated  # SIGTERM, handled as Ctrl-C is: runs in
 
 def add_compare_commands(commands: Any) -> None:
     """Add ``compare`` and ``report`` to the ``survive`` command's subparsers."""
-    from survive.cli_help import HelpFormatter
+    from survive.cli_help import HelpFormatter, add_zoo_options
     from survive.compare.algos import ALGOS
     from survive.config import PRESETS
 
@@ -92,18 +92,7 @@ def add_compare_commands(commands: Any) -> None:
     compare.add_argument(
         "--survive-config", type=Path, default=None, help="JSON file of SurviveConfig fields to change on the preset"
     )
-    zoo = compare.add_mutually_exclusive_group()
-    zoo.add_argument(
-        "--hyperparams",
-        type=Path,
-        default=None,
-        metavar="PATH",
-        help="the hyperparameter zoo whose entry for ENV Survive starts from (default: the one survive ships, "
-        "survive/hyperparams/survive.yml; the default preset only); --survive-config changes it further",
-    )
-    zoo.add_argument(
-        "--no-hyperparams", action="store_true", help="Survive on the library default, not the zoo's entry for ENV"
-    )
+    add_zoo_options(compare, "Survive", "--survive-config changes it further")
     compare.add_argument(
         "--keep-agents",
         action=argparse.BooleanOptionalAction,
@@ -209,22 +198,11 @@ def _terminate(signum: int, frame: Any) -> None:
 
 
 def _survive_config(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
-    """Survive's config and where it came from: the preset, the zoo's entry for the env over the default
-    preset (unless --no-hyperparams), then --survive-config's changes."""
+    """Survive's config and where it came from: the zoo's entry (or the preset), then --survive-config."""
+    from survive.cli_help import zoo_config
     from survive.config import SurviveConfig
-    from survive.zoo import zoo_entry, zoo_source
 
-    if args.survive_preset != "default" and args.hyperparams is not None:
-        raise ValueError(f"--hyperparams applies to the default preset, not --survive-preset {args.survive_preset}")
-    source: dict[str, Any]
-    if args.survive_preset != "default":
-        config, source = SurviveConfig.preset(args.survive_preset), {"kind": f"preset {args.survive_preset}"}
-    elif args.no_hyperparams:
-        config, source = SurviveConfig(), {"kind": "library default"}
-    else:
-        config = SurviveConfig.for_env(args.env, args.hyperparams)
-        entry = zoo_entry(args.env, args.hyperparams)
-        source = zoo_source(args.env, args.hyperparams, entry) if entry else {"kind": "library default"}
+    config, source = zoo_config(args.env, args.survive_preset, args.hyperparams, args.no_hyperparams, "compare")
     if args.survive_config is not None:
         changes = _config_changes(args.survive_config)
         config = SurviveConfig.from_dict({**config.to_dict(), **changes})
