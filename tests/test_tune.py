@@ -273,3 +273,10 @@ def test_ctrl_c_in_a_trial_asks_it_again_with_its_finished_seeds(tmp_path):
     assert trials[1].state.name == "WAITING"  # asked again before the process ended
     assert trials[1].user_attrs[RESUMED]["0"] == trials[0].user_attrs["seed_0"]
     assert trials[1].system_attrs["fixed_params"] == trials[0].params  # the fields it is asked again with
+
+
+def test_a_database_url_holds_the_study(tmp_path):
+    url = f"sqlite:///{tmp_path / 'tune.db'}"
+    assert main(tune_args(url, "--trials=1", "--seeds=0,")) == 0
+    study = optuna.load_study(study_name="survive-CartPole-v1", storage=open_storage(url))
+    assert [trial.state.name for trial in study.trials] == ["COMPLETE"]

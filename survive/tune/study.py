@@ -21,6 +21,7 @@ on that host and asked again with the same fields, keeping the seeds it had fini
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import os
@@ -246,10 +247,13 @@ def open_storage(storage: str) -> Any:
 
     if "://" in storage:
         try:
-            # a trial whose process stopped beating (another machine's, killed) is failed and asked again
-            return optuna.storages.RDBStorage(
-                storage, heartbeat_interval=60, grace_period=180, failed_trial_callback=_ask_again_stale
-            )
+            # a trial whose process stopped beating (another machine's, killed) is failed and asked again;
+            # Optuna 4.9 renamed the callback's argument
+            named = "heartbeat_stale_trial_callback"
+            if named not in inspect.signature(optuna.storages.RDBStorage).parameters:
+                named = "failed_trial_callback"
+            stale: dict[str, Any] = {named: _ask_again_stale}
+            return optuna.storages.RDBStorage(storage, heartbeat_interval=60, grace_period=180, **stale)
         except Exception as error:  # sqlalchemy's many kinds: a bad dialect, a server that does not answer
             shown = shown_storage(storage)
             raise TuneError(
