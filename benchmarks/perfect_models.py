@@ -44,20 +44,18 @@ RESULTS = Path(__file__).parent / "results" / "perfect_models"
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:
-    """``field=value`` strings as SurviveConfig fields, each value read as JSON where it parses (numbers,
-    true/false) and as a string otherwise."""
+    """``field=value`` strings as SurviveConfig fields (:func:`survive.cli_help.field_values`: JSON where a value
+    parses, a string otherwise), an unknown field refused by name."""
     from survive import SurviveConfig
+    from survive.cli_help import field_values
 
-    known = set(SurviveConfig.__dataclass_fields__)
-    out: dict[str, Any] = {}
-    for pair in pairs:
-        field, sep, text = pair.partition("=")
-        if not sep or field not in known:
-            raise SystemExit(f"--set takes field=value with a SurviveConfig field, got {pair!r}")
-        try:
-            out[field] = json.loads(text)
-        except json.JSONDecodeError:
-            out[field] = text
+    try:
+        out = field_values(pairs, "--set")
+    except ValueError as error:
+        raise SystemExit(str(error)) from None
+    unknown = sorted(set(out) - set(SurviveConfig.__dataclass_fields__))
+    if unknown:
+        raise SystemExit(f"--set takes field=value with a SurviveConfig field, got {', '.join(unknown)}")
     return out
 
 

@@ -4,6 +4,7 @@ zoo's options and the config they start from."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,22 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
         if action.help and "(default:" in action.help:
             return action.help
         return super()._get_help_string(action)
+
+
+def field_values(pairs: list[str], option: str) -> dict[str, Any]:
+    """``FIELD=VALUE`` pairs (an option's, e.g. ``--set``) -> {field: value}, each VALUE read as JSON where it
+    parses (numbers, true/false, [64, 64] as a tuple) and as a string otherwise; the fields are not checked."""
+    values: dict[str, Any] = {}
+    for pair in pairs:
+        name, equals, text = pair.partition("=")
+        if not equals or not name:
+            raise ValueError(f"{option} {pair!r}: expected FIELD=VALUE, e.g. {option} plan_horizon=20")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        values[name] = tuple(value) if isinstance(value, list) else value
+    return values
 
 
 def add_zoo_options(parser: argparse.ArgumentParser, starts: str, then: str) -> None:

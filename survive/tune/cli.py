@@ -85,27 +85,13 @@ def add_tune_command(commands: Any) -> None:
     tune.set_defaults(run=run_tune)
 
 
-def parse_fixed(pairs: list[str]) -> dict[str, Any]:
-    """``--set FIELD=VALUE`` pairs -> {field: value}, each VALUE read as JSON (a bare word as a string)."""
-    fixed: dict[str, Any] = {}
-    for pair in pairs:
-        name, equals, text = pair.partition("=")
-        if not equals or not name:
-            raise ValueError(f"--set {pair!r}: expected FIELD=VALUE, e.g. --set plan_horizon=20")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        fixed[name] = tuple(value) if isinstance(value, list) else value
-    return fixed
-
-
 def run_tune(args: argparse.Namespace) -> int:
     """Check every setting before any trial runs, then run trials until the study holds --trials."""
     try:
         import optuna
     except ImportError:
         raise ValueError(OPTUNA_MISSING) from None
+    from survive.cli_help import field_values
     from survive.compare.algos import action_kind
     from survive.compare.report import threshold_for
     from survive.compare.runs import parse_seeds
@@ -129,7 +115,7 @@ def run_tune(args: argparse.Namespace) -> int:
     if args.steps_per_failure <= 0:
         raise ValueError(f"--steps-per-failure must be > 0, got {args.steps_per_failure}")
     env_spec(args.env)  # an unknown env id fails here, with Gymnasium's suggestion
-    fixed = parse_fixed(args.set)
+    fixed = field_values(args.set, "--set")
     SurviveConfig.from_dict(fixed)  # a bad fixed field fails before any trial, an unknown one by name
     params = None if args.params is None else tuple(sorted({p.strip() for p in args.params.split(",") if p.strip()}))
     space = search_space(params, action_kind(args.env) == "box", fixed)
