@@ -97,10 +97,10 @@ def search_space(params: Iterable[str] | None, box: bool, fixed: dict[str, Any] 
     if boxed:
         raise TuneError(f"--params: {', '.join(boxed)} applies only to box action spaces")
     on = {**SurviveConfig().to_dict(), **(fixed or {})}
-    idle = [
-        f"{name} (needs {needs})"
+    idle = [  # neither its prerequisite searched beside it nor on
+        f"{name} (needs {tune.needs})"
         for name in chosen
-        if (needs := space[name][1].needs) not in (None, "box") and needs not in chosen and not on[needs]
+        if (tune := space[name][1]).needs not in chosen and not _applies(tune, on)
     ]
     if idle:
         raise TuneError(
@@ -131,12 +131,19 @@ def check_fixed_fits(space: dict[str, Any], fixed: dict[str, Any]) -> None:
                 ) from None
 
 
+def _applies(tune: Any, values: dict[str, Any]) -> bool:
+    """Whether a field searched as ``tune`` matters with these config ``values``: what it needs is True there
+    (a "box" field's need is met by the space it was put in)."""
+    return tune.needs in (None, "box") or bool(values[tune.needs])
+
+
 def suggest(trial: Any, space: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
     """One trial's fields: each searched field drawn by ``trial`` (an ``optuna.Trial``) where what it needs
     holds (a field that needs another bool field is drawn only where that field is True, drawn or fixed)."""
+    values = {**SurviveConfig().to_dict(), **fixed}
     drawn: dict[str, Any] = {}
     for name, (accepts, tune) in space.items():
-        if tune.needs not in (None, "box") and not {**SurviveConfig().to_dict(), **fixed, **drawn}[tune.needs]:
+        if not _applies(tune, {**values, **drawn}):
             continue
         if accepts.kind == "choice":
             drawn[name] = trial.suggest_categorical(name, list(accepts.choices))
@@ -296,9 +303,7 @@ def default_storage(env_id: str) -> str:
 def default_params(space: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
     """The library default's value of each searched field that applies under it (as :func:`suggest` draws)."""
     default = {**SurviveConfig().to_dict(), **fixed}
-    return {
-        name: default[name] for name, (_, tune) in space.items() if tune.needs in (None, "box") or default[tune.needs]
-    }
+    return {name: default[name] for name, (_, tune) in space.items() if _applies(tune, default)}
 
 
 def open_study(
@@ -331,7 +336,7 @@ def open_study(
     elif made != wanted:
         differ = sorted(key for key in wanted if made.get(key) != wanted[key])
         raise TuneError(
-            f"study {name!r} in {storage} was made with other settings ({', '.join(differ)}: "
+            f"study {name!r} in {shown_storage(storage)} was made with other settings ({', '.join(differ)}: "
             f"{', '.join(f'{key}={made.get(key)!r}' for key in differ)}); its trials would not compare with "
             "these: run with the same settings, or name another --study"
         )
