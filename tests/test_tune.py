@@ -238,6 +238,29 @@ def test_a_trial_that_ran_every_seed_completes_and_one_stopped_earlier_may_be_pr
         objective(Trial(), TuneSettings("CartPole-v1", 475.0, seeds=(0, 1)), {})
 
 
+def test_ctrl_c_while_a_seed_is_written_keeps_that_seed_for_the_trial_asked_again(monkeypatch):
+    import survive.tune.study as study_module
+
+    monkeypatch.setattr(study_module, "run_seed", lambda settings, fields, seed: {"seed": seed, "cost": 2.0})
+    asked = []
+
+    class Study:
+        def enqueue_trial(self, params, user_attrs):
+            asked.append(user_attrs)
+
+    class Trial:  # the storage's write of a seed's record is cut by Ctrl-C (the journal may hold it)
+        number, params, user_attrs, study = 0, {}, {}, Study()
+
+        def set_user_attr(self, key, value):
+            if key.startswith("seed_"):
+                raise KeyboardInterrupt
+            self.user_attrs[key] = value
+
+    with pytest.raises(KeyboardInterrupt):
+        objective(Trial(), TuneSettings("CartPole-v1", 475.0, seeds=(0, 1)), {})
+    assert asked == [{RESUMED: {"0": {"seed": 0, "cost": 2.0, "trial": 0}}, "retry_of": 0}]
+
+
 def test_two_processes_restarting_at_once_ask_a_killed_trial_again_once(tmp_path):
     storage = str(tmp_path / "race.journal")
     settings = TuneSettings("CartPole-v1", 475.0)
@@ -263,7 +286,7 @@ def test_a_database_password_is_never_printed():
 
 def test_ctrl_c_in_a_trial_asks_it_again_with_its_finished_seeds(tmp_path):
     storage = tmp_path / "interrupted.journal"
-    args = tune_args(storage, "--trials=2", "--seeds=0,1", "--steps=300", "--eval-every=150")
+    args = tune_args(storage, "--trials=2", "--seeds=0,1", "--steps=2000", "--eval-every=1000")
     first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env())
     wait_for(lambda: storage.exists() and '"seed_0"' in storage.read_text(), 240, "the first seed finished")
     first.send_signal(signal.SIGINT)

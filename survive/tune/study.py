@@ -219,10 +219,11 @@ def objective(trial: Any, settings: TuneSettings, space: dict[str, Any]) -> floa
         trial.set_user_attr("error", str(error))
         raise TrialError(f"trial {trial.number}: {error}") from None
     done: dict[str, Any] = dict(trial.user_attrs.get(RESUMED, {}))
-    costs = []
+    costs, finished = [], {}
     try:
         for index, seed in enumerate(settings.seeds):
             record = done.get(str(seed)) or {**run_seed(settings, fields, seed), "trial": trial.number}
+            finished[f"seed_{seed}"] = record  # kept for the trial asked again, even if Ctrl-C cuts the write
             trial.set_user_attr(f"seed_{seed}", record)
             costs.append(record["cost"])
             mean = sum(costs) / len(costs)
@@ -233,7 +234,7 @@ def objective(trial: Any, settings: TuneSettings, space: dict[str, Any]) -> floa
         trial.set_user_attr("error", str(error).strip().splitlines()[-1][:300])
         raise
     except KeyboardInterrupt:  # Optuna marks it failed: ask it again, keeping its finished seeds
-        _ask_again(trial.study, trial.params, dict(trial.user_attrs), trial.number)
+        _ask_again(trial.study, trial.params, {**trial.user_attrs, **finished}, trial.number)
         raise
     return sum(costs) / len(costs)
 
