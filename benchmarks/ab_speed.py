@@ -4,7 +4,8 @@
 - Planning: the default planner's ``plan`` on one state (warm-started, as in training) and on 20 (an
   evaluation's batch), through this ``survive.models.snapshot`` and through an earlier one loaded from
   ``--old-snapshot`` (a file: ``git show <commit>:survive/models/snapshot.py > old_snapshot.py``). The
-  two must give the same rollouts bit for bit; this script checks it before timing.
+  two must give the same rollouts, to float32 rounding (compiled loops sum in another order than BLAS),
+  and the same plans; this script checks both before timing.
 - Gradient steps: the transition model's Adam step in PyTorch's default per-parameter form (the one the
   models use) and in its multi-tensor ('foreach') form, from the same weights on the same minibatches:
   the same weights bit for bit, so it would be free to switch; it is measured here to see whether it
@@ -54,8 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     sides = {"old": old.snapshot(m.transition, m.danger, clip=True), "new": new.snapshot(m.transition, m.danger)}
     one, twenty = agent.replay.view("states")[:1].copy(), agent.replay.view("states")[:20].copy()
     sequences = np.random.default_rng(0).integers(0, 2, (20, 30))
-    if not np.array_equal(sides["old"].rollout(twenty, sequences), sides["new"].rollout(twenty, sequences)):
+    if not np.allclose(sides["old"].rollout(twenty, sequences), sides["new"].rollout(twenty, sequences), 1e-5, 1e-5):
         raise SystemExit("the two snapshots' rollouts differ: not the same results, nothing to time")
+    plans = [agent.planner.plan(models, twenty, np.random.default_rng(0))[0] for models in sides.values()]
+    if not np.array_equal(*plans):
+        raise SystemExit("the two snapshots plan other actions: not the same results, nothing to time")
     rng = np.random.default_rng(0)
     ms: dict[str, list[float]] = {f"{side}_{rows}": [] for side in sides for rows in ("1_row", "20_rows")}
     ms.update({"adam_default": [], "adam_foreach": []})

@@ -26,6 +26,8 @@ class RowGenerators:
         shape = tuple(np.atleast_1d(size))
         if not shape or shape[0] != len(self.generators):
             raise ValueError(f"a draw for {len(self.generators)} rows must have shape (rows, ...), got {shape}")
+        if len(self.generators) == 1:  # predict's one row: the same numbers without np.stack's cost
+            return draw(self.generators[0], shape[1:])[None]
         return np.stack([draw(generator, shape[1:]) for generator in self.generators])
 
     def rows(self, mask: np.ndarray) -> RowGenerators:

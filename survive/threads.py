@@ -22,8 +22,14 @@ DEFAULT_THREADS = 1
 
 @cache
 def _blas() -> Any:
-    """threadpoolctl's controller of the BLAS libraries loaded now (NumPy's OpenBLAS), found once."""
+    """threadpoolctl's controller of the BLAS libraries loaded now (NumPy's OpenBLAS, and SciPy's, which
+    numba loads when it first compiles), found once."""
     from threadpoolctl import ThreadpoolController
+
+    # numba's first compilation imports SciPy's linear algebra, which loads SciPy's OpenBLAS: load it
+    # before the search, or it would keep its own thread count
+    with contextlib.suppress(ImportError):
+        import scipy.linalg  # noqa: F401
 
     return ThreadpoolController()
 

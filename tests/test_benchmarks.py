@@ -296,8 +296,10 @@ def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeyp
     written = json.loads((tmp_path / "ab_speed.json").read_text())
     assert written["adam_weights_equal"]
     assert set(written["ratios_new_to_old"]) == {"plan_1_row", "plan_20_rows", "adam_step"}
-    drifting = tmp_path / "drifting_snapshot.py"  # the same module, but its rollouts are off by a little
-    drifting.write_text(same.read_text().replace("step_to += last_bias[step]", "step_to += last_bias[step] * 1.001"))
+    drifting = tmp_path / "drifting_snapshot.py"  # the module's NumPy rollouts, off by a little
+    text = same.read_text().replace("self._t_compiled = compiled.one_hidden(layers)", "self._t_compiled = None")
+    drifting.write_text(text.replace("step_to += last_bias[step]", "step_to += last_bias[step] * 1.001"))
+    assert drifting.read_text().count("self._t_compiled = None") == 1
     with pytest.raises(SystemExit, match="rollouts differ: not the same results"):
         ab.main(["--old-snapshot", str(drifting), "--rounds", "1"])
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from survive.models import compiled
 from survive.models.amortized import AmortizedPolicy
 from survive.models.danger import DangerModel
 from survive.models.logits import sigmoid
@@ -111,21 +112,77 @@ class _DangerSnapshot:
 
     reward: RewardSnapshot | None = None
     _v_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
+    _v_compiled: compiled.OneHidden | None = None
+    _t_compiled: compiled.OneHidden | None = None
+    """The transition model as the compiled loops take it: one member per candidate action."""
     _p_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
         mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
         bound = STATE_CLIP_STDS * std if clip else np.full_like(std, np.inf)
         self._low, self._high = mean - bound, mean + bound
-        self._d_layers = _one_member(danger)
+        self._d_layers, self._d_compiled = _one_member(danger)
 
     def set_value(self, value: DangerModel | None) -> None:
         """Plan with this survival value (a network of the danger map's kind), or with none."""
-        self._v_layers = None if value is None else _one_member(value)
+        self._v_layers, self._v_compiled = (None, None) if value is None else _one_member(value)
 
     def set_policy(self, policy: AmortizedPolicy | None) -> None:
         """Act with this amortized policy where it is confident, or with none."""
-        self._p_layers = None if policy is None else _one_member(policy)
+        self._p_layers = None if policy is None else _one_member(policy)[0]
+
+    def _compiled_steps(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, compiled.OneHidden] | None:
+        """What the compiled rollouts take for these actions (:func:`survive.models.compiled.rollout`): the
+        member each row goes through at every step, the box inputs and their weights, the network; None
+        where the transition model does not compile. Candidate indices pick the member, with no inputs."""
+        if self._t_compiled is None:
+            return None
+        if np.issubdtype(actions.dtype, np.integer):
+            return np.ascontiguousarray(actions, dtype=np.int64), _NO_INPUTS, _NO_WEIGHTS, self._t_compiled
+        return self._box_steps(actions)
+
+    def _box_steps(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, compiled.OneHidden] | None:
+        """:meth:`_compiled_steps` for box actions (batch, horizon, input_dim): None but for f(s, a)."""
+        return None
+
+    def compiled_rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray | None:
+        """:meth:`rollout` in the compiled loop; None where it does not compile."""
+        steps = self._compiled_steps(actions)
+        if steps is None:
+            return None
+        members, inputs, w_input, network = steps
+        return compiled.rollout(_float32(states), members, inputs, w_input, *network, self._low, self._high)
+
+    def rollout_danger(self, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`rollout` and the danger logits of the states visited, in one compiled pass: -> the states
+        (horizon, batch, obs_dim) and their logits (horizon, batch); None where a network has other than
+        one hidden layer (then the caller reads the danger itself)."""
+        steps = self._compiled_steps(actions)
+        if steps is None or self._d_compiled is None:
+            return None
+        members, inputs, w_input, network = steps
+        return compiled.rollout_danger(
+            _float32(states), members, inputs, w_input, *network, *self._d_compiled, self._low, self._high
+        )
+
+    def follow_rule(
+        self, states: np.ndarray, steps: int, score: str, discount: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The one-step rule followed ``steps`` steps through the models in one compiled call: what
+        :func:`survive.planning.rule.follow_rule` computes step by step, candidates ranked as
+        :meth:`survive.planning.scores.LeastDanger.rank_next` ranks them (``score``, ``discount``: the
+        objective's plan score and discount, which matter only with a survival value). (n, obs_dim) -> the
+        candidates taken (steps, n) int64, the danger logits they led to (steps, n) float64, the last
+        states (n, obs_dim); None where a network has other than one hidden layer (then the caller steps)."""
+        value = self._v_compiled if self._v_layers is not None else self._d_compiled  # unread without a value
+        if self._t_compiled is None or self._d_compiled is None or value is None:
+            return None
+        kind = compiled.NO_VALUE if self._v_layers is None else compiled.SCORE_KINDS[score]
+        return compiled.follow_rule(
+            _float32(states), steps, *self._t_compiled, *self._d_compiled, *value, kind, discount, self._low, self._high
+        )
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
@@ -144,9 +201,13 @@ class _DangerSnapshot:
         return sigmoid(self.danger_logits(states))
 
 
-def _one_member(model: DangerModel | AmortizedPolicy) -> list[tuple[np.ndarray, np.ndarray]]:
-    """A network over states, its normalizer folded in: [(weight (in, out), bias (1, out))]."""
-    return [(w[0], b[0]) for w, b in _folded_layers(model.network, model.normalizer, None)]
+def _one_member(
+    model: DangerModel | AmortizedPolicy,
+) -> tuple[list[tuple[np.ndarray, np.ndarray]], compiled.OneHidden | None]:
+    """A network over states, its normalizer folded in: [(weight (in, out), bias (1, out))], and the same
+    for the compiled loops (None unless it has one hidden layer)."""
+    layers = _folded_layers(model.network, model.normalizer, None)
+    return [(w[0], b[0]) for w, b in layers], compiled.one_hidden(layers)
 
 
 def _outputs(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -168,7 +229,8 @@ def _logits(states: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> 
 
 
 class PerActionSnapshot(_DangerSnapshot):
-    """Inference-only copies of a PerActionTransitionModel and a DangerModel (float32 NumPy)."""
+    """Inference-only copies of a PerActionTransitionModel and a DangerModel (float32 NumPy; rollouts and
+    the one-step rule in compiled loops where the networks have one hidden layer: :mod:`~survive.models.compiled`)."""
 
     candidates = None
     """No action inputs: an action picks its own network."""
@@ -190,6 +252,7 @@ class PerActionSnapshot(_DangerSnapshot):
         last_w, last_b = layers[-1]
         self._t_last_w = np.concatenate(list(last_w), axis=0)  # (n_actions * width, obs_dim)
         self._t_last_b = last_b[:, 0]  # (n_actions, obs_dim)
+        self._t_compiled = compiled.one_hidden(layers)
 
     def next_states_all(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (n_actions, batch, obs_dim): the next state under every action."""
@@ -209,6 +272,9 @@ class PerActionSnapshot(_DangerSnapshot):
         """
         if len(self._t_rest) == 0:
             raise ValueError("rollouts need transition models with at least one hidden layer")
+        fast = self.compiled_rollout(states, actions)
+        if fast is not None:
+            return fast
         batch, horizon = actions.shape
         steps = actions.T  # (horizon, batch)
         one_hot = np.eye(self.n_candidates, dtype=np.float32)[steps][..., None]  # (horizon, batch, A, 1)
@@ -239,8 +305,18 @@ class PerActionSnapshot(_DangerSnapshot):
         return visited
 
 
+def _float32(array: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(array, dtype=np.float32)
+
+
+_NO_INPUTS, _NO_WEIGHTS = np.zeros((1, 0), np.float32), np.zeros((0, 1), np.float32)
+"""The compiled rollouts' box inputs and their weights where actions are candidates: none."""
+
+
 class ConditionedSnapshot(_DangerSnapshot):
-    """Inference-only copies of a ConditionedTransitionModel f(s, a) and a DangerModel (float32 NumPy)."""
+    """Inference-only copies of a ConditionedTransitionModel f(s, a) and a DangerModel (float32 NumPy; with
+    candidate actions, rollouts and the one-step rule in compiled loops where f has one hidden layer, each
+    candidate's input folded into the hidden layer's bias)."""
 
     def __init__(self, transition: ConditionedTransitionModel, danger: DangerModel, clip: bool = True) -> None:
         super().__init__(danger, transition.state_normalizer, clip)
@@ -257,6 +333,26 @@ class ConditionedSnapshot(_DangerSnapshot):
         first_w, self._first_b = layers[0]
         self._w_state, self._w_action = first_w[:obs_dim], first_w[obs_dim:]
         self._rest = layers[1:]
+        self._box_compiled: compiled.OneHidden | None = None
+        if len(layers) == 2:  # for the compiled loops
+            k, ((w2, b2),) = self.n_candidates, self._rest
+            # with candidates, a network each, its action folded into the hidden bias
+            first_b = self._first_b + self.candidates @ self._w_action  # (k, width)
+            per_candidate = [(np.repeat(self._w_state[None], k, 0), first_b[:, None])]
+            self._t_compiled = compiled.one_hidden(
+                [*per_candidate, (np.repeat(w2[None], k, 0), np.repeat(b2[None], k, 0))]
+            )
+            # with box actions, the network of the state alone, each step's action added to its sums
+            self._box_compiled = compiled.one_hidden([(self._w_state[None], self._first_b[None]), (w2[None], b2[None])])
+            self._w_action_compiled = _float32(self._w_action)
+
+    def _box_steps(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, compiled.OneHidden] | None:
+        """Box actions in the compiled loops: member 0 without its candidate's input, each step's own added."""
+        if self._box_compiled is None:
+            return None
+        batch, horizon = actions.shape[:2]
+        inputs = _float32(actions.reshape(batch * horizon, -1))
+        return np.zeros((batch, horizon), np.int64), inputs, self._w_action_compiled, self._box_compiled
 
     def _out(self, hidden: np.ndarray) -> np.ndarray:
         x = np.maximum(hidden, 0.0) if self._rest else hidden
@@ -275,6 +371,9 @@ class ConditionedSnapshot(_DangerSnapshot):
     def rollout(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """states: (batch, obs_dim); actions: (batch, horizon) int (candidate indices) or (batch, horizon,
         input_dim) float (internal actions) -> (horizon, batch, obs_dim), the predicted states after each step."""
+        fast = self.compiled_rollout(states, actions)
+        if fast is not None:
+            return fast
         inputs = self.candidates[actions] if np.issubdtype(actions.dtype, np.integer) else actions
         from_action = np.matmul(inputs.astype(np.float32), self._w_action).transpose(1, 0, 2)  # (horizon, batch, width)
         horizon, batch = from_action.shape[:2]

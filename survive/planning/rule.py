@@ -25,7 +25,12 @@ def follow_rule(
     """The one-step rule followed from each state through the models for ``steps`` steps: (n, obs_dim) ->
     the candidate taken at each step (steps, n) int64, the danger logit of the state it led to (steps, n)
     float64, and the last state reached (n, obs_dim). With a survival value the rule also shuns states
-    the value says are doomed (it ranks one-step plans as ``objective`` scores them)."""
+    the value says are doomed (it ranks one-step plans as ``objective`` scores them). Models that compile
+    the rule (the per-action snapshot's ``follow_rule``) follow it in one call."""
+    compiled = getattr(models, "follow_rule", None)
+    followed = None if compiled is None else compiled(states, steps, objective.score, objective.discount)
+    if followed is not None:
+        return followed
     rows = np.arange(len(states))
     actions = np.empty((steps, len(states)), dtype=np.int64)
     logits = np.empty((steps, len(states)))

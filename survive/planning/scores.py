@@ -104,7 +104,12 @@ class LeastDanger:
         b * n + k following sequence k from state b, and their danger logits (horizon, batch, n)."""
         batch, n_sequences, horizon = sequences.shape[:3]
         flat = sequences.reshape(batch * n_sequences, horizon, *sequences.shape[3:])
-        visited = models.rollout(np.repeat(states, n_sequences, axis=0), flat)
+        starts = np.repeat(states, n_sequences, axis=0)
+        fused = getattr(models, "rollout_danger", None)  # the per-action snapshot's one compiled pass
+        both = None if fused is None else fused(starts, flat)
+        if both is not None:
+            return both[0], both[1].reshape(horizon, batch, n_sequences)
+        visited = models.rollout(starts, flat)
         logits = models.danger_logits(visited.reshape(-1, states.shape[1])).reshape(horizon, batch, n_sequences)
         return visited, logits
 

@@ -1,0 +1,223 @@
+"""The planner's step-by-step loops compiled with numba: a rollout through the per-action networks, and the
+one-step rule followed through them, each one call instead of a few NumPy calls per step.
+
+A plan's rollout goes step after step through the models on a batch of a few dozen rows, so NumPy's cost
+per call (microseconds), not its arithmetic, set a decision's time (benchmarks/README.md, round 13). Here
+each row runs through its own action's network in plain loops. The kernels take networks of one hidden
+layer (the default of every network; :func:`one_hidden` says None for others, which keep the NumPy path),
+so the loops are written out for that shape rather than dispatched layer by layer, which cost 1.5-4x.
+
+Sums run in float32. The hidden layer adds its inputs' contributions in their order; the output layer,
+whose outputs are few (a state's dimensions, one logit), sums each over the hidden units with
+reassociation allowed (fastmath's ``reassoc`` only, never an assumption that values are finite: a runaway
+rollout's infinities must stay what they are), so that the compiler vectorizes it (3x). Results differ
+from NumPy's matmuls in the last bits (tests compare them). ``cache=True`` keeps the machine code on disk,
+so only a machine's first process compiles (a few seconds).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+REASSOCIATE = {"reassoc"}
+"""The one of fastmath's liberties the kernels take: sums may be regrouped (so that they vectorize)."""
+
+NO_VALUE, MAX, MEAN, SURVIVAL = 0, 1, 2, 3
+"""How :func:`per_action_follow_rule` ranks a candidate: by its danger logit alone (no survival value),
+or, with a value, by the plan score ('max', 'mean', 'survival') of the one-step plan [D(s'), V(s')]."""
+
+SCORE_KINDS = {"max": MAX, "mean": MEAN, "survival": SURVIVAL}
+
+
+class OneHidden(NamedTuple):
+    """A network of one hidden layer (ReLU) as the kernels take it, one member per action for per-action
+    networks, one for a network over states: w1 (members, in, hidden), b1 (members, hidden), w2t (members,
+    out, hidden), the output layer transposed so that each output is one contiguous sum, b2 (members, out);
+    all float32, C-contiguous."""
+
+    w1: np.ndarray
+    b1: np.ndarray
+    w2t: np.ndarray
+    b2: np.ndarray
+
+
+def one_hidden(pairs: list[tuple[np.ndarray, np.ndarray]]) -> OneHidden | None:
+    """A network's [(weight (members, in, out), bias (members, 1, out))] as a :class:`OneHidden`; None when
+    it has no hidden layer or more than one."""
+    if len(pairs) != 2:
+        return None
+    (w1, b1), (w2, b2) = pairs
+
+    def f32(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float32)
+
+    return OneHidden(f32(w1), f32(b1[:, 0]), f32(np.swapaxes(w2, 1, 2)), f32(b2[:, 0]))
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _hidden(source, row, w1, member, b1, hidden):
+    """A hidden layer's input sums on one input, source[row] (in,): hidden (h,) = b1[member] + x w1[member],
+    in place. Arrays are indexed, never sliced: a view costs numba a reference count, which cost the
+    loops more than their arithmetic (2.3x)."""
+    n_in, n_hidden = w1.shape[1], w1.shape[2]
+    for j in range(n_hidden):
+        hidden[j] = b1[member, j]
+    for i in range(n_in):
+        xi = source[row, i]
+        for j in range(n_hidden):
+            hidden[j] += xi * w1[member, i, j]
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _relu(hidden):
+    for j in range(hidden.shape[0]):
+        if hidden[j] < 0.0:
+            hidden[j] = 0.0
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _output(hidden, w2t, b2, member, k):
+    """Output k of ``member`` on the hidden layer ``hidden`` (h,): a float32."""
+    total = np.float32(0.0)
+    for j in range(hidden.shape[0]):
+        total += hidden[j] * w2t[member, k, j]
+    return total + b2[member, k]
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _push(inputs, row, w_input, hidden):
+    """A box action's part of the hidden sums: hidden (h,) += inputs[row] (d,) w_input (d, h), in place."""
+    for i in range(w_input.shape[0]):
+        ui = inputs[row, i]
+        for j in range(w_input.shape[1]):
+            hidden[j] += ui * w_input[i, j]
+
+
+@njit(cache=True, fastmath=REASSOCIATE)
+def rollout(states, members, inputs, w_input, w1, b1, w2t, b2, low, high):
+    """Each row's sequence of steps through the networks: states (batch, obs_dim) float32; at step t row r
+    goes through member members[r, t] (batch, horizon) int64, its hidden sums plus inputs[r * horizon + t]
+    w_input (box actions into f(s, a), whose one member is then always 0; with candidate actions, inputs
+    (1, 0) and w_input (0, h) add nothing) -> (horizon, batch, obs_dim) float32, the states after each step."""
+    batch, horizon = members.shape
+    obs_dim = states.shape[1]
+    visited = np.empty((horizon, batch, obs_dim), dtype=np.float32)
+    hidden = np.empty(w1.shape[2], dtype=np.float32)
+    x = np.empty((1, obs_dim), dtype=np.float32)
+    for row in range(batch):
+        for k in range(obs_dim):
+            x[0, k] = states[row, k]
+        for t in range(horizon):
+            m = members[row, t]
+            _hidden(x, 0, w1, m, b1, hidden)
+            _push(inputs, row * horizon + t, w_input, hidden)
+            _relu(hidden)
+            for k in range(obs_dim):  # x's next state, clipped, in place (its hidden layer is computed)
+                x[0, k] = visited[t, row, k] = min(max(x[0, k] + _output(hidden, w2t, b2, m, k), low[k]), high[k])
+    return visited
+
+
+@njit(cache=True, fastmath=REASSOCIATE)
+def rollout_danger(states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, low, high):
+    """:func:`rollout` with the danger map (d_*, one member) read at every state visited, in the same
+    pass: -> the states (horizon, batch, obs_dim) float32 and their danger logits (horizon, batch)
+    float32."""
+    batch, horizon = members.shape
+    obs_dim = states.shape[1]
+    visited = np.empty((horizon, batch, obs_dim), dtype=np.float32)
+    logits = np.empty((horizon, batch), dtype=np.float32)
+    hidden, d_hidden = np.empty(w1.shape[2], dtype=np.float32), np.empty(d_w1.shape[2], dtype=np.float32)
+    x = np.empty((1, obs_dim), dtype=np.float32)
+    for row in range(batch):
+        for k in range(obs_dim):
+            x[0, k] = states[row, k]
+        for t in range(horizon):
+            m = members[row, t]
+            _hidden(x, 0, w1, m, b1, hidden)
+            _push(inputs, row * horizon + t, w_input, hidden)
+            _relu(hidden)
+            for k in range(obs_dim):  # x's next state, clipped, in place (its hidden layer is computed)
+                x[0, k] = visited[t, row, k] = min(max(x[0, k] + _output(hidden, w2t, b2, m, k), low[k]), high[k])
+            _hidden(x, 0, d_w1, 0, d_b1, d_hidden)
+            _relu(d_hidden)
+            logits[t, row] = _output(d_hidden, d_w2t, d_b2, 0, 0)
+    return visited, logits
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _log_danger(logit):
+    """log sigmoid(logit) in float64, without overflow (survive.models.logits.log_danger)."""
+    return -max(0.0, -logit) - math.log1p(math.exp(-abs(logit)))
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _log_survival(logit):
+    """log(1 + exp(logit)) in float64, without overflow (survive.models.logits.log_survival)."""
+    return max(0.0, logit) + math.log1p(math.exp(-abs(logit)))
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _rank(danger_logit, value_logit, score, discount):
+    """A candidate's rank under the one-step rule, lower first: its danger logit without a value, else the
+    plan score of the one-step plan [D(s'), V(s')] (survive.planning.scores' ``_weighed``), in float64."""
+    d, v = float(danger_logit), float(value_logit)
+    if score == MAX:
+        return max(_log_danger(d), _log_danger(v) + math.log(discount))
+    if score == MEAN:
+        return 0.5 * (1.0 / (1.0 + math.exp(-d)) + discount / (1.0 + math.exp(-v)))
+    if score == SURVIVAL:
+        return _log_survival(d) + discount * _log_survival(v)
+    return d
+
+
+@njit(cache=True, fastmath=REASSOCIATE)
+def follow_rule(
+    states, steps, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, v_w1, v_b1, v_w2t, v_b2, score, discount, low, high
+):
+    """The one-step rule followed ``steps`` steps from each state through the networks of the candidate
+    actions (w1..b2, one member each),
+    at every step the candidate of least :func:`_rank` (the first of equals), as
+    :func:`survive.planning.rule.follow_rule` does it. d_*: the danger map; v_*: the survival value, read
+    only when ``score`` is not NO_VALUE (both one member). states (n, obs_dim) float32 -> the candidates
+    taken (steps, n) int64, the danger logits of the states they led to (steps, n) float64, the last
+    states (n, obs_dim) float32."""
+    n, obs_dim = states.shape
+    taken = np.empty((steps, n), dtype=np.int64)
+    logits = np.empty((steps, n), dtype=np.float64)
+    last = np.empty((n, obs_dim), dtype=np.float32)
+    hidden = np.empty(w1.shape[2], dtype=np.float32)
+    d_hidden, v_hidden = np.empty(d_w1.shape[2], dtype=np.float32), np.empty(v_w1.shape[2], dtype=np.float32)
+    x, candidate = np.empty((1, obs_dim), dtype=np.float32), np.empty((1, obs_dim), dtype=np.float32)
+    best_state = np.empty((1, obs_dim), dtype=np.float32)
+    for row in range(n):
+        for k in range(obs_dim):
+            x[0, k] = states[row, k]
+        for t in range(steps):
+            best_rank, best_logit, best = np.inf, 0.0, 0
+            for a in range(w1.shape[0]):
+                _hidden(x, 0, w1, a, b1, hidden)
+                _relu(hidden)
+                for k in range(obs_dim):
+                    candidate[0, k] = min(max(x[0, k] + _output(hidden, w2t, b2, a, k), low[k]), high[k])
+                _hidden(candidate, 0, d_w1, 0, d_b1, d_hidden)
+                _relu(d_hidden)
+                logit, value = _output(d_hidden, d_w2t, d_b2, 0, 0), np.float32(0.0)
+                if score != NO_VALUE:
+                    _hidden(candidate, 0, v_w1, 0, v_b1, v_hidden)
+                    _relu(v_hidden)
+                    value = _output(v_hidden, v_w2t, v_b2, 0, 0)
+                rank = _rank(logit, value, score, discount)
+                if a == 0 or rank < best_rank:
+                    best_rank, best_logit, best = rank, logit, a
+                    for k in range(obs_dim):
+                        best_state[0, k] = candidate[0, k]
+            taken[t, row], logits[t, row] = best, best_logit
+            for k in range(obs_dim):
+                x[0, k] = best_state[0, k]
+        for k in range(obs_dim):
+            last[row, k] = x[0, k]
+    return taken, logits, last

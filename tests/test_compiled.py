@@ -1,0 +1,148 @@
+"""The compiled loops (survive.models.compiled) against the NumPy path they replace: the same rollouts to
+float32 rounding, the same danger logits, the same one-step rule, the same plans; networks of another depth
+keep the NumPy path."""
+
+import copy
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from survive.config import SurviveConfig
+from survive.actions import BoxActions
+from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel
+from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
+from survive.planning import make_planner
+from survive.planning.rule import follow_rule
+from survive.planning.scores import LeastDanger
+
+
+def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False):
+    """Random models: per-action networks over ``n_actions`` actions, or (``conditioned``) one network
+    f(s, a) over a box of one dimension, seen as ``n_actions`` candidate pushes."""
+    generator = torch.Generator().manual_seed(0)
+    if conditioned:
+        box = BoxActions(gym.spaces.Box(-1, 1, (1,), np.float32), levels=n_actions)
+        transition = ConditionedTransitionModel(obs_dim, box, hidden, generator)
+    else:
+        transition = PerActionTransitionModel(obs_dim, n_actions, hidden, generator)
+    danger = DangerModel(obs_dim, hidden, 0.1, generator)
+    states = torch.randn(200, obs_dim, generator=generator) * 2
+    transition.fit_normalizers(states, states * 0.2 + 0.1)
+    danger.normalizer.fit(states)
+    with torch.no_grad():  # a danger map with a slope, so that candidates differ
+        danger.network.weights[-1].normal_(generator=generator)
+    snap = (ConditionedSnapshot if conditioned else PerActionSnapshot)(transition, danger)
+    if value:
+        survival = DangerModel(obs_dim, hidden, 0.1, generator)
+        survival.normalizer.fit(states)
+        with torch.no_grad():
+            survival.network.weights[-1].normal_(generator=generator)
+        snap.set_value(survival)
+    return snap
+
+
+def _numpy_path(snap):
+    """The same snapshot with its compiled networks dropped: every call takes the NumPy path."""
+    plain = copy.copy(snap)
+    plain._t_compiled = plain._d_compiled = plain._v_compiled = None
+    return plain
+
+
+def _states(n=30, obs_dim=4, seed=1):
+    return np.random.default_rng(seed).normal(0, 1.5, (n, obs_dim)).astype(np.float32)
+
+
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_a_compiled_rollout_is_the_numpy_rollout_to_float32_rounding(conditioned):
+    snap = _snapshot(conditioned=conditioned)
+    assert snap._t_compiled is not None  # the default depth compiles
+    actions = np.random.default_rng(2).integers(0, 3, (30, 25))
+    fast, slow = snap.rollout(_states(), actions), _numpy_path(snap).rollout(_states(), actions)
+    assert fast.shape == slow.shape == (25, 30, 4)
+    assert fast.dtype == np.float32
+    np.testing.assert_allclose(fast, slow, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_the_fused_rollout_reads_the_danger_map_at_every_state_it_visits(conditioned):
+    snap = _snapshot(conditioned=conditioned)
+    actions = np.random.default_rng(3).integers(0, 3, (30, 12))
+    visited, logits = snap.rollout_danger(_states(), actions)
+    assert logits.shape == (12, 30)
+    np.testing.assert_allclose(visited, _numpy_path(snap).rollout(_states(), actions), rtol=1e-5, atol=1e-5)
+    expected = _numpy_path(snap).danger_logits(visited.reshape(-1, 4)).reshape(12, 30)
+    np.testing.assert_allclose(logits, expected, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("value", [False, True])
+@pytest.mark.parametrize("score", ["max", "mean", "survival"])
+@pytest.mark.parametrize("discount", [1.0, 0.9])
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_the_compiled_rule_takes_the_candidates_the_numpy_rule_takes(value, score, discount, conditioned):
+    snap = _snapshot(value=value, conditioned=conditioned)
+    objective = LeastDanger(score, discount)
+    fast = follow_rule(snap, _states(60), 15, objective)
+    slow = follow_rule(_numpy_path(snap), _states(60), 15, objective)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    np.testing.assert_allclose(fast[1], slow[1], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(fast[2], slow[2], rtol=1e-5, atol=1e-5)
+    assert len(np.unique(fast[0])) > 1  # the rule chose: a test of ranking, not of one constant action
+
+
+def test_the_value_changes_what_the_compiled_rule_takes():
+    # the compiled rule must read the value where there is one (the test above would pass if both ignored it)
+    with_value, without = _snapshot(value=True), _snapshot(value=False)
+    objective = LeastDanger("max", 1.0)
+    assert not np.array_equal(follow_rule(with_value, _states(60), 15, objective)[0],
+                              follow_rule(without, _states(60), 15, objective)[0])  # fmt: skip
+
+
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_networks_of_another_depth_keep_the_numpy_path(conditioned):
+    snap = _snapshot(hidden=(16, 8), conditioned=conditioned)
+    assert snap.rollout_danger(_states(), np.zeros((30, 5), np.int64)) is None
+    assert snap.follow_rule(_states(), 5, "max", 1.0) is None
+    # and the rule still runs, step by step
+    assert follow_rule(snap, _states(), 5)[0].shape == (5, 30)
+
+
+def test_box_actions_go_through_the_compiled_loops_too():
+    # a plan over the box itself (float actions, not candidate indices): each step's push in its own bias
+    snap = _snapshot(conditioned=True)
+    pushes = np.random.default_rng(4).uniform(-1, 1, (30, 5, 1)).astype(np.float32)
+    visited, logits = snap.rollout_danger(_states(), pushes)
+    slow = _numpy_path(snap).rollout(_states(), pushes)
+    np.testing.assert_allclose(visited, slow, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(snap.rollout(_states(), pushes), slow, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(logits, snap.danger_logits(slow.reshape(-1, 4)).reshape(5, 30), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("planner", ["shooting", "greedy", "cem", "tree"])
+@pytest.mark.parametrize("value", [False, True])
+@pytest.mark.parametrize("kind", ["per_action", "conditioned", "box"])
+def test_planners_make_the_same_plans_through_the_compiled_loops(planner, value, kind):
+    # box: the planner samples pushes from the box itself, not the candidates
+    snap = _snapshot(n_actions=2 if kind == "per_action" else 3, value=value, conditioned=kind != "per_action")
+    plans = [
+        make_planner(SurviveConfig(planner=planner), continuous=kind == "box").plan(
+            models, _states(20), np.random.default_rng(0)
+        )[1]
+        for models in (snap, _numpy_path(snap))
+    ]
+    # the first actions, what is executed, are the same; further on a near-tie between scores that differ in
+    # the last bits (or a CEM draw on the edge of a refitted probability) may fall the other way
+    np.testing.assert_array_equal(plans[0][:, 0], plans[1][:, 0])
+    assert (plans[0] == plans[1]).mean() >= 0.98
+
+
+def test_the_compiled_rule_takes_the_first_of_equal_candidates():
+    # two actions with one network: every rank ties, and the rule takes candidate 0, as argmin does
+    generator = torch.Generator().manual_seed(0)
+    transition = PerActionTransitionModel(4, 2, (16,), generator)
+    with torch.no_grad():
+        for weights in (*transition.networks.weights, *transition.networks.biases):
+            weights[1] = weights[0]
+    snap = PerActionSnapshot(transition, DangerModel(4, (16,), 0.1, generator))
+    assert (follow_rule(snap, _states(), 6)[0] == 0).all()
