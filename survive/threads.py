@@ -21,8 +21,8 @@ DEFAULT_THREADS = 1
 
 
 @cache
-def _blas() -> Any:
-    """threadpoolctl's controller of the BLAS libraries loaded now (NumPy's OpenBLAS, and SciPy's, which
+def _blas() -> list[Any]:
+    """threadpoolctl's controllers of the BLAS libraries loaded now (NumPy's OpenBLAS, and SciPy's, which
     numba loads when it first compiles), found once."""
     from threadpoolctl import ThreadpoolController
 
@@ -31,17 +31,28 @@ def _blas() -> Any:
     with contextlib.suppress(ImportError):
         import scipy.linalg  # noqa: F401
 
-    return ThreadpoolController()
+    return list(ThreadpoolController().select(user_api="blas").lib_controllers)
 
 
 @contextlib.contextmanager
 def limit_blas(threads: int | None) -> Iterator[None]:
-    """NumPy's BLAS on at most ``threads`` threads inside the block (None: unchanged). About 8 µs."""
+    """NumPy's BLAS on at most ``threads`` threads inside the block (None: unchanged). Each library's
+    count is read and set directly (about 6 µs; threadpoolctl's ``limit`` took 23 µs, a tenth of a
+    decision once planning was compiled)."""
     if threads is None:
         yield
         return
-    with _blas().limit(limits=threads, user_api="blas"):
+    libraries = _blas()
+    before = [library.num_threads for library in libraries]
+    for library, count in zip(libraries, before):
+        if count > threads:
+            library.set_num_threads(threads)
+    try:
         yield
+    finally:
+        for library, count in zip(libraries, before):
+            if count > threads:
+                library.set_num_threads(count)
 
 
 @contextlib.contextmanager
