@@ -42,17 +42,17 @@ def limit_blas(threads: int | None) -> Iterator[None]:
     if threads is None:
         yield
         return
-    libraries = _blas()
-    before = [library.num_threads for library in libraries]
-    for library, count in zip(libraries, before):
-        if count > threads:
-            library.set_num_threads(threads)
+    lowered = []  # (library, its count before), put back even if a later one fails to be set
     try:
+        for library in _blas():
+            count = library.num_threads
+            if count > threads:
+                library.set_num_threads(threads)
+                lowered.append((library, count))
         yield
     finally:
-        for library, count in zip(libraries, before):
-            if count > threads:
-                library.set_num_threads(count)
+        for library, count in lowered:
+            library.set_num_threads(count)
 
 
 @contextlib.contextmanager

@@ -471,15 +471,16 @@ def test_predict_plans_on_one_blas_thread_and_restores_the_setting(trained_agent
     blas = ThreadpoolController().select(user_api="blas")
     seen = []
     plan = trained_agent.planner.plan
-    trained_agent.planner.plan = lambda *a: seen.append(blas.info()[0]["num_threads"]) or plan(*a)
+    # every BLAS loaded (NumPy's, and SciPy's, which numba loads), each library's count
+    trained_agent.planner.plan = lambda *a: seen.append([i["num_threads"] for i in blas.info()]) or plan(*a)
     try:
         with blas.limit(limits=2):
             trained_agent.predict(states, deterministic=True)
-            after = blas.info()[0]["num_threads"]
+            after = [i["num_threads"] for i in blas.info()]
     finally:
         del trained_agent.planner.plan
-    assert seen == [1]
-    assert after == 2
+    assert seen == [[1] * len(after)]
+    assert after == [2] * len(after)
 
 
 def test_a_discrete_space_with_a_start_is_learned_predicted_and_saved_in_its_own_numbers(tmp_path, tiny_config):

@@ -18,12 +18,13 @@ from survive.planning.rule import follow_rule
 from survive.planning.scores import LeastDanger
 
 
-def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False):
+def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False, box_dim=1, shift=0.0):
     """Random models: per-action networks over ``n_actions`` actions, or (``conditioned``) one network
-    f(s, a) over a box of one dimension, seen as ``n_actions`` candidate pushes."""
+    f(s, a) over a box of ``box_dim`` dimensions, seen as ``n_actions`` push levels per dimension;
+    ``shift`` added to the danger's and the value's output (large: saturated)."""
     generator = torch.Generator().manual_seed(0)
     if conditioned:
-        box = BoxActions(gym.spaces.Box(-1, 1, (1,), np.float32), levels=n_actions)
+        box = BoxActions(gym.spaces.Box(-1, 1, (box_dim,), np.float32), levels=n_actions)
         transition = ConditionedTransitionModel(obs_dim, box, hidden, generator)
     else:
         transition = PerActionTransitionModel(obs_dim, n_actions, hidden, generator)
@@ -33,12 +34,14 @@ def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=Fal
     danger.normalizer.fit(states)
     with torch.no_grad():  # a danger map with a slope, so that candidates differ
         danger.network.weights[-1].normal_(generator=generator)
+        danger.network.biases[-1] += shift
     snap = (ConditionedSnapshot if conditioned else PerActionSnapshot)(transition, danger)
     if value:
         survival = DangerModel(obs_dim, hidden, 0.1, generator)
         survival.normalizer.fit(states)
         with torch.no_grad():
             survival.network.weights[-1].normal_(generator=generator)
+            survival.network.biases[-1] += shift
         snap.set_value(survival)
     return snap
 
@@ -46,7 +49,7 @@ def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=Fal
 def _numpy_path(snap):
     """The same snapshot with its compiled networks dropped: every call takes the NumPy path."""
     plain = copy.copy(snap)
-    plain._t_compiled = plain._d_compiled = plain._v_compiled = None
+    plain._t_compiled = plain._d_compiled = plain._v_compiled = plain._box_compiled = None
     return plain
 
 
@@ -108,10 +111,11 @@ def test_networks_of_another_depth_keep_the_numpy_path(conditioned):
     assert follow_rule(snap, _states(), 5)[0].shape == (5, 30)
 
 
-def test_box_actions_go_through_the_compiled_loops_too():
-    # a plan over the box itself (float actions, not candidate indices): each step's push in its own bias
-    snap = _snapshot(conditioned=True)
-    pushes = np.random.default_rng(4).uniform(-1, 1, (30, 5, 1)).astype(np.float32)
+@pytest.mark.parametrize("box_dim", [1, 2])
+def test_box_actions_go_through_the_compiled_loops_too(box_dim):
+    # a plan over the box itself (float actions, not candidate indices): each step's push added to the sums
+    snap = _snapshot(conditioned=True, box_dim=box_dim)
+    pushes = np.random.default_rng(4).uniform(-1, 1, (30, 5, box_dim)).astype(np.float32)
     visited, logits = snap.rollout_danger(_states(), pushes)
     slow = _numpy_path(snap).rollout(_states(), pushes)
     np.testing.assert_allclose(visited, slow, rtol=1e-5, atol=1e-5)
@@ -146,3 +150,39 @@ def test_the_compiled_rule_takes_the_first_of_equal_candidates():
             weights[1] = weights[0]
     snap = PerActionSnapshot(transition, DangerModel(4, (16,), 0.1, generator))
     assert (follow_rule(snap, _states(), 6)[0] == 0).all()
+
+
+@pytest.mark.parametrize("score", ["max", "mean", "survival"])
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_saturated_dangers_tie_alike_on_both_paths(score, conditioned):
+    # logits past ~17: float32 sigmoids are all exactly 1, so NumPy's 'mean' ranks tie; the compiled rank must too
+    snap = _snapshot(value=True, conditioned=conditioned, shift=25.0)
+    objective = LeastDanger(score, 0.9)
+    fast, slow = (
+        follow_rule(snap, _states(60), 10, objective),
+        follow_rule(_numpy_path(snap), _states(60), 10, objective),
+    )
+    np.testing.assert_array_equal(fast[0], slow[0])
+
+
+def test_a_nan_rank_is_taken_as_np_argmin_takes_it():
+    snap = _snapshot(n_actions=3)
+    snap._t_compiled.b2[1] = np.nan  # candidate 1 leads to a NaN state (a runaway model without clipping)
+    snap_plain = _numpy_path(snap)
+    snap_plain._t_last_b = snap_plain._t_last_b.copy()
+    snap_plain._t_last_b[1] = np.nan
+    snap_plain._t_rest = [(w, b.copy()) for w, b in snap_plain._t_rest]
+    snap_plain._t_rest[-1][1][1] = np.nan
+    with np.errstate(invalid="ignore"):
+        fast, slow = follow_rule(snap, _states(), 5), follow_rule(snap_plain, _states(), 5)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    assert (fast[0][0] == 1).all()  # the first NaN, as argmin
+
+
+def test_the_compiled_loops_refuse_what_they_cannot_index():
+    snap = _snapshot(n_actions=3)
+    with pytest.raises(IndexError, match=r"\[0, 3\)"):
+        snap.rollout(_states(), np.full((30, 4), 3))
+    boxed = _snapshot(conditioned=True, box_dim=2)
+    with pytest.raises(ValueError, match=r"\(batch, horizon, 2\)"):
+        boxed.rollout(_states(), np.zeros((30, 4, 3), np.float32))

@@ -161,14 +161,21 @@ def _log_survival(logit):
 
 
 @njit(cache=True, fastmath=REASSOCIATE, inline="always")
+def _sigmoid32(logit):
+    """sigmoid in float32, written with tanh (survive.models.logits.sigmoid)."""
+    half = np.float32(0.5)
+    return half + half * np.float32(math.tanh(half * logit))
+
+
+@njit(cache=True, fastmath=REASSOCIATE, inline="always")
 def _rank(danger_logit, value_logit, score, discount):
     """A candidate's rank under the one-step rule, lower first: its danger logit without a value, else the
     plan score of the one-step plan [D(s'), V(s')] (survive.planning.scores' ``_weighed``), in float64."""
     d, v = float(danger_logit), float(value_logit)
     if score == MAX:
         return max(_log_danger(d), _log_danger(v) + math.log(discount))
-    if score == MEAN:
-        return 0.5 * (1.0 / (1.0 + math.exp(-d)) + discount / (1.0 + math.exp(-v)))
+    if score == MEAN:  # the sigmoids in float32, as NumPy takes them: saturated dangers tie at 1.0 alike
+        return 0.5 * (float(_sigmoid32(danger_logit)) + discount * float(_sigmoid32(value_logit)))
     if score == SURVIVAL:
         return _log_survival(d) + discount * _log_survival(v)
     return d
@@ -211,7 +218,8 @@ def follow_rule(
                     _relu(v_hidden)
                     value = _output(v_hidden, v_w2t, v_b2, 0, 0)
                 rank = _rank(logit, value, score, discount)
-                if a == 0 or rank < best_rank:
+                # the first of equals, and the first NaN once there is one, as np.argmin takes them
+                if a == 0 or rank < best_rank or (math.isnan(rank) and not math.isnan(best_rank)):
                     best_rank, best_logit, best = rank, logit, a
                     for k in range(obs_dim):
                         best_state[0, k] = candidate[0, k]

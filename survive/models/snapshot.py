@@ -113,6 +113,7 @@ class _DangerSnapshot:
     reward: RewardSnapshot | None = None
     _v_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
     _v_compiled: compiled.OneHidden | None = None
+    n_candidates: int
     _t_compiled: compiled.OneHidden | None = None
     """The transition model as the compiled loops take it: one member per candidate action."""
     _p_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
@@ -140,6 +141,11 @@ class _DangerSnapshot:
         if self._t_compiled is None:
             return None
         if np.issubdtype(actions.dtype, np.integer):
+            # the loops do not check bounds: an index NumPy would refuse would read other memory
+            if actions.size and not 0 <= actions.min() <= actions.max() < self.n_candidates:
+                raise IndexError(
+                    f"candidate indices must lie in [0, {self.n_candidates}), got {actions.min()}..{actions.max()}"
+                )
             return np.ascontiguousarray(actions, dtype=np.int64), _NO_INPUTS, _NO_WEIGHTS, self._t_compiled
         return self._box_steps(actions)
 
@@ -175,7 +181,8 @@ class _DangerSnapshot:
         :meth:`survive.planning.scores.LeastDanger.rank_next` ranks them (``score``, ``discount``: the
         objective's plan score and discount, which matter only with a survival value). (n, obs_dim) -> the
         candidates taken (steps, n) int64, the danger logits they led to (steps, n) float64, the last
-        states (n, obs_dim); None where a network has other than one hidden layer (then the caller steps)."""
+        states (n, obs_dim) float32 (whatever the input's dtype); None where a network has other than one
+        hidden layer (then the caller steps)."""
         value = self._v_compiled if self._v_layers is not None else self._d_compiled  # unread without a value
         if self._t_compiled is None or self._d_compiled is None or value is None:
             return None
@@ -351,6 +358,8 @@ class ConditionedSnapshot(_DangerSnapshot):
         if self._box_compiled is None:
             return None
         batch, horizon = actions.shape[:2]
+        if actions.ndim != 3 or actions.shape[2] != self._w_action.shape[0]:
+            raise ValueError(f"box actions must be (batch, horizon, {self._w_action.shape[0]}), got {actions.shape}")
         inputs = _float32(actions.reshape(batch * horizon, -1))
         return np.zeros((batch, horizon), np.int64), inputs, self._w_action_compiled, self._box_compiled
 
