@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from survive.config import SurviveConfig
 from survive.actions import BoxActions
+from survive.config import SurviveConfig
 from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
 from survive.planning import make_planner
