@@ -183,15 +183,15 @@ def _rank(danger_logit, value_logit, score, discount):
 
 @njit(cache=True, fastmath=REASSOCIATE)
 def follow_rule(
-    states, steps, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, v_w1, v_b1, v_w2t, v_b2, score, discount, low, high
+    states, steps, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, v_w1, v_b1, v_w2t, v_b2, score, discount, low, high, shared
 ):
     """The one-step rule followed ``steps`` steps from each state through the networks of the candidate
-    actions (w1..b2, one member each),
-    at every step the candidate of least :func:`_rank` (the first of equals), as
-    :func:`survive.planning.rule.follow_rule` does it. d_*: the danger map; v_*: the survival value, read
-    only when ``score`` is not NO_VALUE (both one member). states (n, obs_dim) float32 -> the candidates
-    taken (steps, n) int64, the danger logits of the states they led to (steps, n) float64, the last
-    states (n, obs_dim) float32."""
+    actions (w1..b2, one member each), at every step the candidate of least :func:`_rank` (the first of
+    equals), as :func:`survive.planning.rule.follow_rule` does it. d_*: the danger map; v_*: the survival
+    value, read only when ``score`` is not NO_VALUE (both one member). ``shared``: every member has w1[0]
+    (f(s, a), each candidate in its bias), so the state's part of the hidden sums is computed once a
+    step, not once a candidate. states (n, obs_dim) float32 -> the candidates taken (steps, n) int64, the
+    danger logits of the states they led to (steps, n) float64, the last states (n, obs_dim) float32."""
     n, obs_dim = states.shape
     taken = np.empty((steps, n), dtype=np.int64)
     logits = np.empty((steps, n), dtype=np.float64)
@@ -200,13 +200,20 @@ def follow_rule(
     d_hidden, v_hidden = np.empty(d_w1.shape[2], dtype=np.float32), np.empty(v_w1.shape[2], dtype=np.float32)
     x, candidate = np.empty((1, obs_dim), dtype=np.float32), np.empty((1, obs_dim), dtype=np.float32)
     best_state = np.empty((1, obs_dim), dtype=np.float32)
+    state_part, no_bias = np.empty(w1.shape[2], dtype=np.float32), np.zeros((1, w1.shape[2]), dtype=np.float32)
     for row in range(n):
         for k in range(obs_dim):
             x[0, k] = states[row, k]
         for t in range(steps):
             best_rank, best_logit, best = np.inf, 0.0, 0
+            if shared:
+                _hidden(x, 0, w1, 0, no_bias, state_part)
             for a in range(w1.shape[0]):
-                _hidden(x, 0, w1, a, b1, hidden)
+                if shared:
+                    for j in range(hidden.shape[0]):
+                        hidden[j] = state_part[j] + b1[a, j]
+                else:
+                    _hidden(x, 0, w1, a, b1, hidden)
                 _relu(hidden)
                 for k in range(obs_dim):
                     candidate[0, k] = min(max(x[0, k] + _output(hidden, w2t, b2, a, k), low[k]), high[k])

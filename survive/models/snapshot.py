@@ -115,6 +115,8 @@ class _DangerSnapshot:
     _v_compiled: compiled.OneHidden | None = None
     n_candidates: int
     _t_compiled: compiled.OneHidden | None = None
+    _t_shared_first = False
+    """Whether every member of ``_t_compiled`` has the same first-layer weights (f(s, a) over candidates)."""
     """The transition model as the compiled loops take it: one member per candidate action."""
     _p_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
 
@@ -188,7 +190,16 @@ class _DangerSnapshot:
             return None
         kind = compiled.NO_VALUE if self._v_layers is None else compiled.SCORE_KINDS[score]
         return compiled.follow_rule(
-            _float32(states), steps, *self._t_compiled, *self._d_compiled, *value, kind, discount, self._low, self._high
+            _float32(states),
+            steps,
+            *self._t_compiled,
+            *self._d_compiled,
+            *value,
+            kind,
+            discount,
+            self._low,
+            self._high,
+            self._t_shared_first,
         )
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
@@ -350,6 +361,7 @@ class ConditionedSnapshot(_DangerSnapshot):
                 [*per_candidate, (np.repeat(w2[None], k, 0), np.repeat(b2[None], k, 0))]
             )
             # with box actions, the network of the state alone, each step's action added to its sums
+            self._t_shared_first = True
             self._box_compiled = compiled.one_hidden([(self._w_state[None], self._first_b[None]), (w2[None], b2[None])])
             self._w_action_compiled = _float32(self._w_action)
 
