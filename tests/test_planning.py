@@ -27,6 +27,7 @@ from survive.planning import (
     shifted,
     uniform,
 )
+from survive.planning.samplers import persist
 from tests.helpers import sequence_scores
 
 
@@ -185,6 +186,24 @@ def test_persistent_sequences_repeat_actions_and_follow_the_distribution():
     draws = sample_sequences(rng, skewed, 1000, 0.0)[:, 3:]  # past the forced first actions
     assert (draws != 1).all()
     assert 0.85 < (draws == 2).mean() < 0.95
+
+
+@pytest.mark.parametrize("persistence", [0.0, 0.6])
+def test_compiled_sampling_draws_the_sequences_numpys_calls_drew(persistence):
+    # the formulation before the compiled loop: the same draws, the same sequences
+    def reference(rng, probs, n, persistence):
+        cumulative = np.cumsum(probs, axis=2)[:, None]
+        sequences = np.minimum(
+            (rng.random((len(probs), n, probs.shape[1], 1)) > cumulative).sum(axis=3), probs.shape[2] - 1
+        )
+        sequences = persist(rng, sequences, persistence)
+        sequences[:, : min(probs.shape[2], n), 0] = np.arange(min(probs.shape[2], n))
+        return sequences
+
+    probs = np.random.default_rng(3).dirichlet(np.ones(4), size=(5, 12))  # (batch, horizon, n_actions)
+    compiled = sample_sequences(np.random.default_rng(9), probs, 40, persistence)
+    np.testing.assert_array_equal(compiled, reference(np.random.default_rng(9), probs, 40, persistence))
+    assert compiled.dtype == np.int64
 
 
 def test_make_planner_follows_the_config():

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
+from numba import njit
 
 from survive.batch_random import Random
 from survive.planning.rule import greedy_continuations
@@ -34,12 +35,36 @@ def sample_sequences(rng: Random, probs: np.ndarray, n_sequences: int, persisten
     never produce. Every first action is tried at least once, so none is ruled out by sampling alone.
     """
     batch, horizon, n_actions = probs.shape
-    cumulative = np.cumsum(probs, axis=2)[:, None]  # (batch, 1, horizon, n_actions)
-    draws = rng.random((batch, n_sequences, horizon, 1))
-    sequences = np.minimum((draws > cumulative).sum(axis=3), n_actions - 1)
-    sequences = persist(rng, sequences, persistence)
+    draws = rng.random((batch, n_sequences, horizon, 1))[..., 0]
+    # persist's draws, in its order; drawn with the sequences' in one compiled loop (NumPy's calls on these
+    # small arrays cost more than their arithmetic)
+    fresh = rng.random((batch, n_sequences, horizon)) >= persistence if persistence > 0 else np.ones((1, 1, 1), bool)
+    sequences: np.ndarray = _drawn(np.cumsum(probs, axis=2), draws, fresh, persistence > 0)
     shown = min(n_actions, n_sequences)
     sequences[:, :shown, 0] = np.arange(shown)
+    return sequences
+
+
+@njit(cache=True)
+def _drawn(cumulative, draws, fresh, persisting):
+    """Each step's action, the first whose cumulative probability (batch, horizon, n_actions) reaches its
+    draw (batch, n, horizon) (the last where rounding leaves none), or where ``persisting`` and the step
+    is not ``fresh`` (batch, n, horizon), the step before's: what :func:`persist` makes of the drawn
+    sequences. -> (batch, n, horizon) int64."""
+    batch, n, horizon = draws.shape
+    n_actions = cumulative.shape[2]
+    sequences = np.empty((batch, n, horizon), dtype=np.int64)
+    for b in range(batch):
+        for k in range(n):
+            for t in range(horizon):
+                if persisting and t > 0 and not fresh[b, k, t]:
+                    sequences[b, k, t] = sequences[b, k, t - 1]
+                    continue
+                below = 0
+                for a in range(n_actions):
+                    if draws[b, k, t] > cumulative[b, t, a]:
+                        below += 1
+                sequences[b, k, t] = min(below, n_actions - 1)
     return sequences
 
 
