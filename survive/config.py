@@ -289,6 +289,12 @@ class SurviveConfig:
     normalize: bool = True
     """Normalize model inputs and transition targets by the replay buffer's statistics."""
 
+    compiled_training: bool = True
+    """Take the transition models' and the danger map's gradient steps in compiled loops
+    (:mod:`survive.models.compiled_fit`; networks of one hidden layer): the same minibatches and PyTorch's
+    Adam, summed in another order, several times fewer seconds. False trains them with PyTorch, as every
+    other network and depth is."""
+
     danger_prior: float = _real(0.02, "()")
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
 

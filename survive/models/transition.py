@@ -33,9 +33,9 @@ class _DeltaModel(nn.Module):
         self.state_normalizer.fit(states)
         self.delta_normalizer.fit(next_states - states)
 
-    def _squared_error(self, predicted: torch.Tensor, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
-        """Mean squared error of predicted normalized deltas against the transitions' own."""
-        return torch.mean((predicted - self.delta_normalizer.normalize(next_states - states)) ** 2)
+    def _targets(self, states: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
+        """The transitions' normalized deltas, what the networks learn to predict: (n, obs_dim)."""
+        return self.delta_normalizer.normalize(next_states - states)
 
 
 class PerActionTransitionModel(_DeltaModel):
@@ -65,10 +65,23 @@ class PerActionTransitionModel(_DeltaModel):
         """Next state under the given actions: (batch, obs_dim), (batch,) int64 -> (batch, obs_dim)."""
         return self.predict_all(states)[actions, torch.arange(len(states))]
 
+    @property
+    def mlp(self) -> StackedMLP:
+        """The networks trained, one member per action."""
+        return self.networks
+
+    def training_rows(
+        self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """What the loss compares, row by row: the network's input (n, obs_dim), the member that predicts
+        it (n,) int64 (the taken action's network) and its target (n, obs_dim), the normalized delta."""
+        return self.state_normalizer.normalize(states), actions, self._targets(states, next_states)
+
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error of each taken action's network on normalized deltas."""
-        predicted = self._normalized_deltas(states)[actions, torch.arange(len(states))]
-        return self._squared_error(predicted, states, next_states)
+        x, members, targets = self.training_rows(states, actions, next_states)
+        predicted = self.networks(x.unsqueeze(0).expand(self.n_candidates, -1, -1))[members, torch.arange(len(x))]
+        return torch.mean((predicted - targets) ** 2)
 
 
 class ConditionedTransitionModel(_DeltaModel):
@@ -113,10 +126,23 @@ class ConditionedTransitionModel(_DeltaModel):
         """Next state under the given internal actions: (batch, obs_dim), (batch, *action_shape) -> (batch, obs_dim)."""
         return self._step(states, self.actions.encode(actions))
 
+    @property
+    def mlp(self) -> StackedMLP:
+        """The network trained, one member."""
+        return self.network
+
+    def training_rows(
+        self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """What the loss compares, row by row: the network's input [normalized s, encoded a] (n, in), its
+        member (n,) int64, all 0, and its target (n, obs_dim), the normalized delta."""
+        x = torch.cat([self.state_normalizer.normalize(states), self.actions.encode(actions)], dim=1)
+        return x, torch.zeros(len(x), dtype=torch.int64), self._targets(states, next_states)
+
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error on normalized deltas."""
-        predicted = self._normalized_deltas(states, self.actions.encode(actions))
-        return self._squared_error(predicted, states, next_states)
+        x, _, targets = self.training_rows(states, actions, next_states)
+        return torch.mean((self.network(x.unsqueeze(0))[0] - targets) ** 2)
 
 
 TransitionModel = PerActionTransitionModel | ConditionedTransitionModel

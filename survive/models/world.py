@@ -20,11 +20,13 @@ import torch
 from survive.actions import Actions
 from survive.config import SurviveConfig
 from survive.labels import bootstrap_labels
+from survive.models import compiled_fit
 from survive.models.amortized import AmortizedPolicy
 from survive.models.batches import ENDED_SAFELY, FAILED, OutcomeBatch, TrainingData
 from survive.models.danger import DangerModel
 from survive.models.reward import RewardModel
 from survive.models.snapshot import Snapshot, snapshot
+from survive.models.stacked import StackedMLP
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel, TransitionModel
 from survive.state_dicts import load_optimizer, optimizer_steps, optimizer_tensors, prefixed, unprefixed
 
@@ -114,17 +116,37 @@ class SurvivalModels:
                 if model is not None:
                     model.normalizer.fit(states)
         if c.transition_gradient_steps:
-            self.losses["transition_loss"] = _fit(
-                self.transition_optimizer,
-                self.gradient_steps(c.transition_gradient_steps, episode_steps),
-                lambda: self.transition.loss(*data.transitions(c.transition_batch_size, self.generator)),
-            )
+            steps = self.gradient_steps(c.transition_gradient_steps, episode_steps)
+            if self.compiled(self.transition.mlp, self.transition_optimizer):
+                self.losses["transition_loss"] = compiled_fit.fit_transitions(
+                    self.transition, self.transition_optimizer, data, steps, c.transition_batch_size, self.generator
+                )
+            else:
+                self.losses["transition_loss"] = _fit(
+                    self.transition_optimizer,
+                    steps,
+                    lambda: self.transition.loss(*data.transitions(c.transition_batch_size, self.generator)),
+                )
         if data.labelled_ready and c.danger_gradient_steps:
-            self.losses["danger_loss"] = _fit(
-                self.danger_optimizer,
-                self.gradient_steps(c.danger_gradient_steps, episode_steps),
-                lambda: self.danger_loss(*data.labelled(c.danger_batch_size, self.generator)),
-            )
+            steps = self.gradient_steps(c.danger_gradient_steps, episode_steps)
+            if self.compiled(self.danger.network, self.danger_optimizer):
+                bootstrap = self.transition if c.danger_bootstrap else None
+                self.losses["danger_loss"] = compiled_fit.fit_danger(
+                    self.danger,
+                    self.danger_optimizer,
+                    data,
+                    steps,
+                    c.danger_batch_size,
+                    self.generator,
+                    bootstrap,
+                    c.gamma,
+                )
+            else:
+                self.losses["danger_loss"] = _fit(
+                    self.danger_optimizer,
+                    steps,
+                    lambda: self.danger_loss(*data.labelled(c.danger_batch_size, self.generator)),
+                )
         reward, optimizer = self.reward, self.reward_optimizer
         if reward is not None and optimizer is not None and c.transition_gradient_steps:
             if c.normalize:  # trained beside the transition models, with their sizes
@@ -179,6 +201,10 @@ class SurvivalModels:
                     batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead)
                 )
         return self.value.loss(batch.states, self.config.gamma * ahead)
+
+    def compiled(self, network: StackedMLP, optimizer: torch.optim.Optimizer) -> bool:
+        """Whether ``network`` trains in :mod:`survive.models.compiled_fit`'s loops (``compiled_training``)."""
+        return self.config.compiled_training and compiled_fit.compilable(network, optimizer)
 
     def gradient_steps(self, maximum: int, episode_steps: int) -> int:
         """The gradient steps after an episode of ``episode_steps`` steps (``gradient_steps_per_env_step``)."""
