@@ -289,11 +289,12 @@ class SurviveConfig:
     normalize: bool = True
     """Normalize model inputs and transition targets by the replay buffer's statistics."""
 
-    compiled_training: bool = True
+    compiled_training: bool = False
     """Take the transition models' and the danger map's gradient steps in compiled loops
     (:mod:`survive.models.compiled_fit`; networks of one hidden layer): the same minibatches and PyTorch's
-    Adam, summed in another order, several times fewer seconds. False trains them with PyTorch, as every
-    other network and depth is."""
+    Adam, summed in another order, several times fewer seconds a step. Off by default until a larger
+    paired check: on 10 fresh seeds it solved one fewer on CartPole-v1 and on InvertedPendulum-v5
+    (benchmarks/README.md, round 14). False trains them with PyTorch, as every other network is."""
 
     danger_prior: float = _real(0.02, "()")
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""
