@@ -286,7 +286,8 @@ def test_a_database_password_is_never_printed():
 
 def test_ctrl_c_in_a_trial_asks_it_again_with_its_finished_seeds(tmp_path):
     storage = tmp_path / "interrupted.journal"
-    args = tune_args(storage, "--trials=2", "--seeds=0,1", "--steps=2000", "--eval-every=1000")
+    # four seeds: the interrupt lands while one of the last three runs (two let a quick seed 1 finish first)
+    args = tune_args(storage, "--trials=2", "--seeds=0,1,2,3", "--steps=2000", "--eval-every=1000")
     first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env())
     wait_for(lambda: storage.exists() and '"seed_0"' in storage.read_text(), 240, "the first seed finished")
     first.send_signal(signal.SIGINT)
