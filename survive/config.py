@@ -293,7 +293,7 @@ class SurviveConfig:
     """Take the transition models' and the danger map's gradient steps in compiled loops
     (:mod:`survive.models.compiled_fit`; networks of one hidden layer): the same minibatches and PyTorch's
     Adam, summed in another order, several times fewer seconds a step. Off by default until a larger
-    paired check: on 10 fresh seeds it solved one fewer on CartPole-v1 and on InvertedPendulum-v5
+    paired check: on 20 fresh seeds it solved one fewer on CartPole-v1 and on InvertedPendulum-v5
     (benchmarks/README.md, round 14). False trains them with PyTorch, as every other network is."""
 
     danger_prior: float = _real(0.02, "()")
