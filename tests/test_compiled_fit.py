@@ -172,3 +172,29 @@ def test_compilable_takes_only_a_plain_adam_over_one_hidden_layer():
     assert not compiled_fit.compilable(network, models.transition_optimizer)  # another network's parameters
     deep = _models(transition_hidden=(8, 8), danger_hidden=(8, 8), planner="greedy")
     assert not compiled_fit.compilable(deep.danger.network, deep.danger_optimizer)
+
+
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_a_thousand_steps_on_the_same_memories_end_at_pytorchs_losses(conditioned):
+    """Five trainings of 200 + 200 steps: rounding drifts the weights apart, but the losses on the whole
+    memories stay PyTorch's (a bias, a side that learns worse, would open a gap; drift stays ~1e-6)."""
+    torch.set_num_threads(1)
+    data = _memories(conditioned)
+    models = _models(conditioned)
+    _normalized(models, data)
+    ends = []
+    for compiled in (False, True):
+        trained = copy.deepcopy(models)
+        for episode in range(5):
+            _fitted_transitions(trained, compiled, data, 200, seed=episode)
+            _fitted_danger(trained, compiled, data, 200, seed=100 + episode)
+        replay, (states, labels) = data.replay, data.danger_memory.labelled()
+        with torch.no_grad():
+            transitions = (torch.from_numpy(replay.view(k)) for k in ("states", "actions", "next_states"))
+            ends.append(
+                (
+                    float(trained.transition.loss(*transitions)),
+                    float(trained.danger_loss(*map(torch.from_numpy, (states, labels)))),
+                )
+            )
+    assert ends[1] == pytest.approx(ends[0], rel=1e-3)
