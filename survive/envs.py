@@ -8,6 +8,7 @@ shape for plots.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import Any
 
 import gymnasium as gym
@@ -29,6 +30,30 @@ def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
         except ModuleNotFoundError as error:  # one error for every way the id is wrong
             raise gym.error.Error(str(error)) from error
     return gym.spec(name)
+
+
+def cannot_make(env_id: str, error: Exception) -> str:
+    """Why ``env_id`` could not be made: Gymnasium's ``error`` and, for an id Gymnasium does not know, how to
+    make it: the ``module:id`` form for the paper's games (``survive.games:FlappyBird-v0``, with the
+    ``games`` extra where its package is missing), for the CartPole variants (``survive.suite:...``), and
+    for one's own package's envs."""
+    message = f"cannot make env {env_id!r}: {error}"
+    if ":" in env_id or not isinstance(error, gym.error.UnregisteredEnv):
+        return message
+    from survive.games import PACKAGES, package_of
+
+    package = package_of(env_id)
+    if package is not None:
+        install = (
+            "" if importlib.util.find_spec(PACKAGES[package]) else f"pip install 'survive[games]' (or {package}), then "
+        )
+        return f"{message} It is one of the paper's games: {install}make it as 'survive.games:{env_id}'"
+    if env_id.startswith("survive/"):
+        return f"{message} survive's CartPole variants are made as 'survive.suite:{env_id}'"
+    return (
+        f"{message} An env registered by a package of your own is made as '<module>:<id>' (the module is "
+        "imported first, as gymnasium.make does)"
+    )
 
 
 OWN_PACKAGE = "survive"
@@ -63,19 +88,20 @@ def untrusted_module_message(env_id: str) -> str:
 def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
     """An env instance from an id (``"CartPole-v1"``) or the env itself, checked by :func:`check_spaces`."""
     if isinstance(env, str):
+        env_id = env
         # render_mode only when one is wanted: an env whose constructor takes none is made as gym.make(id) makes it
         wanted: dict[str, Any] = {} if render_mode is None else {"render_mode": render_mode}
         try:
-            env = gym.make(env, **wanted)
+            env = gym.make(env_id, **wanted)
         except gym.error.DependencyNotInstalled as error:
-            raise ValueError(f"cannot make env {env!r}: {error}{_extra_hint(str(error))}") from error
+            raise ValueError(f"cannot make env {env_id!r}: {error}{_extra_hint(str(error))}") from error
         except (gym.error.Error, ModuleNotFoundError) as error:  # a "module:id" whose module is not installed
-            raise ValueError(f"cannot make env {env!r}: {error}") from error
+            raise ValueError(cannot_make(env_id, error)) from error
         except TypeError as error:
             if render_mode is None or "render_mode" not in str(error):
                 raise
             raise ValueError(
-                f"cannot make env {env!r} with render_mode={render_mode!r}: its constructor takes no render_mode, "
+                f"cannot make env {env_id!r} with render_mode={render_mode!r}: its constructor takes no render_mode, "
                 "so it cannot render frames"
             ) from error
     elif not isinstance(env, gym.Env):

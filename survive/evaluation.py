@@ -147,10 +147,12 @@ def step_reward_of(env: str | gym.Env | Sequence[gym.Env], threshold: float) -> 
 
 def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
     """n_episodes fresh copies of ``env_id``, for a batched evaluation (any algorithm's: no space checks)."""
+    from survive.envs import cannot_make
+
     try:
         return [gym.make(env_id) for _ in range(n_episodes)]
     except gym.error.Error as error:
-        raise ValueError(f"cannot make env {env_id!r}: {error}") from error
+        raise ValueError(cannot_make(env_id, error)) from error
 
 
 class _Tally:

@@ -37,6 +37,27 @@ PACKAGES = {
 """The ``games`` extra's packages (PyPI name -> module)."""
 
 
+ID_PREFIXES = {
+    "MinAtar/": "minatar",
+    "FlappyBird": "flappy-bird-gymnasium",
+    "highway": "highway-env",
+    "merge-": "highway-env",
+    "roundabout-": "highway-env",
+    "intersection-": "highway-env",
+    "parking-": "highway-env",
+    "racetrack-": "highway-env",
+    "ALE/": "ale-py",
+}
+"""How the game packages' env ids begin (id prefix -> PyPI name), so that an id is known for a game's even
+where its package is not installed."""
+
+
+def package_of(env_id: str) -> str | None:
+    """The ``games`` extra's package that registers ``env_id`` (``"FlappyBird-v0"`` -> flappy-bird-gymnasium),
+    or None for an id that is none of theirs."""
+    return next((package for prefix, package in ID_PREFIXES.items() if env_id.startswith(prefix)), None)
+
+
 def _import(module: str) -> Any | None:
     try:
         return importlib.import_module(module)

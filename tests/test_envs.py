@@ -128,3 +128,24 @@ def test_an_id_read_from_a_file_is_made_only_for_survives_own_modules_or_a_regis
 def test_observations_that_are_not_a_box_with_a_shape_are_refused_with_advice(space):
     with pytest.raises(ValueError, match="needs a Box observation space.*FlattenObservation"):
         Survive.from_spaces(space, gym.spaces.Discrete(2))
+
+
+@pytest.mark.parametrize(
+    ("env_id", "advice"),
+    [
+        ("FlappyBird-v0", "one of the paper's games: .*make it as 'survive.games:FlappyBird-v0'"),
+        ("MinAtar/Breakout-v1", "make it as 'survive.games:MinAtar/Breakout-v1'"),
+        ("highway-fast-v0", "make it as 'survive.games:highway-fast-v0'"),
+        ("survive/CartPoleLongPole-v1", "made as 'survive.suite:survive/CartPoleLongPole-v1'"),
+        ("MyOwnEnv-v0", "a package of your own is made as '<module>:<id>'"),
+    ],
+)
+def test_an_unknown_id_says_how_survive_makes_it(env_id, advice):
+    with pytest.raises(ValueError, match=f"cannot make env '{env_id}': .*{advice}"):
+        make_env(env_id)
+
+
+def test_the_cli_and_the_comparison_give_the_same_advice(capsys):
+    for command in (["train", "--steps", "10"], ["compare", "--algos", "survive", "--seeds", "1"]):
+        assert main([*command, "--env", "FlappyBird-v0"]) != 0
+        assert "survive.games:FlappyBird-v0" in capsys.readouterr().err

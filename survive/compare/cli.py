@@ -289,12 +289,12 @@ def _positive_int(text: str, option: str) -> int:
 def _check_env(env_id: str) -> None:
     import gymnasium as gym
 
-    from survive.envs import env_spec
+    from survive.envs import cannot_make, env_spec
 
     try:
         env_spec(env_id)
     except gym.error.Error as error:
-        raise ValueError(f"cannot make env {env_id!r}: {error}") from error
+        raise ValueError(cannot_make(env_id, error)) from error
 
 
 def _command(args: argparse.Namespace) -> str:
