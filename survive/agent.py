@@ -25,7 +25,7 @@ from survive.envs import (
 )
 from survive.episodes import Episode, check_observed_episode
 from survive.experience import Experience, Stretch
-from survive.failure import EpisodeEnd, failure_warning
+from survive.failure import EpisodeEnd, failure_warning, no_failure_warning
 from survive.logger import EpisodeLogger, tensorboard_run
 from survive.models.world import SurvivalModels
 from survive.planning import Planner, WorldModel
@@ -200,6 +200,9 @@ class Survive:
         finally:  # also when a step raises: the progress bar closes and the log is written out
             callback.on_training_end()
             self.logger.flush()
+        c = self.config
+        if warning := no_failure_warning(self.episodes, self.failures, c.failure, c.failure_event):
+            warnings.warn(warning, stacklevel=2)
         return self
 
     def _algorithm_1(self, env: Any, total_timesteps: int, callback: BaseCallback) -> None:

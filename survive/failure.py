@@ -141,6 +141,26 @@ def register_failure(name: str, predicate: FailurePredicate) -> None:
     FAILURES[name] = predicate
 
 
+NO_FAILURE_EPISODES = 10
+"""After this many episodes without one failure, ``learn`` says so (:func:`no_failure_warning`)."""
+
+
+def no_failure_warning(episodes: int, failures: int, failure: str, failure_event: str | None) -> str | None:
+    """What ``learn`` says when :data:`NO_FAILURE_EPISODES` episodes or more have ended and none failed: the
+    danger map has learned nothing, and how else this env may signal a failure. None otherwise (and with
+    failure='never', which is warned about already)."""
+    if failures or episodes < NO_FAILURE_EPISODES or failure == "never":
+        return None
+    event = "" if failure_event is None else f", failure_event={failure_event!r}"
+    return (
+        f"{episodes} episodes ended and none failed (failure={failure!r}{event}): the danger map has nothing to "
+        "learn from until one does. If this env marks failure otherwise, say how: failure='info:<key>' (judged "
+        "on an episode's last step) or 'terminated_with_penalty', or, for a failure inside an episode that "
+        "goes on (a life lost, a point conceded, a crash flagged in info), failure_event='life_lost', "
+        "'negative_reward' or 'info:<key>' (survive.failure)"
+    )
+
+
 def failure_warning(env_id: str | None, failure: str) -> str | None:
     """A warning when nothing can fail (``"never"``), or when an env is known to terminate on success
     and every termination counts as failure; None when there is nothing to say."""

@@ -1,5 +1,7 @@
 """Failures inside an episode that goes on (``failure_event``): a life lost, a point conceded."""
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -89,3 +91,16 @@ def test_observe_episode_refuses_what_it_cannot_judge(tiny_config):
     agent = Survive(LIVES, tiny_config.replace(failure_event="life_lost"), seed=0)
     with pytest.raises(ValueError, match="judged on every step's info"):
         agent.observe_episode(np.zeros((3, 1), np.float32), np.array([0, 1]), 0.0, True, False)
+
+
+def test_ten_episodes_without_a_failure_say_how_else_a_failure_is_marked(tiny_config):
+    config = tiny_config.replace(failure="info:crashed")  # this game never sets it: nothing fails
+    with pytest.warns(
+        UserWarning, match=r"10 episodes ended and none failed \(failure='info:crashed'\).*failure_event"
+    ):
+        Survive(LIVES, config, seed=0).learn(120)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Survive(LIVES, config, seed=0).learn(108)  # 9 episodes: not yet
+        Survive(LIVES, config.replace(failure_event="life_lost"), seed=0).learn(120)  # its losses are failures
+        Survive(LIVES, tiny_config, seed=0).learn(120)  # the game over is one
