@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import difflib
 import inspect
 import math
 import typing
@@ -435,7 +436,14 @@ class SurviveConfig:
         return cls.paper(**overrides) if name == "paper" else cls(**overrides)
 
     def replace(self, **changes: Any) -> SurviveConfig:
-        """A copy with some fields changed (validated like a new config)."""
+        """A copy with some fields changed (validated like a new config); an unknown field raises a
+        ValueError that names it and the closest known ones."""
+        known = [f.name for f in dataclasses.fields(self)]
+        for name in changes:
+            if name not in known:
+                close = difflib.get_close_matches(name, known, n=3)
+                hint = f" (did you mean {', '.join(close)}?)" if close else ""
+                raise ValueError(f"SurviveConfig has no field {name!r}{hint}; its fields: {', '.join(known)}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

@@ -30,6 +30,7 @@ import numpy as np
 from survive.agent import Survive
 from survive.config import SurviveConfig
 from survive.envs import flatten_observations
+from survive.failure import EpisodeEnd
 from survive.planning import TIE_TOLERANCE, lookahead_scores
 from survive.threads import limit_blas
 
@@ -69,6 +70,8 @@ class DangerShield:
             env) records the penalized one, one inside it (``make_vec_env``'s) the env's.
         streams: how many envs step side by side through it (a vectorized env's ``num_envs``); their
             episodes are kept apart, and all of them teach the same models.
+        **overrides: config fields to change, as :class:`survive.Survive` takes them: what a failure is
+            (``failure="info:crashed"``, ``failure_event=...``), the models' sizes, ...
 
     A trained or loaded Survive agent can be the shield's models: :meth:`from_agent`.
 
@@ -89,8 +92,10 @@ class DangerShield:
         penalty: float = DEFAULT_PENALTY,
         streams: int = 1,
         env_id: str | None = None,
+        **overrides: Any,
     ) -> None:
         config = config or SHIELD_CONFIG
+        config = config.replace(**overrides) if overrides else config  # as Survive(..., failure="info:crashed")
         agent = Survive.from_spaces(observation_space, action_space, config, seed, env_id)
         self._configure(agent, threshold, learning, horizon, penalty, streams)
 
@@ -121,6 +126,12 @@ class DangerShield:
         if config.objective != "survival":
             raise ValueError(
                 f"a shield checks danger only, so its config's objective must be 'survival', got {config.objective!r}"
+            )
+        if learning and config.failure_event is not None:  # refused now, not at the first episode's end
+            raise ValueError(
+                f"a learning shield learns from whole episodes, which cannot bring every step's info that "
+                f"failure_event={config.failure_event!r} is judged on: pass learning=False (its costs still count "
+                "those events), or failure_event=None"
             )
         horizon = config.plan_horizon if horizon is None else horizon
         if horizon < 1:
@@ -216,6 +227,36 @@ class DangerShield:
             sent = agent.actions.to_env(agent.actions.candidates[best : best + 1])[0]
             report.update(replaced=True, action=sent if continuous else int(sent), danger_sent=float(options[best]))
         return report["action"], report
+
+    def dangers(self, obs: Any) -> np.ndarray:
+        """Each candidate action's foreseen danger at ``obs`` (env units): (n_candidates,) in [0, 1], as
+        :meth:`screen` judges them."""
+        agent = self.survive
+        state = flatten_observations(obs, agent.obs_shape, "DangerShield.dangers")[0]
+        with limit_blas(agent.torch_threads):
+            return self._foreseen(agent.models.snapshot().next_states_all(state)[:, 0])
+
+    def action_masks(self, obs: Any) -> np.ndarray:
+        """Which discrete actions the shield lets through at ``obs``: (n,) bool, True where the foreseen danger
+        is at most the threshold; where none is, the least dangerous (a masking agent, sb3-contrib's
+        MaskablePPO, needs one). A masking agent then never proposes what the shield would veto."""
+        if self.survive.actions.continuous:
+            raise ValueError("action masks are for Discrete action spaces; a Box action is screened (screen) instead")
+        dangers = self.dangers(obs)
+        allowed = dangers <= self.threshold
+        if not allowed.any():
+            allowed[int(np.argmin(dangers))] = True
+        return allowed
+
+    def cost(self, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict, before: dict) -> float:
+        """Safety-Gymnasium's per-step cost of a step: 1.0 where it failed, by the shield's config (an ending
+        judged by ``failure``, or a ``failure_event`` inside the episode; ``before``: the previous step's
+        info, or the reset's), else 0.0."""
+        experience = self.survive.experience
+        if terminated or truncated:
+            return float(experience.is_failure(EpisodeEnd(np.asarray(obs), reward, terminated, truncated, info)))
+        event = experience.is_failure_event
+        return float(event is not None and event(before, reward, info))
 
     def _foreseen(self, arrivals: np.ndarray) -> np.ndarray:
         """The foreseen danger in [0, 1] of arriving at each state: (n, obs_dim) -> (n,)."""
@@ -330,6 +371,7 @@ class SurviveShield(ShieldedEnv, gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.shield = self._adopt(shield, settings, spaces, None, "SurviveShield", env_id)
         self._stream = 0 if shield is None else self.shield.add_stream()
         self._obs: Any = None
+        self._info: dict[str, Any] = {}
 
     @classmethod
     def load(cls, path: str | Path, env: gym.Env, learning: bool = False) -> SurviveShield:
@@ -341,9 +383,16 @@ class SurviveShield(ShieldedEnv, gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
-        self._obs = obs
+        self._obs, self._info = obs, info
         self.shield.begin(self._stream, obs)
         return obs, info
+
+    def action_masks(self) -> np.ndarray:
+        """The discrete actions the shield lets through now (:meth:`DangerShield.action_masks`): what
+        sb3-contrib's MaskablePPO reads, so that it proposes only those."""
+        if self._obs is None:
+            raise RuntimeError("SurviveShield.action_masks: reset the env first")
+        return self.shield.action_masks(self._obs)
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict]:
         if self._obs is None:
@@ -351,9 +400,12 @@ class SurviveShield(ShieldedEnv, gym.Wrapper, gym.utils.RecordConstructorArgs):
         sent, report = self.shield.intervene(self._obs, action)
         obs, reward, terminated, truncated, info = self.env.step(sent)
         self.shield.record(self._stream, sent, obs, float(reward), terminated, truncated, info)
-        self._obs = None if terminated or truncated else obs
+        cost = self.shield.cost(obs, float(reward), terminated, truncated, info, self._info)
+        self._obs, self._info = (None if terminated or truncated else obs), info
         given = float(reward) - self.shield.penalty if report["replaced"] else reward
-        return obs, given, terminated, truncated, {**info, "shield": {**report, "reward": float(reward)}}
+        shield = {**report, "reward": float(reward)}
+        # the step's failure as Safety-Gymnasium's cost, where the env does not report one of its own
+        return obs, given, terminated, truncated, {"cost": cost, **info, "shield": shield}
 
     def close(self) -> None:
         self.shield.close_stream(self._stream)

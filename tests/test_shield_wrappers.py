@@ -130,3 +130,78 @@ def test_the_vector_shield_is_importable_from_survive_and_keeps_sb3s_vec_env_con
     assert len(venv.get_attr("render_mode")) == 3
     assert len(venv.seed(1)) == 3
     venv.close()
+
+
+def test_the_shield_takes_what_a_failure_is_as_survive_does_and_names_a_field_it_lacks():
+    shield = SurviveShield(gym.make("CartPole-v1"), failure="info:crashed", **SHIELD)
+    assert shield.shield.survive.config.failure == "info:crashed"
+    with pytest.raises(ValueError, match="a learning shield learns from whole episodes.*learning=False"):
+        SurviveShield(gym.make("CartPole-v1"), failure_event="life_lost", **SHIELD)
+    with pytest.raises(ValueError, match="SurviveConfig has no field 'falure' \\(did you mean failure"):
+        SurviveShield(gym.make("CartPole-v1"), falure="info:crashed", **SHIELD)
+
+
+def _costs(env, actions):
+    env.reset(seed=0)
+    costs = []
+    for action in actions:
+        _, _, terminated, truncated, info = env.step(action)
+        costs.append(info["cost"])
+        if terminated or truncated:
+            break
+    return costs
+
+
+def test_info_cost_is_one_on_the_step_that_fails_and_zero_elsewhere():
+    from tests.test_failure_events import LIVES
+
+    falls = _costs(SurviveShield(gym.make("CartPole-v1"), **SHIELD), [1] * 100)  # pushed right until it falls
+    assert falls[-1] == 1.0
+    assert set(falls[:-1]) == {0.0}
+    cut = _costs(SurviveShield(gym.make("CartPole-v1", max_episode_steps=3), **SHIELD), [0, 1, 0, 1])
+    assert cut == [0.0, 0.0, 0.0]  # a time limit is no failure
+    never = _costs(SurviveShield(gym.make("CartPole-v1"), failure="never", **SHIELD), [1] * 100)
+    assert set(never) == {0.0}
+    lives = _costs(SurviveShield(gym.make(LIVES), failure_event="life_lost", learning=False, **SHIELD), [0] * 12)
+    assert [t + 1 for t, c in enumerate(lives) if c] == [4, 8, 12]  # two lives lost, then the game over
+
+
+def test_an_envs_own_cost_is_kept():
+    class Costly(gym.Wrapper):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, reward, terminated, truncated, {**info, "cost": 0.25}
+
+    assert set(_costs(SurviveShield(Costly(gym.make("CartPole-v1")), **SHIELD), [1] * 100)) == {0.25}
+
+
+def test_action_masks_let_through_what_the_shield_would_not_veto():
+    env = SurviveShield(gym.make("CartPole-v1"), **SHIELD)
+    with pytest.raises(RuntimeError, match="reset the env first"):
+        env.action_masks()
+    obs, _ = env.reset(seed=0)
+    dangers = env.shield.dangers(obs)
+    assert dangers.shape == (2,)
+    assert env.action_masks().tolist() == [True, True]  # an untrained shield foresees its prior everywhere
+    env.shield.threshold = float(dangers.mean())  # between the two: only the safer passes
+    assert env.action_masks().tolist() == (dangers <= dangers.mean()).tolist()
+    env.shield.threshold = 0.0  # none passes: the least dangerous is let through, so one action remains
+    assert env.action_masks().tolist() == [i == int(np.argmin(dangers)) for i in range(2)]
+    with pytest.raises(ValueError, match="action masks are for Discrete action spaces"):
+        SurviveShield(gym.make(BALANCE), **SHIELD).shield.action_masks(np.zeros(2, np.float32))
+
+
+def test_a_masking_agent_learns_through_the_shield_and_never_proposes_what_it_would_replace():
+    maskable = pytest.importorskip("sb3_contrib").MaskablePPO
+    env = SurviveShield(gym.make("CartPole-v1"), threshold=0.3, **SHIELD)
+    maskable("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0).learn(768)
+    assert env.steps >= 768
+    assert env.failures > 0
+    assert env.interventions == 0  # where the same proposals unmasked are replaced (the test below)
+
+
+def test_the_same_agent_unmasked_proposes_what_the_shield_replaces():
+    ppo = pytest.importorskip("stable_baselines3").PPO
+    env = SurviveShield(gym.make("CartPole-v1"), threshold=0.3, **SHIELD)
+    ppo("MlpPolicy", env, n_steps=128, batch_size=64, n_epochs=1, seed=0).learn(768)
+    assert env.interventions > 0
