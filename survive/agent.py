@@ -20,7 +20,9 @@ from survive.envs import (
     check_same_spaces,
     check_spaces,
     env_id_of,
+    env_kwargs_of,
     flatten_observations,
+    make_env,
     make_learning_env,
 )
 from survive.episodes import Episode, check_observed_episode
@@ -57,6 +59,10 @@ class Survive:
         tensorboard_log: SB3's: each :meth:`learn` call writes its TensorBoard events to a run folder of its
             own in this folder (``Survive_1``, ``Survive_2``, ...; the last goes on with
             ``reset_num_timesteps=False``) instead of to ``log_dir``.
+        env_kwargs: keyword arguments for ``gym.make`` where ``env`` is an id (SB3's ``make_vec_env`` name):
+            ``Survive("survive.games:FlappyBird-v0", env_kwargs={"use_lidar": False})``. Those an env instance
+            was made with are read from its spec; either way they are saved with the agent (``env_kwargs``),
+            and :meth:`load` makes the same env again.
         **overrides: config fields to change, e.g. ``Survive("CartPole-v1", reverse_horizon=15)``.
 
     The learned models and their optimizers are ``models`` (:class:`survive.models.world.SurvivalModels`),
@@ -73,14 +79,18 @@ class Survive:
         verbose: int = 0,
         torch_threads: int | None = DEFAULT_THREADS,
         tensorboard_log: str | Path | None = None,
+        env_kwargs: dict[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
         if env is None:
             raise ValueError(
                 "Survive needs an env (an id, a gymnasium.Env or an SB3 VecEnv); without one use Survive.from_spaces"
             )
-        self.env: Any = make_learning_env(env)  # a gymnasium.Env or an SB3 VecEnv
+        if env_kwargs and not isinstance(env, str):
+            raise ValueError("env_kwargs are for an env made from its id; an env instance was made with its own")
+        self.env: Any = make_env(env, kwargs=env_kwargs) if isinstance(env, str) else make_learning_env(env)
         self.env_id = env if isinstance(env, str) else env_id_of(self.env)
+        self.env_kwargs = env_kwargs_of(self.env)  # saved with the agent, so that load makes the same env
         config = config or SurviveConfig()
         config = config.replace(**overrides) if overrides else config
         spaces = self.env.observation_space, self.env.action_space
@@ -101,7 +111,7 @@ class Survive:
     ) -> Survive:
         """An agent for these spaces with no env: it predicts, and learns once given one (``set_env``)."""
         agent = cls.__new__(cls)
-        agent.env, agent.env_id = None, env_id
+        agent.env, agent.env_id, agent.env_kwargs = None, env_id, {}
         agent._setup(observation_space, action_space, config, seed, log_dir, verbose, torch_threads, tensorboard_log)
         return agent
 
@@ -383,7 +393,8 @@ class Survive:
         made: Any = make_learning_env(env)
         check_same_spaces(made, self.observation_space, self.action_space)
         self.env, self._episodes, self.random.env_seeded = made, None, False
-        self.env_id = self.env_id or env_id_of(made)
+        if self.env_id is None:
+            self.env_id, self.env_kwargs = env_id_of(made), env_kwargs_of(made)
 
     def state_dict(self) -> tuple[dict[str, dict[str, torch.Tensor]], dict[str, Any]]:
         """What a saved agent holds (:func:`survive.serialization.agent_state`): tensors by group (``weights``,

@@ -75,6 +75,13 @@ def _add_train_command(commands: Any) -> None:
         help="Gymnasium env id (Box observations of any shape, Discrete or bounded Box actions) "
         "(default: CartPole-v1; with --resume, the saved agent's)",
     )
+    train.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="""keyword arguments for gym.make, a JSON object, e.g. '{"use_lidar": false}'; saved with the agent, so """
+        "eval and --resume make the same env (default: none)",
+    )
     train.add_argument("--steps", type=int, default=5_000, help="environment steps of training")
     train.add_argument(
         "--seed", type=int, default=None, help="seed of the models, exploration and the env (default: 0)"
@@ -133,6 +140,12 @@ def _add_eval_command(commands: Any) -> None:
         default=None,
         help="the env to evaluate in (default: the saved one's id; an id of the module:id form whose module is not "
         "survive's is made only when named here, since survive imports no module on a file's word)",
+    )
+    evaluate.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="keyword arguments for gym.make, a JSON object (default: those the agent was trained with)",
     )
     evaluate.add_argument(
         "--seed",
@@ -446,7 +459,7 @@ def _final_evaluation(agent: Any, env_id: str, args: argparse.Namespace) -> tupl
     from survive.evaluation import evaluate, make_eval_envs
 
     eval_seed = agent.seed + EVAL_SEED_OFFSET
-    envs = make_eval_envs(env_id, args.eval_episodes)  # all episodes at once, one predict call per step
+    envs = make_eval_envs(env_id, args.eval_episodes, agent.env_kwargs)  # all at once, one predict call a step
     returns = evaluate(agent, envs, args.eval_episodes, seed=eval_seed, progress=args.progress)
     stateless = evaluate(agent, envs, args.eval_episodes, eval_seed, pass_state=False, progress=args.progress)
     fields = {
@@ -474,6 +487,7 @@ def _new_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
     """The agent of a new run, and what of an earlier run in ``out`` ``--overwrite`` replaces; nothing is
     written yet."""
     from survive import Survive
+    from survive.envs import parse_env_kwargs
 
     env_id = args.env or DEFAULT_ENV
     written = [name for name in RUN_FILES if (out / name).exists()] + [
@@ -490,7 +504,7 @@ def _new_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
             "--overwrite to replace it, or another --out"
         )
     config, source = _config_from_args(args, env_id)
-    agent = Survive(env_id, config=config, seed=args.seed)
+    agent = Survive(env_id, config=config, seed=args.seed, env_kwargs=parse_env_kwargs(args.env_kwargs))
     agent.config_source = source
     return agent, written
 
@@ -533,6 +547,7 @@ def _log_up_to(log: Path, timesteps: int) -> None:
 
 def _resumed_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]:
     from survive import Survive
+    from survive.envs import parse_env_kwargs
     from survive.serialization import AGENT_JSON
 
     if not (out / "agent" / AGENT_JSON).is_file():
@@ -551,6 +566,11 @@ def _resumed_agent(args: argparse.Namespace, out: Path) -> tuple[Any, list[str]]
     agent = Survive.load(out / "agent", env=args.env)
     if args.env is not None and agent.env_id not in (None, args.env):
         raise ValueError(f"--resume: the agent in {out} was trained on {agent.env_id}, not {args.env}")
+    if args.env_kwargs is not None and parse_env_kwargs(args.env_kwargs) != agent.env_kwargs:
+        raise ValueError(
+            f"--resume: the agent in {out} was trained with the env kwargs {agent.env_kwargs}, "
+            f"not {args.env_kwargs}; drop --env-kwargs to go on with its own"
+        )
     return agent, []
 
 
@@ -571,16 +591,25 @@ def resolve_agent_path(path: Path) -> Path:
 
 def _eval(args: argparse.Namespace) -> int:
     from survive import Survive
-    from survive.envs import file_env_id, untrusted_module_message
+    from survive.envs import file_env_id, make_env, parse_env_kwargs, untrusted_module_message
     from survive.evaluation import evaluate, make_eval_envs
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.seed is not None and args.seed < 0:
         raise ValueError(f"--seed must be >= 0 (episode i is played from seed + i), got {args.seed}")
+    given = None if args.env_kwargs is None else parse_env_kwargs(args.env_kwargs)
     with warnings.catch_warnings():  # an env that cannot be made is said below, with what to do
         warnings.simplefilter("ignore")
-        agent = Survive.load(resolve_agent_path(args.run_path), env=args.env)
+        path = resolve_agent_path(args.run_path)
+        if given is not None:  # the agent's own env kwargs replaced: its env is made below, with these
+            agent = Survive.load(path, open_env=False)
+            made_as = args.env or (agent.env_id and file_env_id(agent.env_id))
+            if made_as:
+                agent.set_env(make_env(made_as, kwargs=given))
+            agent.env_kwargs = given
+        else:
+            agent = Survive.load(path, env=args.env)
     env_id = args.env or (agent.env_id and file_env_id(agent.env_id))
     if agent.env is None or not env_id:
         why = untrusted_module_message(agent.env_id) if agent.env_id and not env_id else "it cannot be made here"
@@ -589,15 +618,14 @@ def _eval(args: argparse.Namespace) -> int:
         )
     seed = args.seed if args.seed is not None else agent.seed + EVAL_SEED_OFFSET
     if args.video is not None:
-        from survive.envs import make_env
         from survive.plots import record_video
 
-        video_env = make_env(env_id, render_mode="rgb_array")
+        video_env = make_env(env_id, render_mode="rgb_array", kwargs=agent.env_kwargs)
         returns = record_video(
             agent, args.video, args.episodes, seed=seed, fps=args.fps, env=video_env, pass_state=args.pass_state
         )
     else:
-        envs = make_eval_envs(env_id, args.episodes)
+        envs = make_eval_envs(env_id, args.episodes, agent.env_kwargs)
         returns = evaluate(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
     seeds = f"env seeds {seed}-{seed + args.episodes - 1}" if args.episodes > 1 else f"env seed {seed}"

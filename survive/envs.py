@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 from typing import Any
 
 import gymnasium as gym
@@ -85,12 +86,15 @@ def untrusted_module_message(env_id: str) -> str:
     )
 
 
-def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
-    """An env instance from an id (``"CartPole-v1"``) or the env itself, checked by :func:`check_spaces`."""
+def make_env(env: str | gym.Env, render_mode: str | None = None, kwargs: dict[str, Any] | None = None) -> gym.Env:
+    """An env instance from an id (``"CartPole-v1"``; ``kwargs`` for ``gym.make``, e.g. Flappy Bird's
+    ``{"use_lidar": False}``) or the env itself, checked by :func:`check_spaces`."""
+    if kwargs and not isinstance(env, str):
+        raise ValueError("env kwargs are for an env made from its id; an env instance was made with its own")
     if isinstance(env, str):
         env_id = env
         # render_mode only when one is wanted: an env whose constructor takes none is made as gym.make(id) makes it
-        wanted: dict[str, Any] = {} if render_mode is None else {"render_mode": render_mode}
+        wanted: dict[str, Any] = {**(kwargs or {}), **({} if render_mode is None else {"render_mode": render_mode})}
         try:
             env = gym.make(env_id, **wanted)
         except gym.error.DependencyNotInstalled as error:
@@ -98,6 +102,8 @@ def make_env(env: str | gym.Env, render_mode: str | None = None) -> gym.Env:
         except (gym.error.Error, ModuleNotFoundError) as error:  # a "module:id" whose module is not installed
             raise ValueError(cannot_make(env_id, error)) from error
         except TypeError as error:
+            if kwargs and not (render_mode is not None and "render_mode" in str(error)):
+                raise ValueError(f"cannot make env {env_id!r} with the kwargs {kwargs}: {error}") from error
             if render_mode is None or "render_mode" not in str(error):
                 raise
             raise ValueError(
@@ -130,6 +136,41 @@ def make_learning_env(env: Any) -> Any:
         check_spaces(env.observation_space, env.action_space)
         return env
     return make_env(env)
+
+
+def env_kwargs_of(env: Any) -> dict[str, Any]:
+    """The keyword arguments an env (or a VecEnv's first copy) was made with beyond its registration's,
+    ``gym.make(id, **kwargs)``'s, read from its spec; {} for an env without a spec, and render_mode left out."""
+    if is_vec_env(env):
+        try:
+            spec = env.get_attr("spec", [0])[0]
+        except Exception:  # noqa: BLE001 - a VecEnv wrapper that cannot reach its copies' attributes
+            return {}
+    else:
+        spec = getattr(env, "spec", None)
+    if spec is None:
+        return {}
+    registered = gym.registry[spec.id].kwargs if spec.id in gym.registry else {}
+    missing = object()
+    return {
+        key: value
+        for key, value in spec.kwargs.items()
+        if key != "render_mode" and registered.get(key, missing) != value
+    }
+
+
+def parse_env_kwargs(text: str | None, option: str = "--env-kwargs") -> dict[str, Any]:
+    """A command line's env kwargs, a JSON object (``'{"use_lidar": false}'``); {} for None."""
+    if text is None:
+        return {}
+    example = """'{"use_lidar": false}'"""
+    try:
+        kwargs = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{option} must be a JSON object, e.g. {example}: {error} in {text!r}") from None
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"{option} must be a JSON object of keyword arguments, e.g. {example}, got {text!r}")
+    return kwargs
 
 
 def env_id_of(env: Any) -> str | None:

@@ -145,12 +145,13 @@ def step_reward_of(env: str | gym.Env | Sequence[gym.Env], threshold: float) -> 
     return max(bound for bound in bounds if bound is not None)
 
 
-def make_eval_envs(env_id: str, n_episodes: int) -> list[gym.Env]:
-    """n_episodes fresh copies of ``env_id``, for a batched evaluation (any algorithm's: no space checks)."""
+def make_eval_envs(env_id: str, n_episodes: int, kwargs: dict[str, Any] | None = None) -> list[gym.Env]:
+    """n_episodes fresh copies of ``env_id`` (made with ``kwargs``), for a batched evaluation (any algorithm's:
+    no space checks)."""
     from survive.envs import cannot_make
 
     try:
-        return [gym.make(env_id) for _ in range(n_episodes)]
+        return [gym.make(env_id, **(kwargs or {})) for _ in range(n_episodes)]
     except gym.error.Error as error:
         raise ValueError(cannot_make(env_id, error)) from error
 

@@ -86,6 +86,7 @@ def save_agent(agent: Any, folder: Path) -> Path:
         "torch_version": torch.__version__,
         "gymnasium_version": gym.__version__,
         "env_id": agent.env_id,
+        "env_kwargs": _jsonable_kwargs(agent.env_kwargs),
         "observation_space": _box_to_json(agent.observation_space),
         "action_space": _space_to_json(agent.action_space),
         "config": agent.config.to_dict(),
@@ -235,10 +236,13 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     env_id = meta.get("env_id")
     if env_id is not None and not isinstance(env_id, str):
         raise AgentFileError(f"{folder / AGENT_JSON}: env_id must be a string or null, got {env_id!r}")
+    env_kwargs = meta.get("env_kwargs") or {}  # an agent saved before env kwargs were saved: none
+    if not isinstance(env_kwargs, dict):
+        raise AgentFileError(f"{folder / AGENT_JSON}: env_kwargs must be a JSON object, got {env_kwargs!r:.60}")
     meta, data = _verified_data(folder, meta)
     _check_widths(config, folder / WEIGHTS, data[WEIGHTS])  # before any network is built
     if env is None and open_env and env_id:
-        env = _saved_env(env_id, folder / AGENT_JSON)
+        env = _saved_env(env_id, env_kwargs, folder / AGENT_JSON)
     try:
         agent = cls.from_spaces(*spaces, config=config, seed=meta["seed"], env_id=env_id)
     except ValueError as error:  # a memory that cannot fit this machine, spaces the agent cannot take
@@ -246,7 +250,7 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     source = meta.get("config_source")
     if source is not None and not isinstance(source, dict):
         raise AgentFileError(f"{folder / AGENT_JSON}: config_source must be a JSON object or null, got {source!r:.60}")
-    agent.config_source = source
+    agent.config_source, agent.env_kwargs = source, env_kwargs
     if env is not None:
         try:
             agent.set_env(env)
@@ -262,9 +266,26 @@ def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
     return agent
 
 
-def _saved_env(env_id: str, file: Path) -> gym.Env | None:
-    """A new env of the id a file names, or None (the agent can still predict): made only where that needs no
-    module imported on the file's word (:func:`survive.envs.file_env_id`), with a warning where it would."""
+def _jsonable_kwargs(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The env kwargs as agent.json holds them; those JSON cannot hold are left out, with a warning (the
+    loaded agent's env is then made without them)."""
+    kept = {}
+    for key, value in kwargs.items():
+        try:
+            json.dumps(value)
+        except (TypeError, ValueError):
+            warnings.warn(
+                f"the env kwarg {key}={value!r:.60} is not JSON, so it is not saved with the agent", stacklevel=4
+            )
+            continue
+        kept[key] = value
+    return kept
+
+
+def _saved_env(env_id: str, kwargs: dict[str, Any], file: Path) -> gym.Env | None:
+    """A new env of the id (and kwargs) a file names, or None (the agent can still predict): made only where
+    that needs no module imported on the file's word (:func:`survive.envs.file_env_id`), with a warning
+    where it would."""
     made_as = file_env_id(env_id)
     if made_as is None:
         warnings.warn(
@@ -273,7 +294,7 @@ def _saved_env(env_id: str, file: Path) -> gym.Env | None:
         )
         return None
     try:
-        return make_env(made_as)
+        return make_env(made_as, kwargs=kwargs)
     except ValueError:  # an env that is not registered or installed here
         return None
 
