@@ -1129,3 +1129,29 @@ def test_compare_starts_survive_from_the_zoo_entry_and_the_report_says_so(tmp_pa
         assert manifest["survive_config"]["reverse_horizon"] == SurviveConfig().reverse_horizon
         assert "Survive's config: the library default, then `--survive-config`'s" in report
     assert manifest["survive_config_source"]["options"] == changed
+
+
+def test_the_report_says_what_share_of_their_actions_the_shield_replaced(tmp_path):
+    from survive.compare.report import make_report
+
+    results = ResultsDir(tmp_path)
+    results.open({"env": "CartPole-v1", "budget": 750, "eval_every": "250", "eval_episodes": 20,
+                  "survive_config": {}, "algos": ["ppo", "ppo+shield"], "commands": ["made up"]})  # fmt: skip
+    for seed in range(3):
+        results.save(_made_up_run("ppo", seed, (100, 100, 480), range(5, 505, 5)))
+        results.save(_made_up_run("ppo+shield", seed, (480, 490, 490), (10,)))
+    assert "Actions the shield replaced" not in make_report(tmp_path, reps=200).read_text()  # older runs: none
+    for seed, replaced in enumerate((75, 600, 300)):
+        run = _made_up_run("ppo+shield", seed, (480, 490, 490), (10,))
+        results.save({**run, "shield": {"steps": 750, "interventions": replaced}})
+    text = make_report(tmp_path, reps=200).read_text()
+    assert "| ppo+shield | 3 | 40.0% (10.0-80.0%) | 300 |" in text
+    assert "| ppo | 3 |" not in text.split("Actions the shield replaced")[1].split("##")[0]
+
+
+def test_a_shielded_run_records_the_actions_its_shield_replaced():
+    (task,) = runs_to_make("CartPole-v1", [ALGOS["a2c+shield"]], [0], 200, 100, 1, EVAL_SEED_OFFSET)
+    result = run_task(task)
+    assert result["status"] == "ok", result["error"]
+    assert result["shield"]["steps"] >= 200
+    assert 0 <= result["shield"]["interventions"] <= result["shield"]["steps"]

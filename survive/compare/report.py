@@ -52,6 +52,31 @@ def threshold_for(env_id: str, given: float | None) -> float:
     return float(threshold)
 
 
+def _shield_lines(summaries: dict[str, AlgoSummary]) -> list[str]:
+    """The share of their training actions the shield replaced, for the baselines trained through it: fewer
+    failures bought by replacing most of what a learner proposes is another result than by replacing few."""
+    rows = []
+    for algo, s in summaries.items():
+        shielded = [run["shield"] for run in s.runs if run.get("shield")]
+        if not shielded:
+            continue
+        shares = [100 * r["interventions"] / max(1, r["steps"]) for r in shielded]
+        replaced = int(np.median([r["interventions"] for r in shielded]))
+        lines = f"{np.median(shares):.1f}% ({min(shares):.1f}-{max(shares):.1f}%)"
+        rows.append(f"| {algo} | {len(shielded)} | {lines} | {replaced:,} |")
+    if not rows:
+        return []
+    return [
+        "",
+        "Actions the shield replaced while the baselines learned through it (the share of their training steps; "
+        "a run recorded before survive kept this has none):",
+        "",
+        "| algorithm | runs | actions replaced: median share (range) | actions replaced: median count |",
+        "|---|---|---|---|",
+        *rows,
+    ]
+
+
 def summarize(results: ResultsDir, threshold: float) -> dict[str, AlgoSummary]:
     """Per algorithm (in the order of the comparison's --algos), its runs and steps-to-solve."""
     manifest = results.manifest() or {}
@@ -192,6 +217,7 @@ def _markdown(summaries: dict[str, AlgoSummary], manifest: dict[str, Any], solve
             f"| {algo} | {runs} | {s.solved}/{len(s.runs)} | {_fmt(median, unsolved, 1)} | {_fmt(iqm, unsolved, 1)}"
             f" | {_fmt(total, digits=1)} | {rate:.2f} |"
         )
+    lines += _shield_lines(summaries)
     lines += [
         "",
         "## Steps and time to solve",

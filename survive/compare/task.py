@@ -52,7 +52,8 @@ def run_task(task: RunTask) -> dict[str, Any]:
     in one ``learn`` call that the recorder follows. Returns a JSON-ready dict: the task's fields,
     ``status`` ("ok" or "error"), ``error``, ``points`` (one per evaluation, see :class:`CurveRecorder`),
     ``train_episodes`` (timesteps, return, length, terminated per training episode), ``num_timesteps``
-    (real, a vectorized learner may pass the budget by a few steps), ``wall_s``, ``host`` and ``versions``.
+    (real, a vectorized learner may pass the budget by a few steps), ``wall_s``, ``host``, ``versions`` and,
+    for a baseline trained through the shield, ``shield``: its training steps and the actions it replaced.
     """
     import torch
 
@@ -81,6 +82,8 @@ def run_task(task: RunTask) -> dict[str, Any]:
         spec.train(agent, train_env, recorder, task.budget, horizon)
         result["num_timesteps"] = int(agent.num_timesteps)
         result["stopped_early"] = recorder.stopped_early
+        if hasattr(train_env, "interventions"):  # a baseline through the shield: how much of its play it replaced
+            result["shield"] = {"steps": int(train_env.steps), "interventions": int(train_env.interventions)}
         if not recorder.done:
             raise RuntimeError(f"training stopped at step {agent.num_timesteps} before the budget {task.budget}")
         if task.agent_dir is not None:
