@@ -65,3 +65,19 @@ def test_the_cli_trains_evaluates_and_resumes_in_the_env_of_the_kwargs(tmp_path,
     assert "trained with the env kwargs {'sutton_barto_reward': True}" in capsys.readouterr().err
     assert main(["train", *flags, "--env-kwargs", "[1]", "--out", str(tmp_path / "bad")]) != 0
     assert "--env-kwargs must be a JSON object" in capsys.readouterr().err
+
+
+def test_a_comparison_makes_every_algorithms_envs_with_the_kwargs_and_a_rerun_keeps_them(tmp_path, capsys):
+    out = tmp_path / "compare"
+    flags = ["compare", "--env", "CartPole-v1", "--algos", "survive,a2c", "--seeds", "1", "--budget", "100"]
+    flags += ["--eval-every", "100", "--eval-episodes", "1", "--no-report", "--no-progress", "--workers", "1"]
+    flags += ["--out", str(out)]
+    assert main([*flags, "--env-kwargs", json.dumps(KWARGS)]) == 0
+    assert json.loads((out / "compare.json").read_text())["env_kwargs"] == KWARGS
+    for algo in ("survive", "a2c"):
+        run = json.loads((out / "runs" / f"{algo}__seed0.json").read_text())
+        assert run["hyperparams"]["env_kwargs"] == KWARGS
+        assert {point["eval_return_mean"] for point in run["points"]} <= {-1.0, 0.0}  # the env of the kwargs
+    capsys.readouterr()
+    assert main(flags) != 0  # the same folder without them: other settings
+    assert "env_kwargs" in capsys.readouterr().err

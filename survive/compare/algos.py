@@ -87,7 +87,8 @@ SURVIVE_BUDGETS: dict[str, int] = {"CartPole-v1": 20_000}
 SHIELDED = "+shield"
 """The suffix of a baseline trained and evaluated through Survive's danger shield (``ppo+shield``)."""
 
-_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "shield")  # not constructor arguments
+# not constructor arguments; env_kwargs, gym.make's for the env (rl-zoo's key), from survive compare --env-kwargs
+_RUN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "shield", "env_kwargs")
 
 Builder = Callable[[str, int, dict[str, Any]], tuple[Any, Any]]
 """``build(env_id, seed, hyperparams) -> (agent, training env)``."""
@@ -159,7 +160,8 @@ def _build_sb3(algo_class_path: str) -> Builder:
         module, name = algo_class_path.rsplit(".", 1)
         algo_class = getattr(importlib.import_module(module), name)
         # copies seeded seed, seed + 1, ...; make_vec_env's Monitor puts each finished episode in its info
-        env = make_vec_env(env_id, n_envs=int(hyperparams.get("n_envs", 1)), seed=seed)
+        n_envs, env_kwargs = int(hyperparams.get("n_envs", 1)), hyperparams.get("env_kwargs")
+        env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
         policy = hyperparams.get("policy", "MlpPolicy")
         agent = algo_class(policy, env, seed=seed, device="cpu", verbose=0, **_constructor_kwargs(hyperparams))
         return agent, env
@@ -221,7 +223,7 @@ def _build_survive(env_id: str, seed: int, hyperparams: dict[str, Any]) -> tuple
     from survive import Survive, SurviveConfig
 
     # a finished episode's info gets info["episode"] = {"r", "l", "t"}, as SB3's Monitor writes it
-    env = RecordEpisodeStatistics(gym.make(env_id), buffer_length=1)
+    env = RecordEpisodeStatistics(gym.make(env_id, **hyperparams.get("env_kwargs", {})), buffer_length=1)
     agent = Survive(env, config=SurviveConfig.from_dict(hyperparams["config"]), seed=seed)
     return agent, env
 
@@ -272,11 +274,11 @@ DEFAULT_ALGOS = {"discrete": "survive,ppo,dqn,a2c,trpo", "box": "survive,ppo,sac
 algorithms for box actions."""
 
 
-def action_kind(env_id: str) -> str:
+def action_kind(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> str:
     """ "discrete" or "box": the kind of the env's action space (the env is made once to read it)."""
     import gymnasium as gym
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
     try:
         return "box" if isinstance(env.action_space, gym.spaces.Box) else "discrete"
     finally:

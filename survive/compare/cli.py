@@ -32,6 +32,13 @@ def add_compare_commands(commands: Any) -> None:
     )
     compare.add_argument("--env", default="CartPole-v1", help="Gymnasium env id")
     compare.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="""keyword arguments for gym.make, a JSON object, e.g. '{"use_lidar": false}', for every """
+        "algorithm's envs (recorded with each run as its env_kwargs setting; default: none)",
+    )
+    compare.add_argument(
         "--algos",
         default="auto",
         help=f"comma-separated, of {','.join(ALGOS)}; 'auto': survive,ppo,dqn,a2c,trpo for discrete actions, "
@@ -136,9 +143,11 @@ def _compare(args: argparse.Namespace) -> int:
     from survive.compare.results import ResultsDir
     from survive.compare.runner import run_comparison
     from survive.compare.runs import parse_seeds
+    from survive.envs import parse_env_kwargs
 
     _check_env(args.env)
-    kind = action_kind(args.env)
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    kind = action_kind(args.env, env_kwargs)
     if args.algos == "auto":
         args.algos = DEFAULT_ALGOS[kind]
     algos, seeds = parse_algos(args.algos), parse_seeds(args.seeds)
@@ -170,6 +179,7 @@ def _compare(args: argparse.Namespace) -> int:
             stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
             decide_at=threshold_for(args.env, args.threshold) if args.decide_early else None,
             survive_config_source=source,
+            env_kwargs=env_kwargs,
         )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
@@ -300,6 +310,8 @@ def _check_env(env_id: str) -> None:
 def _command(args: argparse.Namespace) -> str:
     """The command with every option that shapes the results spelled out, to rerun it exactly."""
     words = ["survive", "compare", "--env", args.env, "--algos", args.algos, "--seeds", args.seeds]
+    if args.env_kwargs is not None:
+        words += ["--env-kwargs", args.env_kwargs]
     words += ["--out", str(args.out), "--eval-every", str(args.eval_every), "--eval-episodes", str(args.eval_episodes)]
     if args.budget is not None:
         words += ["--budget", str(args.budget)]

@@ -52,6 +52,7 @@ SHARED_SETTINGS = (
     "decide_at",
     "survive_config",
     "eval_protocol",
+    "env_kwargs",
 )
 """Settings that must agree between a results folder and a command that adds to it."""
 SETTING_DEFAULTS: dict[str, Any] = {
@@ -59,6 +60,7 @@ SETTING_DEFAULTS: dict[str, Any] = {
     "stop_at_return": None,
     "decide_at": None,
     "eval_protocol": 1,
+    "env_kwargs": {},
 }
 """The value of a setting newer than a folder, so that folders written before it can still be resumed."""
 

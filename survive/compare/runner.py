@@ -46,6 +46,7 @@ def run_comparison(
     stop_at_return: float | None = None,
     decide_at: float | None = None,
     survive_config_source: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> tuple[ResultsDir, list[dict[str, Any]]]:
     """Run every (algorithm, seed) of a comparison into the results folder ``out``, resuming it.
 
@@ -56,7 +57,8 @@ def run_comparison(
     decide_at: stop each evaluation once its mean cannot reach this return (the threshold of solved;
     :class:`~survive.compare.recorder.CurveRecorder`), None to evaluate in full. survive_config_source:
     where Survive's config came from (``survive compare``: the zoo's entry or the library default), for the
-    report to say.
+    report to say. env_kwargs: ``gym.make``'s keyword arguments for every run's envs (each run's
+    ``env_kwargs`` setting, rl-zoo's key).
     A folder that holds a comparison with other settings raises a ValueError before anything runs.
     Returns the folder and the runs made now (finished ones are skipped).
     """
@@ -67,6 +69,8 @@ def run_comparison(
         "survive": {"config": survive_config},
         REWARD_AWARE: {"config": {**survive_config, "objective": "reward"}},
     }
+    for spec in algos if env_kwargs else []:  # every algorithm's env made alike
+        overrides[spec.name] = {**overrides.get(spec.name, {}), "env_kwargs": dict(env_kwargs or {})}
     if any(spec.name == REWARD_AWARE for spec in algos):  # before any run starts, not in each of them
         from survive.config import SurviveConfig
 
@@ -101,6 +105,7 @@ def run_comparison(
             "eval_protocol": EVAL_PROTOCOL,
             "survive_config": survive_config,
             "survive_config_source": survive_config_source,
+            **({"env_kwargs": env_kwargs} if env_kwargs else {}),  # a folder made before they were taken has none
             "algos": [spec.name for spec in algos],
             "seeds": seeds,
             "commands": [command] if command else [],

@@ -69,7 +69,7 @@ def run_task(task: RunTask) -> dict[str, Any]:
         spec = ALGOS[task.algo]
         agent, train_env = spec.build(task.env_id, task.seed, task.hyperparams)
         recorder = CurveRecorder(
-            make_eval_envs(task.env_id, task.eval_episodes),
+            make_eval_envs(task.env_id, task.eval_episodes, task.hyperparams.get("env_kwargs")),
             task.schedule,
             task.eval_episodes,
             task.eval_seed,
