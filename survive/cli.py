@@ -335,7 +335,7 @@ def _train_into(out: Path, args: argparse.Namespace) -> int:
     import traceback
 
     from survive.envs import ObservationError
-    from survive.signals import Terminated, deferred_signals, stop_on_signals, stopped_by
+    from survive.signals import Terminated, deferred_signals, stop_on_signals, stop_within, stopped_by
 
     # everything is checked and the agent built before the run folder is touched: a bad option leaves it as it was
     agent, replaced = _resumed_agent(args, out) if args.resume else _new_agent(args, out)
@@ -367,9 +367,16 @@ def _train_into(out: Path, args: argparse.Namespace) -> int:
         except ObservationError as failure:  # the env returned NaN: keep everything learned up to that step
             status, error, code = "error", str(failure), EXIT_TRAINING_ERROR
         except Exception as failure:  # noqa: BLE001 - the env (or a wrapper, a callback) raised: keep what was learned
-            traceback.print_exc()
-            status, code = "error", EXIT_ENV_ERROR
-            error = f"the env or training raised {type(failure).__name__} at step {agent.num_timesteps}: {failure}"
+            wrapped = stop_within(failure)  # a signal that a library wrapped in an error of its own is still a stop
+            if wrapped is not None:
+                stops.append(wrapped)
+                print(
+                    f"{stopped_by(wrapped)[0]} at step {agent.num_timesteps}; saving what was learned", file=sys.stderr
+                )
+            else:
+                traceback.print_exc()
+                status, code = "error", EXIT_ENV_ERROR
+                error = f"the env or training raised {type(failure).__name__} at step {agent.num_timesteps}: {failure}"
         train_s = time.perf_counter() - start
         _written_whole(lambda: agent.save(out / "agent"), stops)  # a second Ctrl-C waits for it
         summary: dict[str, Any] = {

@@ -30,6 +30,20 @@ def stopped_by(stop: KeyboardInterrupt) -> tuple[str, int]:
     return "interrupted", EXIT_CODES[signal.SIGINT]
 
 
+def stop_within(error: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM that ``error`` was raised from, if any: a library that runs Python code inside
+    its own machinery can turn the signal's exception into an error of its own (numba loading a cached
+    kernel on its first call raises a SystemError whose cause is ours), and a stop must stay a stop."""
+    seen: set[int] = set()
+    current: BaseException | None = error
+    while current is not None and id(current) not in seen:
+        if isinstance(current, KeyboardInterrupt):
+            return current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+    return None
+
+
 def _terminate(signum: int, frame: Any) -> None:
     raise Terminated()
 

@@ -16,6 +16,7 @@ import pytest
 
 from survive import CheckpointCallback, Survive, SurviveConfig
 from survive.cli import EXIT_ENV_ERROR, main
+from survive.signals import Terminated, stop_within
 from tests.helpers import TINY, TINY_FLAGS
 from tests.test_cli_signals import TRAIN, command_env, wait_for
 
@@ -151,3 +152,44 @@ def test_a_run_killed_before_it_saved_an_agent_starts_again_with_the_same_comman
     assert "saved no agent" in capsys.readouterr().err
     assert json.loads((out / "summary.json").read_text())["timesteps"] == 30
     assert main([*TRAIN, "--steps", "30", "--out", str(out), *TINY_FLAGS]) == 2  # with an agent: refused, as ever
+
+
+class WrappedSignal(Raising):
+    """A SIGTERM that a library turned into an error of its own at the ``at``-th step: numba, loading a
+    cached kernel on its first call, runs Python code in which the signal's handler raises, and returns a
+    SystemError whose cause is that exception."""
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == self.at:
+            try:
+                raise Terminated()
+            except Terminated as stop:
+                raise SystemError("CPUDispatcher(rollout_danger) returned a result with an exception set") from stop
+        return self.env.step(action)
+
+
+def test_a_signal_a_library_wrapped_in_its_own_error_stops_the_run_as_the_signal_does(tmp_path, capsys):
+    name = "survive-test/WrappedSignal-v0"
+    if name not in gym.registry:
+        gym.register(name, entry_point=WrappedSignal)
+    out = tmp_path / "run"
+    code = main([*TRAIN, "--env", name, "--steps", "1000", "--out", str(out), *TINY_FLAGS])
+    assert code == 143, capsys.readouterr().err  # terminated, not the env's error (3)
+    assert json.loads((out / "summary.json").read_text())["status"] == "terminated"
+    assert Survive.load(out / "agent", env=gym.make("CartPole-v1")).num_timesteps == 149
+
+
+def test_stop_within_finds_the_signal_in_an_errors_causes_only():
+    try:
+        try:
+            raise Terminated()
+        except Terminated as stop:
+            raise RuntimeError("wrapped") from stop
+    except RuntimeError as error:
+        assert isinstance(stop_within(error), Terminated)
+    looped = ValueError("a cycle of contexts")
+    looped.__context__ = ValueError("back")
+    looped.__context__.__context__ = looped
+    assert stop_within(looped) is None
+    assert stop_within(RuntimeError("plain")) is None

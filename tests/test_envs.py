@@ -140,12 +140,15 @@ def test_observations_that_are_not_a_box_with_a_shape_are_refused_with_advice(sp
         ("MyOwnEnv-v0", "a package of your own is made as '<module>:<id>'"),
     ],
 )
-def test_an_unknown_id_says_how_survive_makes_it(env_id, advice):
+def test_an_unknown_id_says_how_survive_makes_it(env_id, advice, monkeypatch):
+    # unknown to Gymnasium as in a fresh process: a test before may have imported the module that registers it
+    monkeypatch.delitem(gym.registry, env_id, raising=False)
     with pytest.raises(ValueError, match=f"cannot make env '{env_id}': .*{advice}"):
         make_env(env_id)
 
 
-def test_the_cli_and_the_comparison_give_the_same_advice(capsys):
+def test_the_cli_and_the_comparison_give_the_same_advice(capsys, monkeypatch):
+    monkeypatch.delitem(gym.registry, "FlappyBird-v0", raising=False)
     for command in (["train", "--steps", "10"], ["compare", "--algos", "survive", "--seeds", "1"]):
         assert main([*command, "--env", "FlappyBird-v0"]) != 0
         assert "survive.games:FlappyBird-v0" in capsys.readouterr().err

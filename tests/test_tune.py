@@ -288,7 +288,10 @@ def test_ctrl_c_in_a_trial_asks_it_again_with_its_finished_seeds(tmp_path):
     storage = tmp_path / "interrupted.journal"
     # four seeds: the interrupt lands while one of the last three runs (two let a quick seed 1 finish first)
     args = tune_args(storage, "--trials=2", "--seeds=0,1,2,3", "--steps=2000", "--eval-every=1000")
-    first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env())
+    # started with SIGINT ignored, as a shell's background job or a test runner's worker starts it: the
+    # command must take Ctrl-C all the same (it ran the trial to its end: failed in CI under xdist)
+    ignoring = lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)  # noqa: E731
+    first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env(), preexec_fn=ignoring)
     wait_for(lambda: storage.exists() and '"seed_0"' in storage.read_text(), 240, "the first seed finished")
     first.send_signal(signal.SIGINT)
     first.wait(timeout=60)

@@ -89,6 +89,11 @@ def run_task(task: RunTask) -> dict[str, Any]:
         if task.agent_dir is not None:
             agent.save(Path(task.agent_dir) / task.name)
     except Exception as error:  # a failed run is a result too: recorded, and the others go on
+        from survive.signals import stop_within
+
+        stop = stop_within(error)  # Ctrl-C or SIGTERM that a library wrapped in an error of its own: a stop
+        if stop is not None:
+            raise stop from error
         result.update(status="error", error=f"{type(error).__name__}: {error}", traceback=traceback.format_exc())
     result["wall_s"] = time.perf_counter() - start
     result["points"] = recorder.points if recorder is not None else []

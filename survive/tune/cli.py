@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from typing import Any
 
@@ -188,6 +189,9 @@ def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.N
         error = f" ({trial.user_attrs['error']})" if "error" in trial.user_attrs else ""
         bar.write(f"trial {trial.number} {state}{value}: {json.dumps(trial.params)}{error}")
 
+    # Ctrl-C raises KeyboardInterrupt even where the parent ignored SIGINT (a shell's background job, a
+    # test runner's worker), which the process inherits: its trial is then asked again, not run to its end
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         study.optimize(
             lambda trial: objective(trial, settings, space),
@@ -197,4 +201,5 @@ def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.N
             catch=(TrialError,),  # a trial that cannot run fails, not the study
         )
     finally:
+        signal.signal(signal.SIGINT, previous_int)
         bar.close()
