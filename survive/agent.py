@@ -22,7 +22,6 @@ from survive.envs import (
     env_id_of,
     env_kwargs_of,
     flatten_observations,
-    make_env,
     make_learning_env,
 )
 from survive.episodes import Episode, check_observed_episode
@@ -86,9 +85,7 @@ class Survive:
             raise ValueError(
                 "Survive needs an env (an id, a gymnasium.Env or an SB3 VecEnv); without one use Survive.from_spaces"
             )
-        if env_kwargs and not isinstance(env, str):
-            raise ValueError("env_kwargs are for an env made from its id; an env instance was made with its own")
-        self.env: Any = make_env(env, kwargs=env_kwargs) if isinstance(env, str) else make_learning_env(env)
+        self.env: Any = make_learning_env(env, env_kwargs)  # a gymnasium.Env or an SB3 VecEnv
         self.env_id = env if isinstance(env, str) else env_id_of(self.env)
         self.env_kwargs = env_kwargs_of(self.env)  # saved with the agent, so that load makes the same env
         config = config or SurviveConfig()

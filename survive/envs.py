@@ -57,6 +57,15 @@ def cannot_make(env_id: str, error: Exception) -> str:
     )
 
 
+def known_env(env_id: str) -> gym.envs.registration.EnvSpec:
+    """:func:`env_spec`, where an unknown id raises a ValueError that says how to make it (:func:`cannot_make`):
+    what the commands check before they run anything."""
+    try:
+        return env_spec(env_id)
+    except gym.error.Error as error:
+        raise ValueError(cannot_make(env_id, error)) from error
+
+
 OWN_PACKAGE = "survive"
 """The one package whose modules an env id read from a file may name (``survive.suite``, ``survive.games``):
 importing them runs only this library's code."""
@@ -90,7 +99,7 @@ def make_env(env: str | gym.Env, render_mode: str | None = None, kwargs: dict[st
     """An env instance from an id (``"CartPole-v1"``; ``kwargs`` for ``gym.make``, e.g. Flappy Bird's
     ``{"use_lidar": False}``) or the env itself, checked by :func:`check_spaces`."""
     if kwargs and not isinstance(env, str):
-        raise ValueError("env kwargs are for an env made from its id; an env instance was made with its own")
+        raise ValueError("env_kwargs are for an env made from its id; an env instance was made with its own")
     if isinstance(env, str):
         env_id = env
         # render_mode only when one is wanted: an env whose constructor takes none is made as gym.make(id) makes it
@@ -129,13 +138,13 @@ def is_vec_env(env: Any) -> bool:
     return all(hasattr(env, name) for name in ("num_envs", "step_async", "step_wait", "reset", "seed", "get_attr"))
 
 
-def make_learning_env(env: Any) -> Any:
-    """What :class:`survive.Survive` learns in: :func:`make_env`'s env, or an SB3 VecEnv as it is (its
-    spaces checked by :func:`check_spaces`)."""
-    if is_vec_env(env):
+def make_learning_env(env: Any, kwargs: dict[str, Any] | None = None) -> Any:
+    """What :class:`survive.Survive` learns in: :func:`make_env`'s env (an id made with ``kwargs``), or an
+    SB3 VecEnv as it is (its spaces checked by :func:`check_spaces`; given kwargs, refused by make_env)."""
+    if is_vec_env(env) and not kwargs:
         check_spaces(env.observation_space, env.action_space)
         return env
-    return make_env(env)
+    return make_env(env, kwargs=kwargs)
 
 
 def env_kwargs_of(env: Any) -> dict[str, Any]:

@@ -297,14 +297,9 @@ def _positive_int(text: str, option: str) -> int:
 
 
 def _check_env(env_id: str) -> None:
-    import gymnasium as gym
+    from survive.envs import known_env
 
-    from survive.envs import cannot_make, env_spec
-
-    try:
-        env_spec(env_id)
-    except gym.error.Error as error:
-        raise ValueError(cannot_make(env_id, error)) from error
+    known_env(env_id)
 
 
 def _command(args: argparse.Namespace) -> str:

@@ -69,8 +69,9 @@ def run_comparison(
         "survive": {"config": survive_config},
         REWARD_AWARE: {"config": {**survive_config, "objective": "reward"}},
     }
-    for spec in algos if env_kwargs else []:  # every algorithm's env made alike
-        overrides[spec.name] = {**overrides.get(spec.name, {}), "env_kwargs": dict(env_kwargs or {})}
+    if env_kwargs:  # every algorithm's env made alike
+        for spec in algos:
+            overrides[spec.name] = {**overrides.get(spec.name, {}), "env_kwargs": dict(env_kwargs)}
     if any(spec.name == REWARD_AWARE for spec in algos):  # before any run starts, not in each of them
         from survive.config import SurviveConfig
 

@@ -92,14 +92,13 @@ def run_tune(args: argparse.Namespace) -> int:
         import optuna
     except ImportError:
         raise ValueError(OPTUNA_MISSING) from None
-    import gymnasium as gym
 
     from survive.cli_help import field_values
     from survive.compare.algos import action_kind
     from survive.compare.report import threshold_for
     from survive.compare.runs import parse_seeds
     from survive.config import SurviveConfig
-    from survive.envs import cannot_make, env_spec
+    from survive.envs import known_env
     from survive.tune.study import (
         TuneSettings,
         check_fixed_fits,
@@ -117,10 +116,7 @@ def run_tune(args: argparse.Namespace) -> int:
             raise ValueError(f"{name} must be >= 1, got {value}")
     if args.steps_per_failure <= 0:
         raise ValueError(f"--steps-per-failure must be > 0, got {args.steps_per_failure}")
-    try:
-        env_spec(args.env)  # an unknown env id fails here, with Gymnasium's suggestion
-    except gym.error.Error as error:
-        raise ValueError(cannot_make(args.env, error)) from error
+    known_env(args.env)  # an unknown env id fails here, with Gymnasium's suggestion and survive's
     fixed = field_values(args.set, "--set")
     SurviveConfig.from_dict(fixed)  # a bad fixed field fails before any trial, an unknown one by name
     params = None if args.params is None else tuple(sorted({p.strip() for p in args.params.split(",") if p.strip()}))
