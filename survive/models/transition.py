@@ -79,9 +79,8 @@ class PerActionTransitionModel(_DeltaModel):
 
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error of each taken action's network on normalized deltas."""
-        x, members, targets = self.training_rows(states, actions, next_states)
-        predicted = self.networks(x.unsqueeze(0).expand(self.n_candidates, -1, -1))[members, torch.arange(len(x))]
-        return torch.mean((predicted - targets) ** 2)
+        predicted = self._normalized_deltas(states)[actions, torch.arange(len(states))]
+        return torch.mean((predicted - self._targets(states, next_states)) ** 2)
 
 
 class ConditionedTransitionModel(_DeltaModel):
@@ -109,9 +108,12 @@ class ConditionedTransitionModel(_DeltaModel):
             "candidates", torch.from_numpy(np.ascontiguousarray(actions.candidate_inputs())), persistent=False
         )
 
+    def _input(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        """The network's input, [normalized s, the actions' inputs]: (n, obs_dim + input_dim)."""
+        return torch.cat([self.state_normalizer.normalize(states), inputs], dim=1)
+
     def _normalized_deltas(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([self.state_normalizer.normalize(states), inputs], dim=1)
-        return self.network(x.unsqueeze(0))[0]
+        return self.network(self._input(states, inputs).unsqueeze(0))[0]
 
     def _step(self, states: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
         return states + self.delta_normalizer.denormalize(self._normalized_deltas(states, inputs))
@@ -136,13 +138,13 @@ class ConditionedTransitionModel(_DeltaModel):
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """What the loss compares, row by row: the network's input [normalized s, encoded a] (n, in), its
         member (n,) int64, all 0, and its target (n, obs_dim), the normalized delta."""
-        x = torch.cat([self.state_normalizer.normalize(states), self.actions.encode(actions)], dim=1)
+        x = self._input(states, self.actions.encode(actions))
         return x, torch.zeros(len(x), dtype=torch.int64), self._targets(states, next_states)
 
     def loss(self, states: torch.Tensor, actions: torch.Tensor, next_states: torch.Tensor) -> torch.Tensor:
         """Mean squared error on normalized deltas."""
-        x, _, targets = self.training_rows(states, actions, next_states)
-        return torch.mean((self.network(x.unsqueeze(0))[0] - targets) ** 2)
+        predicted = self._normalized_deltas(states, self.actions.encode(actions))
+        return torch.mean((predicted - self._targets(states, next_states)) ** 2)
 
 
 TransitionModel = PerActionTransitionModel | ConditionedTransitionModel
