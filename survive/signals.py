@@ -49,19 +49,34 @@ def _terminate(signum: int, frame: Any) -> None:
 
 
 @contextmanager
-def stop_on_signals() -> Iterator[None]:
-    """Inside, SIGTERM raises :class:`Terminated` and Ctrl-C a KeyboardInterrupt, even where a library loaded
-    before (or a test runner) replaced their handlers; the handlers before are put back after."""
+def ctrl_c_raises() -> Iterator[None]:
+    """Inside, Ctrl-C raises KeyboardInterrupt even where the process inherited SIGINT ignored (a shell's
+    background job, a test runner's worker) or a library replaced its handler; the handler before is put
+    back after."""
     if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
         yield
         return
-    previous_term = signal.signal(signal.SIGTERM, _terminate)
-    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         yield
     finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Inside, SIGTERM raises :class:`Terminated` and Ctrl-C a KeyboardInterrupt (:func:`ctrl_c_raises`),
+    even where a library loaded before (or a test runner) replaced their handlers; the handlers before are
+    put back after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous_term = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        with ctrl_c_raises():
+            yield
+    finally:
         signal.signal(signal.SIGTERM, previous_term)
-        signal.signal(signal.SIGINT, previous_int)
 
 
 @contextmanager

@@ -12,7 +12,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from survive.signals import Terminated  # SIGTERM, handled as Ctrl-C is: runs in flight stop, finished ones are kept
+# SIGTERM is handled as Ctrl-C is: runs in flight stop, finished ones are kept
+from survive.signals import Terminated, ctrl_c_raises, stopped_by
 
 
 def add_compare_commands(commands: Any) -> None:
@@ -157,41 +158,40 @@ def _compare(args: argparse.Namespace) -> int:
     _check_before_running(args)
     start = time.perf_counter()
     previous_handler = signal.signal(signal.SIGTERM, _terminate)
-    # Ctrl-C raises KeyboardInterrupt even where a library loaded before (or a test runner) replaced the handler
-    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        results, new = run_comparison(
-            args.out,
-            args.env,
-            algos,
-            seeds,
-            budget=args.budget,
-            eval_every=eval_every,
-            eval_episodes=args.eval_episodes,
-            survive_config=config.to_dict(),
-            eval_stateless=args.eval_stateless,
-            keep_agents=args.keep_agents,
-            workers=args.workers,
-            backend=args.backend,
-            ray_address=args.ray_address,
-            progress=args.progress,
-            command=_command(args),
-            stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
-            decide_at=threshold_for(args.env, args.threshold) if args.decide_early else None,
-            survive_config_source=source,
-            env_kwargs=env_kwargs,
-        )
+        with ctrl_c_raises():
+            results, new = run_comparison(
+                args.out,
+                args.env,
+                algos,
+                seeds,
+                budget=args.budget,
+                eval_every=eval_every,
+                eval_episodes=args.eval_episodes,
+                survive_config=config.to_dict(),
+                eval_stateless=args.eval_stateless,
+                keep_agents=args.keep_agents,
+                workers=args.workers,
+                backend=args.backend,
+                ray_address=args.ray_address,
+                progress=args.progress,
+                command=_command(args),
+                stop_at_return=threshold_for(args.env, args.threshold) if args.stop_when_solved else None,
+                decide_at=threshold_for(args.env, args.threshold) if args.decide_early else None,
+                survive_config_source=source,
+                env_kwargs=env_kwargs,
+            )
     except KeyboardInterrupt as stop:  # Ctrl-C, or SIGTERM (timeout, Slurm, docker stop): the workers are stopped
         results = ResultsDir(args.out)
+        word, code = stopped_by(stop)
         print(
-            f"\n{'terminated' if isinstance(stop, Terminated) else 'interrupted'}: {len(results.finished())} "
-            f"finished runs are saved in {results.path}; rerun the same command to resume",
+            f"\n{word}: {len(results.finished())} finished runs are saved in {results.path}; "
+            "rerun the same command to resume",
             file=sys.stderr,
         )
-        return 143 if isinstance(stop, Terminated) else 130
+        return code
     finally:
         signal.signal(signal.SIGTERM, previous_handler)
-        signal.signal(signal.SIGINT, previous_int)
     failed = [r for r in new if r["status"] != "ok"]
     print(
         f"{len(new)} runs in {time.perf_counter() - start:.0f} s ({len(failed)} failed); "

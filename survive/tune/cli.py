@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from typing import Any
 
@@ -158,6 +157,7 @@ def run_tune(args: argparse.Namespace) -> int:
 def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.Namespace, optuna: Any) -> None:
     from tqdm import tqdm
 
+    from survive.signals import ctrl_c_raises
     from survive.tune.study import TrialError, finished_trials, objective
 
     states = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
@@ -185,17 +185,15 @@ def _optimize(study: Any, settings: Any, space: dict[str, Any], args: argparse.N
         error = f" ({trial.user_attrs['error']})" if "error" in trial.user_attrs else ""
         bar.write(f"trial {trial.number} {state}{value}: {json.dumps(trial.params)}{error}")
 
-    # Ctrl-C raises KeyboardInterrupt even where the parent ignored SIGINT (a shell's background job, a
-    # test runner's worker), which the process inherits: its trial is then asked again, not run to its end
-    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+    # Ctrl-C stops the trial even where the parent ignored SIGINT: it is then asked again, not run to its end
     try:
-        study.optimize(
-            lambda trial: objective(trial, settings, space),
-            n_trials=None,  # MaxTrialsCallback stops at --trials finished or pruned, failed ones not counted
-            timeout=args.timeout,
-            callbacks=[optuna.study.MaxTrialsCallback(args.trials, states=states), show],
-            catch=(TrialError,),  # a trial that cannot run fails, not the study
-        )
+        with ctrl_c_raises():
+            study.optimize(
+                lambda trial: objective(trial, settings, space),
+                n_trials=None,  # MaxTrialsCallback stops at --trials finished or pruned, failed ones not counted
+                timeout=args.timeout,
+                callbacks=[optuna.study.MaxTrialsCallback(args.trials, states=states), show],
+                catch=(TrialError,),  # a trial that cannot run fails, not the study
+            )
     finally:
-        signal.signal(signal.SIGINT, previous_int)
         bar.close()
