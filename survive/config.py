@@ -290,12 +290,14 @@ class SurviveConfig:
     normalize: bool = True
     """Normalize model inputs and transition targets by the replay buffer's statistics."""
 
-    compiled_training: bool = False
+    compiled_training: bool = True
     """Take the transition models' and the danger map's gradient steps in compiled loops
-    (:mod:`survive.models.compiled_fit`; networks of one hidden layer): the same minibatches and PyTorch's
-    Adam, summed in another order, several times fewer seconds a step. Off by default until a larger
-    paired check: on 20 fresh seeds it solved one fewer on CartPole-v1 and on InvertedPendulum-v5
-    (benchmarks/README.md, round 14). False trains them with PyTorch, as every other network is."""
+    (:mod:`survive.models.compiled_fit`; networks of one hidden layer under a plain Adam, others keep
+    PyTorch): the same minibatches and PyTorch's Adam on its own state, summed in another order, 2-5x
+    fewer training seconds. Runs drift from PyTorch's in float32 rounding; on 80 paired fresh seeds of
+    CartPole-v1 and InvertedPendulum-v5 they solved 62 against 63 with predict's state passed back, 56
+    against 61 without (sign tests p = 1.0 and 0.3), the losses on the same memories equal to 1e-6
+    (benchmarks/README.md, rounds 14-15). False trains them with PyTorch, as every other network is."""
 
     danger_prior: float = _real(0.02, "()")
     """Danger the untrained model predicts everywhere: the paper's optimistic start (all states safe)."""

@@ -154,11 +154,11 @@ def test_update_trains_in_the_loops_only_where_they_apply(monkeypatch):
     monkeypatch.setattr(compiled_fit, "fit_squared_error", lambda *a: calls.append("transition") or np.zeros(len(a[0])))
     monkeypatch.setattr(compiled_fit, "fit_cross_entropy", lambda *a: calls.append("danger") or np.zeros(len(a[0])))
     data = _memories()
-    _models(compiled_training=True).update(data, 4)
+    _models().update(data, 4)  # on by default
     assert calls == ["transition", "danger"]
     calls.clear()
-    _models().update(data, 4)  # off by default
-    _models(compiled_training=True, transition_hidden=(8, 8), danger_hidden=(8, 8), planner="greedy").update(data, 4)
+    _models(compiled_training=False).update(data, 4)
+    _models(transition_hidden=(8, 8), danger_hidden=(8, 8), planner="greedy").update(data, 4)  # two hidden layers
     assert calls == []
 
 

@@ -247,7 +247,7 @@ DEFAULTS = {
     "keep_danger_memory": True,
     "danger_bootstrap": True,
     "normalize": True,
-    "compiled_training": False,
+    "compiled_training": True,
     "danger_prior": 0.02,
     "survival_value": False,
     "value_hidden": [64],
