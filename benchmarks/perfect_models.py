@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from survive.compare.versions import source_commit
 from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results" / "perfect_models"
@@ -57,13 +57,6 @@ def parse_overrides(pairs: list[str]) -> dict[str, Any]:
     if unknown:
         raise SystemExit(f"--set takes field=value with a SurviveConfig field, got {', '.join(unknown)}")
     return out
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def run(args: argparse.Namespace) -> None:
@@ -98,14 +91,14 @@ def run(args: argparse.Namespace) -> None:
                 "env": args.env,
                 "model": model,
                 "danger": danger,
-                "value": args.value,
+                "value": value_used(args.value, danger, agent),
                 "overrides": overrides,
                 "max_steps": args.max_steps,
                 "train_steps": args.train_steps if "learned" in (model, danger, args.value) else 0,
                 "train_seconds": round(trained_s, 1),
                 "training_failures": agent.failures if "learned" in (model, danger, args.value) else 0,
                 "command": " ".join(sys.argv),
-                "commit": commit(),
+                "commit": source_commit() or "unknown",
             }
             out = folder / f"{model}_{danger}{suffix}" / f"seed_{seed}.json"
             out.parent.mkdir(parents=True, exist_ok=True)
@@ -116,6 +109,14 @@ def run(args: argparse.Namespace) -> None:
                 f"{episode.model_steps_per_decision:.0f} model steps per decision, {episode.seconds:.0f} s",
                 flush=True,
             )
+
+
+def value_used(asked: str, danger: str, agent: Any) -> str:
+    """The survival value an episode was judged with: the one asked for, or, where none was and the danger
+    map is the agent's, the agent's own when it has one (``world_for`` takes it with its danger map)."""
+    if asked == "none" and danger == "learned" and agent.models.value is not None:
+        return "learned"
+    return asked
 
 
 def trained_agent(agent: Any, saved: Path, args: argparse.Namespace) -> tuple[Any, float]:
@@ -179,7 +180,8 @@ def fitted_value(env_id: str, config: Any, fit: dict[str, Any]) -> Any:
     value, record = fit_survival_value(env_id, body_of(env_id), actions, settings, progress=True, checkpoint=partial)
     value.save(path)
     partial.unlink()
-    write_whole(path.with_suffix(".json"), json.dumps({**record, "commit": commit()}, indent=1) + "\n")
+    record = {**record, "commit": source_commit() or "unknown"}
+    write_whole(path.with_suffix(".json"), json.dumps(record, indent=1) + "\n")
     return value
 
 
@@ -278,7 +280,7 @@ def reference(args: argparse.Namespace) -> None:
             "danger": "graded" if graded is not None else "lqr-value",
             "reference": args.reference,
             "command": " ".join(sys.argv),
-            "commit": commit(),
+            "commit": source_commit() or "unknown",
         }
         folder.mkdir(parents=True, exist_ok=True)
         write_whole(folder / f"seed_{seed}.json", json.dumps(record, indent=1) + "\n")
