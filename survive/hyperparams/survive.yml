@@ -26,7 +26,9 @@ InvertedPendulum-v5: {}
 InvertedDoublePendulum-v5: {}
 
 # the default: no study yet (the survival value stood it on 4/5 of seeds 100-104 against 1/5; seeds
-# 105-109 not run, so not taken)
+# 105-109 not run, so not taken). The greedy planner over 5 push levels with the survival value stood
+# 7/10 tuning seeds, 6/10 of 100-109 against the default's 5/10, but fell 3x as often before standing
+# (benchmarks/README.md, round 15): not taken
 Hopper-v5: {}
 
 # the default: never measured yet
