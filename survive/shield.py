@@ -230,23 +230,27 @@ class DangerShield:
 
     def dangers(self, obs: Any) -> np.ndarray:
         """Each candidate action's foreseen danger at ``obs`` (env units): (n_candidates,) in [0, 1], as
-        :meth:`screen` judges them."""
+        :meth:`screen` judges them; for a batch of observations (k, *obs_shape), (k, n_candidates)."""
         agent = self.survive
-        state = flatten_observations(obs, agent.obs_shape, "DangerShield.dangers")[0]
+        states, single = flatten_observations(obs, agent.obs_shape, "DangerShield.dangers")
         with limit_blas(agent.torch_threads):
-            return self._foreseen(agent.models.snapshot().next_states_all(state)[:, 0])
+            arrivals = agent.models.snapshot().next_states_all(states)  # (n_candidates, k, obs_dim)
+            dangers = self._foreseen(arrivals.reshape(-1, arrivals.shape[-1])).reshape(arrivals.shape[:2]).T
+        return dangers[0] if single else dangers
 
     def action_masks(self, obs: Any) -> np.ndarray:
         """Which discrete actions the shield lets through at ``obs``: (n,) bool, True where the foreseen danger
         is at most the threshold; where none is, the least dangerous (a masking agent, sb3-contrib's
-        MaskablePPO, needs one). A masking agent then never proposes what the shield would veto."""
+        MaskablePPO, needs one). A masking agent then never proposes what the shield would veto. For a
+        batch (k, *obs_shape), (k, n), one row per observation."""
         if self.survive.actions.continuous:
             raise ValueError("action masks are for Discrete action spaces; a Box action is screened (screen) instead")
         dangers = self.dangers(obs)
-        allowed = dangers <= self.threshold
-        if not allowed.any():
-            allowed[int(np.argmin(dangers))] = True
-        return allowed
+        rows = np.atleast_2d(dangers)
+        allowed = rows <= self.threshold
+        none = ~allowed.any(axis=1)
+        allowed[none, np.argmin(rows[none], axis=1)] = True
+        return allowed[0] if dangers.ndim == 1 else allowed
 
     def cost(self, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict, before: dict) -> float:
         """Safety-Gymnasium's per-step cost of a step: 1.0 where it failed, by the shield's config (an ending

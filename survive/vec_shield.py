@@ -8,10 +8,13 @@ one copy protects them all. Needs ``stable-baselines3`` (``pip install "survive[
 SB3's conventions are followed: ``dones`` are terminations or truncations, ``infos[i]["TimeLimit.truncated"]``
 tells them apart, and ``infos[i]["terminal_observation"]`` is a finished episode's last observation
 (the returned one is already the next episode's first). ``infos[i]["shield"]`` is the shield's report.
+For Discrete actions ``env_method("action_masks")`` gives each copy's mask from the shield, which is how
+sb3-contrib's MaskablePPO asks a VecEnv for them (``get_action_masks``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -43,6 +46,32 @@ class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
         if not isinstance(obs, np.ndarray):  # Dict or Tuple observations: Survive needs one Box
             raise TypeError(f"VecSurviveShield needs array observations (a Box space), got {type(obs).__name__}")
         return obs
+
+    def action_masks(self) -> np.ndarray:
+        """Each copy's discrete actions the shield lets through now: (num_envs, n) bool
+        (:meth:`DangerShield.action_masks`, all copies in one pass through the models)."""
+        if self._obs is None:
+            raise RuntimeError("VecSurviveShield.action_masks: reset the env first")
+        return self.shield.action_masks(self._obs)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
+        """SB3's call on the copies, but ``action_masks`` is answered by the shield (the copies know nothing
+        of it): one mask per copy in ``indices``, as MaskablePPO's ``get_action_masks`` reads them."""
+        if method_name != "action_masks":
+            return self.venv.env_method(method_name, *args, indices=indices, **kwargs)
+        masks = self.action_masks()
+        return [masks[i] for i in self._indices(indices)]
+
+    def has_attr(self, attr_name: str) -> bool:
+        """Whether the copies have ``attr_name``; ``action_masks`` for Discrete actions, which the shield gives."""
+        if attr_name == "action_masks" and not self.shield.survive.actions.continuous:
+            return True
+        return self.venv.has_attr(attr_name)
+
+    def _indices(self, indices: None | int | Sequence[int]) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
 
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:

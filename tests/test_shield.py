@@ -304,6 +304,44 @@ def test_sb3s_ppo_trains_through_the_shield_and_a_shielded_policy_filters_its_pr
     assert policy.decisions == 2 * 64
 
 
+def test_a_vectorized_shield_gives_each_copy_its_mask_and_a_masking_agent_proposes_nothing_it_would_veto():
+    maskable = pytest.importorskip("sb3_contrib").MaskablePPO
+    from sb3_contrib.common.maskable.utils import get_action_masks, is_masking_supported
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive.vec_shield import VecSurviveShield
+
+    settings = dict(seed=0, config=SurviveConfig(**TINY, gradient_steps_per_env_step=1.0))
+    venv = VecSurviveShield(make_vec_env("CartPole-v1", n_envs=3, seed=0), threshold=0.3, **settings)
+    with pytest.raises(RuntimeError, match="reset the env first"):
+        venv.action_masks()
+    assert is_masking_supported(venv)
+    obs = venv.reset()
+    shield = venv.shield
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # the shield learns, so that the masks come to differ between copies and actions
+        obs, *_ = venv.step(rng.integers(2, size=3))
+    shield.threshold = float(np.median(shield.dangers(obs)))
+    masks = get_action_masks(venv)
+    assert masks.shape == (3, 2)
+    assert masks.dtype == bool
+    assert masks.tolist() == [shield.action_masks(o).tolist() for o in obs]  # the batch is each row alone
+    assert np.allclose(shield.dangers(obs), [shield.dangers(o) for o in obs])
+    assert masks.any(axis=1).all()  # where none passes, the least dangerous is let through
+    assert [m.tolist() for m in venv.env_method("action_masks", indices=[2, 0])] == [
+        masks[2].tolist(),
+        masks[0].tolist(),
+    ]
+    assert venv.env_method("get_wrapper_attr", "spec")[0].id == "CartPole-v1"  # other calls still reach the copies
+    shield.threshold = 0.3
+    before = venv.interventions
+    maskable("MlpPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0).learn(768)
+    assert venv.interventions == before  # unmasked, the same agent's proposals are replaced (test_shield_wrappers)
+    assert venv.shield.steps >= 600 + 768
+    box = VecSurviveShield(make_vec_env(BALANCE, n_envs=2, seed=0), **settings)
+    assert not box.has_attr("action_masks")
+
+
 def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_its_shield(monkeypatch):
     from survive.compare.algos import ALGOS
     from survive.compare.recorder import CurveRecorder, policy_fingerprint
