@@ -609,15 +609,13 @@ def _eval(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():  # an env that cannot be made is said below, with what to do
         warnings.simplefilter("ignore")
         path = resolve_agent_path(args.run_path)
-        if given is not None:  # the agent's own env kwargs replaced: its env is made below, with these
-            agent = Survive.load(path, open_env=False)
-            made_as = args.env or (agent.env_id and file_env_id(agent.env_id))
-            if made_as:
-                agent.set_env(make_env(made_as, kwargs=given))
+        # with the agent's own env kwargs replaced, its env is made here, with these
+        agent = Survive.load(path, open_env=False) if given is not None else Survive.load(path, env=args.env)
+        env_id = args.env or (agent.env_id and file_env_id(agent.env_id))
+        if given is not None:
+            if env_id:
+                agent.set_env(make_env(env_id, kwargs=given))
             agent.env_kwargs = given
-        else:
-            agent = Survive.load(path, env=args.env)
-    env_id = args.env or (agent.env_id and file_env_id(agent.env_id))
     if agent.env is None or not env_id:
         why = untrusted_module_message(agent.env_id) if agent.env_id and not env_id else "it cannot be made here"
         raise ValueError(
