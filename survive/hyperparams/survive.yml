@@ -31,5 +31,6 @@ InvertedDoublePendulum-v5: {}
 # (benchmarks/README.md, round 15): not taken
 Hopper-v5: {}
 
-# the default: never measured yet
+# the default: no study yet; first measured in round 15 (seeds 0-1, 10,000 steps): neither the default
+# nor the Hopper lead stands it
 Walker2d-v5: {}
