@@ -238,18 +238,24 @@ class DangerShield:
             dangers = self._foreseen(arrivals.reshape(-1, arrivals.shape[-1])).reshape(arrivals.shape[:2]).T
         return dangers[0] if single else dangers
 
-    def action_masks(self, obs: Any) -> np.ndarray:
+    def action_masks(self, obs: Any, legal: np.ndarray | None = None) -> np.ndarray:
         """Which discrete actions the shield lets through at ``obs``: (n,) bool, True where the foreseen danger
         is at most the threshold; where none is, the least dangerous (a masking agent, sb3-contrib's
         MaskablePPO, needs one). A masking agent then never proposes what the shield would veto. For a
-        batch (k, *obs_shape), (k, n), one row per observation."""
+        batch (k, *obs_shape), (k, n), one row per observation. ``legal``: the env's own mask (same shape),
+        where it has one (illegal moves): only its actions pass, and where none of them is safe enough,
+        the least dangerous of them."""
         if self.survive.actions.continuous:
             raise ValueError("action masks are for Discrete action spaces; a Box action is screened (screen) instead")
         dangers = self.dangers(obs)
         rows = np.atleast_2d(dangers)
-        allowed = rows <= self.threshold
+        legal_rows = np.ones(rows.shape, bool) if legal is None else np.atleast_2d(np.asarray(legal, bool))
+        if legal_rows.shape != rows.shape:
+            raise ValueError(f"the env's action mask has shape {legal_rows.shape}; expected {rows.shape}")
+        allowed = (rows <= self.threshold) & legal_rows
         none = ~allowed.any(axis=1)
-        allowed[none, np.argmin(rows[none], axis=1)] = True
+        least = np.argmin(np.where(legal_rows, rows, np.inf), axis=1)  # all illegal: the least dangerous of all
+        allowed[none, least[none]] = True
         return allowed[0] if dangers.ndim == 1 else allowed
 
     def cost(self, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict, before: dict) -> float:
@@ -396,7 +402,11 @@ class SurviveShield(ShieldedEnv, gym.Wrapper, gym.utils.RecordConstructorArgs):
         sb3-contrib's MaskablePPO reads, so that it proposes only those."""
         if self._obs is None:
             raise RuntimeError("SurviveShield.action_masks: reset the env first")
-        return self.shield.action_masks(self._obs)
+        try:  # an env with a mask of its own (illegal moves, sb3-contrib's ActionMasker): both must allow
+            legal = self.env.get_wrapper_attr("action_masks")()
+        except AttributeError:
+            legal = None
+        return self.shield.action_masks(self._obs, legal)
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict]:
         if self._obs is None:

@@ -52,7 +52,9 @@ class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
         (:meth:`DangerShield.action_masks`, all copies in one pass through the models)."""
         if self._obs is None:
             raise RuntimeError("VecSurviveShield.action_masks: reset the env first")
-        return self.shield.action_masks(self._obs)
+        # copies with masks of their own (illegal moves, sb3-contrib's ActionMasker): both must allow
+        legal = np.stack(self.venv.env_method("action_masks")) if self.venv.has_attr("action_masks") else None
+        return self.shield.action_masks(self._obs, legal)
 
     def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list[Any]:
         """SB3's call on the copies, but ``action_masks`` is answered by the shield (the copies know nothing
@@ -61,6 +63,12 @@ class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
             return self.venv.env_method(method_name, *args, indices=indices, **kwargs)
         masks = self.action_masks()
         return [masks[i] for i in self._indices(indices)]
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        """SB3's attribute read on the copies; ``action_masks`` is the shield's, one callable per copy."""
+        if attr_name != "action_masks" or self.shield.survive.actions.continuous:
+            return self.venv.get_attr(attr_name, indices)
+        return [lambda i=i: self.action_masks()[i] for i in self._indices(indices)]
 
     def has_attr(self, attr_name: str) -> bool:
         """Whether the copies have ``attr_name``; ``action_masks`` for Discrete actions, which the shield gives."""

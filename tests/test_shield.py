@@ -342,6 +342,42 @@ def test_a_vectorized_shield_gives_each_copy_its_mask_and_a_masking_agent_propos
     assert not box.has_attr("action_masks")
 
 
+def test_the_shields_masks_keep_the_copies_own_masks_of_illegal_moves():
+    pytest.importorskip("sb3_contrib")
+    from sb3_contrib.common.maskable.utils import get_action_masks
+    from sb3_contrib.common.wrappers import ActionMasker
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from survive.vec_shield import VecSurviveShield
+
+    forbidden = [1]  # the action each copy's own rules forbid (an illegal move), set below
+
+    def masked(env):
+        return ActionMasker(env, lambda _: np.arange(2) != forbidden[0])
+
+    settings = dict(seed=0, config=SurviveConfig(**TINY, gradient_steps_per_env_step=1.0))
+    venv = VecSurviveShield(make_vec_env("CartPole-v1", n_envs=2, seed=0, wrapper_class=masked), **settings)
+    obs = venv.reset()
+    assert get_action_masks(venv).tolist() == [[True, False]] * 2  # the shield allows both; the env only one
+    rng = np.random.default_rng(0)
+    for _ in range(200):  # the shield learns, so that its dangers come to differ between actions
+        obs, *_ = venv.step(rng.integers(2, size=2))
+    dangers = venv.shield.dangers(obs)
+    safest = int(np.argmin(dangers[0]))
+    assert dangers[0][safest] < dangers[0][1 - safest]
+    forbidden[0] = safest  # the env forbids what the shield finds safest
+    venv.shield.threshold = 0.0  # and the shield allows none: the least dangerous legal move, never the illegal
+    masks = get_action_masks(venv)
+    assert masks[0].tolist() == [i != safest for i in range(2)]
+    assert [mask().tolist() for mask in venv.get_attr("action_masks")] == masks.tolist()
+    assert venv.shield.action_masks(obs).tolist() == [[i == int(np.argmin(d)) for i in range(2)] for d in dangers]
+    single = SurviveShield(masked(gym.make("CartPole-v1")), **settings)
+    single.reset(seed=0)
+    assert single.action_masks().tolist() == [i != safest for i in range(2)]
+    with pytest.raises(ValueError, match="the env's action mask has shape"):
+        venv.shield.action_masks(obs[0], np.array([True, True, True]))
+
+
 def test_a_shielded_baseline_of_the_comparison_trains_and_is_evaluated_through_its_shield(monkeypatch):
     from survive.compare.algos import ALGOS
     from survive.compare.recorder import CurveRecorder, policy_fingerprint

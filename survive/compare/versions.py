@@ -43,13 +43,15 @@ def source_commit(package: Path = SURVIVE_FOLDER) -> str | None:
     installed wheel, even one inside some other checkout's folder) or git is missing."""
 
     def git(*args: str) -> str:
-        done = subprocess.run(["git", "-C", str(package), *args], capture_output=True, text=True, timeout=10)
+        # no optional locks: a status refreshes the index under index.lock, which a commit running then needs
+        command = ["git", "--no-optional-locks", "-C", str(package), *args]
+        done = subprocess.run(command, capture_output=True, text=True, timeout=10)
         if done.returncode:
             raise OSError(done.stderr)
         return done.stdout.strip()
 
     try:
-        if Path(git("rev-parse", "--show-toplevel")).resolve() != package.parent:
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != package.resolve().parent:
             return None
         dirty = git("status", "--porcelain", "--untracked-files=no")
         return git("rev-parse", "HEAD") + ("+dirty" if dirty else "")
