@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env", default=ENV, help="Gymnasium env id (its reward threshold is 'solved')")
     parser.add_argument("--threshold", type=float, help="mean greedy return that counts as solved (default: the env's)")
     parser.add_argument("--config", default="{}", help="SurviveConfig fields to change, as JSON")
-    parser.add_argument("--seeds", default="20", help="a count (20: seeds 0-19) or a comma-separated list")
+    parser.add_argument(
+        "--seeds", default="20", help="a count (20: seeds 0-19), a range (100-109) or a list (3,7; one seed: 42,)"
+    )
     parser.add_argument("--budget", type=int, default=3_000, help="training steps per seed")
     parser.add_argument("--eval-every", type=int, default=EVAL_EVERY, help="training steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES, help="greedy episodes per evaluation")

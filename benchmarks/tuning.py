@@ -76,7 +76,9 @@ def config_of(variant: dict[str, Any]) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seeds", default="20", help="a count (20: seeds 0-19) or a comma-separated list")
+    parser.add_argument(
+        "--seeds", default="20", help="a count (20: seeds 0-19), a range (100-109) or a list (3,7; one seed: 42,)"
+    )
     parser.add_argument("--budget", type=int, default=3_000, help="training steps per run at most")
     parser.add_argument(
         "--stop-when-solved",
