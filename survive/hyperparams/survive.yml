@@ -10,7 +10,9 @@
 # --hyperparams PATH reads another file, --no-hyperparams uses the default. In Python, Survive("ID")
 # stays on the default and SurviveConfig.for_env("ID") returns the entry.
 
-# the default: it is what the default was measured on (benchmarks/README.md, rounds 2-10); no study yet
+# the default: it is what the default was measured on (benchmarks/README.md, rounds 2-10). The study
+# (survive tune, tune/CartPole-v1.journal, 40 trials) found trial 37 (cost 13.44 against 29.82 on 0-9):
+# 10/10 on 100-109 against 8/10, but 8/10 on 300-309 against 9/10 (round 15): not taken
 CartPole-v1: {}
 
 # the default: no study yet (round 8's hand screens found no setting that held on seeds 100-104)
