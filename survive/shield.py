@@ -254,7 +254,8 @@ class DangerShield:
             raise ValueError(f"the env's action mask has shape {legal_rows.shape}; expected {rows.shape}")
         allowed = (rows <= self.threshold) & legal_rows
         none = ~allowed.any(axis=1)
-        least = np.argmin(np.where(legal_rows, rows, np.inf), axis=1)  # all illegal: the least dangerous of all
+        none_legal = ~legal_rows.any(axis=1, keepdims=True)  # an env that allows nothing: judge all its actions
+        least = np.argmin(np.where(legal_rows | none_legal, rows, np.inf), axis=1)
         allowed[none, least[none]] = True
         return allowed[0] if dangers.ndim == 1 else allowed
 

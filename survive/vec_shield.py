@@ -14,7 +14,6 @@ sb3-contrib's MaskablePPO asks a VecEnv for them (``get_action_masks``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -62,24 +61,19 @@ class VecSurviveShield(ShieldedEnv, VecEnvWrapper):
         if method_name != "action_masks":
             return self.venv.env_method(method_name, *args, indices=indices, **kwargs)
         masks = self.action_masks()
-        return [masks[i] for i in self._indices(indices)]
+        return [masks[i] for i in self._get_indices(indices)]
 
     def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
         """SB3's attribute read on the copies; ``action_masks`` is the shield's, one callable per copy."""
         if attr_name != "action_masks" or self.shield.survive.actions.continuous:
             return self.venv.get_attr(attr_name, indices)
-        return [lambda i=i: self.action_masks()[i] for i in self._indices(indices)]
+        return [lambda i=i: self.action_masks()[i] for i in self._get_indices(indices)]
 
     def has_attr(self, attr_name: str) -> bool:
         """Whether the copies have ``attr_name``; ``action_masks`` for Discrete actions, which the shield gives."""
         if attr_name == "action_masks" and not self.shield.survive.actions.continuous:
             return True
         return self.venv.has_attr(attr_name)
-
-    def _indices(self, indices: None | int | Sequence[int]) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
 
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:

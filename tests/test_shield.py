@@ -374,6 +374,10 @@ def test_the_shields_masks_keep_the_copies_own_masks_of_illegal_moves():
     single = SurviveShield(masked(gym.make("CartPole-v1")), **settings)
     single.reset(seed=0)
     assert single.action_masks().tolist() == [i != safest for i in range(2)]
+    venv.shield.dangers = lambda _: np.array([0.9, 0.2])  # the second action the safer
+    nothing = venv.shield.action_masks(obs[0], np.array([False, False]))  # an env that allows nothing
+    assert nothing.tolist() == [False, True]  # then every action is judged: the least dangerous of all
+    del venv.shield.dangers
     with pytest.raises(ValueError, match="the env's action mask has shape"):
         venv.shield.action_masks(obs[0], np.array([True, True, True]))
 
