@@ -30,6 +30,8 @@ TransitionKind = Literal["auto", "per_action", "conditioned"]
 TRANSITION_KINDS: tuple[str, ...] = get_args(TransitionKind)
 ValueBackup = Literal["taken", "candidates"]
 VALUE_BACKUPS: tuple[str, ...] = get_args(ValueBackup)
+EnsembleJudge = Literal["worst", "mean", "best"]
+ENSEMBLE_JUDGES: tuple[str, ...] = get_args(EnsembleJudge)
 PRESETS: tuple[str, ...] = ("default", "paper")
 """Names accepted by :meth:`SurviveConfig.preset` (and the CLI's ``--preset``)."""
 
@@ -207,6 +209,21 @@ class SurviveConfig:
     """Keep the last step's best plan, shifted by one step, among the candidates (when predict's state
     is passed back, and always in training)."""
 
+    plan_ensemble: EnsembleJudge = "worst"
+    """transition_ensemble > 1: which member's prediction a plan follows at every step. 'worst': the one
+    the danger map (and the survival value, the larger of the two logits) judges most dangerous, so a
+    step the members disagree on reads as dangerous where any of them foresees danger (pessimism where
+    the data is thin, as MOPO and Recovery RL's pessimistic critics are); 'mean': the members' mean
+    prediction (PETS's and MBPO's expectation); 'best': the least dangerous one (optimism: where the
+    members disagree, a way out one of them sees is tried)."""
+
+    plan_ensemble_training: EnsembleJudge | None = dataclasses.field(
+        default=None, metadata={"accepts": Accepts("choice", choices=ENSEMBLE_JUDGES, optional=True)}
+    )
+    """transition_ensemble > 1: plan_ensemble's judge for the decisions learn makes; None: plan_ensemble's.
+    'best' in training and 'worst' in predict explores the steps the members disagree on and deploys
+    cautiously (optimism in the face of uncertainty while learning)."""
+
     plan_amortized_confidence: float = _real(0.9, "(]")
     """amortized: predict takes the policy network's action alone in the states where it gives that
     action more than this probability; the planner decides everywhere else (1.0: never alone)."""
@@ -248,6 +265,12 @@ class SurviveConfig:
 
     transition_hidden: tuple[int, ...] = (64,)
     """Hidden layer widths of the transition model (of each action's, with 'per_action')."""
+
+    transition_ensemble: int = _integer(1, low=1)
+    """Members of an ensemble of transition models (PETS and MBPO use 5-7): independently initialized
+    copies stacked in one batched layer, each trained on minibatches of its own (transition_batch_size
+    each, so training costs this many times more). Where the data covers a state they agree; where it
+    does not they disagree, and plans read that as plan_ensemble says. 1: one model, as the paper's."""
 
     danger_hidden: tuple[int, ...] = (64,)
     """Hidden layer widths of the danger model."""
@@ -553,6 +576,8 @@ PLANNING_FIELDS = frozenset(
         "plan_warm_start",
         "plan_replan_above",
         "plan_amortized_confidence",
+        "plan_ensemble",
+        "plan_ensemble_training",
         "danger_threshold",
         "reward_discount",
     }

@@ -56,7 +56,10 @@ class PlanningPolicy:
         epsilon: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`decide` for rows that each bring their own last plan, (1, plan_length, ...), or None
-        (a row whose episode has just begun): states (batch, obs_dim) -> actions, plans (batch, ...)."""
+        (a row whose episode has just begun): states (batch, obs_dim) -> actions, plans (batch, ...).
+        What learn decides by: an ensemble is judged by ``plan_ensemble_training``."""
+        c = self.config
+        models = judged(models, c.plan_ensemble if c.plan_ensemble_training is None else c.plan_ensemble_training)
         fresh = np.array([plan is None for plan in plans])
         if fresh.all():
             return self._planned(models, states, None, fresh, False, rng, epsilon)
@@ -81,6 +84,7 @@ class PlanningPolicy:
         policy is confident (:meth:`amortized`) take its action without a plan.
         """
         previous = None if state is None else self.check_plans(state, len(states))
+        models = judged(models, self.config.plan_ensemble)
         restart = np.zeros(len(states), bool) if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
         if restart.shape != (len(states),):
             raise ValueError(
@@ -197,6 +201,14 @@ class PlanningPolicy:
         warm-started sequences, so its action is usually, not always, the lowest.
         """
         objective, horizon = self.planner.objective, self.planner.plan_length
+        models = judged(models, self.config.plan_ensemble)
         arrivals = models.next_states_all(states)  # (n_candidates, n, obs_dim)
         scores = lookahead_scores(models, arrivals.reshape(-1, arrivals.shape[-1]), horizon, objective)
         return objective.danger(scores).reshape(arrivals.shape[:2]).T.astype(np.float32)
+
+
+def judged(models: WorldModel, judge: str) -> WorldModel:
+    """``models`` with an ensemble's steps chosen by ``judge`` (:mod:`survive.models.ensemble`); any other
+    world as it is."""
+    with_judge = getattr(models, "with_judge", None)
+    return models if with_judge is None else with_judge(judge)

@@ -46,15 +46,10 @@ def _memories(conditioned=False):
 
 def _fitted_transitions(models, compiled, data, steps, seed=5):
     c, generator = models.config, torch.Generator().manual_seed(seed)
+    rows = c.transition_batch_size * c.transition_ensemble  # as SurvivalModels.update draws them
     if compiled:
-        return compiled_fit.fit_transitions(
-            models.transition, models.transition_optimizer, data, steps, c.transition_batch_size, generator
-        )
-    return _fit(
-        models.transition_optimizer,
-        steps,
-        lambda: models.transition.loss(*data.transitions(c.transition_batch_size, generator)),
-    )
+        return compiled_fit.fit_transitions(models.transition, models.transition_optimizer, data, steps, rows, generator)
+    return _fit(models.transition_optimizer, steps, lambda: models.transition.loss(*data.transitions(rows, generator)))
 
 
 def _fitted_danger(models, compiled, data, steps, seed=5):
@@ -90,10 +85,11 @@ def _normalized(models, data):
 
 @pytest.mark.parametrize("conditioned", [False, True])
 @pytest.mark.parametrize("steps", [1, 40])
-def test_transition_steps_match_pytorchs(conditioned, steps):
+@pytest.mark.parametrize("ensemble", [1, 3])
+def test_transition_steps_match_pytorchs(conditioned, steps, ensemble):
     torch.set_num_threads(1)
     data = _memories(conditioned)
-    models = _models(conditioned)
+    models = _models(conditioned, transition_ensemble=ensemble)
     _normalized(models, data)
     plain, compiled = models, copy.deepcopy(models)
     loss = _fitted_transitions(plain, False, data, steps)

@@ -23,6 +23,7 @@ import torch
 from survive.models import compiled
 from survive.models.amortized import AmortizedPolicy
 from survive.models.danger import DangerModel
+from survive.models.ensemble import EnsembleSnapshot
 from survive.models.logits import sigmoid
 from survive.models.normalizer import Normalizer
 from survive.models.reward import RewardModel
@@ -416,7 +417,7 @@ class _StateOnly(Normalizer):
             self.std[: len(states.std)] = states.std
 
 
-Snapshot = PerActionSnapshot | ConditionedSnapshot
+Snapshot = PerActionSnapshot | ConditionedSnapshot | EnsembleSnapshot
 
 
 def snapshot(
@@ -426,11 +427,18 @@ def snapshot(
     reward: RewardModel | None = None,
     value: DangerModel | None = None,
     policy: AmortizedPolicy | None = None,
+    judge: str = "worst",
 ) -> Snapshot:
     """The NumPy snapshot of either kind of transition model, with the danger map (and the reward model
     the survival value and the amortized policy, when given). ``clip``: clip predicted states to the fitted state
-    normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted)."""
-    models: Snapshot
+    normalizer's mean ± STATE_CLIP_STDS std (only meaningful once it is fitted). An ensemble of transition
+    models gives an :class:`~survive.models.ensemble.EnsembleSnapshot` of its members, judged by ``judge``."""
+    if transition.ensemble > 1:
+        members = [
+            snapshot(transition.member(i), danger, clip, reward, value, policy) for i in range(transition.ensemble)
+        ]
+        return EnsembleSnapshot(members, judge)
+    models: PerActionSnapshot | ConditionedSnapshot
     if isinstance(transition, ConditionedTransitionModel):
         models = ConditionedSnapshot(transition, danger, clip)
     else:

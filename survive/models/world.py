@@ -67,9 +67,9 @@ class SurvivalModels:
             )
         # built in this order (transition, danger, reward), so the generator's draws are those of every earlier version
         self.transition: TransitionModel = (
-            PerActionTransitionModel(obs_dim, actions.n_candidates, c.transition_hidden, generator)
+            PerActionTransitionModel(obs_dim, actions.n_candidates, c.transition_hidden, generator, c.transition_ensemble)
             if kind == "per_action"
-            else ConditionedTransitionModel(obs_dim, actions, c.transition_hidden, generator)
+            else ConditionedTransitionModel(obs_dim, actions, c.transition_hidden, generator, c.transition_ensemble)
         )
         self.danger = DangerModel(obs_dim, c.danger_hidden, c.danger_prior, generator)
         self.transition_optimizer = torch.optim.Adam(self.transition.parameters(), lr=c.transition_lr)
@@ -117,15 +117,16 @@ class SurvivalModels:
                     model.normalizer.fit(states)
         if c.transition_gradient_steps:
             steps = self.gradient_steps(c.transition_gradient_steps, episode_steps)
+            rows = c.transition_batch_size * c.transition_ensemble  # a minibatch for each member
             if self.compiled(self.transition.mlp, self.transition_optimizer):
                 self.losses["transition_loss"] = compiled_fit.fit_transitions(
-                    self.transition, self.transition_optimizer, data, steps, c.transition_batch_size, self.generator
+                    self.transition, self.transition_optimizer, data, steps, rows, self.generator
                 )
             else:
                 self.losses["transition_loss"] = _fit(
                     self.transition_optimizer,
                     steps,
-                    lambda: self.transition.loss(*data.transitions(c.transition_batch_size, self.generator)),
+                    lambda: self.transition.loss(*data.transitions(rows, self.generator)),
                 )
         if data.labelled_ready and c.danger_gradient_steps:
             steps = self.gradient_steps(c.danger_gradient_steps, episode_steps)
@@ -234,6 +235,7 @@ class SurvivalModels:
                 reward=self.reward,
                 value=self.value,
                 policy=self.policy if self.policy_optimizer and self.policy_optimizer.state else None,  # trained once
+                judge=self.config.plan_ensemble,
             )
         return self._snapshot
 
