@@ -68,6 +68,8 @@ def _weighed(logits: np.ndarray, score: str, discount: float) -> np.ndarray:
         return (discount**steps * sigmoid(logits)).mean(axis=0)
     if score == "survival":
         return (discount**steps * log_survival(logits.astype(np.float64))).sum(axis=0)
+    if discount == 1.0:  # log D rises with the logit: the worst step is the largest logit's, one log a plan
+        return log_danger(logits.max(axis=0).astype(np.float64))
     return (log_danger(logits.astype(np.float64)) + steps * np.log(discount)).max(axis=0)
 
 
