@@ -339,6 +339,12 @@ class SurviveConfig:
     value_lr: float = _real(1e-3, "(]")
     """survival_value: Adam learning rate of the value network."""
 
+    value_ensemble: int = _integer(1, low=1)
+    """survival_value: independently initialized value networks, trained on the same minibatches against
+    targets of their own (Bootstrapped DQN's heads). Where the data has been they agree; where it has
+    not they disagree, and plans read their V as plan_ensemble says ('worst': the largest, 'best': the
+    smallest, 'mean': the mean logit). 1: one network."""
+
     value_gradient_steps: int = _integer(50, low=0, tune=Tune(10, 200, log=True, needs="survival_value"))
     """survival_value: gradient steps of the value network after each episode (gradient_steps_per_env_step
     limits them as it limits the others); fewer than the other models' (benchmarks/README.md says why)."""

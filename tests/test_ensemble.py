@@ -149,3 +149,34 @@ def test_an_ensemble_agent_saves_and_loads_to_the_same_decisions(tmp_path):
         loaded.predict(observations, deterministic=True)[0], agent.predict(observations, deterministic=True)[0]
     )
     np.testing.assert_array_equal(agent.models.next_states(observations), loaded.models.next_states(observations))
+
+
+def test_value_members_back_up_their_own_targets_and_disagree_far_from_the_data():
+    config = SurviveConfig(survival_value=True, value_ensemble=4)
+    agent = Survive("CartPole-v1", config, seed=0).learn(600)
+    value = agent.models.value
+    assert value.members == 4
+    states = torch.from_numpy(np.random.default_rng(0).normal(0, 0.05, (50, 4)).astype(np.float32))
+    far = torch.full((50, 4), 30.0)
+    with torch.no_grad():
+        near_spread = value.member_logits(states).std(dim=0).mean()
+        far_spread = value.member_logits(far).std(dim=0).mean()
+    assert far_spread > 3 * near_spread
+
+
+def test_the_snapshot_judges_the_value_members():
+    config = SurviveConfig(survival_value=True, value_ensemble=3)
+    agent = Survive("CartPole-v1", config, seed=0).learn(300)
+    states = np.random.default_rng(1).normal(0, 1.0, (20, 4)).astype(np.float32)
+    with torch.no_grad():
+        members = agent.models.value.member_logits(torch.from_numpy(states)).numpy()
+    world = agent.models.snapshot()  # plan_ensemble's judge, 'worst' by default
+    np.testing.assert_allclose(world.value_logits(states), members.max(axis=0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(world.with_judge("best").value_logits(states), members.min(axis=0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(world.with_judge("mean").value_logits(states), members.mean(axis=0), rtol=1e-4, atol=1e-4)
+    # with one value network there is nothing to judge
+    plain = Survive("CartPole-v1", SurviveConfig(survival_value=True), seed=0).learn(100).models.snapshot()
+    assert plain.with_judge("best") is plain
+    # a transition ensemble's members judge their value members by the ensemble's judge
+    both = Survive("CartPole-v1", config.replace(transition_ensemble=2), seed=0).learn(300).models.snapshot()
+    assert {m.value_judge for m in both.with_judge("best").members} == {"best"}

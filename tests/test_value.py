@@ -210,6 +210,16 @@ class _Stub(torch.nn.Module):
         return self.function(states)
 
 
+class _ValueStub(_Stub):
+    """A fixed value in the target copy's place: ``function`` gives its logits, of one member."""
+
+    def member_logits(self, states: torch.Tensor) -> torch.Tensor:
+        return self.function(states)[None]
+
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.function(states))
+
+
 @pytest.mark.parametrize(("backup", "low", "high"), [("taken", 0.7, 1.0), ("candidates", 0.0, 0.2)])
 def test_the_candidates_backup_values_the_best_action_not_the_one_taken(backup, low, high):
     # every remembered step from 0 took action 0 into a failure at 1; action 1 would have gone to 3, safe
@@ -236,7 +246,7 @@ def test_the_candidates_backup_takes_each_states_own_best_candidate_for_box_acti
     actions = action_set(gym.spaces.Box(-1.0, 1.0, (2,)), grid=True, levels=5)
     models = SurvivalModels(3, actions, config, torch.Generator().manual_seed(0))
     models.danger = _Stub(lambda x: torch.sigmoid(x[:, 0]))
-    target = _Stub(lambda x: torch.sigmoid(x[:, 1] - x[:, 2]))
+    target = _ValueStub(lambda x: x[:, 1] - x[:, 2])
     states = torch.tensor([[0.0, 1.0, 2.0], [3.0, -1.0, 0.5], [-2.0, 0.0, 0.0]])
     batch = OutcomeBatch(states, states, torch.zeros(3, dtype=torch.long))
     with torch.no_grad():

@@ -2,7 +2,8 @@
 predictions judged by the danger map.
 
 Each member is a snapshot of one ensemble member (:meth:`survive.models.transition.PerActionTransitionModel.member`)
-sharing the danger map, the value, the policy and the reward model. Planners see one
+sharing the danger map, the value (a value ensemble's members judged by the same judge), the policy and
+the reward model. Planners see one
 :class:`survive.planning.WorldModel`: where a plan steps, every member predicts the next state, and the
 judge says which one the plan follows:
 
@@ -50,8 +51,11 @@ class EnsembleSnapshot:
         )
 
     def with_judge(self, judge: str) -> EnsembleSnapshot:
-        """The same members under another judge (``plan_ensemble``, ``plan_ensemble_training``)."""
-        return self if judge == self.judge else EnsembleSnapshot(self.members, judge)
+        """The same members under another judge (``plan_ensemble``, ``plan_ensemble_training``), which
+        also judges a value ensemble's members (where they have one)."""
+        if judge == self.judge:
+            return self
+        return EnsembleSnapshot([getattr(m, "with_judge", lambda _: m)(judge) for m in self.members], judge)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) danger in [0, 1]."""

@@ -15,6 +15,7 @@ policy), and ``reward`` (a :class:`RewardSnapshot` for the reward objective, els
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -113,6 +114,10 @@ class _DangerSnapshot:
 
     reward: RewardSnapshot | None = None
     _v_layers: list[tuple[np.ndarray, np.ndarray]] | None = None
+    _v_members: list[list[tuple[np.ndarray, np.ndarray]]] = []
+    """A value ensemble's members (each as ``_v_layers``); empty for one value network."""
+    value_judge = "worst"
+    """How a value ensemble's members make one V (:meth:`value_logits`): 'worst', 'mean' or 'best'."""
     _v_compiled: compiled.OneHidden | None = None
     n_candidates: int
     _t_compiled: compiled.OneHidden | None = None
@@ -128,8 +133,24 @@ class _DangerSnapshot:
         self._d_layers, self._d_compiled = _one_member(danger)
 
     def set_value(self, value: DangerModel | None) -> None:
-        """Plan with this survival value (a network of the danger map's kind), or with none."""
+        """Plan with this survival value (a network of the danger map's kind, or an ensemble of them), or
+        with none. An ensemble's value is read in NumPy (the compiled rule takes one network)."""
+        self._v_members = []
+        if value is not None and value.members > 1:
+            layers = _folded_layers(value.network, value.normalizer, None)
+            self._v_members = [[(w[m], b[m]) for w, b in layers] for m in range(value.members)]
+            self._v_layers, self._v_compiled = self._v_members[0], None
+            return
         self._v_layers, self._v_compiled = (None, None) if value is None else _one_member(value)
+
+    def with_judge(self, judge: str) -> _DangerSnapshot:
+        """This snapshot with a value ensemble's members judged by ``judge`` (``plan_ensemble``); itself
+        where there is no value ensemble or the judge is already that."""
+        if not self._v_members or judge == self.value_judge:
+            return self
+        judged = copy.copy(self)
+        judged.value_judge = judge
+        return judged
 
     def set_policy(self, policy: AmortizedPolicy | None) -> None:
         """Act with this amortized policy where it is confident, or with none."""
@@ -212,7 +233,14 @@ class _DangerSnapshot:
         return None if self._p_layers is None else _outputs(states, self._p_layers)
 
     def value_logits(self, states: np.ndarray) -> np.ndarray | None:
-        """(batch, obs_dim) -> (batch,) the survival value's pre-sigmoid V(s); None without a value."""
+        """(batch, obs_dim) -> (batch,) the survival value's pre-sigmoid V(s); None without a value. A value
+        ensemble's members judged by ``value_judge``: the largest logit ('worst'), the smallest ('best'),
+        or their mean ('mean')."""
+        if self._v_members:
+            logits = np.stack([_logits(states, layers) for layers in self._v_members])
+            if self.value_judge == "mean":
+                return logits.mean(axis=0)
+            return logits.max(axis=0) if self.value_judge == "worst" else logits.min(axis=0)
         return None if self._v_layers is None else _logits(states, self._v_layers)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
@@ -435,7 +463,7 @@ def snapshot(
     models gives an :class:`~survive.models.ensemble.EnsembleSnapshot` of its members, judged by ``judge``."""
     if transition.ensemble > 1:
         members = [
-            snapshot(transition.member(i), danger, clip, reward, value, policy) for i in range(transition.ensemble)
+            snapshot(transition.member(i), danger, clip, reward, value, policy, judge) for i in range(transition.ensemble)
         ]
         return EnsembleSnapshot(members, judge)
     models: PerActionSnapshot | ConditionedSnapshot
@@ -446,4 +474,4 @@ def snapshot(
     models.reward = None if reward is None else RewardSnapshot(reward)
     models.set_value(value)
     models.set_policy(policy)
-    return models
+    return models.with_judge(judge)

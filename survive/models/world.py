@@ -80,7 +80,9 @@ class SurvivalModels:
             None if self.reward is None else torch.optim.Adam(self.reward.parameters(), lr=c.reward_lr)
         )
         # the survival value, drawn last: a config without it draws the weights of earlier versions
-        self.value = DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator) if c.survival_value else None
+        self.value = (
+            DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator, c.value_ensemble) if c.survival_value else None
+        )
         self.value_optimizer = None if self.value is None else torch.optim.Adam(self.value.parameters(), lr=c.value_lr)
         self.policy, self.policy_optimizer, self.policy_generator = None, None, policy_generator
         if c.amortized:
@@ -189,15 +191,18 @@ class SurvivalModels:
         'candidates': gamma * min over the candidate actions a of D(s'_a) + (1 - D(s'_a)) * V(s'_a), the
         next states s'_a (n_candidates, batch, obs_dim) predicted by the transition models, D the danger
         map and V the target copy: the step's danger taken as its chance of failing, then the future's.
+        With a value ensemble each member backs up its own target copy's V.
         """
         assert self.value is not None
+        members, rows = self.value.members, len(batch.states)
         with torch.no_grad():
             if self.config.value_backup == "candidates":
                 next_states = self.transition.predict_all(batch.states).flatten(0, 1)
                 danger = self.danger(next_states)
-                ahead = (danger + (1.0 - danger) * target(next_states)).reshape(-1, len(batch.states)).amin(dim=0)
+                ahead_each = danger + (1.0 - danger) * torch.sigmoid(target.member_logits(next_states))
+                ahead = ahead_each.reshape(members, -1, rows).amin(dim=1)  # (members, batch)
             else:
-                ahead = target(batch.next_states)
+                ahead = torch.sigmoid(target.member_logits(batch.next_states))
                 ahead = torch.where(
                     batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead)
                 )
