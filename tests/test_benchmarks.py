@@ -21,6 +21,7 @@ def load(name):
         sys.path.insert(0, str(BENCHMARKS))
     spec = importlib.util.spec_from_file_location(f"benchmark_{name}", BENCHMARKS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # as an imported module is (a dataclass reads its module's names)
     spec.loader.exec_module(module)
     return module
 
@@ -307,3 +308,53 @@ def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeyp
 def test_the_vectorized_table_renders_its_committed_result(capsys):
     assert load("tables").main(["vectorized"]) == 0
     assert "| 4 | 10/10 | 630 | 5 | 6.4 | 2.37 | 8.51 |" in capsys.readouterr().out
+
+
+def _experiment_file(tmp_path, **changes):
+    data = {
+        "env": "CartPole-v1", "seeds": "0,", "budget": 60, "eval_every": 30, "eval_episodes": 2,
+        "threshold": 475, "out": "exp", "base": {"plan_sequences": 8},
+        "variants": {"plain": {}, "short": {"plan_horizon": 5}},
+    }  # fmt: skip
+    data.update(changes)
+    path = tmp_path / "experiment.yml"
+    path.write_text("# a test experiment\n" + json.dumps(data))  # JSON is YAML
+    return path
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"variants": {"plain": {}, "bad": {"plan_horizon": 0}}}, "variant 'bad': SurviveConfig.plan_horizon=0 is invalid"),
+        ({"variants": {"odd": {"plan_horizn": 5}}}, "variant 'odd': unknown SurviveConfig field(s) ['plan_horizn']"),
+        ({"seed": 3}, "unknown seed; an experiment has env, seeds, budget, out, variants"),
+        ({"budget": 0}, "budget must be a positive integer"),
+        ({"variants": {"a/b": {}}}, "variant name 'a/b'"),
+    ],
+)
+def test_an_experiment_file_is_checked_before_anything_runs(tmp_path, capsys, changes, message):
+    experiment = load("experiment")
+    assert experiment.main([str(_experiment_file(tmp_path, **changes))]) == 2
+    assert message in capsys.readouterr().err
+    assert not (experiment.RESULTS / "exp").exists()
+
+
+def test_an_experiment_runs_each_variant_resumably_and_tables_them(tmp_path, capsys, monkeypatch):
+    experiment = load("experiment")
+    monkeypatch.setattr(experiment, "RESULTS", tmp_path / "results")
+    path = _experiment_file(tmp_path)
+    assert experiment.main([str(path), "--parallel", "2"]) == 0
+    out = tmp_path / "results" / "exp"
+    assert (out / "experiment.yml").read_text() == path.read_text()  # the results say what made them
+    for variant, horizon in (("plain", 30), ("short", 5)):
+        summary = json.loads((out / f"{variant}.json").read_text())
+        assert summary["config"]["plan_sequences"] == 8 and summary["config"]["plan_horizon"] == horizon
+        assert summary["protocol"]["seeds"] == [0] and summary["protocol"]["budget"] == 60
+    capsys.readouterr()
+    assert experiment.main([str(path), "--plan"]) == 0
+    assert "plain: 1/1 seeds done" in capsys.readouterr().err  # a second start runs nothing again
+    assert experiment.main([str(path), "--table", "--only", "short"]) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| short")]
+    assert len(rows) == 1 and "`plan_horizon=5`" in rows[0] and "| 0 |" in rows[0]
+    assert experiment.main([str(path), "--only", "long"]) == 2
+    assert "no variant long" in capsys.readouterr().err
