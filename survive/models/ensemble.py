@@ -25,16 +25,15 @@ from typing import Any
 
 import numpy as np
 
-from survive.planning.world_model import WorldModel
-
 JUDGES = ("worst", "mean", "best")
 
 
 class EnsembleSnapshot:
     """The members' snapshots (each a :class:`survive.planning.WorldModel` of one transition model, all
-    with the same danger map) as one world, each step's prediction chosen by ``judge``."""
+    with the same danger map) as one world, each step's prediction chosen by ``judge``. (The models stand
+    below the planners, so the members are typed by what they do, not by the planners' protocol.)"""
 
-    def __init__(self, members: Sequence[WorldModel], judge: str = "worst") -> None:
+    def __init__(self, members: Sequence[Any], judge: str = "worst") -> None:
         if judge not in JUDGES:
             raise ValueError(f"unknown ensemble judge {judge!r}: expected one of {', '.join(map(repr, JUDGES))}")
         if not members:
