@@ -13,3 +13,4 @@ variants:
   transition5_worst: {transition_ensemble: 5, plan_ensemble: worst}
   transition5_best_worst: {transition_ensemble: 5, plan_ensemble: worst, plan_ensemble_training: best}
   value5_best_worst: {value_ensemble: 5, plan_ensemble: worst, plan_ensemble_training: best}
+  value5_worst: {value_ensemble: 5, plan_ensemble: worst}
