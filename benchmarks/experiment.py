@@ -181,7 +181,11 @@ def table(experiment: Experiment, variants: list[str]) -> str:
             lines.append(f"| {variant} | | not summarized yet ({len(finished(experiment, variant))} seeds run) | | | |")
             continue
         data = json.loads(summary.read_text())
-        seeds, passed, stateless = data["protocol"]["seeds"], data["patterns"]["state_passed"], data["patterns"]["stateless"]
+        seeds, passed, stateless = (
+            data["protocol"]["seeds"],
+            data["patterns"]["state_passed"],
+            data["patterns"]["stateless"],
+        )
         own = {k: v for k, v in experiment.variants[variant].items() if file_base.get(k, object()) != v}
         n = len(seeds)
         lines.append(
@@ -210,7 +214,10 @@ def run(experiment: Experiment, variants: list[str], parallel: int) -> int:
     while waiting or running:
         while waiting and len(running) < parallel:
             variant = waiting.pop(0)
-            print(f"{variant}: python benchmarks/sample_efficiency.py {' '.join(experiment.argv(variant))}", file=sys.stderr)
+            print(
+                f"{variant}: python benchmarks/sample_efficiency.py {' '.join(experiment.argv(variant))}",
+                file=sys.stderr,
+            )
             running.append((variant, subprocess.Popen([sys.executable, script, *experiment.argv(variant)])))
         time.sleep(1.0)
         for entry in list(running):
@@ -240,7 +247,10 @@ def main(argv: list[str] | None = None) -> int:
         chosen = [name.strip() for name in args.only.split(",") if name.strip()]
         unknown = [name for name in chosen if name not in experiment.variants]
         if unknown:
-            print(f"experiment: no variant {', '.join(unknown)} in {args.file}; it has {', '.join(variants)}", file=sys.stderr)
+            print(
+                f"experiment: no variant {', '.join(unknown)} in {args.file}; it has {', '.join(variants)}",
+                file=sys.stderr,
+            )
             return 2
         variants = chosen
     if args.parallel < 1:

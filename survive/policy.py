@@ -18,6 +18,7 @@ import numpy as np
 from survive.actions import Actions
 from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
+from survive.models.ensemble import judged
 from survive.planning import TreePlanner, WorldModel, lookahead_scores, make_planner, shifted
 
 
@@ -205,10 +206,3 @@ class PlanningPolicy:
         arrivals = models.next_states_all(states)  # (n_candidates, n, obs_dim)
         scores = lookahead_scores(models, arrivals.reshape(-1, arrivals.shape[-1]), horizon, objective)
         return objective.danger(scores).reshape(arrivals.shape[:2]).T.astype(np.float32)
-
-
-def judged(models: WorldModel, judge: str) -> WorldModel:
-    """``models`` with an ensemble's steps chosen by ``judge`` (:mod:`survive.models.ensemble`); any other
-    world as it is."""
-    with_judge = getattr(models, "with_judge", None)
-    return models if with_judge is None else with_judge(judge)

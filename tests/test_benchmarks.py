@@ -325,7 +325,10 @@ def _experiment_file(tmp_path, **changes):
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"variants": {"plain": {}, "bad": {"plan_horizon": 0}}}, "variant 'bad': SurviveConfig.plan_horizon=0 is invalid"),
+        (
+            {"variants": {"plain": {}, "bad": {"plan_horizon": 0}}},
+            "variant 'bad': SurviveConfig.plan_horizon=0 is invalid",
+        ),
         ({"variants": {"odd": {"plan_horizn": 5}}}, "variant 'odd': unknown SurviveConfig field(s) ['plan_horizn']"),
         ({"seed": 3}, "unknown seed; an experiment has env, seeds, budget, out, variants"),
         ({"budget": 0}, "budget must be a positive integer"),
@@ -348,13 +351,17 @@ def test_an_experiment_runs_each_variant_resumably_and_tables_them(tmp_path, cap
     assert (out / "experiment.yml").read_text() == path.read_text()  # the results say what made them
     for variant, horizon in (("plain", 30), ("short", 5)):
         summary = json.loads((out / f"{variant}.json").read_text())
-        assert summary["config"]["plan_sequences"] == 8 and summary["config"]["plan_horizon"] == horizon
-        assert summary["protocol"]["seeds"] == [0] and summary["protocol"]["budget"] == 60
+        assert summary["config"]["plan_sequences"] == 8
+        assert summary["config"]["plan_horizon"] == horizon
+        assert summary["protocol"]["seeds"] == [0]
+        assert summary["protocol"]["budget"] == 60
     capsys.readouterr()
     assert experiment.main([str(path), "--plan"]) == 0
     assert "plain: 1/1 seeds done" in capsys.readouterr().err  # a second start runs nothing again
     assert experiment.main([str(path), "--table", "--only", "short"]) == 0
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| short")]
-    assert len(rows) == 1 and "`plan_horizon=5`" in rows[0] and "| 0 |" in rows[0]
+    assert len(rows) == 1
+    assert "`plan_horizon=5`" in rows[0]
+    assert "| 0 |" in rows[0]
     assert experiment.main([str(path), "--only", "long"]) == 2
     assert "no variant long" in capsys.readouterr().err

@@ -48,7 +48,9 @@ def _fitted_transitions(models, compiled, data, steps, seed=5):
     c, generator = models.config, torch.Generator().manual_seed(seed)
     rows = c.transition_batch_size * c.transition_ensemble  # as SurvivalModels.update draws them
     if compiled:
-        return compiled_fit.fit_transitions(models.transition, models.transition_optimizer, data, steps, rows, generator)
+        return compiled_fit.fit_transitions(
+            models.transition, models.transition_optimizer, data, steps, rows, generator
+        )
     return _fit(models.transition_optimizer, steps, lambda: models.transition.loss(*data.transitions(rows, generator)))
 
 

@@ -9,9 +9,9 @@ import torch
 
 from survive import Survive, SurviveConfig
 from survive.actions import BoxActions
+from survive.models.danger import DangerModel
 from survive.models.ensemble import EnsembleSnapshot
 from survive.models.snapshot import snapshot
-from survive.models.danger import DangerModel
 from survive.models.transition import ConditionedTransitionModel, PerActionTransitionModel
 
 
@@ -46,7 +46,8 @@ def test_each_member_learns_from_its_own_rows():
     assert members.tolist() == [0 * 2 + 0, 1 * 2 + 1, 0 * 2 + 0, 1 * 2 + 0]
     model.loss(states, actions, states + 1).backward()
     grads = model.networks.weights[0].grad.abs().sum(dim=(1, 2))
-    assert (grads[[0, 2, 3]] > 0).all() and grads[1] == 0  # member 0's action-1 network saw no row
+    assert (grads[[0, 2, 3]] > 0).all()
+    assert grads[1] == 0
 
 
 def test_members_agree_where_they_learned_and_disagree_far_from_it():
@@ -98,7 +99,8 @@ def test_the_judge_chooses_the_members_prediction_at_every_step(judge, first):
     np.testing.assert_allclose(world.next_states_all(states)[:, :, 0], first)
     # every step starts from where the judged step led: the same member each step on a line
     np.testing.assert_allclose(world.rollout(states, np.zeros((3, 4), np.int64))[:, 0, 0], first * np.arange(1, 5))
-    assert world.with_judge("mean").judge == "mean" and world.with_judge(judge) is world
+    assert world.with_judge("mean").judge == "mean"
+    assert world.with_judge(judge) is world
     with pytest.raises(ValueError, match="unknown ensemble judge 'min'"):
         EnsembleSnapshot([_Line(0.0)], "min")
 
@@ -114,7 +116,8 @@ def test_the_snapshot_of_an_ensemble_is_its_members_snapshots():
     model = _transition(False, ensemble=3)
     danger = DangerModel(3, (16,), 0.1, torch.Generator().manual_seed(1))
     world = snapshot(model, danger, clip=False, judge="mean")
-    assert isinstance(world, EnsembleSnapshot) and len(world.members) == 3
+    assert isinstance(world, EnsembleSnapshot)
+    assert len(world.members) == 3
     states = np.random.default_rng(0).normal(size=(4, 3)).astype(np.float32)
     with torch.no_grad():
         expected = model.predict_all(torch.from_numpy(states)).numpy()
@@ -127,7 +130,9 @@ def test_learn_and_predict_judge_by_their_own_fields(monkeypatch):
     agent = Survive("CartPole-v1", config, seed=0)
     judges = []
     original = EnsembleSnapshot.with_judge
-    monkeypatch.setattr(EnsembleSnapshot, "with_judge", lambda self, judge: judges.append(judge) or original(self, judge))
+    monkeypatch.setattr(
+        EnsembleSnapshot, "with_judge", lambda self, judge: judges.append(judge) or original(self, judge)
+    )
     agent.learn(30)
     assert set(judges) == {"best"}
     judges.clear()
@@ -173,7 +178,9 @@ def test_the_snapshot_judges_the_value_members():
     world = agent.models.snapshot()  # plan_ensemble's judge, 'worst' by default
     np.testing.assert_allclose(world.value_logits(states), members.max(axis=0), rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(world.with_judge("best").value_logits(states), members.min(axis=0), rtol=1e-4, atol=1e-4)
-    np.testing.assert_allclose(world.with_judge("mean").value_logits(states), members.mean(axis=0), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(
+        world.with_judge("mean").value_logits(states), members.mean(axis=0), rtol=1e-4, atol=1e-4
+    )
     # with one value network there is nothing to judge
     plain = Survive("CartPole-v1", SurviveConfig(survival_value=True), seed=0).learn(100).models.snapshot()
     assert plain.with_judge("best") is plain

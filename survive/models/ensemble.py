@@ -54,12 +54,11 @@ class EnsembleSnapshot:
         also judges a value ensemble's members (where they have one)."""
         if judge == self.judge:
             return self
-        return EnsembleSnapshot([getattr(m, "with_judge", lambda _: m)(judge) for m in self.members], judge)
+        return EnsembleSnapshot([judged(member, judge) for member in self.members], judge)
 
     def danger(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) danger in [0, 1]."""
-        danger: Any = getattr(self.members[0], "danger")
-        return danger(states)
+        return self.members[0].danger(states)
 
     def _judged(self, predictions: np.ndarray) -> np.ndarray:
         """The members' predictions of the same steps (members, n, obs_dim) -> the one each step follows
@@ -94,3 +93,10 @@ class EnsembleSnapshot:
             this = np.ascontiguousarray(actions[:, step : step + 1])
             x = visited[step] = self._judged(np.stack([m.rollout(x, this)[0] for m in self.members]))
         return visited
+
+
+def judged(models: Any, judge: str) -> Any:
+    """``models`` (a snapshot, or any world) with its ensembles judged by ``judge``: a transition ensemble's
+    steps, a value ensemble's members; a world without ensembles (or ``with_judge``) as it is."""
+    with_judge = getattr(models, "with_judge", None)
+    return models if with_judge is None else with_judge(judge)

@@ -16,7 +16,7 @@ policy), and ``reward`` (a :class:`RewardSnapshot` for the reward objective, els
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import torch
@@ -143,7 +143,7 @@ class _DangerSnapshot:
             return
         self._v_layers, self._v_compiled = (None, None) if value is None else _one_member(value)
 
-    def with_judge(self, judge: str) -> _DangerSnapshot:
+    def with_judge(self, judge: str) -> Self:
         """This snapshot with a value ensemble's members judged by ``judge`` (``plan_ensemble``); itself
         where there is no value ensemble or the judge is already that."""
         if not self._v_members or judge == self.value_judge:
@@ -463,7 +463,8 @@ def snapshot(
     models gives an :class:`~survive.models.ensemble.EnsembleSnapshot` of its members, judged by ``judge``."""
     if transition.ensemble > 1:
         members = [
-            snapshot(transition.member(i), danger, clip, reward, value, policy, judge) for i in range(transition.ensemble)
+            snapshot(transition.member(i), danger, clip, reward, value, policy, judge)
+            for i in range(transition.ensemble)
         ]
         return EnsembleSnapshot(members, judge)
     models: PerActionSnapshot | ConditionedSnapshot

@@ -67,7 +67,9 @@ class SurvivalModels:
             )
         # built in this order (transition, danger, reward), so the generator's draws are those of every earlier version
         self.transition: TransitionModel = (
-            PerActionTransitionModel(obs_dim, actions.n_candidates, c.transition_hidden, generator, c.transition_ensemble)
+            PerActionTransitionModel(
+                obs_dim, actions.n_candidates, c.transition_hidden, generator, c.transition_ensemble
+            )
             if kind == "per_action"
             else ConditionedTransitionModel(obs_dim, actions, c.transition_hidden, generator, c.transition_ensemble)
         )
@@ -81,7 +83,9 @@ class SurvivalModels:
         )
         # the survival value, drawn last: a config without it draws the weights of earlier versions
         self.value = (
-            DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator, c.value_ensemble) if c.survival_value else None
+            DangerModel(obs_dim, c.value_hidden, c.danger_prior, generator, c.value_ensemble)
+            if c.survival_value
+            else None
         )
         self.value_optimizer = None if self.value is None else torch.optim.Adam(self.value.parameters(), lr=c.value_lr)
         self.policy, self.policy_optimizer, self.policy_generator = None, None, policy_generator
