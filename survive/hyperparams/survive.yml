@@ -30,7 +30,9 @@ InvertedDoublePendulum-v5: {}
 # the default: no study yet (the survival value stood it on 4/5 of seeds 100-104 against 1/5; seeds
 # 105-109 not run, so not taken). The greedy planner over 5 push levels with the survival value stood
 # 7/10 tuning seeds, 6/10 of 100-109 against the default's 5/10, but fell 3x as often before standing
-# (benchmarks/README.md, round 15): not taken
+# (benchmarks/README.md, round 15): not taken. With 5 survival values and optimism in training
+# (value_ensemble=5, plan_ensemble_training=best): 8/10 tuning seeds, then 5/10 of 100-109 (round 16):
+# not taken
 Hopper-v5: {}
 
 # the default: no study yet; first measured in round 15 (seeds 0-1, 10,000 steps): neither the default

@@ -14,8 +14,10 @@ judge says which one the plan follows:
 - ``'mean'``: the members' mean (PETS's and MBPO's expected next state).
 - ``'best'``: the least dangerous one, optimism where they disagree.
 
-The members step one after another, so the compiled rollouts of a single snapshot are not used; a plan
-costs about ``members`` times one model's.
+The members step one after another in NumPy, so the compiled rollouts and the compiled one-step rule of
+a single snapshot are not used: on CartPole-v1's default planner a decision with 5 members took 14.6 ms
+against one model's 0.8 ms (benchmarks/README.md, round 16). Compiling the judged step is the way to
+bring it down.
 """
 
 from __future__ import annotations
