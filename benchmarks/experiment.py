@@ -168,7 +168,7 @@ def table(experiment: Experiment, variants: list[str]) -> str:
     from tables import _seed_range, _steps
 
     lines = [
-        f"{experiment.env}, seeds {experiment.seeds}, {experiment.budget:,} steps ({experiment.path.name})",
+        f"{experiment.env}, seeds {experiment.seeds}, {experiment.budget:,} steps, `{_shown(experiment.out)}/`",
         "",
         "| variant | fields beyond the file's base | seeds | solved, passed / stateless | median steps to solve, "
         "passed | median failures before solving, stateless |",

@@ -1,7 +1,7 @@
 """The README's and benchmarks/README.md's result tables, printed as Markdown from the committed JSON files.
 
     python benchmarks/tables.py [planners|tuning|variants|sample_efficiency|after_3000|suite|comparisons|screens
-                                 |shield|mutation|choice|warm_start ...]
+                                 |shield|mutation|choice|warm_start|experiments ...]
 
 Every number in those tables comes from here, so a rerun of a benchmark followed by this script is all it
 takes to update them.
@@ -488,6 +488,19 @@ def warm_start() -> str:
     return "\n".join(lines)
 
 
+def experiments() -> str:
+    """Every experiment kept as a file (``results/<out>/experiment.yml``, :mod:`experiment`), one table each."""
+    import experiment as runner
+
+    found = sorted(RESULTS.rglob("experiment.yml"))
+    tables = []
+    for copy in found:
+        ran = runner.load(copy)
+        # the copy beside the results is the file that made them; its out names the folder it lies in
+        tables.append(runner.table(ran, list(ran.variants)))
+    return "\n\n".join(tables) or "(no experiment files have run yet)"
+
+
 TABLES = {
     "planners": planners,
     "tuning": tuning,
@@ -504,6 +517,7 @@ TABLES = {
     "amortized": amortized,
     "vectorized": vectorized,
     "warm_start": warm_start,
+    "experiments": experiments,
 }
 
 

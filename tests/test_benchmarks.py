@@ -170,6 +170,13 @@ def test_tables_render_the_committed_results(capsys):
     assert (
         "| CartPole-v1 | one rule: the plan in a random sample's place (taken) | 400-419 | 18/20 / 19/20 |" in printed
     )
+    assert tables.main(["experiments"]) == 0
+    printed = capsys.readouterr().out
+    assert "Hopper-v5, seeds 100-109, 5,000 steps, `benchmarks/results/hopper_ensemble/check_100-109/`" in printed
+    assert (
+        "| value5_best_worst | `value_ensemble=5`, `plan_ensemble=worst`, `plan_ensemble_training=best` | 0-9 | 8/10 / 8/10 |"
+        in printed
+    )
     assert tables.main(["nonsense"]) == 2
 
 
