@@ -174,8 +174,8 @@ def test_tables_render_the_committed_results(capsys):
     printed = capsys.readouterr().out
     assert "Hopper-v5, seeds 100-109, 5,000 steps, `benchmarks/results/hopper_ensemble/check_100-109/`" in printed
     assert (
-        "| value5_best_worst | `value_ensemble=5`, `plan_ensemble=worst`, `plan_ensemble_training=best` | 0-9 | 8/10 / 8/10 |"
-        in printed
+        "| value5_best_worst | `value_ensemble=5`, `plan_ensemble=worst`, `plan_ensemble_training=best` "
+        "| 0-9 | 8/10 / 8/10 |" in printed
     )
     assert tables.main(["nonsense"]) == 2
 
