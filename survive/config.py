@@ -339,6 +339,12 @@ class SurviveConfig:
     value_lr: float = _real(1e-3, "(]")
     """survival_value: Adam learning rate of the value network."""
 
+    value_gamma: float | None = _real(None, "()", optional=True)
+    """survival_value: the discount of the value's temporal difference; None: gamma, the labels'. V of a
+    state n steps before a failure is value_gamma**n, so with 0.95 a failure 100 steps ahead reads as
+    0.006, hard to tell from none; a body that falls far from the decision that caused it (Hopper) may
+    need a value that sees farther (0.99: 0.37) than the danger labels do."""
+
     value_ensemble: int = _integer(1, low=1)
     """survival_value: independently initialized value networks, trained on the same minibatches against
     targets of their own (Bootstrapped DQN's heads). Where the data has been they agree; where it has

@@ -49,6 +49,15 @@ def test_the_value_is_the_discounted_probability_of_failing_beyond_one_step():
     assert value[2] < 0.1  # a state that never fails
 
 
+def test_the_values_own_discount_sets_how_far_it_sees():
+    models, replay = chain_models(value_gradient_steps=150, danger_batch_size=64, value_gamma=0.5)
+    for _ in range(6):
+        models.update(Memories(replay, DangerMemory(100, 1)), 3)
+    with torch.no_grad():
+        value = models.value(torch.tensor([[0.0], [1.0]])).numpy()
+    np.testing.assert_allclose(value, [0.25, 0.5], atol=0.06)  # value_gamma, not the labels' gamma (0.9)
+
+
 def test_a_batch_draws_its_failure_share_from_the_transitions_into_a_failure():
     _, replay = chain_models()
     batch = replay.sample_outcomes(40, 0.25, torch.Generator().manual_seed(1))

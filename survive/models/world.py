@@ -191,7 +191,8 @@ class SurvivalModels:
         """Cross-entropy of V(s) against its TD target (``value_backup``): the discounted probability of
         failing in s's future.
 
-        'taken': gamma * (1 after a failure, 0 after a safe end, else the target copy's V(s')).
+        'taken': gamma * (1 after a failure, 0 after a safe end, else the target copy's V(s')), gamma the
+        config's ``value_gamma`` (its ``gamma`` where that is None).
         'candidates': gamma * min over the candidate actions a of D(s'_a) + (1 - D(s'_a)) * V(s'_a), the
         next states s'_a (n_candidates, batch, obs_dim) predicted by the transition models, D the danger
         map and V the target copy: the step's danger taken as its chance of failing, then the future's.
@@ -210,7 +211,8 @@ class SurvivalModels:
                 ahead = torch.where(
                     batch.outcomes == FAILED, 1.0, torch.where(batch.outcomes == ENDED_SAFELY, 0.0, ahead)
                 )
-        return self.value.loss(batch.states, self.config.gamma * ahead)
+        c = self.config
+        return self.value.loss(batch.states, (c.gamma if c.value_gamma is None else c.value_gamma) * ahead)
 
     def compiled(self, network: StackedMLP, optimizer: torch.optim.Optimizer) -> bool:
         """Whether ``network`` trains in :mod:`survive.models.compiled_fit`'s loops (``compiled_training``)."""
