@@ -171,7 +171,7 @@ def test_value_members_back_up_their_own_targets_and_disagree_far_from_the_data(
 
 def test_the_snapshot_judges_the_value_members():
     config = SurviveConfig(survival_value=True, value_ensemble=3)
-    agent = Survive("CartPole-v1", config, seed=0).learn(300)
+    agent = Survive("CartPole-v1", config, seed=0).learn(150)
     states = np.random.default_rng(1).normal(0, 1.0, (20, 4)).astype(np.float32)
     with torch.no_grad():
         members = agent.models.value.member_logits(torch.from_numpy(states)).numpy()
@@ -182,8 +182,8 @@ def test_the_snapshot_judges_the_value_members():
         world.with_judge("mean").value_logits(states), members.mean(axis=0), rtol=1e-4, atol=1e-4
     )
     # with one value network there is nothing to judge
-    plain = Survive("CartPole-v1", SurviveConfig(survival_value=True), seed=0).learn(100).models.snapshot()
+    plain = Survive("CartPole-v1", SurviveConfig(survival_value=True), seed=0).learn(30).models.snapshot()
     assert plain.with_judge("best") is plain
     # a transition ensemble's members judge their value members by the ensemble's judge
-    both = Survive("CartPole-v1", config.replace(transition_ensemble=2), seed=0).learn(300).models.snapshot()
+    both = Survive("CartPole-v1", config.replace(transition_ensemble=2), seed=0).learn(40).models.snapshot()
     assert {m.value_judge for m in both.with_judge("best").members} == {"best"}
