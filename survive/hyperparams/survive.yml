@@ -12,7 +12,9 @@
 
 # the default: it is what the default was measured on (benchmarks/README.md, rounds 2-10). The study
 # (survive tune, tune/CartPole-v1.journal, 40 trials) found trial 37 (cost 13.44 against 29.82 on 0-9):
-# 10/10 on 100-109 against 8/10, but 8/10 on 300-309 against 9/10 (round 15): not taken
+# 10/10 on 100-109 against 8/10, but 8/10 on 300-309 against 9/10 (round 15): not taken. At 98 trials
+# its best, trial 78 (cost 10.27), solved 9/10 of fresh seeds 110-119 as the default does, in more
+# steps (round 16): not taken
 CartPole-v1: {}
 
 # the default: no study yet (round 8's hand screens found no setting that held on seeds 100-104)
