@@ -278,9 +278,13 @@ def _add_config_options(group: argparse._ArgumentGroup) -> None:
             kwargs.update(type=int, nargs="+", metavar="WIDTH")
         elif typing.get_origin(hint) is typing.Literal:
             kwargs["choices"] = typing.get_args(hint)
-        else:  # "float | None": the flag takes the float
-            kwargs["type"] = next((t for t in typing.get_args(hint) if t is not type(None)), hint)
-            kwargs["metavar"] = {int: "N", float: "X", str: "NAME"}.get(kwargs["type"], "VALUE")
+        else:  # "float | None": the flag takes the float; "Literal[...] | None": one of the choices
+            taken = next((t for t in typing.get_args(hint) if t is not type(None)), hint)
+            if typing.get_origin(taken) is typing.Literal:
+                kwargs["choices"] = typing.get_args(taken)
+            else:
+                kwargs["type"] = taken
+                kwargs["metavar"] = {int: "N", float: "X", str: "NAME"}.get(taken, "VALUE")
         group.add_argument(flag, dest=f"config_{field.name}", **kwargs)
 
 

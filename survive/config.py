@@ -210,7 +210,8 @@ class SurviveConfig:
     is passed back, and always in training)."""
 
     plan_ensemble: EnsembleJudge = "worst"
-    """transition_ensemble > 1: which member's prediction a plan follows at every step. 'worst': the one
+    """transition_ensemble or value_ensemble > 1: which member's prediction a plan follows at every step,
+    and which member's V it reads (the largest, the mean or the smallest logit). 'worst': the one
     the danger map (and the survival value, the larger of the two logits) judges most dangerous, so a
     step the members disagree on reads as dangerous where any of them foresees danger (pessimism where
     the data is thin, as MOPO and Recovery RL's pessimistic critics are); 'mean': the members' mean
@@ -220,7 +221,8 @@ class SurviveConfig:
     plan_ensemble_training: EnsembleJudge | None = dataclasses.field(
         default=None, metadata={"accepts": Accepts("choice", choices=ENSEMBLE_JUDGES, optional=True)}
     )
-    """transition_ensemble > 1: plan_ensemble's judge for the decisions learn makes; None: plan_ensemble's.
+    """An ensemble (transition_ensemble or value_ensemble > 1): plan_ensemble's judge for the decisions
+    learn makes; None: plan_ensemble's.
     'best' in training and 'worst' in predict explores the steps the members disagree on and deploys
     cautiously (optimism in the face of uncertainty while learning)."""
 

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import re
 import subprocess
@@ -127,3 +128,26 @@ def test_every_option_says_its_default_once(command, capsys):
     if command == "train":
         assert "(default: CartPole-v1; with --resume, the saved agent's)" in flat
         assert "(default: 0)" in flat
+
+
+def test_every_config_field_is_parsed_from_its_flag():
+    """Each field's flag takes a value the field accepts and gives the field that value (an optional
+    choice, such as plan_ensemble_training, once failed to parse at all)."""
+    from survive.config import SurviveConfig, accepts
+
+    parser = build_parser()
+    samples = {"integer": "3", "number": "0.5", "widths": ["8", "8"]}
+    for field in dataclasses.fields(SurviveConfig):
+        accepted = accepts(field.name)
+        flag = "--" + field.name.replace("_", "-")
+        if accepted is None:  # failure, failure_event: strings checked by what they name
+            continue
+        if accepted.kind == "bool":
+            args = parser.parse_args(["train", f"--no-{flag[2:]}"])
+            assert getattr(args, f"config_{field.name}") is False, field.name
+            continue
+        value = accepted.choices[-1] if accepted.kind == "choice" else samples[accepted.kind]
+        args = parser.parse_args(["train", flag, *([value] if isinstance(value, str) else value)])
+        parsed = getattr(args, f"config_{field.name}")
+        expected = {"integer": 3, "number": 0.5, "widths": [8, 8]}.get(accepted.kind, value)
+        assert parsed == expected, field.name
