@@ -59,6 +59,8 @@ class Experiment:
     out: Path
     variants: dict[str, dict[str, Any]]
     options: dict[str, Any]
+    base: dict[str, Any]
+    """The fields every variant starts from (each variant's own dict holds them too)."""
 
     def folder(self, variant: str) -> Path:
         return self.out / variant
@@ -118,7 +120,7 @@ def load(path: Path) -> Experiment:
     if not isinstance(budget, int) or budget < 1:
         raise ValueError(f"{path}: budget must be a positive integer of training steps, got {budget!r}")
     options = {key: data[key] for key in OPTIONAL if key in data and key != "base"}
-    return Experiment(path, str(data["env"]), seeds, budget, RESULTS / str(data["out"]), configs, options)
+    return Experiment(path, str(data["env"]), seeds, budget, RESULTS / str(data["out"]), configs, options, base)
 
 
 def finished(experiment: Experiment, variant: str) -> list[dict[str, Any]]:
@@ -164,7 +166,8 @@ def _shown(path: Path) -> str:
 def table(experiment: Experiment, variants: list[str]) -> str:
     """One row per variant from its summary JSON (``<out>/<variant>.json``); a variant not summarized yet
     is said so."""
-    sys.path.insert(0, str(HERE))
+    if str(HERE) not in sys.path:
+        sys.path.insert(0, str(HERE))
     from tables import _seed_range, _steps
 
     lines = [
@@ -174,7 +177,6 @@ def table(experiment: Experiment, variants: list[str]) -> str:
         "passed | median failures before solving, stateless |",
         "|---|---|---|---|---|---|",
     ]
-    file_base = _base_of(experiment)
     for variant in variants:
         summary = experiment.out / f"{variant}.json"
         if not summary.exists():
@@ -186,7 +188,7 @@ def table(experiment: Experiment, variants: list[str]) -> str:
             data["patterns"]["state_passed"],
             data["patterns"]["stateless"],
         )
-        own = {k: v for k, v in experiment.variants[variant].items() if file_base.get(k, object()) != v}
+        own = {k: v for k, v in experiment.variants[variant].items() if experiment.base.get(k, object()) != v}
         n = len(seeds)
         lines.append(
             f"| {variant} | {', '.join(f'`{k}={v}`' for k, v in own.items()) or '(base)'} | {_seed_range(seeds)} "
@@ -194,12 +196,6 @@ def table(experiment: Experiment, variants: list[str]) -> str:
             f"| {_steps(stateless, 'median_failures_before_solve', 1)} |"
         )
     return "\n".join(lines)
-
-
-def _base_of(experiment: Experiment) -> dict[str, Any]:
-    import yaml
-
-    return yaml.safe_load(experiment.path.read_text()).get("base") or {}
 
 
 def run(experiment: Experiment, variants: list[str], parallel: int) -> int:
