@@ -185,11 +185,23 @@ def test_two_processes_on_one_study_count_every_trial_once(tmp_path):
     assert ran[1]  # both processes worked on the study
 
 
+_STALLS_ON_SEED_1 = """
+import sys, time
+import survive.tune.study as study
+from survive.cli import main
+run_seed = study.run_seed
+study.run_seed = lambda settings, fields, seed: time.sleep(600) if seed == 1 else run_seed(settings, fields, seed)
+sys.exit(main(sys.argv[1:]))
+"""
+"""`survive tune` whose every trial stalls on seed 1: a kill then always finds a trial half done."""
+
+
 def test_a_killed_tune_goes_on_where_it_stopped(tmp_path):
     storage = tmp_path / "killed.journal"
     args = tune_args(storage, "--trials=2", "--seeds=0,1", "--steps=300", "--eval-every=150")
-    first = subprocess.Popen([sys.executable, "-m", "survive.cli", *args], env=command_env())
-    # kill it once its first trial has finished seed 0, mid-trial
+    # the first process never finishes seed 1, so the kill lands mid-trial however fast seed 1 would run
+    # (a race that CI once lost: the whole trial completed between two polls)
+    first = subprocess.Popen([sys.executable, "-c", _STALLS_ON_SEED_1, *args], env=command_env())
     wait_for(lambda: storage.exists() and '"seed_0"' in storage.read_text(), 240, "the first seed finished")
     os.kill(first.pid, signal.SIGKILL)
     first.wait(timeout=30)
