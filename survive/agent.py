@@ -5,6 +5,7 @@ from __future__ import annotations
 import numbers
 import time
 import warnings
+from collections import deque
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -133,6 +134,8 @@ class Survive:
         self.logger = EpisodeLogger(log_dir)
         self.log_interval: int | None = 1  # learn's: episodes between TensorBoard points and printed lines
         self.num_timesteps = self.episodes = self.failures = 0
+        # the latest ends, True where one failed: epsilon_failing's exploration (saved with the agent)
+        self.recent_failed: deque[bool] = deque(maxlen=c.epsilon_failing_episodes)
         self.obs_shape: tuple[int, ...] = tuple(observation_space.shape or ())
         self.obs_dim = int(np.prod(self.obs_shape))
         self.actions = action_set(action_space, c.plan_box_sampling == "grid", c.action_levels)  # index or [-1, 1]^d
@@ -169,8 +172,8 @@ class Survive:
 
     @property
     def epsilon(self) -> float:
-        """Exploration probability at the current step (:meth:`SurviveConfig.epsilon_at`)."""
-        return self.config.epsilon_at(self.num_timesteps)
+        """Exploration probability at the current step and the latest ends (:meth:`SurviveConfig.epsilon_at`)."""
+        return self.config.epsilon_at(self.num_timesteps, self.recent_failed)
 
     def learn(
         self,
@@ -249,6 +252,8 @@ class Survive:
         self.experience.remember(stretch)
         self.failures += int(stretch.failed)
         self.episodes += int(stretch.ends_episode)
+        if stretch.failed or stretch.ends_episode:
+            self.recent_failed.append(stretch.failed)
         losses = self.models.update(self.experience.memories, stretch.steps)
         if not stretch.ends_episode:  # a failure event's stretch: the episode goes on
             return

@@ -13,6 +13,7 @@ import difflib
 import inspect
 import math
 import typing
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -260,6 +261,14 @@ class SurviveConfig:
     epsilon_decay_steps: int = _integer(1_000, low=0)
     """Training steps over which epsilon falls linearly from epsilon_start to epsilon_end."""
 
+    epsilon_failing: float = _real(0.0, "[]")
+    """Exploration that returns while training keeps failing: epsilon is at least epsilon_failing times
+    the fraction of the last epsilon_failing_episodes episodes that failed (0: the schedule alone). An
+    agent that has learned no way out of where it keeps falling tries random actions there again."""
+
+    epsilon_failing_episodes: int = _integer(10, low=1)
+    """epsilon_failing: how many of the latest ended episodes (or failure events) its fraction counts."""
+
     transition_model: TransitionKind = "auto"
     """'per_action': the paper's one network per discrete action; 'conditioned': one network f(s, a)
     with the action as an input (one-hot for discrete actions), whose cost does not grow with the
@@ -442,11 +451,15 @@ class SurviveConfig:
                 except ValueError as error:
                     _fail(name, value, str(error))
 
-    def epsilon_at(self, step: int) -> float:
+    def epsilon_at(self, step: int, recent_failed: Sequence[bool] = ()) -> float:
         """The exploration probability after ``step`` training steps: epsilon_start falling linearly to
-        epsilon_end over epsilon_decay_steps."""
+        epsilon_end over epsilon_decay_steps, and at least epsilon_failing times the fraction of
+        ``recent_failed`` (the latest ends, True where one failed) that failed."""
         progress = min(1.0, step / self.epsilon_decay_steps) if self.epsilon_decay_steps else 1.0
-        return self.epsilon_start + progress * (self.epsilon_end - self.epsilon_start)
+        scheduled = self.epsilon_start + progress * (self.epsilon_end - self.epsilon_start)
+        if not self.epsilon_failing or not recent_failed:
+            return scheduled
+        return max(scheduled, self.epsilon_failing * sum(recent_failed) / len(recent_failed))
 
     @classmethod
     def paper(cls, **overrides: Any) -> SurviveConfig:

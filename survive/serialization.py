@@ -195,6 +195,7 @@ def agent_state(agent: Any) -> tuple[dict[str, dict[str, torch.Tensor]], dict[st
         "num_timesteps": agent.num_timesteps,
         "episodes": agent.episodes,
         "failures": agent.failures,
+        "recent_failed": list(agent.recent_failed),
         "numpy_rng": agent.random.training.bit_generator.state,
         "predict_rng": agent.random.predict.bit_generator.state,
         "optimizer_steps": steps,
@@ -218,6 +219,8 @@ def load_agent_state(agent: Any, tensors: dict[str, dict[str, torch.Tensor]], me
     agent.num_timesteps, agent.episodes, agent.failures = (
         int(meta[k]) for k in ("num_timesteps", "episodes", "failures")
     )
+    agent.recent_failed.clear()  # agents saved before epsilon_failing have none: the window starts empty
+    agent.recent_failed.extend(bool(failed) for failed in meta.get("recent_failed", []))
 
 
 def load_agent(cls: Any, path: Path, env: Any, open_env: bool = True) -> Any:
@@ -336,6 +339,9 @@ def _read_meta(file: Path) -> dict[str, Any]:
             raise AgentFileError(
                 f"{file}: {key} must be a JSON object, got {type(meta[key]).__name__} {meta[key]!r:.60}"
             )
+    recent = meta.get("recent_failed", [])
+    if not isinstance(recent, list) or not all(isinstance(failed, bool) for failed in recent):
+        raise AgentFileError(f"{file}: recent_failed must be a list of true/false, got {recent!r:.60}")
     listed = meta.get("files")
     if listed is not None and not (
         isinstance(listed, dict) and all(isinstance(listed.get(name), dict) for name in FILES.values())

@@ -126,6 +126,8 @@ BOUNDS = {
     "epsilon_start": ([0.0, 1.0], [-0.1, 1.5]),
     "epsilon_end": ([0.0, 1.0], [-0.1, 1.5]),
     "epsilon_decay_steps": ([0], [-1, 10.0]),
+    "epsilon_failing": ([0.0, 1.0], [-0.1, 1.5]),
+    "epsilon_failing_episodes": ([1, 50], [0, 2.0]),
     "transition_model": (["auto", "per_action", "conditioned"], ["shared"]),
     "transition_hidden": ([(1,), (8, 8)], [(64, 0), [64], (2.0,)]),
     "transition_ensemble": ([1, 7], [0, 2.0, True]),
@@ -209,6 +211,15 @@ def test_epsilon_falls_linearly_over_its_decay_steps_and_stays():
     assert SurviveConfig(epsilon_start=0.5, epsilon_end=0.1, epsilon_decay_steps=0).epsilon_at(0) == pytest.approx(0.1)
 
 
+def test_epsilon_returns_with_the_share_of_recent_ends_that_failed_and_never_below_the_schedule():
+    config = SurviveConfig(epsilon_start=0.1, epsilon_end=0.0, epsilon_decay_steps=1_000, epsilon_failing=0.4)
+    assert config.epsilon_at(5_000) == 0.0  # no end seen yet: the schedule alone
+    assert config.epsilon_at(5_000, [True, False, True, True]) == pytest.approx(0.3)
+    assert config.epsilon_at(5_000, [False] * 4) == 0.0
+    assert config.epsilon_at(0, [True, False, False, False]) == pytest.approx(0.1)  # the schedule is higher
+    assert SurviveConfig().epsilon_at(5_000, [True] * 10) == 0.0  # off by default
+
+
 DEFAULTS = {
     "reverse_horizon": 10,
     "gamma": 0.95,
@@ -239,6 +250,8 @@ DEFAULTS = {
     "epsilon_start": 0.1,
     "epsilon_end": 0.0,
     "epsilon_decay_steps": 1000,
+    "epsilon_failing": 0.0,
+    "epsilon_failing_episodes": 10,
     "transition_model": "auto",
     "transition_hidden": [64],
     "transition_ensemble": 1,

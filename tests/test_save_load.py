@@ -364,3 +364,32 @@ def test_an_empty_batch_and_complex_observations_are_refused_by_name(trained_age
         trained_agent.predict(np.zeros((0, 4), np.float32))
     with pytest.raises(ObservationError, match="expected real numbers or bools, got an array of dtype complex128"):
         trained_agent.predict(np.zeros(4) + 1j)
+
+
+def test_exploration_that_returns_while_training_fails_is_kept_across_a_save(tiny_config, tmp_path):
+    # CartPole's first episodes all fail: past the schedule's decay, epsilon stays at epsilon_failing
+    config = tiny_config.replace(
+        epsilon_start=0.1, epsilon_decay_steps=20, epsilon_failing=0.3, epsilon_failing_episodes=2
+    )
+    agent = Survive("CartPole-v1", config=config, seed=0).learn(150)
+    assert agent.epsilon == pytest.approx(0.3 * sum(agent.recent_failed) / len(agent.recent_failed))
+    assert agent.epsilon > 0.1
+    assert len(agent.recent_failed) == config.epsilon_failing_episodes
+    loaded = Survive.load(agent.save(tmp_path / "agent"))
+    assert list(loaded.recent_failed) == list(agent.recent_failed)
+    assert loaded.epsilon == agent.epsilon
+    # the random actions it takes change what it learns: the same seed without it trains other weights
+    plain = Survive("CartPole-v1", config=config.replace(epsilon_failing=0.0), seed=0).learn(150)
+    assert plain.epsilon == 0.0
+    weights = [a.models.transition.state_dict()["networks.weights.0"] for a in (plain, agent)]
+    assert plain.episodes != agent.episodes or not torch.equal(*weights)
+
+
+def test_a_saved_window_of_failures_that_is_not_true_or_false_is_refused(trained_agent, tmp_path):
+    folder = trained_agent.save(tmp_path / "agent")
+    meta = json.loads((folder / AGENT_JSON).read_text())
+    meta["recent_failed"] = [True, "yes"]
+    meta.pop("files", None)
+    (folder / AGENT_JSON).write_text(json.dumps(meta))
+    with pytest.raises(AgentFileError, match="recent_failed must be a list of true/false"):
+        Survive.load(folder)

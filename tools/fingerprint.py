@@ -13,7 +13,9 @@ tools/fingerprint.json is the committed baseline of this project's machine (roun
 shield's reports rewritten in round 11 for numpy 2.4.6, whose floating point differs in their last bits, and in
 round 13 for the compiled planning loops, which sum in another order, and again for the compiled rule that
 shares f(s, a)'s state part: every weight, action and counter stayed equal; round 15 for the gradient
-steps in compiled loops by default, a change of results: every weight and the pendulum's counters differ).
+steps in compiled loops by default, a change of results: every weight and the pendulum's counters differ;
+round 17 for epsilon_failing: the saved meta gains its two config fields and recent_failed, every weight,
+action and counter stayed equal).
 """
 
 from __future__ import annotations
