@@ -15,6 +15,7 @@ The file (``yaml.safe_load``: data, nothing in it runs)::
     eval_episodes: 20          # optional
     threshold: 950             # optional, default the env's reward threshold
     decide_early: false        # optional
+    env_kwargs: {use_lidar: false, max_episode_steps: 2000}   # optional: gym.make's keywords
     out: hopper_ensembles      # under benchmarks/results/; each variant in <out>/<variant>/
     base: {planner: greedy}    # fields every variant starts from (optional; the library default under it)
     variants:
@@ -45,7 +46,7 @@ import numpy as np
 HERE = Path(__file__).parent
 RESULTS = HERE / "results"
 REQUIRED = ("env", "seeds", "budget", "out", "variants")
-OPTIONAL = ("eval_every", "eval_episodes", "threshold", "decide_early", "base")
+OPTIONAL = ("eval_every", "eval_episodes", "threshold", "decide_early", "base", "env_kwargs")
 
 
 @dataclass(frozen=True)
@@ -73,6 +74,8 @@ class Experiment:
                 args += [f"--{key.replace('_', '-')}", str(self.options[key])]
         if self.options.get("decide_early"):
             args.append("--decide-early")
+        if self.options.get("env_kwargs"):
+            args += ["--env-kwargs", json.dumps(self.options["env_kwargs"])]
         return [*args, "--config", json.dumps(self.variants[variant]), "--out", str(self.folder(variant))]
 
 
@@ -119,6 +122,8 @@ def load(path: Path) -> Experiment:
     budget = data["budget"]
     if not isinstance(budget, int) or budget < 1:
         raise ValueError(f"{path}: budget must be a positive integer of training steps, got {budget!r}")
+    if not isinstance(data.get("env_kwargs", {}), dict):
+        raise ValueError(f"{path}: env_kwargs must map gym.make's keywords to values, e.g. {{use_lidar: false}}")
     options = {key: data[key] for key in OPTIONAL if key in data and key != "base"}
     return Experiment(path, str(data["env"]), seeds, budget, RESULTS / str(data["out"]), configs, options, base)
 

@@ -11,15 +11,17 @@ only. Predict latency = median time of ``predict(obs, deterministic=True)`` on o
 LATENCY_STATES states each seed's final agent visits, measured after all runs, on one torch thread.
 
     python benchmarks/sample_efficiency.py [--env CartPole-v1] [--seeds 20] [--budget 3000] [--workers 1]
-        [--threshold R] [--config '{"field": value}'] [--decide-early]
+        [--threshold R] [--config '{"field": value}'] [--env-kwargs '{"use_lidar": false}'] [--decide-early]
 
 The runs go to benchmarks/results/sample_efficiency/ for CartPole-v1, sample_efficiency_<env>/ for
 another env (a survive compare results folder, final agents in its agents/): rerunning resumes, and
 finished runs are never run again. The summary goes to the folder's name plus .json. --threshold
 replaces the env's reward threshold as "solved" (Hopper-v5's 3,800 is hopping; 950 is standing through
-its 1,000 steps). Keep --workers 1 for the timings: runs sharing cores slow each other. --decide-early
-stops each evaluation once it cannot reach the threshold (``survive compare --decide-early``): the same
-steps and failures to solve, evaluations that miss cost less (envs with a bounded reward per step only).
+its 1,000 steps). --env-kwargs are gym.make's, for every run's envs and the latency's (a game's
+``max_episode_steps`` included: the bird has no time limit of its own). Keep --workers 1 for the
+timings: runs sharing cores slow each other. --decide-early stops each evaluation once it cannot reach
+the threshold (``survive compare --decide-early``): the same steps and failures to solve, evaluations
+that miss cost less (envs with a bounded reward per step only).
 """
 
 from __future__ import annotations
@@ -48,6 +50,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threshold", type=float, help="mean greedy return that counts as solved (default: the env's)")
     parser.add_argument("--config", default="{}", help="SurviveConfig fields to change, as JSON")
     parser.add_argument(
+        "--env-kwargs",
+        help="""gym.make's keyword arguments, as JSON (e.g. '{"use_lidar": false, "max_episode_steps": 2000}')""",
+    )
+    parser.add_argument(
         "--seeds", default="20", help="a count (20: seeds 0-19), a range (100-109) or a list (3,7; one seed: 42,)"
     )
     parser.add_argument("--budget", type=int, default=3_000, help="training steps per seed")
@@ -75,8 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     from survive.compare.algos import ALGOS
     from survive.compare.runner import run_comparison
     from survive.compare.runs import parse_seeds
-    from survive.envs import env_spec
+    from survive.envs import env_spec, parse_env_kwargs
 
+    try:
+        args.env_kwargs = parse_env_kwargs(args.env_kwargs)
+    except ValueError as error:
+        parser.error(str(error))
     seeds = parse_seeds(args.seeds)
     config = SurviveConfig.preset("default", **json.loads(args.config))
     slug = "" if args.env == ENV else "_" + args.env.split(":")[-1].replace("/", "_")
@@ -104,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
             command=command,
             stop_at_return=float(args.threshold) if args.stop_when_solved else None,
             decide_at=float(args.threshold) if args.decide_early else None,
+            env_kwargs=args.env_kwargs or None,
         )
     except ValueError as error:  # the folder holds runs made with other settings
         print(f"sample_efficiency: {error}", file=sys.stderr)
@@ -130,7 +141,8 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
     from survive.envs import env_spec
 
     spec = env_spec(args.env)
-    threshold, time_limit = float(args.threshold), spec.max_episode_steps
+    threshold = float(args.threshold)
+    time_limit = args.env_kwargs.get("max_episode_steps", spec.max_episode_steps)
     seeds = sorted(runs)
     patterns = {}
     for pattern, key in EVAL_KEYS.items():
@@ -152,11 +164,14 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
             "failures_before_solve": failures,
             "train_s_to_solve": train_s,
         }
-    latencies = {s: predict_ms(agents / runs[s]["name"], runs[s]["eval_seed"], args.env) for s in seeds}
+    latencies = {
+        s: predict_ms(agents / runs[s]["name"], runs[s]["eval_seed"], args.env, args.env_kwargs) for s in seeds
+    }
     measured = [ms for ms in latencies.values() if ms is not None]
     return {
         "protocol": {
             "env": args.env,
+            "env_kwargs": args.env_kwargs,
             "seeds": seeds,
             "budget": args.budget,
             "eval_every": args.eval_every,
@@ -182,9 +197,9 @@ def summarize(runs: dict[int, dict[str, Any]], args: argparse.Namespace, agents:
     }
 
 
-def predict_ms(agent_path: Path, seed: int, env_id: str = ENV) -> float | None:
+def predict_ms(agent_path: Path, seed: int, env_id: str = ENV, env_kwargs: dict | None = None) -> float | None:
     """Median milliseconds of ``predict(obs, deterministic=True)`` over the states a saved agent visits
-    greedily (an env seeded ``seed``); None when the agent was not kept."""
+    greedily (an env made with ``env_kwargs``, seeded ``seed``); None when the agent was not kept."""
     import gymnasium as gym
     import torch
 
@@ -194,7 +209,7 @@ def predict_ms(agent_path: Path, seed: int, env_id: str = ENV) -> float | None:
         print(f"no saved agent at {agent_path}; its latency is not measured", file=sys.stderr)
         return None
     torch.set_num_threads(1)
-    agent, env = Survive.load(agent_path), gym.make(env_id)
+    agent, env = Survive.load(agent_path), gym.make(env_id, **(env_kwargs or {}))
     obs, _ = env.reset(seed=seed)
     times = []
     while len(times) < LATENCY_STATES:

@@ -340,6 +340,7 @@ def _experiment_file(tmp_path, **changes):
         ({"seed": 3}, "unknown seed; an experiment has env, seeds, budget, out, variants"),
         ({"budget": 0}, "budget must be a positive integer"),
         ({"variants": {"a/b": {}}}, "variant name 'a/b'"),
+        ({"env_kwargs": [1]}, "env_kwargs must map gym.make's keywords to values"),
     ],
 )
 def test_an_experiment_file_is_checked_before_anything_runs(tmp_path, capsys, changes, message):
@@ -352,7 +353,7 @@ def test_an_experiment_file_is_checked_before_anything_runs(tmp_path, capsys, ch
 def test_an_experiment_runs_each_variant_resumably_and_tables_them(tmp_path, capsys, monkeypatch):
     experiment = load("experiment")
     monkeypatch.setattr(experiment, "RESULTS", tmp_path / "results")
-    path = _experiment_file(tmp_path)
+    path = _experiment_file(tmp_path, env_kwargs={"max_episode_steps": 20})
     assert experiment.main([str(path), "--parallel", "2"]) == 0
     out = tmp_path / "results" / "exp"
     assert (out / "experiment.yml").read_text() == path.read_text()  # the results say what made them
@@ -362,6 +363,11 @@ def test_an_experiment_runs_each_variant_resumably_and_tables_them(tmp_path, cap
         assert summary["config"]["plan_horizon"] == horizon
         assert summary["protocol"]["seeds"] == [0]
         assert summary["protocol"]["budget"] == 60
+        # the file's env_kwargs made every env: no episode, trained or evaluated, outlived the limit given
+        assert summary["protocol"]["max_episode_steps"] == 20
+        (run,) = [json.loads(file.read_text()) for file in (out / variant / "runs").glob("*.json")]
+        assert max(length for _, _, length, *_ in run["train_episodes"]) <= 20
+        assert max(point["eval_return_mean"] for point in run["points"]) <= 20
     capsys.readouterr()
     assert experiment.main([str(path), "--plan"]) == 0
     assert "plain: 1/1 seeds done" in capsys.readouterr().err  # a second start runs nothing again
