@@ -81,10 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     from survive.compare.algos import ALGOS
     from survive.compare.runner import run_comparison
     from survive.compare.runs import parse_seeds
-    from survive.envs import env_spec, parse_env_kwargs
+    from survive.envs import env_spec, known_env, parse_env_kwargs
 
     try:
         args.env_kwargs = parse_env_kwargs(args.env_kwargs)
+        known_env(args.env)  # before any run: each would fail on its own, saying less (a game's id needs its module)
     except ValueError as error:
         parser.error(str(error))
     seeds = parse_seeds(args.seeds)
