@@ -12,3 +12,4 @@ base: {planner: greedy, action_levels: 5, survival_value: true}
 variants:
   failing01: {epsilon_failing: 0.1}
   failing02: {epsilon_failing: 0.2}
+  failing03: {epsilon_failing: 0.3}  # added once 0.2 stood 8/10: does more help?
