@@ -603,7 +603,7 @@ def resolve_agent_path(path: Path) -> Path:
 def _eval(args: argparse.Namespace) -> int:
     from survive import Survive
     from survive.envs import file_env_id, make_env, parse_env_kwargs, untrusted_module_message
-    from survive.evaluation import evaluate, make_eval_envs
+    from survive.evaluation import evaluate_episodes, make_eval_envs
 
     if args.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
@@ -633,12 +633,16 @@ def _eval(args: argparse.Namespace) -> int:
         returns = record_video(
             agent, args.video, args.episodes, seed=seed, fps=args.fps, env=video_env, pass_state=args.pass_state
         )
+        failed = ""  # the video's episodes are judged by their frames, not counted here
     else:
         envs = make_eval_envs(env_id, args.episodes, agent.env_kwargs)
-        returns = evaluate(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
+        played = evaluate_episodes(agent, envs, args.episodes, seed=seed, pass_state=args.pass_state, progress=True)
+        returns = played.returns
+        # the games report a crash rate, the field's count of failures (failure='info:crashed' for highway)
+        failed = f"; failed {int(played.failed.sum())} of {args.episodes} (failure={agent.config.failure!r})"
     pattern = "state passed back" if args.pass_state else "stateless predict(obs)"
     seeds = f"env seeds {seed}-{seed + args.episodes - 1}" if args.episodes > 1 else f"env seed {seed}"
-    print(f"{env_id}: greedy episodes ({args.episodes}, {pattern}, {seeds}): {_returns_line(returns)}")
+    print(f"{env_id}: greedy episodes ({args.episodes}, {pattern}, {seeds}): {_returns_line(returns)}{failed}")
     if args.video is not None:
         print(f"wrote the episodes to {args.video}")
     return 0

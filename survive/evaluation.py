@@ -52,6 +52,39 @@ def evaluate(
 
 
 @dataclass(frozen=True)
+class Episodes:
+    """What :func:`evaluate_episodes` played: (n_episodes,) each episode's return, its steps, and whether
+    it failed by the failure predicate (a time limit's cut never is one)."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    failed: np.ndarray
+
+
+def evaluate_episodes(
+    agent: Any,
+    env: str | gym.Env | Sequence[gym.Env],
+    n_episodes: int,
+    seed: int | None = None,
+    pass_state: bool = True,
+    progress: bool = False,
+    failure: str | None = None,
+) -> Episodes:
+    """:func:`evaluate`, with each episode's length and whether it failed: the crash rate the games report.
+
+    failure: a :mod:`survive.failure` name ('terminated', 'info:crashed', ...) judged on each episode's
+    last step; None takes the agent's own (``agent.config.failure``), or 'terminated' for an agent
+    without one (an SB3 model).
+    """
+    from survive.failure import failure_predicate
+
+    name = failure if failure is not None else getattr(getattr(agent, "config", None), "failure", "terminated")
+    tally = _Tally(n_episodes, failure=failure_predicate(name))
+    _play(agent, env, n_episodes, seed, pass_state, progress, tally)
+    return Episodes(tally.returns, tally.steps, tally.failed)
+
+
+@dataclass(frozen=True)
 class Evaluation:
     """What :func:`evaluate_until_decided` found.
 
@@ -164,15 +197,29 @@ class _Tally:
     an episode not yet started at max(r, 0) L, a finished one at its return.
     """
 
-    def __init__(self, n: int, threshold: float = -np.inf, step_reward: float = np.inf, limit: int | None = None):
+    def __init__(
+        self,
+        n: int,
+        threshold: float = -np.inf,
+        step_reward: float = np.inf,
+        limit: int | None = None,
+        failure: Callable[[Any], bool] | None = None,
+    ):
         self.returns, self.steps = np.zeros(n), np.zeros(n, np.int64)
-        self.finished = np.zeros(n, bool)
+        self.finished, self.failed = np.zeros(n, bool), np.zeros(n, bool)
         self.threshold, self.step_reward, self.limit = threshold, step_reward, limit
+        self.failure = failure  # judges each episode's last step (survive.failure.EpisodeEnd)
 
-    def step(self, episode: int, reward: float, ended: bool) -> None:
+    def step(self, episode: int, reward: float, ended: bool, end: tuple = ()) -> None:
+        """One step's reward; ``end`` is the step as env.step returned it (obs, reward, terminated,
+        truncated, info), judged by the failure predicate where the episode ended."""
         self.returns[episode] += float(reward)
         self.steps[episode] += 1
         self.finished[episode] = ended
+        if ended and self.failure is not None:
+            from survive.failure import EpisodeEnd
+
+            self.failed[episode] = self.failure(EpisodeEnd(*end))
 
     def best_mean(self) -> float:
         if self.finished.all():
@@ -234,9 +281,9 @@ def _play_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool, epis
             action, state = agent.predict(obs, state=state, deterministic=True)
         else:
             action, _ = agent.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, _ = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         done = bool(terminated or truncated)
-        tally.step(episode, float(reward), done)
+        tally.step(episode, float(reward), done, (obs, float(reward), bool(terminated), bool(truncated), info))
         if tally.decided():
             return False
     return True
@@ -257,9 +304,10 @@ def _play_batch(
             actions, _ = agent.predict(batch, deterministic=True)
         going_on = []
         for row, i in enumerate(running):
-            observations[i], reward, terminated, truncated, _ = envs[i].step(actions[row])
+            observations[i], reward, terminated, truncated, info = envs[i].step(actions[row])
             ended = bool(terminated or truncated)
-            tally.step(i, float(reward), ended)
+            end = (observations[i], float(reward), bool(terminated), bool(truncated), info)
+            tally.step(i, float(reward), ended, end)
             if not ended:
                 going_on.append(row)
         if len(going_on) < len(running):

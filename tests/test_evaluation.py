@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from survive.evaluation import evaluate, make_eval_envs
+from survive.evaluation import evaluate, evaluate_episodes, make_eval_envs
 from tests.helpers import CORRIDOR, StateReader
 
 
@@ -167,3 +167,49 @@ def test_an_env_id_is_evaluated_batched_on_envs_made_and_closed_for_it(trained_a
     np.testing.assert_array_equal(by_id, evaluate(trained_agent, make_eval_envs("CartPole-v1", 4), 4, seed=3))
     assert len(made) == 4
     assert all(env.closed for env in made)
+
+
+class _Crashes(gym.Wrapper):
+    """CartPole whose even-seeded episodes flag a crash in info at their end, whatever ends them."""
+
+    def reset(self, *, seed=None, options=None):
+        self.crash = seed is not None and seed % 2 == 0
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "crashed": self.crash and (terminated or truncated)}
+
+
+@pytest.mark.parametrize("batched", [False, True])
+def test_evaluated_episodes_count_failures_by_the_predicate_and_never_a_time_limits_cut(batched):
+    def env(limit):
+        return _Crashes(gym.make("CartPole-v1", max_episode_steps=limit))
+
+    class Left:  # pushes left at every step: CartPole falls in about ten steps
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            return np.zeros(np.shape(observation)[:-1], np.int64), None
+
+    envs = [env(200) for _ in range(4)] if batched else env(200)
+    played = evaluate_episodes(Left(), envs, 4, seed=10)
+    np.testing.assert_array_equal(played.failed, [True] * 4)  # 'terminated', an agent without a config's
+    assert (played.lengths < 20).all()
+    np.testing.assert_array_equal(played.returns, played.lengths)
+    envs = [env(200) for _ in range(4)] if batched else env(200)
+    crashed = evaluate_episodes(Left(), envs, 4, seed=10, failure="info:crashed")
+    np.testing.assert_array_equal(crashed.failed, [True, False, True, False])  # seeds 10, 11, 12, 13
+    envs = [env(5) for _ in range(4)] if batched else env(5)
+    cut = evaluate_episodes(Left(), envs, 4, seed=10)
+    np.testing.assert_array_equal(cut.lengths, [5] * 4)
+    assert not cut.failed.any()  # cut by the time limit at 5 steps: survived
+
+
+def test_survive_eval_prints_how_many_episodes_failed(trained_agent, tmp_path, capsys):
+    from survive.cli import main
+
+    folder = trained_agent.save(tmp_path / "agent")
+    assert main(["eval", str(folder), "--episodes", "3"]) == 0
+    printed = capsys.readouterr().out
+    played = evaluate_episodes(trained_agent, make_eval_envs("CartPole-v1", 3), 3, seed=trained_agent.seed + 10_000)
+    assert f"failed {int(played.failed.sum())} of 3 (failure='terminated')" in printed
+    assert f"return {played.returns.mean():.1f}" in printed
