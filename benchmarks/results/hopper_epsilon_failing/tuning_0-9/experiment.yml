@@ -12,3 +12,8 @@ base: {planner: greedy, action_levels: 5, survival_value: true}
 variants:
   failing01: {epsilon_failing: 0.1}
   failing02: {epsilon_failing: 0.2}
+  failing03: {epsilon_failing: 0.3}  # added once 0.2 stood 8/10: does more help?
+  # added after a look at the collapsed agents: they keep the torso upright and sink, a joint bending
+  # over about 100 steps, beyond what the value sees at gamma 0.95 (about 20 steps); value_gamma 0.99
+  # sees about 100 (7/10 alone, hopper_value_gamma.yml)
+  failing03_vg99: {epsilon_failing: 0.3, value_gamma: 0.99}
