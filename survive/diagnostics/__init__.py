@@ -10,12 +10,14 @@ learners'.
 - :mod:`~survive.diagnostics.bodies`: the suite's bodies set from observations and stepped, and their rules;
 - :mod:`~survive.diagnostics.worlds`: the simulator and the rule as a :class:`survive.planning.WorldModel`;
 - :mod:`~survive.diagnostics.fitted_value`: a survival value fitted on the simulator (value iteration);
-- :mod:`~survive.diagnostics.perfect_models`: greedy episodes of an agent's planner in such worlds.
+- :mod:`~survive.diagnostics.perfect_models`: greedy episodes of an agent's planner in such worlds;
+- :mod:`~survive.diagnostics.rollout_error`: how far the learned models drift over open-loop rollouts.
 """
 
 from survive.diagnostics.bodies import BODIES, Body, body_of
 from survive.diagnostics.fitted_value import FitSettings, FittedValue, fit_survival_value
 from survive.diagnostics.perfect_models import DANGERS, MODELS, Episode, play, world_for
+from survive.diagnostics.rollout_error import RolloutErrors, rollout_errors
 from survive.diagnostics.worlds import Counted, Judged, RuleDanger, SimulatorWorld
 
 __all__ = [
@@ -28,10 +30,12 @@ __all__ = [
     "FitSettings",
     "FittedValue",
     "Judged",
+    "RolloutErrors",
     "RuleDanger",
     "SimulatorWorld",
     "body_of",
     "fit_survival_value",
     "play",
+    "rollout_errors",
     "world_for",
 ]
