@@ -29,13 +29,20 @@ InvertedPendulum-v5: {}
 # levels, the greedy planner and a fitted value balance it (issue 36, round 11)
 InvertedDoublePendulum-v5: {}
 
-# the default: no study yet (the survival value stood it on 4/5 of seeds 100-104 against 1/5; seeds
-# 105-109 not run, so not taken). The greedy planner over 5 push levels with the survival value stood
-# 7/10 tuning seeds, 6/10 of 100-109 against the default's 5/10, but fell 3x as often before standing
-# (benchmarks/README.md, round 15): not taken. With 5 survival values and optimism in training
-# (value_ensemble=5, plan_ensemble_training=best): 8/10 tuning seeds, then 5/10 of 100-109 (round 16):
-# not taken
-Hopper-v5: {}
+# chosen by hand screens in experiment files, not a study (benchmarks/README.md, rounds 15-17): the greedy
+# planner over 5 push levels per joint (125 candidates) with the survival value, its own discount 0.99
+# (it sees a sink that takes about 100 steps; the labels' 0.95 about 20), and exploration that returns
+# while training keeps failing (epsilon_failing 0.3). Standing = 20 greedy episodes averaging >= 950,
+# both ways predict is called, within 5,000 steps: tuning seeds 0-9 10/10 (round 15's lead without the
+# last two 7/10); check seeds 100-109 7/10, all at 1,000 steps, median falls before standing 8, against
+# the default's 4/10 and 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
+# reported on 300-309 in experiments/hopper_zoo_report.yml
+Hopper-v5:
+  planner: greedy
+  action_levels: 5
+  survival_value: true
+  value_gamma: 0.99
+  epsilon_failing: 0.3
 
 # the default: no study yet; first measured in round 15 (seeds 0-1, 10,000 steps): neither the default
 # nor the Hopper lead stands it
