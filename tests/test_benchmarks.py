@@ -121,6 +121,7 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
         decide_early=False,
         out=tmp_path,
         reps=200,
+        env_kwargs={},
     )
     summary = sample_efficiency.summarize(runs, args, tmp_path / "agents", {})
     passed, stateless = summary["patterns"]["state_passed"], summary["patterns"]["stateless"]
@@ -136,6 +137,12 @@ def test_sample_efficiency_counts_failures_before_each_patterns_solve(tmp_path):
     assert stateless["median_steps_to_solve"]["lower_bound"] is False
     assert summary["failures"] == [3, 3]
     assert summary["episodes"] == [4, 4]
+    # a time limit given as an env kwarg is the one a flagless episode is judged by (180 steps: a cut)
+    args.env_kwargs = {"max_episode_steps": 180}
+    limited = sample_efficiency.summarize(runs, args, tmp_path / "agents", {})
+    assert limited["protocol"]["max_episode_steps"] == 180
+    assert limited["protocol"]["env_kwargs"] == {"max_episode_steps": 180}
+    assert limited["failures"] == [3, 2]
     assert summary["predict_ms"] == {"median": None, "per_seed": [None, None]}  # no agents were kept
 
 
