@@ -34,8 +34,8 @@ InvertedDoublePendulum-v5: {}
 # (it sees a sink that takes about 100 steps; the labels' 0.95 about 20), and exploration that returns
 # while training keeps failing (epsilon_failing 0.3). Standing = 20 greedy episodes averaging >= 950,
 # both ways predict is called, within 5,000 steps: tuning seeds 0-9 10/10 (round 15's lead without the
-# last two 7/10); check seeds 100-109 7/10, all at 1,000 steps, median falls before standing 8, against
-# the default's 4/10 and 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
+# last two 7/10); check seeds 100-109 7/10, all at 1,000 steps, median falls before standing >= 8 (unsolved
+# seeds count every fall), against the default's 4/10 and >= 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
 # reported once on 300-309 (experiments/hopper_zoo_report.yml): 5/10, median falls >= 30; the three sets of
 # ten seeds say 10, 7 and 5: ten tuning seeds still select for what stands on those ten; the default's
 # own run on 300-309 is under way (2 of its first 4 stand, the entry 1 of those 4) (round 17)
