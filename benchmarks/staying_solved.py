@@ -9,10 +9,10 @@ trains one agent (a config given as JSON fields over the default) and, at every 
     python benchmarks/staying_solved.py [--env CartPole-v1] [--seeds 100-109] [--checkpoints 3000,10000,20000]
         [--episodes 100] [--workers 2] [--config '{"field": value}'] [--name default]
 
-Writes benchmarks/results/staying_solved_<env>_<name>.json (per seed and checkpoint: episodes at the
-solved return, mean return, failures so far, training seconds), whole as each seed finishes, and prints
-a summary. A seed that has already run is read back, so an interrupted run resumes; a file of another
-protocol is refused (use another --name).
+Writes benchmarks/results/staying_solved_<env>_<name>.json (per seed and checkpoint: episodes that
+lasted their time limit without failing, mean return, failures so far, training seconds), whole as each
+seed finishes, and prints a summary. A seed that has already run is read back, so an interrupted run
+resumes; a file of another protocol is refused (use another --name).
 """
 
 from __future__ import annotations
@@ -27,17 +27,15 @@ from typing import Any
 from survive.files import write_whole
 
 RESULTS = Path(__file__).parent / "results"
-SOLVED_RETURN = {"CartPole-v1": 500.0, "InvertedPendulum-v5": 1000.0}
-"""The return of an episode that lasted its whole time limit."""
 
 
 def run_seed(env_id: str, seed: int, checkpoints: list[int], episodes: int, config: dict[str, Any]) -> dict:
     """Train one agent to each checkpoint in turn and evaluate it there, both calling patterns."""
     from survive import Survive, SurviveConfig
-    from survive.evaluation import EVAL_SEED_OFFSET, evaluate
+    from survive.evaluation import EVAL_SEED_OFFSET, evaluate_episodes
 
     agent = Survive(env_id, SurviveConfig(**config), seed=seed)
-    solved_return, points, trained_s, done = SOLVED_RETURN.get(env_id, float("inf")), [], 0.0, 0
+    points, trained_s, done = [], 0.0, 0
     for checkpoint in checkpoints:
         start = time.perf_counter()
         agent.learn(checkpoint - done, reset_num_timesteps=done == 0)
@@ -45,9 +43,11 @@ def run_seed(env_id: str, seed: int, checkpoints: list[int], episodes: int, conf
         done = checkpoint
         point: dict[str, Any] = {"steps": checkpoint, "failures": agent.failures, "train_s": round(trained_s, 2)}
         for name, pass_state in (("state", True), ("stateless", False)):
-            returns = evaluate(agent, env_id, episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
-            point[f"solved_episodes_{name}"] = int((returns >= solved_return).sum())
-            point[f"return_mean_{name}"] = round(float(returns.mean()), 2)
+            played = evaluate_episodes(agent, env_id, episodes, seed + EVAL_SEED_OFFSET, pass_state=pass_state)
+            # solved: the episode lasted its whole time limit (it did not fail): CartPole-v1's 500, a
+            # pendulum's or Hopper's 1,000 steps; one rule for every env, where a return threshold was not
+            point[f"solved_episodes_{name}"] = int((~played.failed).sum())
+            point[f"return_mean_{name}"] = round(float(played.returns.mean()), 2)
         points.append(point)
     return {"seed": seed, "points": points}
 

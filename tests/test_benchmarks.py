@@ -228,6 +228,18 @@ def test_staying_solved_counts_the_seeds_whose_checkpoints_keep_99_of_100_episod
     assert summary["20000"]["median_return_state"] == 495.0
 
 
+def test_staying_solved_counts_an_episode_solved_when_it_lasts_its_time_limit_whatever_it_returned():
+    from tests.helpers import CORRIDOR, TINY
+
+    staying = load("staying_solved")
+    # the corridor never fails and is cut at 5 steps: every episode lasts its limit, returning 0-5
+    (point,) = staying.run_seed(CORRIDOR, 0, [20], 3, dict(TINY))["points"]
+    assert point["solved_episodes_state"] == 3
+    assert point["solved_episodes_stateless"] == 3
+    assert point["failures"] == 0
+    assert point["return_mean_state"] <= 5  # a corridor's most: solved by lasting, not by a return threshold
+
+
 def test_predict_latency_times_the_agents_in_turn_and_refuses_a_word_it_cannot_read(tmp_path, monkeypatch, capsys):
     from survive import Survive
     from tests.helpers import TINY
