@@ -38,7 +38,7 @@ InvertedDoublePendulum-v5: {}
 # seeds count every fall), against the default's 4/10 and >= 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
 # reported once on 300-309 (experiments/hopper_zoo_report.yml): 5/10, median falls >= 30; the three sets of
 # ten seeds say 10, 7 and 5: ten tuning seeds still select for what stands on those ten; the default's
-# own run on 300-309 is under way (2 of its first 4 stand, the entry 1 of those 4) (round 17)
+# own run on 300-309 is under way (3 of its first 5 stand, the entry 2 of those 5) (round 17)
 Hopper-v5:
   planner: greedy
   action_levels: 5
