@@ -81,11 +81,11 @@ def main(argv: list[str] | None = None) -> int:
     from survive.compare.algos import ALGOS
     from survive.compare.runner import run_comparison
     from survive.compare.runs import parse_seeds
-    from survive.envs import env_spec, known_env, parse_env_kwargs
+    from survive.envs import known_env, parse_env_kwargs
 
     try:
         args.env_kwargs = parse_env_kwargs(args.env_kwargs)
-        known_env(args.env)  # before any run: each would fail on its own, saying less (a game's id needs its module)
+        spec = known_env(args.env)  # before any run: each would fail alone, saying less (a game's needs its module)
     except ValueError as error:
         parser.error(str(error))
     seeds = parse_seeds(args.seeds)
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out = args.out or HERE / f"sample_efficiency{slug}"
     args.summary = args.summary or args.out.with_name(args.out.name + ".json")
     if args.threshold is None:
-        args.threshold = env_spec(args.env).reward_threshold
+        args.threshold = spec.reward_threshold
     if args.threshold is None:
         parser.error(f"{args.env} has no reward threshold: give --threshold")
     command = shlex.join(["python", "benchmarks/sample_efficiency.py", *(sys.argv[1:] if argv is None else argv)])

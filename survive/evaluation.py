@@ -22,6 +22,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from survive.failure import EpisodeEnd
+
 EVAL_SEED_OFFSET = 10_000
 """Evaluation envs are seeded with the training seed plus this, so they never replay training's start states."""
 
@@ -210,16 +212,14 @@ class _Tally:
         self.threshold, self.step_reward, self.limit = threshold, step_reward, limit
         self.failure = failure  # judges each episode's last step (survive.failure.EpisodeEnd)
 
-    def step(self, episode: int, reward: float, ended: bool, end: tuple = ()) -> None:
-        """One step's reward; ``end`` is the step as env.step returned it (obs, reward, terminated,
-        truncated, info), judged by the failure predicate where the episode ended."""
+    def step(self, episode: int, reward: float, ended: bool, end: EpisodeEnd | None = None) -> None:
+        """One step's reward; ``end``: the step as env.step returned it where it ended the episode, judged
+        by the failure predicate (None: not judged)."""
         self.returns[episode] += float(reward)
         self.steps[episode] += 1
         self.finished[episode] = ended
-        if ended and self.failure is not None:
-            from survive.failure import EpisodeEnd
-
-            self.failed[episode] = self.failure(EpisodeEnd(*end))
+        if end is not None and self.failure is not None:
+            self.failed[episode] = self.failure(end)
 
     def best_mean(self) -> float:
         if self.finished.all():
@@ -283,7 +283,8 @@ def _play_one(agent: Any, env: gym.Env, seed: int | None, pass_state: bool, epis
             action, _ = agent.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(action)
         done = bool(terminated or truncated)
-        tally.step(episode, float(reward), done, (obs, float(reward), bool(terminated), bool(truncated), info))
+        end = EpisodeEnd(obs, float(reward), bool(terminated), bool(truncated), info) if done else None
+        tally.step(episode, float(reward), done, end)
         if tally.decided():
             return False
     return True
@@ -306,7 +307,7 @@ def _play_batch(
         for row, i in enumerate(running):
             observations[i], reward, terminated, truncated, info = envs[i].step(actions[row])
             ended = bool(terminated or truncated)
-            end = (observations[i], float(reward), bool(terminated), bool(truncated), info)
+            end = EpisodeEnd(observations[i], float(reward), bool(terminated), bool(truncated), info) if ended else None
             tally.step(i, float(reward), ended, end)
             if not ended:
                 going_on.append(row)

@@ -75,11 +75,9 @@ def rollout_errors(
     env = gym.make(env_id, **(env_kwargs or {}))
     snapshot = agent.models.snapshot() if model is None else model
     errors: list[list[np.ndarray]] = [[] for _ in range(horizon)]  # per step ahead, (obs_dim,) per start
-    visited = []  # each episode's states
     try:
         for seed in seeds:
             states, env_actions = greedy_episode(agent, env, int(seed))
-            visited.append(states)
             internal = agent.actions.from_env(env_actions)
             steps = len(internal)
             # every start's next ``horizon`` actions, the last repeated past the episode's end (those
@@ -94,7 +92,6 @@ def rollout_errors(
         env.close()
     # the spread of what the models learned from (a standing body's own episode barely moves)
     spread = agent.models.transition.state_normalizer.std.detach().cpu().numpy().astype(np.float64)
-    width = len(visited[0][0])
-    absolute = np.array([np.median(e, axis=0) if e else np.full(width, np.nan) for e in errors])
+    absolute = np.array([np.median(e, axis=0) if e else np.full(agent.obs_dim, np.nan) for e in errors])
     relative = np.array([np.median((np.array(e) / spread).max(axis=1)) if e else np.nan for e in errors])
     return RolloutErrors(absolute, relative, np.array([len(e) for e in errors]))
