@@ -15,7 +15,8 @@ from survive.models import ConditionedTransitionModel, DangerModel, PerActionTra
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
 from survive.planning import make_planner
 from survive.planning.rule import follow_rule
-from survive.planning.scores import LeastDanger
+from survive.batch_random import RowGenerators
+from survive.planning.scores import TIE_TOLERANCE, LeastDanger, pick_least
 
 
 def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False, box_dim=1, shift=0.0):
@@ -186,3 +187,74 @@ def test_the_compiled_loops_refuse_what_they_cannot_index():
     boxed = _snapshot(conditioned=True, box_dim=2)
     with pytest.raises(ValueError, match=r"\(batch, horizon, 2\)"):
         boxed.rollout(_states(), np.zeros((30, 4, 3), np.float32))
+
+
+def _sequences(kind, batch=20, n=40, horizon=15, seed=5):
+    rng = np.random.default_rng(seed)
+    if kind == "box":
+        return rng.uniform(-1, 1, (batch, n, horizon, 1)).astype(np.float32)
+    return rng.integers(0, 2 if kind == "per_action" else 3, (batch, n, horizon))
+
+
+@pytest.mark.parametrize("kind", ["per_action", "conditioned", "box"])
+def test_least_scores_keep_the_best_and_its_ties_and_only_bound_the_rest(kind):
+    snap = _snapshot(n_actions=2 if kind == "per_action" else 3, conditioned=kind != "per_action")
+    states, sequences, objective = _states(20), _sequences(kind), LeastDanger()
+    full, least = objective(snap, states, sequences), objective.least(snap, states, sequences, lead=3)
+    best = full.min(axis=1, keepdims=True)
+    ties = full <= best + TIE_TOLERANCE
+    np.testing.assert_array_equal(least[ties], full[ties])  # the same bits where the pick is made
+    assert (least[~ties] > np.broadcast_to(best, full.shape)[~ties] + TIE_TOLERANCE).all()
+    assert (least <= full).all()  # a stopped sequence's score is its worst danger so far
+    assert (least < full).mean() > 0.3  # and most stop early: the saving is real
+    for seed in range(5):
+        np.testing.assert_array_equal(
+            pick_least(least, np.random.default_rng(seed)), pick_least(full, np.random.default_rng(seed))
+        )
+
+
+@pytest.mark.parametrize(
+    "objective",
+    [LeastDanger("mean"), LeastDanger("survival"), LeastDanger("max", 0.9)],
+    ids=["mean", "survival", "0.9"],
+)
+def test_least_scores_every_sequence_in_full_where_a_score_is_not_the_undiscounted_worst(objective):
+    snap, states, sequences = _snapshot(n_actions=2), _states(20), _sequences("per_action")
+    np.testing.assert_array_equal(objective.least(snap, states, sequences), objective(snap, states, sequences))
+
+
+def test_least_scores_every_sequence_in_full_with_a_survival_value():
+    # the value of a stopped sequence's end state is never computed, so with a value nothing stops
+    snap, states, sequences, objective = (
+        _snapshot(n_actions=2, value=True),
+        _states(20),
+        _sequences("per_action"),
+        LeastDanger(),
+    )
+    assert snap.rollout_least_peak(states, sequences.reshape(-1, 15), np.arange(40), TIE_TOLERANCE) is None
+    np.testing.assert_array_equal(objective.least(snap, states, sequences), objective(snap, states, sequences))
+
+
+@pytest.mark.parametrize("planner", ["shooting", "cem"])
+@pytest.mark.parametrize("kind", ["per_action", "conditioned", "box"])
+@pytest.mark.parametrize("per_row", [False, True])
+def test_planners_stopping_losing_sequences_make_the_plans_they_made_scoring_all(planner, kind, per_row, monkeypatch):
+    snap = _snapshot(n_actions=2 if kind == "per_action" else 3, conditioned=kind != "per_action")
+    states, config = _states(20), SurviveConfig(planner=planner)
+
+    def plans():
+        rng = (
+            RowGenerators([np.random.default_rng([7, row]) for row in range(20)])
+            if per_row
+            else np.random.default_rng(7)
+        )
+        planner_ = make_planner(config, continuous=kind == "box")
+        first = planner_.plan(snap, states, rng)[1]
+        return first, planner_.plan(snap, states, rng, first)[1]  # and warm-started from it
+
+    stopping = plans()
+    monkeypatch.setattr(
+        LeastDanger, "least", lambda self, models, states, sequences, lead=0: self(models, states, sequences)
+    )
+    for made, expected in zip(stopping, plans()):
+        np.testing.assert_array_equal(made, expected)

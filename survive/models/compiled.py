@@ -148,6 +148,62 @@ def rollout_danger(states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1
     return visited, logits
 
 
+@njit(cache=True, fastmath=REASSOCIATE)
+def rollout_least_peak(
+    states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, low, high, n, order, margin
+):
+    """The largest danger logit along each sequence, stopping a sequence once it is sure to lose: what a
+    plan's 'max' score (undiscounted, without a survival value) needs when only the best plan of each
+    row counts (random shooting, and the last round of the cross-entropy method).
+
+    states (batch, obs_dim) float32; row b's n sequences are rows b * n .. b * n + n - 1 of members
+    (batch * n, horizon) (and of inputs, as :func:`rollout_danger` takes them), rolled out in ``order``
+    (n,) int64, the likeliest best first. Once a row has a finished sequence whose score, log D of its
+    largest logit, is s, any other of its sequences stops at the first step where log D of its largest
+    logit so far passes s + ``margin``: its score can only rise further, so it is no tie of the best and
+    cannot be picked (``margin``: the planner's tie tolerance and a little). Each step is
+    :func:`rollout_danger`'s arithmetic, so a finished sequence's largest logit is the one it gives.
+    -> the largest logits (batch * n,) float32, exact where ``finished`` (batch * n,) bool, else the
+    largest so far when stopped (a lower bound); a NaN logit propagates as NumPy's max propagates it.
+    """
+    rows, horizon = members.shape
+    obs_dim = states.shape[1]
+    peaks = np.empty(rows, dtype=np.float32)
+    finished = np.zeros(rows, dtype=np.bool_)
+    hidden, d_hidden = np.empty(w1.shape[2], dtype=np.float32), np.empty(d_w1.shape[2], dtype=np.float32)
+    x = np.empty((1, obs_dim), dtype=np.float32)
+    for b in range(states.shape[0]):
+        best = np.inf  # the least score of a finished sequence of this row
+        for s in range(n):
+            row = b * n + order[s]
+            for k in range(obs_dim):
+                x[0, k] = states[b, k]
+            peak = -np.inf
+            stopped = False
+            for t in range(horizon):
+                m = members[row, t]
+                _hidden(x, 0, w1, m, b1, hidden)
+                _push(inputs, row * horizon + t, w_input, hidden)
+                _relu(hidden)
+                for k in range(obs_dim):
+                    x[0, k] = min(max(x[0, k] + _output(hidden, w2t, b2, m, k), low[k]), high[k])
+                _hidden(x, 0, d_w1, 0, d_b1, d_hidden)
+                _relu(d_hidden)
+                logit = _output(d_hidden, d_w2t, d_b2, 0, 0)
+                if not math.isnan(peak) and (logit > peak or math.isnan(logit)):  # NaN stays, as in np.max
+                    peak = logit
+                    if _log_danger(float(peak)) > best + margin:
+                        stopped = True
+                        break
+            peaks[row] = peak
+            if not stopped:
+                finished[row] = True
+                score = _log_danger(float(peak))
+                if score < best:
+                    best = score
+    return peaks, finished
+
+
 @njit(cache=True, fastmath=REASSOCIATE, inline="always")
 def _log_danger(logit):
     """log sigmoid(logit) in float64, without overflow (survive.models.logits.log_danger)."""

@@ -197,6 +197,24 @@ class _DangerSnapshot:
             _float32(states), members, inputs, w_input, *network, *self._d_compiled, self._low, self._high
         )
 
+    def rollout_least_peak(
+        self, states: np.ndarray, actions: np.ndarray, order: np.ndarray, margin: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Each row's sequences rolled out until they are sure to lose to its best
+        (:func:`survive.models.compiled.rollout_least_peak`): states (batch, obs_dim), actions (batch * n,
+        horizon[, d]), row b's sequences b * n .. b * n + n - 1, tried in ``order`` (n,) -> the largest
+        danger logits (batch * n,) and where they are exact (batch * n,) bool; None where the networks do
+        not compile or a survival value joins the score (it would need every end state)."""
+        steps = self._compiled_steps(actions)
+        if steps is None or self._d_compiled is None or self._v_layers is not None:
+            return None
+        members, inputs, w_input, network = steps
+        n = len(order)
+        return compiled.rollout_least_peak(
+            _float32(states), members, inputs, w_input, *network, *self._d_compiled, self._low, self._high,
+            n, np.ascontiguousarray(order, dtype=np.int64), margin,
+        )  # fmt: skip
+
     def follow_rule(
         self, states: np.ndarray, steps: int, score: str, discount: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:

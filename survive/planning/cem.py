@@ -57,12 +57,15 @@ class CrossEntropy(Generic[Fit]):
         rng: Random,
         first: np.ndarray | None = None,
         best: np.ndarray | None = None,
+        least: Callable[[np.ndarray, int], np.ndarray] | None = None,
     ) -> np.ndarray:
         """The best sequence found for each row: (batch, horizon[, d]).
 
         score: sequences (batch, n, horizon[, d]) -> (batch, n), lower is better. ``first`` (batch, m,
         horizon[, d]): sequences that join the first round only, before its draws; ``best``: a plan that
-        joins the first round as the best so far joins the later ones (the warm start).
+        joins the first round as the best so far joins the later ones (the warm start). ``least``
+        (sequences, how many lead them) -> scores: what the last round scores by, where only each row's
+        best counts (no elites follow): :meth:`survive.planning.scores.LeastDanger.least`.
         """
         rows = np.arange(batch)
         fitted = self.sampler.start(models, batch, horizon)
@@ -72,9 +75,11 @@ class CrossEntropy(Generic[Fit]):
                 drawn = join(drawn, best, models.n_candidates)
             if iteration == 0 and first is not None:
                 drawn = np.concatenate([first, drawn], axis=1)
-            scores = score(drawn)
+            last = iteration + 1 == self.iterations
+            lead = first.shape[1] if iteration == 0 and first is not None else 0
+            scores = least(drawn, lead) if last and least is not None else score(drawn)
             best = drawn[rows, pick_least(scores, rng)]
-            if iteration + 1 < self.iterations:
+            if not last:
                 elite = np.argsort(scores, axis=1, kind="stable")[:, : self.elites]  # (batch, elites)
                 index = elite.reshape(*elite.shape, *([1] * (drawn.ndim - 2)))
                 fitted = self.sampler.fit(np.take_along_axis(drawn, index, axis=1), fitted, self.smoothing)

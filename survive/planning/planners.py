@@ -67,8 +67,8 @@ class SequencePlanner(Generic[Fit]):
         warm = shifted(previous) if previous is not None and self.warm_start else None
         sampler = self.optimizer.sampler
         first = sampler.greedy(models, states, self.plan_length, self.objective) if self.greedy_rollouts else None
-        score = partial(self.objective, models, states)
-        best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm)
+        score, least = partial(self.objective, models, states), partial(self.objective.least, models, states)
+        best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm, least)
         return best[:, 0], best.astype(sampler.dtype, copy=False)
 
 

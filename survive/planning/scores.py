@@ -25,6 +25,11 @@ TIE_TOLERANCE = 1e-6
 """Scores this close to the best count as ties, broken at random (float noise is no preference)."""
 
 
+STOP_MARGIN = 1e-9
+"""How much past the tie tolerance a sequence's score must be before :meth:`LeastDanger.least` stops it:
+room for the compiled and NumPy logs of one logit to differ in their last bits."""
+
+
 def pick_least(scores: np.ndarray, rng: Random) -> np.ndarray:
     """Row-wise argmin with ties broken uniformly at random: (batch, n) -> (batch,) int64."""
     ties = scores <= scores.min(axis=1, keepdims=True) + TIE_TOLERANCE
@@ -120,6 +125,30 @@ class LeastDanger:
         visited, logits = self.rolled_out(models, states, sequences)
         return self.scores(models, logits, visited[-1])
 
+    def least(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0) -> np.ndarray:
+        """:meth:`__call__` where only the least score of each row counts: the same scores for the best
+        sequence and every sequence within :data:`TIE_TOLERANCE` of it, so :func:`pick_least` picks what
+        it would pick from the full scores; the others may be lower bounds, each already worse than the
+        best by more than the tolerance. The first ``lead`` sequences (the closed-loop continuations)
+        and the last (the warm start), the likeliest best, are rolled out first.
+
+        For the 'max' score, undiscounted, without a survival value, on models that compile it
+        (:meth:`survive.models.snapshot.PerActionSnapshot.rollout_least_peak`), a sequence stops as soon
+        as its worst danger so far makes it lose (on a trained CartPole-v1 agent about 7 of 8 model steps
+        are saved); elsewhere every sequence is scored in full.
+        """
+        batch, n = sequences.shape[:2]
+        fused = getattr(models, "rollout_least_peak", None)
+        if fused is None or self.score != "max" or self.discount != 1.0:
+            return self(models, states, sequences)
+        lead = min(lead, n - 1)
+        order = np.r_[np.arange(lead), n - 1, np.arange(lead, n - 1)] if n > 1 else np.zeros(1, np.int64)
+        flat = sequences.reshape(batch * n, *sequences.shape[2:])
+        peaked = fused(states, flat, order, TIE_TOLERANCE + STOP_MARGIN)
+        if peaked is None:
+            return self(models, states, sequences)
+        return log_danger(peaked[0].astype(np.float64)).reshape(batch, n)
+
     def rank_next(self, models: WorldModel, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every candidate action as a one-step plan, what the one-step rule chooses by: (batch, obs_dim) ->
         ranks (n_candidates, batch), lower is better, the next states (n_candidates, batch, obs_dim) and
@@ -168,6 +197,11 @@ class SafeReturn(LeastDanger):
         ).reshape(horizon, batch, n_sequences)
         weights = self.reward_discount ** np.arange(horizon, dtype=np.float64)
         return np.tensordot(weights, rewards.astype(np.float64), axes=1)
+
+    def least(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0) -> np.ndarray:
+        """Every sequence scored in full: which is safe depends on its whole danger, and the safe ones rank
+        by return."""
+        return self(models, states, sequences)
 
     def __call__(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
         _reward_model(models)  # before the rollouts it would waste
