@@ -10,12 +10,12 @@ import pytest
 import torch
 
 from survive.actions import BoxActions
+from survive.batch_random import RowGenerators
 from survive.config import SurviveConfig
 from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
 from survive.planning import make_planner
 from survive.planning.rule import follow_rule
-from survive.batch_random import RowGenerators
 from survive.planning.scores import TIE_TOLERANCE, LeastDanger, pick_least
 
 
