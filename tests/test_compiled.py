@@ -14,9 +14,10 @@ from survive.batch_random import RowGenerators
 from survive.config import SurviveConfig
 from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
-from survive.planning import make_planner
-from survive.planning.rule import follow_rule
-from survive.planning.scores import TIE_TOLERANCE, LeastDanger, pick_least
+from survive.planning import make_planner, rule
+from survive.planning.rule import follow_rule, greedy_continuations_until_losing
+from survive.planning.samplers import BoxSampler, CategoricalSampler
+from survive.planning.scores import TIE_TOLERANCE, Filled, LeastDanger, pick_least
 
 
 def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False, box_dim=1, shift=0.0):
@@ -231,7 +232,11 @@ def test_least_scores_every_sequence_in_full_with_a_survival_value():
         _sequences("per_action"),
         LeastDanger(),
     )
-    assert snap.rollout_least_peak(states, sequences.reshape(-1, 15), np.arange(40), TIE_TOLERANCE) is None
+    assert (
+        snap.rollout_least_peak(states, sequences.reshape(-1, 15), np.arange(40), TIE_TOLERANCE, np.full(800, 15))
+        is None
+    )
+    assert snap.follow_rule_until_losing(states, 5, np.zeros(20), 2, TIE_TOLERANCE) is None
     np.testing.assert_array_equal(objective.least(snap, states, sequences), objective(snap, states, sequences))
 
 
@@ -254,7 +259,35 @@ def test_planners_stopping_losing_sequences_make_the_plans_they_made_scoring_all
 
     stopping = plans()
     monkeypatch.setattr(
-        LeastDanger, "least", lambda self, models, states, sequences, lead=0: self(models, states, sequences)
+        LeastDanger,
+        "least",
+        lambda self, models, states, sequences, lead=0, filled=None: self(models, states, sequences),
     )
+    monkeypatch.setattr(CategoricalSampler, "greedy_until_losing", lambda *args: None)
+    monkeypatch.setattr(BoxSampler, "greedy_until_losing", lambda *args: None)
     for made, expected in zip(stopping, plans()):
         np.testing.assert_array_equal(made, expected)
+
+
+@pytest.mark.parametrize("kind", ["per_action", "conditioned", "box"])
+def test_continuations_stop_once_losing_and_a_stop_not_shown_right_is_made_whole(kind, monkeypatch):
+    snap = _snapshot(n_actions=3, conditioned=kind != "per_action")  # (two random actions' continuations tie)
+    states, config = _states(20), SurviveConfig()
+
+    def plan():
+        return make_planner(config, continuous=kind == "box").plan(snap, states, np.random.default_rng(7))[1]
+
+    followed = greedy_continuations_until_losing(snap, states, config.plan_horizon, LeastDanger())
+    assert (followed[1] < config.plan_horizon).any()  # some continuations stop early
+    expected = plan()
+    repaired = []
+    # stopping every continuation after a step or two, losing or not: the rollout must see it and repair
+    monkeypatch.setattr(rule, "CONTINUATION_MARGIN", -np.inf)
+    original = Filled.__new__
+
+    def counted(cls, real, repair):
+        return original(cls, real, lambda rows: repaired.append(rows.sum()) or repair(rows))
+
+    monkeypatch.setattr(Filled, "__new__", counted)
+    np.testing.assert_array_equal(plan(), expected)
+    assert sum(repaired) > 0

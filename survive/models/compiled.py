@@ -150,7 +150,7 @@ def rollout_danger(states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1
 
 @njit(cache=True, fastmath=REASSOCIATE)
 def rollout_least_peak(
-    states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, low, high, n, order, margin
+    states, members, inputs, w_input, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, low, high, n, order, margin, real
 ):
     """The largest danger logit along each sequence, stopping a sequence once it is sure to lose: what a
     plan's 'max' score (undiscounted, without a survival value) needs when only the best plan of each
@@ -163,17 +163,27 @@ def rollout_least_peak(
     logit so far passes s + ``margin``: its score can only rise further, so it is no tie of the best and
     cannot be picked (``margin``: the planner's tie tolerance and a little). Each step is
     :func:`rollout_danger`'s arithmetic, so a finished sequence's largest logit is the one it gives.
-    -> the largest logits (batch * n,) float32, exact where ``finished`` (batch * n,) bool, else the
-    largest so far when stopped (a lower bound); a NaN logit propagates as NumPy's max propagates it.
+
+    ``real`` (batch * n,) int64: how many first steps of each sequence are its own; the rest is filler
+    (a closed-loop continuation stopped by :func:`follow_rule` once it was losing), and the sequence
+    must be shown to lose on its own steps alone: it stopped within them, or log D of their largest
+    logit passes the row's least finished score by ``margin``. -> the largest logits (batch * n,)
+    float32, exact where ``finished`` (batch * n,) bool, else the largest so far when stopped (a lower
+    bound), and whether each row showed all its filled sequences losing (batch,) bool; a NaN logit
+    propagates as NumPy's max propagates it.
     """
     rows, horizon = members.shape
     obs_dim = states.shape[1]
     peaks = np.empty(rows, dtype=np.float32)
     finished = np.zeros(rows, dtype=np.bool_)
+    shown = np.ones(states.shape[0], dtype=np.bool_)
+    own_peaks = np.empty(n, dtype=np.float32)  # a filled sequence's largest logit on its own steps,
+    recorded = np.zeros(n, dtype=np.bool_)  # where it went on past them
     hidden, d_hidden = np.empty(w1.shape[2], dtype=np.float32), np.empty(d_w1.shape[2], dtype=np.float32)
     x = np.empty((1, obs_dim), dtype=np.float32)
     for b in range(states.shape[0]):
         best = np.inf  # the least score of a finished sequence of this row
+        unshown = 0  # filled sequences not yet shown to lose
         for s in range(n):
             row = b * n + order[s]
             for k in range(obs_dim):
@@ -181,6 +191,9 @@ def rollout_least_peak(
             peak = -np.inf
             stopped = False
             for t in range(horizon):
+                if t == real[row]:  # its own steps are over: shown to lose after the row
+                    own_peaks[order[s]], recorded[order[s]] = peak, True
+                    unshown += 1
                 m = members[row, t]
                 _hidden(x, 0, w1, m, b1, hidden)
                 _push(inputs, row * horizon + t, w_input, hidden)
@@ -201,7 +214,12 @@ def rollout_least_peak(
                 score = _log_danger(float(peak))
                 if score < best:
                     best = score
-    return peaks, finished
+        if unshown:  # each filled sequence that went past its own steps loses on them alone, or the row is unshown
+            for s in range(n):
+                if recorded[s] and not _log_danger(float(own_peaks[s])) > best + margin:
+                    shown[b] = False
+                recorded[s] = False
+    return peaks, finished, shown
 
 
 @njit(cache=True, fastmath=REASSOCIATE, inline="always")
@@ -238,57 +256,83 @@ def _rank(danger_logit, value_logit, score, discount):
 
 
 @njit(cache=True, fastmath=REASSOCIATE)
-def follow_rule(
-    states, steps, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, v_w1, v_b1, v_w2t, v_b2, score, discount, low, high, shared
-):
+def follow_rule(states, steps, w1, b1, w2t, b2, d_w1, d_b1, d_w2t, d_b2, v_w1, v_b1, v_w2t, v_b2, score, discount,
+                low, high, shared, first_logits, k, margin):  # fmt: skip
     """The one-step rule followed ``steps`` steps from each state through the networks of the candidate
     actions (w1..b2, one member each), at every step the candidate of least :func:`_rank` (the first of
     equals), as :func:`survive.planning.rule.follow_rule` does it. d_*: the danger map; v_*: the survival
     value, read only when ``score`` is not NO_VALUE (both one member). ``shared``: every member has w1[0]
     (f(s, a), each candidate in its bias), so the state's part of the hidden sums is computed once a
     step, not once a candidate. states (n, obs_dim) float32 -> the candidates taken (steps, n) int64, the
-    danger logits of the states they led to (steps, n) float64, the last states (n, obs_dim) float32."""
+    danger logits of the states they led to (steps, n) float64, the last states (n, obs_dim) float32, and
+    the steps really taken (n,) int64.
+
+    With k > 0 (and NO_VALUE), the rows are the closed-loop continuations of plans' k first actions,
+    row b * k + a from where action a leads (first_logits (n,): its danger logit), and a continuation
+    stops once it is sure to lose to another of its plan's, as :func:`rollout_least_peak` stops a
+    sequence: a plan's continuations are followed in the order of their first logit (the rule's own
+    preference), and one stops at the first step where log D of its largest logit so far (its first
+    included) passes the least such score of a finished one by ``margin``. After a stop it repeats its
+    last candidate (filler: its logits and last state are not the rule's). With k = 0 every row is
+    followed in full."""
     n, obs_dim = states.shape
     taken = np.empty((steps, n), dtype=np.int64)
     logits = np.empty((steps, n), dtype=np.float64)
     last = np.empty((n, obs_dim), dtype=np.float32)
+    real = np.full(n, steps, dtype=np.int64)
     hidden = np.empty(w1.shape[2], dtype=np.float32)
     d_hidden, v_hidden = np.empty(d_w1.shape[2], dtype=np.float32), np.empty(v_w1.shape[2], dtype=np.float32)
     x, candidate = np.empty((1, obs_dim), dtype=np.float32), np.empty((1, obs_dim), dtype=np.float32)
     best_state = np.empty((1, obs_dim), dtype=np.float32)
     state_part, no_bias = np.empty(w1.shape[2], dtype=np.float32), np.zeros((1, w1.shape[2]), dtype=np.float32)
-    for row in range(n):
-        for k in range(obs_dim):
-            x[0, k] = states[row, k]
-        for t in range(steps):
-            best_rank, best_logit, best = np.inf, 0.0, 0
-            if shared:
-                _hidden(x, 0, w1, 0, no_bias, state_part)
-            for a in range(w1.shape[0]):
+    size = k if k > 0 else n
+    for group in range(n // size if size > 0 else 0):
+        least = np.inf  # the least score of a finished continuation of this plan
+        order = np.argsort(first_logits[group * k : group * k + k]) if k > 0 else np.arange(n)
+        for a_first in order:
+            row = group * size + a_first
+            for i in range(obs_dim):
+                x[0, i] = states[row, i]
+            peak = first_logits[row] if k > 0 else np.float32(0.0)
+            for t in range(steps):
+                best_rank, best_logit, best = np.inf, 0.0, 0
                 if shared:
-                    for j in range(hidden.shape[0]):
-                        hidden[j] = state_part[j] + b1[a, j]
-                else:
-                    _hidden(x, 0, w1, a, b1, hidden)
-                _relu(hidden)
-                for k in range(obs_dim):
-                    candidate[0, k] = min(max(x[0, k] + _output(hidden, w2t, b2, a, k), low[k]), high[k])
-                _hidden(candidate, 0, d_w1, 0, d_b1, d_hidden)
-                _relu(d_hidden)
-                logit, value = _output(d_hidden, d_w2t, d_b2, 0, 0), np.float32(0.0)
-                if score != NO_VALUE:
-                    _hidden(candidate, 0, v_w1, 0, v_b1, v_hidden)
-                    _relu(v_hidden)
-                    value = _output(v_hidden, v_w2t, v_b2, 0, 0)
-                rank = _rank(logit, value, score, discount)
-                # the first of equals, and the first NaN once there is one, as np.argmin takes them
-                if a == 0 or rank < best_rank or (math.isnan(rank) and not math.isnan(best_rank)):
-                    best_rank, best_logit, best = rank, logit, a
-                    for k in range(obs_dim):
-                        best_state[0, k] = candidate[0, k]
-            taken[t, row], logits[t, row] = best, best_logit
-            for k in range(obs_dim):
-                x[0, k] = best_state[0, k]
-        for k in range(obs_dim):
-            last[row, k] = x[0, k]
-    return taken, logits, last
+                    _hidden(x, 0, w1, 0, no_bias, state_part)
+                for a in range(w1.shape[0]):
+                    if shared:
+                        for j in range(hidden.shape[0]):
+                            hidden[j] = state_part[j] + b1[a, j]
+                    else:
+                        _hidden(x, 0, w1, a, b1, hidden)
+                    _relu(hidden)
+                    for i in range(obs_dim):
+                        candidate[0, i] = min(max(x[0, i] + _output(hidden, w2t, b2, a, i), low[i]), high[i])
+                    _hidden(candidate, 0, d_w1, 0, d_b1, d_hidden)
+                    _relu(d_hidden)
+                    logit, value = _output(d_hidden, d_w2t, d_b2, 0, 0), np.float32(0.0)
+                    if score != NO_VALUE:
+                        _hidden(candidate, 0, v_w1, 0, v_b1, v_hidden)
+                        _relu(v_hidden)
+                        value = _output(v_hidden, v_w2t, v_b2, 0, 0)
+                    rank = _rank(logit, value, score, discount)
+                    # the first of equals, and the first NaN once there is one, as np.argmin takes them
+                    if a == 0 or rank < best_rank or (math.isnan(rank) and not math.isnan(best_rank)):
+                        best_rank, best_logit, best = rank, logit, a
+                        for i in range(obs_dim):
+                            best_state[0, i] = candidate[0, i]
+                taken[t, row], logits[t, row] = best, best_logit
+                for i in range(obs_dim):
+                    x[0, i] = best_state[0, i]
+                if k > 0:
+                    if not math.isnan(peak) and (best_logit > peak or math.isnan(best_logit)):  # as np.max
+                        peak = np.float32(best_logit)
+                    if _log_danger(float(peak)) > least + margin:
+                        real[row] = t + 1
+                        for rest in range(t + 1, steps):
+                            taken[rest, row], logits[rest, row] = best, best_logit
+                        break
+            for i in range(obs_dim):
+                last[row, i] = x[0, i]
+            if k > 0 and real[row] == steps:
+                least = min(least, _log_danger(float(peak)))
+    return taken, logits, last, real

@@ -198,22 +198,40 @@ class _DangerSnapshot:
         )
 
     def rollout_least_peak(
-        self, states: np.ndarray, actions: np.ndarray, order: np.ndarray, margin: float
-    ) -> tuple[np.ndarray, np.ndarray] | None:
+        self, states: np.ndarray, actions: np.ndarray, order: np.ndarray, margin: float, real: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Each row's sequences rolled out until they are sure to lose to its best
         (:func:`survive.models.compiled.rollout_least_peak`): states (batch, obs_dim), actions (batch * n,
-        horizon[, d]), row b's sequences b * n .. b * n + n - 1, tried in ``order`` (n,) -> the largest
-        danger logits (batch * n,) and where they are exact (batch * n,) bool; None where the networks do
-        not compile or a survival value joins the score (it would need every end state)."""
+        horizon[, d]), row b's sequences b * n .. b * n + n - 1, tried in ``order`` (n,), ``real`` (batch
+        * n,) the steps of each that are its own -> the largest danger logits (batch * n,), where they are
+        exact (batch * n,) bool, and the rows whose filled sequences were shown to lose (batch,) bool;
+        None where the networks do not compile or a survival value joins the score (it would need every
+        end state)."""
         steps = self._compiled_steps(actions)
         if steps is None or self._d_compiled is None or self._v_layers is not None:
             return None
         members, inputs, w_input, network = steps
-        n = len(order)
         return compiled.rollout_least_peak(
             _float32(states), members, inputs, w_input, *network, *self._d_compiled, self._low, self._high,
-            n, np.ascontiguousarray(order, dtype=np.int64), margin,
+            len(order), np.ascontiguousarray(order, dtype=np.int64), margin, np.ascontiguousarray(real, np.int64),
         )  # fmt: skip
+
+    def follow_rule_until_losing(
+        self, states: np.ndarray, steps: int, first_logits: np.ndarray, k: int, margin: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The closed-loop continuations of plans' k first actions, each stopped once it is sure to lose
+        to another (:func:`survive.models.compiled.follow_rule` with k > 0): states (batch * k, obs_dim)
+        where the first actions lead, first_logits (batch * k,) their danger logits -> the candidates
+        taken (steps, batch * k) int64 (filler after a stop) and the steps really taken (batch * k,)
+        int64; None where a network does not compile or there is a survival value (the rule then ranks
+        by it, and a plan's score needs its end state)."""
+        if self._t_compiled is None or self._d_compiled is None or self._v_layers is not None:
+            return None
+        taken, _, _, real = compiled.follow_rule(
+            _float32(states), steps, *self._t_compiled, *self._d_compiled, *self._d_compiled, compiled.NO_VALUE,
+            1.0, self._low, self._high, self._t_shared_first, _float32(first_logits), k, margin,
+        )  # fmt: skip
+        return taken, real
 
     def follow_rule(
         self, states: np.ndarray, steps: int, score: str, discount: float
@@ -240,7 +258,10 @@ class _DangerSnapshot:
             self._low,
             self._high,
             self._t_shared_first,
-        )
+            _NO_FIRST_LOGITS,
+            0,
+            0.0,
+        )[:3]
 
     def danger_logits(self, states: np.ndarray) -> np.ndarray:
         """(batch, obs_dim) -> (batch,) pre-sigmoid danger."""
@@ -376,6 +397,8 @@ def _float32(array: np.ndarray) -> np.ndarray:
 
 _NO_INPUTS, _NO_WEIGHTS = np.zeros((1, 0), np.float32), np.zeros((0, 1), np.float32)
 """The compiled rollouts' box inputs and their weights where actions are candidates: none."""
+_NO_FIRST_LOGITS = np.zeros(0, np.float32)
+"""The compiled rule's first logits where it follows every row in full (k = 0): none."""
 
 
 class ConditionedSnapshot(_DangerSnapshot):

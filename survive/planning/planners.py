@@ -14,7 +14,7 @@ from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
 from survive.planning.cem import CrossEntropy, shifted
 from survive.planning.samplers import BoxFit, BoxSampler, CategoricalSampler, Fit, Sampler
-from survive.planning.scores import LeastDanger, SafeReturn, pick_least
+from survive.planning.scores import Filled, LeastDanger, SafeReturn, pick_least
 from survive.planning.world_model import WorldModel, box_candidates
 
 
@@ -65,10 +65,19 @@ class SequencePlanner(Generic[Fit]):
         self, models: WorldModel, states: np.ndarray, rng: Random, previous: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         warm = shifted(previous) if previous is not None and self.warm_start else None
-        sampler = self.optimizer.sampler
-        first = sampler.greedy(models, states, self.plan_length, self.objective) if self.greedy_rollouts else None
-        score, least = partial(self.objective, models, states), partial(self.objective.least, models, states)
-        best = self.optimizer.optimize(models, score, len(states), self.plan_length, rng, first, warm, least)
+        sampler, objective, horizon = self.optimizer.sampler, self.objective, self.plan_length
+        first, filled = None, None
+        if self.greedy_rollouts:
+            # where the continuations join the last round only (random shooting), each stops once it loses
+            last_only = self.optimizer.iterations == 1
+            followed = sampler.greedy_until_losing(models, states, horizon, objective) if last_only else None
+            if followed is not None:
+                first = followed[0]
+                filled = Filled(followed[1], lambda rows: sampler.greedy(models, states[rows], horizon, objective))
+            else:
+                first = sampler.greedy(models, states, horizon, objective)
+        score, least = partial(objective, models, states), partial(objective.least, models, states, filled=filled)
+        best = self.optimizer.optimize(models, score, len(states), horizon, rng, first, warm, least)
         return best[:, 0], best.astype(sampler.dtype, copy=False)
 
 

@@ -58,6 +58,38 @@ def greedy_continuations(
     return sequences.reshape(batch, n_actions, horizon)
 
 
+CONTINUATION_MARGIN = 1e-3
+"""How much worse (in log D) than a finished continuation another must be before
+:func:`greedy_continuations_until_losing` stops it: far past the float rounding between the compiled
+rule and the rollout that scores the plans, so that the rollout nearly always shows the stop was right."""
+
+
+def greedy_continuations_until_losing(
+    models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`greedy_continuations` where only the best plan will count, each continuation stopped once its
+    worst danger so far (its first step's included) is worse than a finished one's by
+    :data:`CONTINUATION_MARGIN`, then filled with its last action: states (batch, obs_dim) -> sequences
+    (batch, n_candidates, horizon) int64 and the steps of each that are the rule's (batch,
+    n_candidates) int64 (``horizon`` where it finished). :meth:`LeastDanger.least` then shows each
+    filled one losing on its own steps, or has it followed in full. None where it does not apply: a
+    score other than the undiscounted 'max', a survival value, or models that do not compile the rule.
+    """
+    until_losing = getattr(models, "follow_rule_until_losing", None)
+    if until_losing is None or objective.score != "max" or objective.discount != 1.0:
+        return None
+    batch, n_actions = len(states), models.n_candidates
+    rows = np.arange(batch * n_actions)
+    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
+    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
+    x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
+    followed = until_losing(x, horizon - 1, models.danger_logits(x), n_actions, CONTINUATION_MARGIN)
+    if followed is None:
+        return None
+    sequences[:, 1:] = followed[0].T
+    return sequences.reshape(batch, n_actions, horizon), (followed[1] + 1).reshape(batch, n_actions)
+
+
 def lookahead_scores(
     models: WorldModel, next_states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
 ) -> np.ndarray:

@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from survive.batch_random import Random
-from survive.planning.rule import greedy_continuations
+from survive.planning.rule import greedy_continuations, greedy_continuations_until_losing
 from survive.planning.scores import LeastDanger
 from survive.planning.world_model import WorldModel, box_candidates
 
@@ -105,6 +105,13 @@ class Sampler(Protocol[Fit]):
         sequences: (batch, n_candidates, horizon[, d])."""
         ...
 
+    def greedy_until_losing(
+        self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """:func:`greedy_continuations_until_losing` as this sampler's sequences, with the steps of each
+        that are the rule's (batch, n_candidates); None where it does not apply."""
+        ...
+
 
 class CategoricalSampler:
     """Discrete actions: a categorical distribution per step, (batch, horizon, n_actions), uniform at first
@@ -127,6 +134,11 @@ class CategoricalSampler:
 
     def greedy(self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger) -> np.ndarray:
         return greedy_continuations(models, states, horizon, objective)
+
+    def greedy_until_losing(
+        self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        return greedy_continuations_until_losing(models, states, horizon, objective)
 
 
 class BoxSampler:
@@ -169,3 +181,9 @@ class BoxSampler:
 
     def greedy(self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger) -> np.ndarray:
         return box_candidates(models)[greedy_continuations(models, states, horizon, objective)]
+
+    def greedy_until_losing(
+        self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        followed = greedy_continuations_until_losing(models, states, horizon, objective)
+        return None if followed is None else (box_candidates(models)[followed[0]], followed[1])

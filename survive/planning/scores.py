@@ -15,6 +15,9 @@ return. Where the docstrings say "best", read "safest" under the survival object
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 
 from survive.batch_random import Random
@@ -23,6 +26,15 @@ from survive.planning.world_model import Rewards, WorldModel, one_step
 
 TIE_TOLERANCE = 1e-6
 """Scores this close to the best count as ties, broken at random (float noise is no preference)."""
+
+
+class Filled(NamedTuple):
+    """Leading sequences of a batch stopped while they were losing and filled after their own steps:
+    ``real`` (batch, m) how many first steps of each are its own, ``repair`` (rows (batch,) bool) -> those
+    rows' m sequences made whole, (rows, m, horizon[, d])."""
+
+    real: np.ndarray
+    repair: Callable[[np.ndarray], np.ndarray]
 
 
 STOP_MARGIN = 1e-9
@@ -125,7 +137,9 @@ class LeastDanger:
         visited, logits = self.rolled_out(models, states, sequences)
         return self.scores(models, logits, visited[-1])
 
-    def least(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0) -> np.ndarray:
+    def least(
+        self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0, filled: Filled | None = None
+    ) -> np.ndarray:
         """:meth:`__call__` where only the least score of each row counts: the same scores for the best
         sequence and every sequence within :data:`TIE_TOLERANCE` of it, so :func:`pick_least` picks what
         it would pick from the full scores; the others may be lower bounds, each already worse than the
@@ -136,18 +150,33 @@ class LeastDanger:
         (:meth:`survive.models.snapshot.PerActionSnapshot.rollout_least_peak`), a sequence stops as soon
         as its worst danger so far makes it lose (on a trained CartPole-v1 agent about 7 of 8 model steps
         are saved); elsewhere every sequence is scored in full.
+
+        ``filled``: the leading sequences are continuations stopped while they were losing and filled
+        after their own steps (:func:`survive.planning.rule.greedy_continuations_until_losing`). Each must
+        lose on its own steps alone; in a row where one does not, or where nothing stops, they are made
+        whole (``filled.repair``, in place in ``sequences``, which the caller picks from) and the row is
+        scored in full.
         """
         batch, n = sequences.shape[:2]
         fused = getattr(models, "rollout_least_peak", None)
-        if fused is None or self.score != "max" or self.discount != 1.0:
-            return self(models, states, sequences)
-        lead = min(lead, n - 1)
-        order = np.r_[np.arange(lead), n - 1, np.arange(lead, n - 1)] if n > 1 else np.zeros(1, np.int64)
-        flat = sequences.reshape(batch * n, *sequences.shape[2:])
-        peaked = fused(states, flat, order, TIE_TOLERANCE + STOP_MARGIN)
-        if peaked is None:
-            return self(models, states, sequences)
-        return log_danger(peaked[0].astype(np.float64)).reshape(batch, n)
+        if fused is not None and self.score == "max" and self.discount == 1.0:
+            lead = min(lead, n - 1)
+            order = np.r_[np.arange(lead), n - 1, np.arange(lead, n - 1)] if n > 1 else np.zeros(1, np.int64)
+            real = np.full((batch, n), sequences.shape[2], np.int64)
+            if filled is not None:
+                real[:, : filled.real.shape[1]] = filled.real
+            flat = sequences.reshape(batch * n, *sequences.shape[2:])
+            peaked = fused(states, flat, order, TIE_TOLERANCE + STOP_MARGIN, real.reshape(-1))
+            if peaked is not None:
+                scores = log_danger(peaked[0].astype(np.float64)).reshape(batch, n)
+                unshown = ~peaked[2]
+                if filled is not None and unshown.any():
+                    sequences[unshown, : filled.real.shape[1]] = filled.repair(unshown)
+                    scores[unshown] = self(models, states[unshown], sequences[unshown])
+                return scores
+        if filled is not None:
+            sequences[:, : filled.real.shape[1]] = filled.repair(np.ones(batch, bool))
+        return self(models, states, sequences)
 
     def rank_next(self, models: WorldModel, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every candidate action as a one-step plan, what the one-step rule chooses by: (batch, obs_dim) ->
@@ -198,9 +227,13 @@ class SafeReturn(LeastDanger):
         weights = self.reward_discount ** np.arange(horizon, dtype=np.float64)
         return np.tensordot(weights, rewards.astype(np.float64), axes=1)
 
-    def least(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0) -> np.ndarray:
-        """Every sequence scored in full: which is safe depends on its whole danger, and the safe ones rank
-        by return."""
+    def least(
+        self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0, filled: Filled | None = None
+    ) -> np.ndarray:
+        """Every sequence scored in full (filled ones made whole first): which is safe depends on its whole
+        danger, and the safe ones rank by return."""
+        if filled is not None:
+            sequences[:, : filled.real.shape[1]] = filled.repair(np.ones(len(states), bool))
         return self(models, states, sequences)
 
     def __call__(self, models: WorldModel, states: np.ndarray, sequences: np.ndarray) -> np.ndarray:
