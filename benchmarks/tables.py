@@ -382,6 +382,30 @@ def speed() -> str:
     return "\n".join(lines).rstrip()
 
 
+def code_speed() -> str:
+    """Two commits' evaluations timed in turns (code_speed*.json from code_speed.py)."""
+    lines = []
+    for file in sorted(RESULTS.glob("code_speed*.json")):
+        d = json.loads(file.read_text())
+        p = d["protocol"]
+        lines += [
+            f"{p['old'][:7]} against {p['new'][:7]}, {p['rounds']} rounds in turns, {p['episodes']} episodes "
+            f"batched ({file.name}):",
+            "",
+            "| agent | pattern | old (median s) | new (median s) | new / old | returns |",
+            "|---|---|---|---|---|---|",
+        ]
+        for env_id, sides in d["median_seconds"].items():
+            same = "identical" if d["identical_returns"][env_id] else "differ"
+            for pattern in sides["old"]:
+                lines.append(
+                    f"| {env_id} | {pattern.replace('_', ' ')} | {sides['old'][pattern]:.2f} "
+                    f"| {sides['new'][pattern]:.2f} | {d['ratios_new_to_old'][env_id][pattern]:.2f}× | {same} |"
+                )
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
 def amortized() -> str:
     """The amortized planner at each confidence (amortized_*.json from amortized.py)."""
     lines = []
@@ -514,6 +538,7 @@ TABLES = {
     "choice": choice,
     "mutation": mutation,
     "speed": speed,
+    "code_speed": code_speed,
     "amortized": amortized,
     "vectorized": vectorized,
     "warm_start": warm_start,
