@@ -37,8 +37,10 @@ InvertedDoublePendulum-v5: {}
 # last two 7/10); check seeds 100-109 7/10, all at 1,000 steps, median falls before standing >= 8 (unsolved
 # seeds count every fall), against the default's 4/10 and >= 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
 # reported once on 300-309 (experiments/hopper_zoo_report.yml): 5/10, median falls >= 30; the three sets of
-# ten seeds say 10, 7 and 5: ten tuning seeds still select for what stands on those ten; the default's
-# own run on 300-309 is under way (3 of its first 5 stand, the entry 2 of those 5) (round 17)
+# ten seeds say 10, 7 and 5: ten tuning seeds still select for what stands on those ten. The default on
+# 300-309 (round 18): 8/10 with the state passed, 6/10 stateless, median falls >= 10.5: on the report seeds
+# the entry does not beat the default; kept by the rule (it beat it on 100-109), to be checked again on
+# fresh check seeds before any other decision (round 17, 18)
 Hopper-v5:
   planner: greedy
   action_levels: 5
