@@ -118,6 +118,17 @@ def profile(env_id: str, config: dict[str, Any], seed: int, steps: int, episodes
     }
 
 
+def warm_up(env_id: str) -> None:
+    """A short run and evaluation, so that numba's kernels are compiled (into its cache, per tree) before
+    the pool starts: otherwise the first runs' training seconds include the compiler's (about 5 s each
+    on CartPole-v1, measured in round 18)."""
+    from survive import Survive
+    from survive.evaluation import evaluate, make_eval_envs
+
+    agent = Survive(env_id, seed=0).learn(300)
+    evaluate(agent, make_eval_envs(env_id, 2), 2, 0, pass_state=True)
+
+
 def _gradient_steps(agent: Any) -> dict[str, int]:
     """Optimizer steps each model has taken (Adam's step count)."""
     out = {}
@@ -167,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "survive_config.json").write_text(json.dumps(changes) + "\n")
         command += ["--survive-config", str(folder / "survive_config.json")]
+    warm_up(args.env)
     status = survive_cli(["compare", *command])
     if status:
         return status

@@ -313,6 +313,8 @@ def test_the_speed_and_amortized_tables_render_their_committed_results(capsys):
     printed = capsys.readouterr().out
     assert "| 0.75 | passed | 453 | 2/10 | 40% | 4.8 |" in printed
     assert "| 1.00 | passed | 484 | 6/10 | never" in printed
+    assert tables.main(["code_speed"]) == 0
+    assert "| Hopper-v5 | state passed | 97.17 | 24.62 | 0.25× | identical |" in capsys.readouterr().out
 
 
 def test_ab_speed_times_only_code_that_gives_the_same_rollouts(tmp_path, monkeypatch, capsys):
