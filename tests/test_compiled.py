@@ -15,16 +15,19 @@ from survive.config import SurviveConfig
 from survive.models import ConditionedTransitionModel, DangerModel, PerActionTransitionModel
 from survive.models.snapshot import ConditionedSnapshot, PerActionSnapshot
 from survive.planning import make_planner, rule
-from survive.planning.rule import follow_rule, greedy_continuations_until_losing
+from survive.planning.rule import follow_rule, greedy_continuations, greedy_continuations_until_losing
 from survive.planning.samplers import BoxSampler, CategoricalSampler
 from survive.planning.scores import TIE_TOLERANCE, Filled, LeastDanger, pick_least
 
 
-def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False, box_dim=1, shift=0.0):
+def _snapshot(
+    hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=False, box_dim=1, shift=0.0, scale=1.0, seed=0
+):
     """Random models: per-action networks over ``n_actions`` actions, or (``conditioned``) one network
     f(s, a) over a box of ``box_dim`` dimensions, seen as ``n_actions`` push levels per dimension;
-    ``shift`` added to the danger's and the value's output (large: saturated)."""
-    generator = torch.Generator().manual_seed(0)
+    ``shift`` added to the danger's and the value's output (large: saturated); the transition's weights
+    times ``scale`` (large: unstable)."""
+    generator = torch.Generator().manual_seed(seed)
     if conditioned:
         box = BoxActions(gym.spaces.Box(-1, 1, (box_dim,), np.float32), levels=n_actions)
         transition = ConditionedTransitionModel(obs_dim, box, hidden, generator)
@@ -37,6 +40,8 @@ def _snapshot(hidden=(16,), value=False, n_actions=3, obs_dim=4, conditioned=Fal
     with torch.no_grad():  # a danger map with a slope, so that candidates differ
         danger.network.weights[-1].normal_(generator=generator)
         danger.network.biases[-1] += shift
+        for weights in transition.parameters():
+            weights.mul_(scale)
     snap = (ConditionedSnapshot if conditioned else PerActionSnapshot)(transition, danger)
     if value:
         survival = DangerModel(obs_dim, hidden, 0.1, generator)
@@ -279,15 +284,53 @@ def test_continuations_stop_once_losing_and_a_stop_not_shown_right_is_made_whole
 
     followed = greedy_continuations_until_losing(snap, states, config.plan_horizon, LeastDanger())
     assert (followed[1] < config.plan_horizon).any()  # some continuations stop early
-    expected = plan()
     repaired = []
-    # stopping every continuation after a step or two, losing or not: the rollout must see it and repair
-    monkeypatch.setattr(rule, "CONTINUATION_MARGIN", -np.inf)
     original = Filled.__new__
 
     def counted(cls, real, repair):
         return original(cls, real, lambda rows: repaired.append(rows.sum()) or repair(rows))
 
     monkeypatch.setattr(Filled, "__new__", counted)
+    expected = plan()
+    assert sum(repaired) == 0  # and the rollout shows them losing: none is made whole again
+    # stopping every continuation after a step or two, losing or not: the rollout must see it and repair
+    monkeypatch.setattr(rule, "CONTINUATION_MARGIN", -np.inf)
     np.testing.assert_array_equal(plan(), expected)
     assert sum(repaired) > 0
+
+
+def test_a_row_made_whole_alone_gets_the_continuations_the_whole_batch_gives(monkeypatch):
+    # an unstable 17-dimensional model: a row's first steps predicted in a smaller batch differ in their last
+    # bits from the whole batch's, and the rule then diverges; made whole, a row must start from the batch's
+    snap = _snapshot(hidden=(64,), n_actions=4, obs_dim=17, scale=6.0, seed=2)
+    states = np.random.default_rng(2).normal(0, 2, (40, 17)).astype(np.float32)
+    planner, rng = make_planner(SurviveConfig(plan_sequences=8)), np.random.default_rng
+    alone = greedy_continuations(snap, states[5:6], 30)[0]
+    assert (alone != greedy_continuations(snap, states, 30)[5]).any()  # the case this test is about
+    rolled = PerActionSnapshot.rollout_least_peak
+
+    def row_5_unshown(self, *args):
+        peaks, finished, shown = rolled(self, *args)
+        shown = shown.copy()
+        shown[5] = False
+        return peaks, finished, shown
+
+    monkeypatch.setattr(PerActionSnapshot, "rollout_least_peak", row_5_unshown)
+    stopping = planner.plan(snap, states, rng(2))[1]
+    monkeypatch.setattr(
+        LeastDanger,
+        "least",
+        lambda self, models, states, sequences, lead=0, filled=None: self(models, states, sequences),
+    )
+    monkeypatch.setattr(CategoricalSampler, "greedy_until_losing", lambda *args: None)
+    np.testing.assert_array_equal(stopping, planner.plan(snap, states, rng(2))[1])
+
+
+def test_nothing_stops_where_predicted_states_are_not_clipped():
+    # unclipped, a runaway model can make NaN logits, which a stopped sequence would hide from the pick
+    generator = torch.Generator().manual_seed(0)
+    transition, danger = PerActionTransitionModel(4, 3, (16,), generator), DangerModel(4, (16,), 0.1, generator)
+    snap = PerActionSnapshot(transition, danger, clip=False)
+    assert snap.rollout_least_peak(_states(), np.zeros((30, 5), np.int64), np.arange(1), 0.0, np.full(30, 5)) is None
+    assert snap.follow_rule_until_losing(_states(), 5, np.zeros(30), 3, 0.0) is None
+    assert greedy_continuations_until_losing(snap, _states(10), 5) is None

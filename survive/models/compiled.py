@@ -169,8 +169,10 @@ def rollout_least_peak(
     must be shown to lose on its own steps alone: it stopped within them, or log D of their largest
     logit passes the row's least finished score by ``margin``. -> the largest logits (batch * n,)
     float32, exact where ``finished`` (batch * n,) bool, else the largest so far when stopped (a lower
-    bound), and whether each row showed all its filled sequences losing (batch,) bool; a NaN logit
-    propagates as NumPy's max propagates it.
+    bound), and whether each row showed all its filled sequences losing (batch,) bool. A NaN logit
+    propagates as NumPy's max propagates it, in the sequences it reaches; one stopped before it would
+    hide it, so the snapshots call this only where predicted states are clipped (no NaN from finite
+    weights).
     """
     rows, horizon = members.shape
     obs_dim = states.shape[1]

@@ -129,6 +129,7 @@ class _DangerSnapshot:
     def __init__(self, danger: DangerModel, states: Normalizer, clip: bool) -> None:
         mean, std = states.mean.numpy().astype(np.float32), states.std.numpy().astype(np.float32)
         bound = STATE_CLIP_STDS * std if clip else np.full_like(std, np.inf)
+        self._clipped = clip  # predicted states bounded: logits are numbers unless the weights are not
         self._low, self._high = mean - bound, mean + bound
         self._d_layers, self._d_compiled = _one_member(danger)
 
@@ -206,9 +207,10 @@ class _DangerSnapshot:
         * n,) the steps of each that are its own -> the largest danger logits (batch * n,), where they are
         exact (batch * n,) bool, and the rows whose filled sequences were shown to lose (batch,) bool;
         None where the networks do not compile or a survival value joins the score (it would need every
-        end state)."""
+        end state), or the predicted states are not clipped (a runaway model's NaN could hide behind a
+        stop, where full scoring would see it)."""
         steps = self._compiled_steps(actions)
-        if steps is None or self._d_compiled is None or self._v_layers is not None:
+        if steps is None or self._d_compiled is None or self._v_layers is not None or not self._clipped:
             return None
         members, inputs, w_input, network = steps
         return compiled.rollout_least_peak(
@@ -224,8 +226,8 @@ class _DangerSnapshot:
         where the first actions lead, first_logits (batch * k,) their danger logits -> the candidates
         taken (steps, batch * k) int64 (filler after a stop) and the steps really taken (batch * k,)
         int64; None where a network does not compile or there is a survival value (the rule then ranks
-        by it, and a plan's score needs its end state)."""
-        if self._t_compiled is None or self._d_compiled is None or self._v_layers is not None:
+        by it, and a plan's score needs its end state), and where predicted states are not clipped."""
+        if self._t_compiled is None or self._d_compiled is None or self._v_layers is not None or not self._clipped:
             return None
         taken, _, _, real = compiled.follow_rule(
             _float32(states), steps, *self._t_compiled, *self._d_compiled, *self._d_compiled, compiled.NO_VALUE,

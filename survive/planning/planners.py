@@ -14,7 +14,7 @@ from survive.batch_random import Random, RowGenerators
 from survive.config import SurviveConfig
 from survive.planning.cem import CrossEntropy, shifted
 from survive.planning.samplers import BoxFit, BoxSampler, CategoricalSampler, Fit, Sampler
-from survive.planning.scores import Filled, LeastDanger, SafeReturn, pick_least
+from survive.planning.scores import LeastDanger, SafeReturn, pick_least
 from survive.planning.world_model import WorldModel, box_candidates
 
 
@@ -69,11 +69,10 @@ class SequencePlanner(Generic[Fit]):
         first, filled = None, None
         if self.greedy_rollouts:
             # where the continuations join the last round only (random shooting), each stops once it loses
-            last_only = self.optimizer.iterations == 1
-            followed = sampler.greedy_until_losing(models, states, horizon, objective) if last_only else None
+            stops = self.optimizer.iterations == 1 and objective.least_stops
+            followed = sampler.greedy_until_losing(models, states, horizon, objective) if stops else None
             if followed is not None:
-                first = followed[0]
-                filled = Filled(followed[1], lambda rows: sampler.greedy(models, states[rows], horizon, objective))
+                first, filled = followed
             else:
                 first = sampler.greedy(models, states, horizon, objective)
         score, least = partial(objective, models, states), partial(objective.least, models, states, filled=filled)

@@ -10,6 +10,8 @@ scored by :meth:`LeastDanger.scores`, as every plan is.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from survive.planning.scores import LeastDanger
@@ -43,17 +45,23 @@ def follow_rule(
 
 
 def greedy_continuations(
-    models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
+    models: WorldModel,
+    states: np.ndarray,
+    horizon: int,
+    objective: LeastDanger = DEFAULT_OBJECTIVE,
+    arrivals: np.ndarray | None = None,
 ) -> np.ndarray:
     """Closed-loop sequences: each first action, then the one-step rule at every predicted state.
 
-    states: (batch, obs_dim) -> (batch, n_candidates, horizon) int64 candidate indices.
+    states: (batch, obs_dim) -> (batch, n_candidates, horizon) int64 candidate indices. ``arrivals``
+    (batch * n_candidates, obs_dim): where each first action leads, row b * n_candidates + a, where
+    already predicted (as part of a larger batch: its bits, not a smaller batch's).
     """
     batch, n_actions = len(states), models.n_candidates
     rows = np.arange(batch * n_actions)
     sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
     sequences[:, 0] = np.tile(np.arange(n_actions), batch)
-    x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
+    x = arrivals if arrivals is not None else _arrivals(models, states, sequences[:, 0], rows)
     sequences[:, 1:] = follow_rule(models, x, horizon - 1, objective)[0].T
     return sequences.reshape(batch, n_actions, horizon)
 
@@ -64,16 +72,26 @@ CONTINUATION_MARGIN = 1e-3
 rule and the rollout that scores the plans, so that the rollout nearly always shows the stop was right."""
 
 
+def _arrivals(models: WorldModel, states: np.ndarray, first: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Where each row's first actions lead: states (batch, obs_dim), first (batch * k,) their candidates
+    -> (batch * k, obs_dim), row b * k + a."""
+    return models.next_states_all(np.repeat(states, models.n_candidates, axis=0))[first, rows]
+
+
 def greedy_continuations_until_losing(
     models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
-) -> tuple[np.ndarray, np.ndarray] | None:
+) -> tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]] | None:
     """:func:`greedy_continuations` where only the best plan will count, each continuation stopped once its
     worst danger so far (its first step's included) is worse than a finished one's by
     :data:`CONTINUATION_MARGIN`, then filled with its last action: states (batch, obs_dim) -> sequences
-    (batch, n_candidates, horizon) int64 and the steps of each that are the rule's (batch,
-    n_candidates) int64 (``horizon`` where it finished). :meth:`LeastDanger.least` then shows each
-    filled one losing on its own steps, or has it followed in full. None where it does not apply: a
-    score other than the undiscounted 'max', a survival value, or models that do not compile the rule.
+    (batch, n_candidates, horizon) int64, the steps of each that are the rule's (batch, n_candidates)
+    int64 (``horizon`` where it finished), and ``whole(rows)``: the rows' (bool (batch,)) continuations
+    followed in full, (rows, n_candidates, horizon), from this batch's predicted first steps, so that
+    they are the ones :func:`greedy_continuations` gives on the whole batch bit for bit.
+    :meth:`LeastDanger.least` shows each filled one losing on its own steps, or makes its row whole.
+    None where it does not apply: a score other than the undiscounted 'max', a survival value, or
+    models that do not compile the rule (or do not clip the states they predict, where a runaway
+    model's NaN could hide behind a stop).
     """
     until_losing = getattr(models, "follow_rule_until_losing", None)
     if until_losing is None or objective.score != "max" or objective.discount != 1.0:
@@ -82,12 +100,18 @@ def greedy_continuations_until_losing(
     rows = np.arange(batch * n_actions)
     sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
     sequences[:, 0] = np.tile(np.arange(n_actions), batch)
-    x = models.next_states_all(np.repeat(states, n_actions, axis=0))[sequences[:, 0], rows]
+    x = _arrivals(models, states, sequences[:, 0], rows)
     followed = until_losing(x, horizon - 1, models.danger_logits(x), n_actions, CONTINUATION_MARGIN)
     if followed is None:
         return None
     sequences[:, 1:] = followed[0].T
-    return sequences.reshape(batch, n_actions, horizon), (followed[1] + 1).reshape(batch, n_actions)
+    by_row = x.reshape(batch, n_actions, -1)
+
+    def whole(chosen: np.ndarray) -> np.ndarray:
+        arrivals = by_row[chosen].reshape(-1, x.shape[-1])
+        return greedy_continuations(models, states[chosen], horizon, objective, arrivals)
+
+    return sequences.reshape(batch, n_actions, horizon), (followed[1] + 1).reshape(batch, n_actions), whole
 
 
 def lookahead_scores(

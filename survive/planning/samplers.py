@@ -11,7 +11,7 @@ from numba import njit
 
 from survive.batch_random import Random
 from survive.planning.rule import greedy_continuations, greedy_continuations_until_losing
-from survive.planning.scores import LeastDanger
+from survive.planning.scores import Filled, LeastDanger
 from survive.planning.world_model import WorldModel, box_candidates
 
 
@@ -107,9 +107,9 @@ class Sampler(Protocol[Fit]):
 
     def greedy_until_losing(
         self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """:func:`greedy_continuations_until_losing` as this sampler's sequences, with the steps of each
-        that are the rule's (batch, n_candidates); None where it does not apply."""
+    ) -> tuple[np.ndarray, Filled] | None:
+        """:func:`greedy_continuations_until_losing` as this sampler's sequences, with how many steps of
+        each are the rule's and how to make rows whole (:class:`Filled`); None where it does not apply."""
         ...
 
 
@@ -137,8 +137,9 @@ class CategoricalSampler:
 
     def greedy_until_losing(
         self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        return greedy_continuations_until_losing(models, states, horizon, objective)
+    ) -> tuple[np.ndarray, Filled] | None:
+        followed = greedy_continuations_until_losing(models, states, horizon, objective)
+        return None if followed is None else (followed[0], Filled(followed[1], followed[2]))
 
 
 class BoxSampler:
@@ -184,6 +185,9 @@ class BoxSampler:
 
     def greedy_until_losing(
         self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
-    ) -> tuple[np.ndarray, np.ndarray] | None:
+    ) -> tuple[np.ndarray, Filled] | None:
         followed = greedy_continuations_until_losing(models, states, horizon, objective)
-        return None if followed is None else (box_candidates(models)[followed[0]], followed[1])
+        if followed is None:
+            return None
+        candidates, whole = box_candidates(models), followed[2]
+        return candidates[followed[0]], Filled(followed[1], lambda rows: candidates[whole(rows)])

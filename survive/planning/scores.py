@@ -97,6 +97,9 @@ class LeastDanger:
     (``plan_discount``) say how the dangers along a trajectory make one score (:meth:`scores`).
     """
 
+    least_stops = True
+    """Whether :meth:`least` may stop sequences that lose (it ranks by danger alone)."""
+
     def __init__(self, score: str = "max", discount: float = 1.0) -> None:
         self.score, self.discount = score, discount
 
@@ -226,6 +229,8 @@ class SafeReturn(LeastDanger):
         ).reshape(horizon, batch, n_sequences)
         weights = self.reward_discount ** np.arange(horizon, dtype=np.float64)
         return np.tensordot(weights, rewards.astype(np.float64), axes=1)
+
+    least_stops = False
 
     def least(
         self, models: WorldModel, states: np.ndarray, sequences: np.ndarray, lead: int = 0, filled: Filled | None = None
