@@ -29,24 +29,14 @@ InvertedPendulum-v5: {}
 # levels, the greedy planner and a fitted value balance it (issue 36, round 11)
 InvertedDoublePendulum-v5: {}
 
-# chosen by hand screens in experiment files, not a study (benchmarks/README.md, rounds 15-17): the greedy
-# planner over 5 push levels per joint (125 candidates) with the survival value, its own discount 0.99
-# (it sees a sink that takes about 100 steps; the labels' 0.95 about 20), and exploration that returns
-# while training keeps failing (epsilon_failing 0.3). Standing = 20 greedy episodes averaging >= 950,
-# both ways predict is called, within 5,000 steps: tuning seeds 0-9 10/10 (round 15's lead without the
-# last two 7/10); check seeds 100-109 7/10, all at 1,000 steps, median falls before standing >= 8 (unsolved
-# seeds count every fall), against the default's 4/10 and >= 14.5 (experiments/hopper_epsilon_failing*.yml, hopper_failing_vg99_check.yml);
-# reported once on 300-309 (experiments/hopper_zoo_report.yml): 5/10, median falls >= 30; the three sets of
-# ten seeds say 10, 7 and 5: ten tuning seeds still select for what stands on those ten. The default on
-# 300-309 (round 18): 8/10 with the state passed, 6/10 stateless, median falls >= 10.5: on the report seeds
-# the entry does not beat the default; kept by the rule (it beat it on 100-109), to be checked again on
-# fresh check seeds before any other decision (round 17, 18)
-Hopper-v5:
-  planner: greedy
-  action_levels: 5
-  survival_value: true
-  value_gamma: 0.99
-  epsilon_failing: 0.3
+# the default: round 17's entry withdrawn in round 18. Chosen by experiment files (the greedy planner over
+# 5 push levels per joint with the survival value, value_gamma 0.99, epsilon_failing 0.3), it stood 10/10
+# tuning seeds and 7/10 check seeds 100-109 against the default's 4/10, then 5/10 of the report seeds
+# 300-309 against the default's 8/10 with the state passed and 6/10 stateless, and on a second set of
+# check seeds, 110-119 (experiments/hopper_zoo_check2.yml), 3/10 both ways with median falls before
+# standing >= 47, against the default's 8/10 passed, 6/10 stateless and >= 9: it does not beat the default
+# on held-out seeds. Standing = 20 greedy episodes averaging >= 950, within 5,000 steps (benchmarks/README.md, rounds 15-18)
+Hopper-v5: {}
 
 # the default: no study yet; first measured in round 15 (seeds 0-1, 10,000 steps): neither the default
 # nor the Hopper lead stands it
