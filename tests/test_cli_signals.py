@@ -121,7 +121,9 @@ def test_ctrl_c_during_the_final_evaluation_ends_train_with_the_agent_saved(tmp_
 def test_ctrl_c_in_a_terminal_stops_compare_and_its_workers_cleanly(tmp_path):
     out = tmp_path / "compare"
     command = [sys.executable, "-m", "survive.cli", "compare", "--algos", "ppo,survive", "--seeds", "2"]
-    command += ["--budget", "300", "--eval-every", "100", "--eval-episodes", "1", "--workers", "2", "--no-progress"]
+    # Survive's runs long enough (2,000 steps) to be in flight once the first PPO run is saved: at 300 steps a
+    # whole comparison could end between two polls once evaluations were cheap (round 18), and exit 0
+    command += ["--budget", "2000", "--eval-every", "100", "--eval-episodes", "1", "--workers", "2", "--no-progress"]
     command += ["--out", str(out)]
     process = subprocess.Popen(  # a session of its own: Ctrl-C goes to every process of the command, as in a terminal
         command, env=command_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
