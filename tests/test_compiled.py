@@ -326,6 +326,14 @@ def test_a_row_made_whole_alone_gets_the_continuations_the_whole_batch_gives(mon
     np.testing.assert_array_equal(stopping, planner.plan(snap, states, rng(2))[1])
 
 
+def test_continuations_that_are_not_whole_plans_are_refused():
+    snap = _snapshot(n_actions=3)
+    with pytest.raises(ValueError, match="not whole plans of k=3"):
+        snap.follow_rule_until_losing(_states(10), 5, np.zeros(10), 3, 0.0)
+    with pytest.raises(ValueError, match="9 states and 6 first logits"):
+        snap.follow_rule_until_losing(_states(9), 5, np.zeros(6), 3, 0.0)
+
+
 def test_nothing_stops_where_predicted_states_are_not_clipped():
     # unclipped, a runaway model can make NaN logits, which a stopped sequence would hide from the pick
     generator = torch.Generator().manual_seed(0)

@@ -227,6 +227,12 @@ class _DangerSnapshot:
         taken (steps, batch * k) int64 (filler after a stop) and the steps really taken (batch * k,)
         int64; None where a network does not compile or there is a survival value (the rule then ranks
         by it, and a plan's score needs its end state), and where predicted states are not clipped."""
+        if k < 1 or len(states) % k or len(first_logits) != len(states):
+            # the loops do not check bounds: rows that are not whole plans would read past the arrays
+            raise ValueError(
+                f"follow_rule_until_losing: {len(states)} states and {len(first_logits)} first logits are not "
+                f"whole plans of k={k} first actions each"
+            )
         if self._t_compiled is None or self._d_compiled is None or self._v_layers is not None or not self._clipped:
             return None
         taken, _, _, real = compiled.follow_rule(
