@@ -121,9 +121,7 @@ def test_ctrl_c_during_the_final_evaluation_ends_train_with_the_agent_saved(tmp_
 def test_ctrl_c_in_a_terminal_stops_compare_and_its_workers_cleanly(tmp_path):
     out = tmp_path / "compare"
     command = [sys.executable, "-m", "survive.cli", "compare", "--algos", "ppo,survive", "--seeds", "2"]
-    # Survive's runs long enough (2,000 steps) to be in flight once the first PPO run is saved: at 300 steps a
-    # whole comparison could end between two polls once evaluations were cheap (round 18), and exit 0
-    command += ["--budget", "2000", "--eval-every", "100", "--eval-episodes", "1", "--workers", "2", "--no-progress"]
+    command += ["--budget", "300", "--eval-every", "100", "--eval-episodes", "1", "--workers", "2", "--no-progress"]
     command += ["--out", str(out)]
     process = subprocess.Popen(  # a session of its own: Ctrl-C goes to every process of the command, as in a terminal
         command, env=command_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
@@ -143,3 +141,16 @@ def test_ctrl_c_in_a_terminal_stops_compare_and_its_workers_cleanly(tmp_path):
     assert "rerun the same command to resume" in err
     assert "leaked semaphore" not in err, err
     assert "Traceback" not in err, err
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="signal masks")
+def test_a_ctrl_c_while_a_worker_starts_is_delivered_once_it_has_started():
+    # the comparison ignores Ctrl-C while it starts a worker (so the worker inherits it ignored); one that
+    # lands then must still stop the comparison, not be lost (it was: the comparison ran on to the end)
+    from survive.compare.runner import _sigint_ignored_by_children
+
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_ignored_by_children():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # ignored here: nothing is raised inside
+        time.sleep(0.05)

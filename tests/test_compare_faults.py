@@ -100,7 +100,10 @@ def test_a_run_file_cut_short_is_a_failed_run_named_and_made_again(tmp_path):
 
 
 def _report_sigint(sender):
-    sender.send(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)
+    # Ctrl-C cannot stop this process: ignored, or blocked (where masks exist the comparison blocks it, so
+    # that one meant for the comparison is not lost while a worker starts)
+    blocked = hasattr(signal, "pthread_sigmask") and signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    sender.send(signal.getsignal(signal.SIGINT) == signal.SIG_IGN or blocked)
 
 
 def test_workers_ignore_ctrl_c_from_their_first_instruction_not_only_once_set_up():

@@ -210,12 +210,22 @@ def _run_processes(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any
 
 @contextlib.contextmanager
 def _sigint_ignored_by_children() -> Iterator[None]:
-    """Inside, processes started ignore Ctrl-C from their first instruction: an ignored signal stays ignored
-    across exec, and Python then leaves it so. A worker still importing when a terminal's Ctrl-C reaches
-    the whole command would otherwise die with a traceback. This process ignores it for those few
-    milliseconds too (signal handlers can only be changed from the main thread; elsewhere nothing changes)."""
+    """Inside, processes started cannot be stopped by Ctrl-C from their first instruction: a worker still
+    importing when a terminal's Ctrl-C reaches the whole command would otherwise die with a traceback
+    (a worker then ignores it, :func:`_worker_setup`). Where signal masks exist, this thread blocks it,
+    and a started process inherits the mask across exec; a Ctrl-C meant for this process still arrives,
+    through another thread or once unblocked (round 18: ignoring it here, as before, lost one that
+    landed while a worker started, and the comparison ran on to the end). Elsewhere it is ignored, which
+    a started process inherits too. Signal handlers and masks are changed from the main thread only."""
     if threading.current_thread() is not threading.main_thread():
         yield
+        return
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
         return
     before = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
