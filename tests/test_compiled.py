@@ -283,7 +283,7 @@ def test_continuations_stop_once_losing_and_a_stop_not_shown_right_is_made_whole
         return make_planner(config, continuous=kind == "box").plan(snap, states, np.random.default_rng(7))[1]
 
     followed = greedy_continuations_until_losing(snap, states, config.plan_horizon, LeastDanger())
-    assert (followed[1] < config.plan_horizon).any()  # some continuations stop early
+    assert (followed[1].real < config.plan_horizon).any()  # some continuations stop early
     repaired = []
     original = Filled.__new__
 

@@ -10,11 +10,9 @@ scored by :meth:`LeastDanger.scores`, as every plan is.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-from survive.planning.scores import LeastDanger
+from survive.planning.scores import Filled, LeastDanger
 from survive.planning.world_model import WorldModel
 
 DEFAULT_OBJECTIVE = LeastDanger()
@@ -57,13 +55,9 @@ def greedy_continuations(
     (batch * n_candidates, obs_dim): where each first action leads, row b * n_candidates + a, where
     already predicted (as part of a larger batch: its bits, not a smaller batch's).
     """
-    batch, n_actions = len(states), models.n_candidates
-    rows = np.arange(batch * n_actions)
-    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
-    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
-    x = arrivals if arrivals is not None else _arrivals(models, states, sequences[:, 0], rows)
+    sequences, x = _first_steps(models, states, horizon, arrivals)
     sequences[:, 1:] = follow_rule(models, x, horizon - 1, objective)[0].T
-    return sequences.reshape(batch, n_actions, horizon)
+    return sequences.reshape(len(states), models.n_candidates, horizon)
 
 
 CONTINUATION_MARGIN = 1e-3
@@ -72,22 +66,32 @@ CONTINUATION_MARGIN = 1e-3
 rule and the rollout that scores the plans, so that the rollout nearly always shows the stop was right."""
 
 
-def _arrivals(models: WorldModel, states: np.ndarray, first: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Where each row's first actions lead: states (batch, obs_dim), first (batch * k,) their candidates
-    -> (batch * k, obs_dim), row b * k + a."""
-    return models.next_states_all(np.repeat(states, models.n_candidates, axis=0))[first, rows]
+def _first_steps(
+    models: WorldModel, states: np.ndarray, horizon: int, arrivals: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every candidate first action of each row and where it leads: states (batch, obs_dim) -> sequences
+    (batch * k, horizon) int64 with only their first column set, row b * k + a for action a, and the
+    states the first actions lead to (batch * k, obs_dim) (``arrivals`` where already predicted)."""
+    batch, n_actions = len(states), models.n_candidates
+    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
+    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
+    if arrivals is None:
+        following = models.next_states_all(np.repeat(states, n_actions, axis=0))
+        arrivals = following[sequences[:, 0], np.arange(batch * n_actions)]
+    return sequences, arrivals
 
 
 def greedy_continuations_until_losing(
     models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger = DEFAULT_OBJECTIVE
-) -> tuple[np.ndarray, np.ndarray, Callable[[np.ndarray], np.ndarray]] | None:
+) -> tuple[np.ndarray, Filled] | None:
     """:func:`greedy_continuations` where only the best plan will count, each continuation stopped once its
     worst danger so far (its first step's included) is worse than a finished one's by
     :data:`CONTINUATION_MARGIN`, then filled with its last action: states (batch, obs_dim) -> sequences
-    (batch, n_candidates, horizon) int64, the steps of each that are the rule's (batch, n_candidates)
-    int64 (``horizon`` where it finished), and ``whole(rows)``: the rows' (bool (batch,)) continuations
-    followed in full, (rows, n_candidates, horizon), from this batch's predicted first steps, so that
-    they are the ones :func:`greedy_continuations` gives on the whole batch bit for bit.
+    (batch, n_candidates, horizon) int64 and their :class:`Filled`: the steps of each that are the
+    rule's (batch, n_candidates) int64 (``horizon`` where it finished), and its ``repair(rows)``, the
+    rows' continuations followed in full, (rows, n_candidates, horizon), from this batch's predicted
+    first steps, so that they are the ones :func:`greedy_continuations` gives on the whole batch bit for
+    bit.
     :meth:`LeastDanger.least` shows each filled one losing on its own steps, or makes its row whole.
     None where it does not apply: a score other than the undiscounted 'max', a survival value, or
     models that do not compile the rule (or do not clip the states they predict, where a runaway
@@ -97,10 +101,7 @@ def greedy_continuations_until_losing(
     if until_losing is None or objective.score != "max" or objective.discount != 1.0:
         return None
     batch, n_actions = len(states), models.n_candidates
-    rows = np.arange(batch * n_actions)
-    sequences = np.empty((batch * n_actions, horizon), dtype=np.int64)
-    sequences[:, 0] = np.tile(np.arange(n_actions), batch)
-    x = _arrivals(models, states, sequences[:, 0], rows)
+    sequences, x = _first_steps(models, states, horizon)
     followed = until_losing(x, horizon - 1, models.danger_logits(x), n_actions, CONTINUATION_MARGIN)
     if followed is None:
         return None
@@ -111,7 +112,8 @@ def greedy_continuations_until_losing(
         arrivals = by_row[chosen].reshape(-1, x.shape[-1])
         return greedy_continuations(models, states[chosen], horizon, objective, arrivals)
 
-    return sequences.reshape(batch, n_actions, horizon), (followed[1] + 1).reshape(batch, n_actions), whole
+    real = (followed[1] + 1).reshape(batch, n_actions)
+    return sequences.reshape(batch, n_actions, horizon), Filled(real, whole)
 
 
 def lookahead_scores(

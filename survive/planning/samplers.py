@@ -138,8 +138,7 @@ class CategoricalSampler:
     def greedy_until_losing(
         self, models: WorldModel, states: np.ndarray, horizon: int, objective: LeastDanger
     ) -> tuple[np.ndarray, Filled] | None:
-        followed = greedy_continuations_until_losing(models, states, horizon, objective)
-        return None if followed is None else (followed[0], Filled(followed[1], followed[2]))
+        return greedy_continuations_until_losing(models, states, horizon, objective)
 
 
 class BoxSampler:
@@ -189,5 +188,5 @@ class BoxSampler:
         followed = greedy_continuations_until_losing(models, states, horizon, objective)
         if followed is None:
             return None
-        candidates, whole = box_candidates(models), followed[2]
-        return candidates[followed[0]], Filled(followed[1], lambda rows: candidates[whole(rows)])
+        (sequences, filled), candidates = followed, box_candidates(models)
+        return candidates[sequences], Filled(filled.real, lambda rows: candidates[filled.repair(rows)])
